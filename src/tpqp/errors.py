@@ -1,0 +1,75 @@
+"""Exceptions raised by tpqp.
+
+Every error that bad input can cause is a :class:`TpqpError` subclass whose message names the
+problem (the file, frame, level, row or field at fault). Subclasses also derive from the
+closest built-in exception so that generic handlers keep working.
+"""
+
+from __future__ import annotations
+
+
+class TpqpError(Exception):
+    """Base class of every error raised by tpqp."""
+
+
+# -- robot --------------------------------------------------------------------------------------
+class ModelFileError(TpqpError, OSError):
+    """A robot description file is missing or cannot be parsed (malformed URDF)."""
+
+
+class UnknownFrameError(TpqpError, KeyError):
+    """A frame name that the robot model does not have."""
+
+    def __str__(self) -> str:  # KeyError quotes its message; keep it readable
+        return str(self.args[0]) if self.args else ""
+
+
+class ConfigurationError(TpqpError, ValueError):
+    """A configuration or velocity vector of the wrong size or with NaN/inf entries."""
+
+
+class SphereModeError(TpqpError, ValueError):
+    """An unknown safety-sphere mode (the paper defines modes 1 and 2)."""
+
+
+# -- levels, tasks and solvers ----------------------------------------------------------------------
+class LevelError(TpqpError, ValueError):
+    """A priority level with inconsistent shapes, NaN entries or lower > upper."""
+
+
+class TaskError(TpqpError, ValueError):
+    """A task with a bad target, gain, dimension, or NaN in its error or Jacobian."""
+
+
+class QuaternionError(TaskError):
+    """A quaternion whose norm differs from 1 by more than the tolerance."""
+
+
+class SolverError(TpqpError, RuntimeError):
+    """A solver could not produce a step (it reports failures in its result when it can)."""
+
+
+class UnknownBackendError(SolverError, ValueError):
+    """A QP backend name that is neither proxsuite nor an installed qpsolvers backend."""
+
+
+# -- scenes -------------------------------------------------------------------------------------
+class OctreeError(TpqpError, ValueError):
+    """A missing, empty, truncated or non-OctoMap file, or an empty map."""
+
+
+class PointCloudError(OctreeError):
+    """A point cloud with NaN, no points, or a non-positive resolution."""
+
+
+class DepthError(OctreeError):
+    """An octree depth outside 1..16."""
+
+
+class SceneError(TpqpError, ValueError):
+    """An unknown scene name or an inconsistent scene description."""
+
+
+# -- missions -----------------------------------------------------------------------------------
+class MissionError(TpqpError, ValueError):
+    """A mission file with a missing or invalid field (the message names the field)."""
