@@ -1,0 +1,210 @@
+"""Obstacle avoidance between safety spheres and obstacles (Simoni et al., eqs. 6-12).
+
+For the :math:`i`-th obstacle (a tolerance sphere of radius :math:`\\rho` at :math:`p_O`) and
+the :math:`j`-th safety sphere (radius :math:`\\varrho` at :math:`p_S(q)`), the task value is
+
+.. math::
+
+    \\sigma^{ij} = \\|p_S - p_O\\| \\in [\\rho + \\varrho, \\infty), \\qquad
+    J^{ij} = -\\frac{(p_O - p_S)^T}{\\sigma^{ij}} J^j_{pos}(q) = n^T J^j_{pos}(q),
+
+with :math:`n = (p_S - p_O)/\\sigma` the unit normal from the obstacle to the sphere. The pairs
+returned by the proximity query (those within its activation distance, a few nearest per
+sphere) are stacked into one vector task (eqs. 9-11), each row a velocity damper
+
+.. math::
+
+    K\\,(\\rho + \\varrho - \\sigma^{ij}) \\le J^{ij}\\dot q \\le +\\infty,
+
+which allows approaching at a rate that vanishes on the border and pushes the sphere out
+(positive lower bound) when it penetrates. The activation buffer is the query's activation
+distance, so every returned pair is a row. With ``measure="signed"`` (exact obstacle shapes
+such as boxes) the value is the signed sphere-obstacle distance with valid set
+:math:`[0, \\infty)`; its derivative is again :math:`n^T J^j_{pos}`.
+
+The paper switches between the mode-1 and mode-2 sphere and obstacle sets by switching tasks in
+the hierarchy: build one :class:`ObstacleAvoidance` per mode and enable/disable them in the
+:class:`~tpqp.stack.TaskStack`.
+"""
+
+from __future__ import annotations
+
+from typing import Literal, NamedTuple, Protocol
+
+import numpy as np
+
+from tpqp.errors import TaskError
+from tpqp.levels import Level
+from tpqp.tasks.base import (
+    FloatArray,
+    SetBasedTask,
+    SphereSetLike,
+    StateLike,
+    check_finite,
+)
+
+
+class ProximityLike(Protocol):
+    """Sphere-obstacle pairs (see :class:`tpqp.obstacles.Proximity`), arrays over ``p`` pairs."""
+
+    @property
+    def sphere_index(self) -> np.ndarray: ...
+
+    @property
+    def obstacle_index(self) -> np.ndarray: ...
+
+    @property
+    def distance(self) -> FloatArray: ...
+
+    @property
+    def center_distance(self) -> FloatArray: ...
+
+    @property
+    def normal(self) -> FloatArray: ...
+
+    @property
+    def threshold(self) -> FloatArray: ...
+
+
+class ProximityQueryLike(Protocol):
+    """Anything with the :meth:`tpqp.obstacles.ProximityQuery.query` signature."""
+
+    def query(self, sphere_centers: FloatArray, sphere_radii: FloatArray) -> ProximityLike: ...
+
+
+class ObstacleRows(NamedTuple):
+    """The numbers behind the rows of one compile (row ``r`` is pair ``r``).
+
+    Attributes:
+        pairs: The proximity pairs the rows came from (``sphere_index``, ``obstacle_index``...).
+        value: Task values :math:`\\sigma` ``(p,)`` (m).
+        border: Lower borders of the valid set ``(p,)`` (m).
+    """
+
+    pairs: ProximityLike
+    value: FloatArray
+    border: FloatArray
+
+
+class ObstacleAvoidance(SetBasedTask):
+    """Set-based obstacle avoidance, one scalar row per (obstacle, safety sphere) pair.
+
+    Args:
+        spheres: The safety spheres wrapping the robot (one mode's :class:`SphereSet`).
+        query: Proximity query over one obstacle set (``query(centers, radii)``).
+        gain: Damper gain :math:`K` (1/s), :math:`K\\Delta t \\le 1` recommended.
+        measure: ``"center"`` (paper, tolerance spheres: :math:`\\sigma` = center distance,
+            border :math:`\\rho + \\varrho`) or ``"signed"`` (signed distance, border 0).
+        name: Task name (e.g. ``"obstacles_mode1"``).
+
+    Raises:
+        TaskError: Bad gain or unknown ``measure``; at compile time NaN/inf in the pairs.
+    """
+
+    def __init__(
+        self,
+        spheres: SphereSetLike,
+        query: ProximityQueryLike,
+        gain: float = 1.0,
+        measure: Literal["center", "signed"] = "center",
+        name: str = "obstacle_avoidance",
+    ) -> None:
+        super().__init__(name, gain, 0.0)
+        if measure not in ("center", "signed"):
+            raise TaskError(f"task '{name}': measure must be 'center' or 'signed', got {measure!r}")
+        radii = np.array(spheres.radii, dtype=float).reshape(-1)
+        radii.setflags(write=False)
+        self._spheres = spheres
+        self._radii = radii
+        self._query = query
+        self._measure = measure
+        self._last_rows: ObstacleRows | None = None
+
+    @property
+    def spheres(self) -> SphereSetLike:
+        """The safety spheres."""
+        return self._spheres
+
+    @property
+    def query(self) -> ProximityQueryLike:
+        """The proximity query."""
+        return self._query
+
+    @property
+    def measure(self) -> str:
+        """``"center"`` or ``"signed"``."""
+        return self._measure
+
+    @property
+    def last_rows(self) -> ObstacleRows | None:
+        """What the last :meth:`compile` produced (pairs, values, borders), or ``None``.
+
+        This is a record for logging; it is replaced, never mutated, by each compile.
+        """
+        return self._last_rows
+
+    # -- the pairs ---------------------------------------------------------------------------
+    def pairs(self, state: StateLike) -> ProximityLike:
+        """Query the sphere-obstacle pairs within the activation distance at ``state``."""
+        centers = np.asarray(state.sphere_centers(self._spheres), dtype=float)
+        return self._query.query(centers, self._radii)
+
+    def _value_and_border(self, pairs: ProximityLike) -> tuple[FloatArray, FloatArray]:
+        if self._measure == "center":
+            value = np.asarray(pairs.center_distance, dtype=float)
+            border = np.asarray(pairs.threshold, dtype=float)
+        else:
+            value = np.asarray(pairs.distance, dtype=float)
+            border = np.zeros(value.shape)
+        check_finite(value, self._name, "sphere-obstacle distances")
+        check_finite(border, self._name, "sphere-obstacle thresholds")
+        return value, border
+
+    def jacobian_from_pairs(self, state: StateLike, pairs: ProximityLike) -> FloatArray:
+        """Rows :math:`n_r^T J^{j_r}_{pos}` ``(p, nv)`` of the given pairs."""
+        sphere_index = np.asarray(pairs.sphere_index, dtype=np.intp)
+        if sphere_index.size == 0:
+            return np.zeros((0, state.robot.nv))
+        normal = check_finite(np.asarray(pairs.normal, dtype=float), self._name, "normals")
+        sphere_jacobians = np.asarray(state.sphere_jacobians(self._spheres), dtype=float)
+        return np.einsum("pi,piv->pv", normal, sphere_jacobians[sphere_index])
+
+    def compile_from_pairs(self, state: StateLike, pairs: ProximityLike) -> Level:
+        """Velocity-damper rows of the given pairs (all of them), in pair order.
+
+        Args:
+            state: Robot state at which the pairs were queried.
+            pairs: Output of :meth:`pairs` (or of the query) at ``state``.
+
+        Returns:
+            Level with rows :math:`K(b - \\sigma) \\le n^T J_{pos}\\dot q \\le \\infty`,
+            :math:`b` the border.
+        """
+        return self._rows(state, pairs)[0]
+
+    def _rows(self, state: StateLike, pairs: ProximityLike) -> tuple[Level, ObstacleRows]:
+        value, border = self._value_and_border(pairs)
+        jacobian = check_finite(self.jacobian_from_pairs(state, pairs), self._name, "Jacobian")
+        upper = np.full(value.shape, np.inf)
+        level = Level(jacobian, self._gain * (border - value), upper, name=self._name)
+        return level, ObstacleRows(pairs, value, border)
+
+    def compile(self, state: StateLike) -> Level:
+        """Query the pairs, record them in :attr:`last_rows` and compile their rows."""
+        level, rows = self._rows(state, self.pairs(state))
+        self._last_rows = rows
+        return level
+
+    # -- the SetBasedTask interface (each call queries again) -------------------------------
+    def compute_value(self, state: StateLike) -> FloatArray:
+        """Task values :math:`\\sigma` of the current pairs (m)."""
+        return self._value_and_border(self.pairs(state))[0]
+
+    def valid_set(self, state: StateLike) -> tuple[FloatArray, FloatArray]:
+        """``(border, +inf)`` of the current pairs."""
+        border = self._value_and_border(self.pairs(state))[1]
+        return border, np.full(border.shape, np.inf)
+
+    def compute_jacobian(self, state: StateLike) -> FloatArray:
+        """Rows of the current pairs ``(p, nv)``."""
+        return self.jacobian_from_pairs(state, self.pairs(state))
