@@ -1,0 +1,198 @@
+"""Priority levels: the numbers a solver consumes.
+
+A :class:`Level` holds the rows of one priority level of a task hierarchy,
+
+.. math::
+
+    l \\le A\\,\\dot q \\le u, \\qquad A \\in \\mathbb{R}^{m \\times n},\\;
+    l, u \\in (\\mathbb{R} \\cup \\{\\pm\\infty\\})^m,
+
+where a row with :math:`l_r = u_r` is an equality (an ordinary task, :math:`J \\dot q = \\dot x`)
+and any other row is set-based (an inequality, e.g. a velocity damper keeping a task value in its
+valid set, Moe, Antonelli et al. 2016). Levels know nothing about robots or tasks; a solver sees
+only these numbers. Levels are immutable and cheap to build (they are rebuilt every control step):
+validation is a handful of vectorised numpy checks.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from tpqp.errors import LevelError
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+
+__all__ = ["Level", "check_levels"]
+
+
+def _frozen_copy(values: ArrayLike) -> FloatArray:
+    """Return a read-only float64 copy of ``values``."""
+    array = np.array(values, dtype=np.float64, copy=True)
+    array.setflags(write=False)
+    return array
+
+
+def _first(mask: BoolArray) -> int:
+    """Index of the first True entry (row index for 1-D masks, row of the entry for 2-D)."""
+    flat = int(np.flatnonzero(mask)[0])
+    return flat // mask.shape[1] if mask.ndim == 2 else flat
+
+
+@dataclass(frozen=True, eq=False)
+class Level:
+    """Rows of one priority level, :math:`l \\le A \\dot q \\le u`.
+
+    Args:
+        A: Row matrix, shape ``(m, n)``; finite. ``m = 0`` is allowed (an empty level).
+        lower: Lower bounds ``l``, shape ``(m,)``; ``-inf`` for no lower bound.
+        upper: Upper bounds ``u``, shape ``(m,)``; ``+inf`` for no upper bound.
+        name: Name used in reports and error messages.
+
+    Raises:
+        LevelError: ``A`` not 2-D or with inf, bounds of the wrong shape, NaN anywhere,
+            ``lower > upper``, ``lower = +inf``, ``upper = -inf`` or an infinite equality target.
+            The message names the level and the first bad row.
+    """
+
+    A: FloatArray
+    lower: FloatArray
+    upper: FloatArray
+    name: str = ""
+    _equality_mask: BoolArray = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        label = f"level {self.name!r}" if self.name else "level"
+        A = _frozen_copy(self.A)
+        lower = _frozen_copy(self.lower)
+        upper = _frozen_copy(self.upper)
+        if A.ndim != 2:
+            raise LevelError(f"{label}: A must be 2-D (m, n), got shape {A.shape}")
+        m = A.shape[0]
+        for bound_name, bound in (("lower", lower), ("upper", upper)):
+            if bound.shape != (m,):
+                raise LevelError(
+                    f"{label}: {bound_name} must have shape ({m},) to match A {A.shape}, "
+                    f"got {bound.shape}"
+                )
+        if m:
+            self._validate_values(label, A, lower, upper)
+        equality_mask = lower == upper
+        equality_mask.setflags(write=False)
+        object.__setattr__(self, "A", A)
+        object.__setattr__(self, "lower", lower)
+        object.__setattr__(self, "upper", upper)
+        object.__setattr__(self, "_equality_mask", equality_mask)
+
+    @staticmethod
+    def _validate_values(label: str, A: FloatArray, lower: FloatArray, upper: FloatArray) -> None:
+        """Vectorised value checks; raise LevelError naming the first bad row."""
+        if not np.isfinite(A).all():
+            bad = ~np.isfinite(A)
+            kind = "NaN" if np.isnan(A).any() else "inf"
+            raise LevelError(f"{label}: A has {kind} in row {_first(bad)}")
+        for bound_name, bound in (("lower", lower), ("upper", upper)):
+            nan = np.isnan(bound)
+            if nan.any():
+                raise LevelError(f"{label}: {bound_name} is NaN in row {_first(nan)}")
+        infinite_equality = (lower == upper) & np.isinf(lower)
+        if infinite_equality.any():
+            raise LevelError(
+                f"{label}: equality row {_first(infinite_equality)} has an infinite target "
+                f"({lower[_first(infinite_equality)]})"
+            )
+        crossed = lower > upper
+        if crossed.any():
+            row = _first(crossed)
+            raise LevelError(f"{label}: row {row} has lower {lower[row]} > upper {upper[row]}")
+        if (lower == np.inf).any():
+            raise LevelError(f"{label}: row {_first(lower == np.inf)} has lower bound +inf")
+        if (upper == -np.inf).any():
+            raise LevelError(f"{label}: row {_first(upper == -np.inf)} has upper bound -inf")
+
+    # -- constructors -------------------------------------------------------------------------
+    @classmethod
+    def equality(cls, A: ArrayLike, b: ArrayLike, name: str = "") -> Level:
+        """Level of equality rows :math:`A \\dot q = b` (``lower = upper = b``)."""
+        target = np.asarray(b, dtype=np.float64)
+        return cls(np.asarray(A, dtype=np.float64), target, target, name)
+
+    # -- shape and row kinds ------------------------------------------------------------------
+    @property
+    def m(self) -> int:
+        """Number of rows."""
+        return int(self.A.shape[0])
+
+    @property
+    def n(self) -> int:
+        """Number of variables (size of ``dq``)."""
+        return int(self.A.shape[1])
+
+    @property
+    def equality_mask(self) -> BoolArray:
+        """Rows with ``lower == upper`` (read-only boolean array, shape ``(m,)``)."""
+        return self._equality_mask
+
+    @property
+    def inequality_mask(self) -> BoolArray:
+        """Rows with ``lower < upper`` (set-based rows), shape ``(m,)``."""
+        return ~self._equality_mask
+
+    @property
+    def is_equality(self) -> bool:
+        """True when every row is an equality (also for an empty level)."""
+        return bool(self._equality_mask.all())
+
+    # -- evaluation ---------------------------------------------------------------------------
+    def violation(self, dq: ArrayLike) -> FloatArray:
+        """Signed amount by which :math:`A \\dot q` leaves :math:`[l, u]`.
+
+        .. math::
+
+            v_r = \\min(a_r - l_r, 0) + \\max(a_r - u_r, 0), \\qquad a = A \\dot q,
+
+        so ``v < 0`` below the lower bound, ``v > 0`` above the upper bound, ``0`` inside.
+
+        Raises:
+            LevelError: ``dq`` does not have shape ``(n,)``.
+        """
+        velocity = np.asarray(dq, dtype=np.float64)
+        if velocity.shape != (self.n,):
+            raise LevelError(
+                f"level {self.name!r}: dq must have shape ({self.n},), got {velocity.shape}"
+            )
+        value = self.A @ velocity
+        return np.minimum(value - self.lower, 0.0) + np.maximum(value - self.upper, 0.0)
+
+    def __repr__(self) -> str:
+        kinds = f"{int(self._equality_mask.sum())} eq, {int((~self._equality_mask).sum())} ineq"
+        return f"Level(name={self.name!r}, m={self.m}, n={self.n}, {kinds})"
+
+
+def check_levels(levels: object) -> int:
+    """Check a priority-ordered sequence of levels and return their common ``n``.
+
+    Raises:
+        LevelError: an entry is not a :class:`Level`, the sequence is empty, or the levels do
+            not all have the same number of columns (the message names the level).
+    """
+    try:
+        entries = list(levels)  # type: ignore[call-overload]
+    except TypeError as error:
+        raise LevelError(f"levels must be a sequence of Level, got {type(levels)}") from error
+    if not entries:
+        raise LevelError("no levels given: the size n of dq is unknown")
+    for index, level in enumerate(entries):
+        if not isinstance(level, Level):
+            raise LevelError(f"level {index} is a {type(level).__name__}, not a Level")
+    n = entries[0].n
+    for index, level in enumerate(entries):
+        if level.n != n:
+            raise LevelError(
+                f"level {index} ({level.name!r}) has n = {level.n} columns, "
+                f"but level 0 ({entries[0].name!r}) has n = {n}"
+            )
+    return n

@@ -1,0 +1,159 @@
+"""Solver interface shared by the recursive and the hierarchical-QP solvers.
+
+A solver maps a priority-ordered sequence of :class:`~tpqp.levels.Level` (highest priority
+first) to a velocity :math:`\\dot q` and a report per level. Both solvers return the same
+:class:`SolveResult`, so the control loop, the reports and the tests treat them identically.
+"""
+
+from __future__ import annotations
+
+import time
+from abc import ABC, abstractmethod
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from tpqp.levels import BoolArray, FloatArray, Level
+
+__all__ = ["LevelReport", "SolveResult", "Solver", "build_result"]
+
+STATUS_OPTIMAL = "optimal"
+STATUS_FAILED = "failed"
+
+
+@dataclass(frozen=True, eq=False)
+class LevelReport:
+    """How one level fared at the solution.
+
+    Attributes:
+        name: The level's name.
+        residual: :math:`\\|v(\\dot q)\\|_2`, norm of the level's violation (0 when every row is
+            inside its set / meets its target).
+        active: Boolean ``(m,)``: inequality rows that are binding or violated at the solution
+            (``v_r != 0`` or :math:`|a_r - b| \\le` tol on a finite bound ``b``); equality rows
+            are always False.
+        satisfied: ``residual <= tol``.
+    """
+
+    name: str
+    residual: float
+    active: BoolArray
+    satisfied: bool
+
+
+@dataclass(frozen=True, eq=False)
+class SolveResult:
+    """Result of one hierarchical solve.
+
+    Attributes:
+        dq: Velocity, shape ``(n,)``; never NaN (zeros or the last good partial solution when
+            the solve failed).
+        levels: One :class:`LevelReport` per level, in priority order.
+        status: ``"optimal"`` or ``"failed"`` (numerical failure: QP backend error, iteration
+            cap hit). A level that conflicts with a higher one is a normal outcome: the status
+            stays ``"optimal"`` and ``unmet_level`` tells which level gave way.
+        unmet_level: Index of the first level whose residual exceeds the tolerance, or None.
+        unmet_by: Residual of that level (0.0 when every level is met).
+        iterations: QP iterations summed over the cascade (HQP) or recursion passes (recursive).
+        solve_time: Wall time of the solve in seconds.
+        solver: Name of the solver that produced the result.
+        message: Why the solve failed (empty when it did not).
+    """
+
+    dq: FloatArray
+    levels: tuple[LevelReport, ...]
+    status: str
+    unmet_level: int | None
+    unmet_by: float
+    iterations: int
+    solve_time: float
+    solver: str
+    message: str = ""
+
+    @property
+    def residuals(self) -> FloatArray:
+        """Residual of every level, shape ``(L,)``."""
+        return np.array([report.residual for report in self.levels], dtype=np.float64)
+
+    @property
+    def success(self) -> bool:
+        """True when ``status == "optimal"``."""
+        return self.status == STATUS_OPTIMAL
+
+
+def active_rows(level: Level, dq: FloatArray, tolerance: float) -> BoolArray:
+    """Inequality rows of ``level`` that are violated or within ``tolerance`` of a finite bound."""
+    value = level.A @ dq
+    violated = (value < level.lower) | (value > level.upper)
+    with np.errstate(invalid="ignore"):  # inf - inf never happens: value is finite
+        near_lower = np.abs(value - level.lower) <= tolerance
+        near_upper = np.abs(value - level.upper) <= tolerance
+    return (violated | near_lower | near_upper) & level.inequality_mask
+
+
+def build_result(
+    levels: Sequence[Level],
+    dq: FloatArray,
+    *,
+    solver: str,
+    tolerance: float,
+    started: float,
+    iterations: int,
+    failure: str = "",
+) -> SolveResult:
+    """Assemble a :class:`SolveResult` for ``dq`` (reports, unmet level, timing).
+
+    Args:
+        levels: The levels that were solved, highest priority first.
+        dq: Solution; replaced by zeros if it is not finite (a solver never returns NaN).
+        solver: Solver name.
+        tolerance: Residual below which a level is met; also the binding tolerance.
+        started: ``time.perf_counter()`` at the start of the solve.
+        iterations: QP iterations or recursion passes.
+        failure: Failure message; non-empty means status ``"failed"``.
+    """
+    solution = np.asarray(dq, dtype=np.float64).copy()
+    if not np.isfinite(solution).all():
+        failure = (failure + "; " if failure else "") + "non-finite dq replaced by zeros"
+        solution = np.zeros_like(solution)
+    solution.setflags(write=False)
+    reports = []
+    unmet_level: int | None = None
+    unmet_by = 0.0
+    for index, level in enumerate(levels):
+        residual = float(np.linalg.norm(level.violation(solution)))
+        active = active_rows(level, solution, tolerance)
+        active.setflags(write=False)
+        satisfied = residual <= tolerance
+        if not satisfied and unmet_level is None:
+            unmet_level, unmet_by = index, residual
+        reports.append(LevelReport(level.name, residual, active, satisfied))
+    return SolveResult(
+        dq=solution,
+        levels=tuple(reports),
+        status=STATUS_FAILED if failure else STATUS_OPTIMAL,
+        unmet_level=unmet_level,
+        unmet_by=unmet_by,
+        iterations=int(iterations),
+        solve_time=time.perf_counter() - started,
+        solver=solver,
+        message=failure,
+    )
+
+
+class Solver(ABC):
+    """A hierarchical solver: priority-ordered levels in, one velocity and reports out."""
+
+    @property
+    @abstractmethod
+    def name(self) -> str:
+        """Short name used in reports (e.g. ``"recursive"``, ``"hqp[proxsuite]"``)."""
+
+    @abstractmethod
+    def solve(self, levels: Sequence[Level]) -> SolveResult:
+        """Solve the hierarchy ``levels`` (highest priority first).
+
+        Raises:
+            LevelError: the levels are not all Level objects with the same ``n``.
+        """

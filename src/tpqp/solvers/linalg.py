@@ -1,0 +1,78 @@
+"""Small dense linear-algebra helpers for the priority recursion.
+
+The recursion is carried out in null-space coordinates: with :math:`Z_{i-1}` an orthonormal
+basis of the null space of every active row above level :math:`i`, the projector of eq. (5) is
+:math:`P_{A,i-1} = Z_{i-1} Z_{i-1}^T` and
+
+.. math::
+
+    (J_i P_{A,i-1})^{\\dagger} = Z_{i-1} (J_i Z_{i-1})^{\\dagger},
+
+so one SVD of the small matrix :math:`\\bar J_i = J_i Z_{i-1}` gives both the step and the next
+basis :math:`Z_i = Z_{i-1} V_0` (:math:`V_0`: right singular vectors of singular values at or
+below the rank tolerance). The projectors are exact; only the step may be damped.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from tpqp.levels import FloatArray
+
+__all__ = ["prioritized_step", "row_space_basis"]
+
+
+def prioritized_step(
+    J: FloatArray,
+    error: FloatArray,
+    null_basis: FloatArray,
+    *,
+    damping: float,
+    rank_tolerance: float,
+) -> tuple[FloatArray, FloatArray]:
+    """One level of the Siciliano-Slotine recursion.
+
+    Computes :math:`\\delta = Z (J Z)^{\\dagger} e` (exact pseudo-inverse with an absolute
+    singular-value cut-off) or, with damping :math:`\\lambda > 0`,
+    :math:`\\delta = Z\\,\\bar J^T(\\bar J \\bar J^T + \\lambda^2 I)^{-1} e`, and the null-space
+    basis of the stack extended by ``J``.
+
+    Args:
+        J: Active rows of the level, shape ``(k, n)``.
+        error: :math:`e = \\dot x - J \\dot q_{i-1}`, shape ``(k,)``.
+        null_basis: :math:`Z_{i-1}`, shape ``(n, r)``, orthonormal columns.
+        damping: :math:`\\lambda \\ge 0`.
+        rank_tolerance: Singular values of :math:`J Z` at or below this are zero.
+
+    Returns:
+        ``(delta, next_null_basis)`` of shapes ``(n,)`` and ``(n, r')``.
+    """
+    n, r = null_basis.shape
+    if r == 0 or J.shape[0] == 0:
+        return np.zeros(n), null_basis
+    projected = J @ null_basis
+    U, s, Vt = np.linalg.svd(projected, full_matrices=True)
+    rank = int(np.count_nonzero(s > rank_tolerance))
+    k = s.size
+    if damping > 0.0:
+        gains = s / (s * s + damping * damping)
+        coordinates = Vt[:k].T @ (gains * (U[:, :k].T @ error))
+    else:
+        coordinates = Vt[:rank].T @ ((U[:, :rank].T @ error) / s[:rank])
+    return null_basis @ coordinates, null_basis @ Vt[rank:].T
+
+
+def row_space_basis(
+    A: FloatArray, values: FloatArray, rank_tolerance: float
+) -> tuple[FloatArray, FloatArray]:
+    """Orthonormal rows equivalent to the consistent system :math:`A x = a`.
+
+    With :math:`A = U S V^T` of rank :math:`r`, returns :math:`(V_r^T, S_r^{-1} U_r^T a)`: the
+    same affine set when the system is consistent, with linearly independent rows (needed by
+    active-set QP backends and better conditioned for all).
+    """
+    if A.shape[0] == 0:
+        return A, values
+    U, s, Vt = np.linalg.svd(A, full_matrices=False)
+    rank = int(np.count_nonzero(s > rank_tolerance))
+    return Vt[:rank], (U[:, :rank].T @ values) / s[:rank]

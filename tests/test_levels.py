@@ -1,0 +1,122 @@
+"""Tests of tpqp.levels: construction, masks, violation, validation errors."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from tpqp.errors import LevelError
+from tpqp.levels import Level, check_levels
+
+INF = np.inf
+
+
+def make_level() -> Level:
+    A = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [1.0, 1.0, 1.0]])
+    return Level(A, [1.0, -INF, -2.0], [1.0, 0.5, 2.0], name="mixed")
+
+
+def test_masks_and_shape() -> None:
+    level = make_level()
+    assert (level.m, level.n) == (3, 3)
+    np.testing.assert_array_equal(level.equality_mask, [True, False, False])
+    np.testing.assert_array_equal(level.inequality_mask, [False, True, True])
+    assert not level.is_equality
+    assert Level.equality(np.eye(2), [1.0, 2.0]).is_equality
+
+
+def test_arrays_are_read_only_float64_copies() -> None:
+    A = np.eye(2, dtype=np.int64)
+    b = np.array([1, 2])
+    level = Level.equality(A, b, name="copy")
+    A[0, 0] = 5
+    b[0] = 7
+    assert level.A.dtype == np.float64 and level.A[0, 0] == 1.0
+    assert level.lower[0] == 1.0 and level.upper[0] == 1.0
+    for array in (level.A, level.lower, level.upper, level.equality_mask):
+        with pytest.raises(ValueError):
+            array[0] = 3  # type: ignore[index]
+    with pytest.raises(AttributeError):
+        level.name = "other"  # type: ignore[misc]
+
+
+def test_violation_signed() -> None:
+    level = make_level()
+    # A dq = (2, 1, 3): row 0 above its target by 1, row 1 above 0.5 by 0.5, row 2 above 2 by 1
+    np.testing.assert_allclose(level.violation([2.0, 1.0, 0.0]), [1.0, 0.5, 1.0 - 0.0])
+    # A dq = (0, -5, -6): row 0 below 1 by 1, row 1 inside (no lower bound), row 2 below -2 by 4
+    np.testing.assert_allclose(level.violation([0.0, -5.0, -1.0]), [-1.0, 0.0, -4.0])
+    np.testing.assert_allclose(level.violation([1.0, 0.0, 0.0]), [0.0, 0.0, 0.0])
+
+
+def test_violation_matches_distance_to_interval_brute_force() -> None:
+    rng = np.random.default_rng(3)
+    A = rng.standard_normal((20, 4))
+    lower = rng.uniform(-1.0, 0.0, 20)
+    upper = lower + rng.uniform(0.0, 1.0, 20)
+    level = Level(A, lower, upper)
+    for _ in range(20):
+        dq = rng.standard_normal(4)
+        value = A @ dq
+        expected = np.array(
+            [
+                a - lo if a < lo else (a - up if a > up else 0.0)
+                for a, lo, up in zip(value, lower, upper, strict=True)
+            ]
+        )
+        np.testing.assert_allclose(level.violation(dq), expected, atol=1e-14)
+
+
+def test_empty_level() -> None:
+    level = Level(np.zeros((0, 5)), np.zeros(0), np.zeros(0), name="empty")
+    assert (level.m, level.n) == (0, 5)
+    assert level.is_equality
+    assert level.violation(np.ones(5)).shape == (0,)
+
+
+@pytest.mark.parametrize(
+    ("A", "lower", "upper", "fragment"),
+    [
+        (np.ones(3), np.ones(1), np.ones(1), "2-D"),
+        (np.ones((2, 3)), np.ones(3), np.ones(2), "lower must have shape (2,)"),
+        (np.ones((2, 3)), np.ones(2), np.ones((2, 1)), "upper must have shape (2,)"),
+        (np.array([[1.0, np.nan]]), [0.0], [1.0], "NaN in row 0"),
+        (np.array([[1.0, 0.0], [1.0, np.inf]]), [0.0, 0.0], [1.0, 1.0], "inf in row 1"),
+        (np.eye(2), [0.0, np.nan], [1.0, 1.0], "lower is NaN in row 1"),
+        (np.eye(2), [0.0, 0.0], [np.nan, 1.0], "upper is NaN in row 0"),
+        (np.eye(2), [0.0, 2.0], [1.0, 1.0], "row 1 has lower 2.0 > upper 1.0"),
+        (np.eye(2), [0.0, INF], [1.0, INF], "equality row 1 has an infinite target"),
+        (np.eye(2), [-INF, 0.0], [-INF, 1.0], "equality row 0 has an infinite target"),
+    ],
+)
+def test_invalid_levels_raise_naming_level_and_row(
+    A: np.ndarray, lower: np.ndarray, upper: np.ndarray, fragment: str
+) -> None:
+    with pytest.raises(LevelError, match="'bad'") as info:
+        Level(A, lower, upper, name="bad")
+    assert fragment in str(info.value)
+
+
+def test_equality_with_infinite_target_rejected() -> None:
+    with pytest.raises(LevelError, match="infinite target"):
+        Level.equality(np.eye(2), [1.0, np.inf], name="task")
+
+
+def test_inf_bounds_allowed_on_open_side() -> None:
+    level = Level(np.eye(2), [-INF, 0.0], [1.0, INF])
+    np.testing.assert_allclose(level.violation([3.0, -2.0]), [2.0, -2.0])
+
+
+def test_violation_wrong_size() -> None:
+    with pytest.raises(LevelError, match=r"dq must have shape \(3,\)"):
+        make_level().violation(np.zeros(4))
+
+
+def test_check_levels() -> None:
+    assert check_levels([make_level(), Level.equality(np.ones((1, 3)), [0.0])]) == 3
+    with pytest.raises(LevelError, match=r"level 1 \('wide'\) has n = 4"):
+        check_levels([make_level(), Level.equality(np.ones((1, 4)), [0.0], name="wide")])
+    with pytest.raises(LevelError, match="no levels"):
+        check_levels([])
+    with pytest.raises(LevelError, match="not a Level"):
+        check_levels([make_level(), np.eye(3)])
