@@ -1,0 +1,97 @@
+"""Moving reference poses along the legs of a mission.
+
+A leg goes from the pose the tracking frame had when the leg started to the waypoint pose.
+The reference advances along the straight line (position) and the geodesic (orientation) at
+the waypoint's speeds, with a feed-forward twist, but only while the robot keeps up: when the
+frame lags more than ``max_lag`` behind (an obstacle blocks it), the reference waits. This
+keeps the pose task's error bounded, so the commanded velocities stay within the vehicle's
+limits instead of saturating against them.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+
+def quaternion_to_rotation(quaternion: np.ndarray) -> np.ndarray:
+    """Rotation matrix of a unit quaternion given as (x, y, z, w)."""
+    x, y, z, w = (float(v) for v in quaternion)
+    return np.asarray(pin.Quaternion(w, x, y, z).normalized().toRotationMatrix())
+
+
+def rotation_to_quaternion(rotation: np.ndarray) -> np.ndarray:
+    """Unit quaternion (x, y, z, w) of a rotation matrix."""
+    quaternion = pin.Quaternion(np.asarray(rotation, dtype=float))
+    quaternion.normalize()
+    return np.array([quaternion.x, quaternion.y, quaternion.z, quaternion.w])
+
+
+@dataclass
+class Leg:
+    """One leg of a mission: from a start pose to a goal pose.
+
+    Attributes:
+        start_position, goal_position: [m] world.
+        start_rotation, goal_rotation: world rotations (3, 3).
+        speed: [m/s] reference speed along the line.
+        angular_speed: [rad/s] reference rotation speed.
+        max_lag: the reference waits while the frame is farther than this from it [m].
+        progress: fraction of the leg done, in [0, 1].
+    """
+
+    start_position: np.ndarray
+    goal_position: np.ndarray
+    start_rotation: np.ndarray
+    goal_rotation: np.ndarray
+    speed: float
+    angular_speed: float
+    max_lag: float = 0.25
+    progress: float = 0.0
+
+    def __post_init__(self) -> None:
+        self._delta_position = self.goal_position - self.start_position
+        self._delta_rotation = np.asarray(pin.log3(self.goal_rotation @ self.start_rotation.T))
+        length = float(np.linalg.norm(self._delta_position))
+        angle = float(np.linalg.norm(self._delta_rotation))
+        self.duration = max(length / self.speed, angle / self.angular_speed, 1e-9)
+
+    @property
+    def done(self) -> bool:
+        """Whether the reference has reached the goal pose."""
+        return self.progress >= 1.0
+
+    def reference(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Reference position, rotation and feed-forward twist (linear; angular) now."""
+        s = self.progress
+        position = self.start_position + s * self._delta_position
+        rotation = np.asarray(pin.exp3(s * self._delta_rotation)) @ self.start_rotation
+        if self.done:
+            twist = np.zeros(6)
+        else:
+            twist = np.concatenate([self._delta_position, self._delta_rotation]) / self.duration
+        return position, rotation, twist
+
+    def advance(self, dt: float, frame_position: np.ndarray) -> None:
+        """Advance the reference by ``dt`` unless the frame lags behind it."""
+        position, _, _ = self.reference()
+        if float(np.linalg.norm(position - frame_position)) <= self.max_lag:
+            self.progress = min(1.0, self.progress + dt / self.duration)
+
+
+def rotation_about_local_z(rotation: np.ndarray, angle: float) -> np.ndarray:
+    """``rotation`` followed by a rotation of ``angle`` about its own z axis."""
+    return rotation @ np.asarray(pin.exp3(np.array([0.0, 0.0, angle])))
+
+
+def angle_about_local_z(start: np.ndarray, end: np.ndarray) -> tuple[float, float]:
+    """Rotation from ``start`` to ``end`` about start's own z axis, and the off-axis remainder.
+
+    Returns:
+        (angle about z [rad], norm of the rotation about x and y [rad]).
+    """
+    relative = np.asarray(pin.log3(start.T @ end))
+    return float(relative[2]), float(math.hypot(relative[0], relative[1]))
