@@ -116,9 +116,7 @@ def test_position_and_orientation_variants_are_row_subsets(robot: Robot, seed: i
     only_position = EndEffectorPosition("end_effector", position)
     only_orientation = EndEffectorOrientation("end_effector", quaternion)
     np.testing.assert_allclose(only_position.compute_error(state), pose.compute_error(state)[:3])
-    np.testing.assert_allclose(
-        only_orientation.compute_error(state), pose.compute_error(state)[3:]
-    )
+    np.testing.assert_allclose(only_orientation.compute_error(state), pose.compute_error(state)[3:])
     np.testing.assert_allclose(
         only_position.compute_jacobian(state), pose.compute_jacobian(state)[:3]
     )
@@ -134,15 +132,13 @@ def test_pose_error_is_zero_at_target_and_matches_definition(robot: Robot) -> No
         "end_effector", placement.translation, rotation_to_quaternion(placement.rotation)
     )
     np.testing.assert_allclose(task.compute_error(state), np.zeros(6), atol=1e-9)
-    # a target rotated by 0.3 rad about world z and shifted by (0.1, 0, 0): error = (0.1,0,0,0,0,0.3)
+    # target rotated 0.3 rad about world z, shifted by 0.1 m along x: error (0.1, 0, 0, 0, 0, 0.3)
     rotation_z = pin.exp3(np.array([0.0, 0.0, 0.3]))
     task.set_target(
         placement.translation + [0.1, 0.0, 0.0],
         rotation_to_quaternion(rotation_z @ placement.rotation),
     )
-    np.testing.assert_allclose(
-        task.compute_error(state), [0.1, 0.0, 0.0, 0.0, 0.0, 0.3], atol=1e-9
-    )
+    np.testing.assert_allclose(task.compute_error(state), [0.1, 0.0, 0.0, 0.0, 0.0, 0.3], atol=1e-9)
 
 
 @pytest.mark.parametrize("seed", [0, 1])
