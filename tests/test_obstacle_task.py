@@ -208,3 +208,90 @@ def test_bad_inputs(robot: Robot, spheres: SphereSet) -> None:
     task = ObstacleAvoidance(spheres, NaNQuery([wrist + 0.2], [RHO], 0.3, 1), name="oa")
     with pytest.raises(TaskError, match="'oa'.*distances"):
         task.compile(state)
+
+
+@pytest.mark.parametrize("kind", ["spheres", "boxes"])
+@pytest.mark.parametrize("seed", [0, 1])
+def test_rows_with_the_real_query(robot: Robot, spheres: SphereSet, kind: str, seed: int):
+    """With tpqp.obstacles: each row is the derivative of the pair's signed distance (and, for
+    tolerance spheres, of the centre distance), and the lower bound is -gain * distance."""
+    obstacles_module = pytest.importorskip("tpqp.obstacles")
+    state = robot.state(robot.random_configuration(np.random.default_rng(20 + seed)))
+    centers = obstacles_near(state, spheres, [0.04, 0.08, -0.03], seed)
+    grid = np.array([[dx, dy, 0.0] for dx in (-0.1, 0.0, 0.1) for dy in (-0.1, 0.0, 0.1)])
+    cells = (centers[:, None, :] + grid[None]).reshape(-1, 3)
+    obstacle_set = obstacles_module.ObstacleSet(cells, 0.1, kind)
+    query = obstacles_module.ProximityQuery(
+        obstacle_set, activation_distance=0.3, max_per_sphere=50
+    )
+    task = ObstacleAvoidance(spheres, query, gain=1.5, measure="signed")
+    level = task.compile(state)
+    pairs = task.last_rows.pairs
+    assert level.m == len(pairs.sphere_index) > 0
+    np.testing.assert_allclose(level.lower, -1.5 * pairs.distance)
+    key = list(zip(pairs.sphere_index.tolist(), pairs.obstacle_index.tolist(), strict=True))
+    jacobian_fd = np.zeros((level.m, robot.nv))
+    center_fd = np.zeros((level.m, robot.nv))
+    for k in range(robot.nv):
+        step = np.zeros(robot.nv)
+        step[k] = STEP
+        values = []
+        for sign in (1.0, -1.0):
+            moved = robot.state(pin.integrate(robot.model, state.q, sign * step))
+            other = query.query(moved.sphere_centers(spheres), spheres.radii)
+            index = {
+                pair: r
+                for r, pair in enumerate(
+                    zip(other.sphere_index.tolist(), other.obstacle_index.tolist(), strict=True)
+                )
+            }
+            rows = [index[pair] for pair in key]
+            values.append((other.distance[rows], other.center_distance[rows]))
+        jacobian_fd[:, k] = (values[0][0] - values[1][0]) / (2 * STEP)
+        center_fd[:, k] = (values[0][1] - values[1][1]) / (2 * STEP)
+    np.testing.assert_allclose(level.A, jacobian_fd, atol=1e-5)
+    if kind == "spheres":
+        np.testing.assert_allclose(level.A, center_fd, atol=1e-5)
+        center = ObstacleAvoidance(spheres, query, gain=1.5).compile(state)
+        np.testing.assert_allclose(center.lower, level.lower)
+
+
+@pytest.mark.parametrize(
+    ("solver_name", "with_pull"),
+    [
+        ("recursive", False),
+        ("hqp", False),
+        pytest.param(
+            "recursive",
+            True,
+            marks=pytest.mark.xfail(
+                reason="recursive solver: a lower level saturating the velocity limits "
+                "(clamped at the top level) overrides the obstacle rows",
+                strict=False,
+            ),
+        ),
+        ("hqp", True),
+    ],
+)
+def test_solver_step_from_penetration_increases_sigma(
+    robot: Robot, spheres: SphereSet, solver_name: str, with_pull: bool
+) -> None:
+    """Velocity limits > obstacle rows (> a position task pulling the wrist further into its
+    obstacle): one step of the solver moves every penetrating pair back out."""
+    from tpqp.stack import TaskStack
+    from tpqp.tasks.end_effector import EndEffectorPosition
+    from tpqp.tasks.velocity_limits import VelocityLimits
+
+    solvers = pytest.importorskip("tpqp.solvers")
+    state = robot.state(robot.random_configuration(np.random.default_rng(31)))
+    obstacles = obstacles_near(state, spheres, [-0.05, -0.04, -0.03], 3)
+    query = BruteForceSphereQuery(obstacles, np.full(3, RHO), activation=0.2, max_per_sphere=1)
+    avoid = ObstacleAvoidance(spheres, query, gain=2.0)
+    levels = [[VelocityLimits(robot)], [avoid]]
+    if with_pull:
+        levels.append([EndEffectorPosition("end_effector", obstacles[2], gain=1.0)])
+    result = solvers.make_solver(solver_name).solve(TaskStack(levels).levels(state))
+    before = avoid.last_rows.value
+    after = avoid.compute_value(state.integrate(result.dq, 0.1))
+    assert before.size == 3
+    assert np.all(after > before)

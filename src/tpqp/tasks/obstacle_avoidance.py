@@ -20,7 +20,14 @@ which allows approaching at a rate that vanishes on the border and pushes the sp
 (positive lower bound) when it penetrates. The activation buffer is the query's activation
 distance, so every returned pair is a row. With ``measure="signed"`` (exact obstacle shapes
 such as boxes) the value is the signed sphere-obstacle distance with valid set
-:math:`[0, \\infty)`; its derivative is again :math:`n^T J^j_{pos}`.
+:math:`[0, \\infty)`; its derivative is again :math:`n^T J^j_{pos}` (the query's normal is
+the gradient of the signed distance).
+
+The query reports ``threshold = center_distance - distance`` for every obstacle kind, so the
+lower bound :math:`K(\\text{border} - \\sigma) = -K d` is the same number in both measures; the
+measure changes only the values and borders recorded in :attr:`ObstacleAvoidance.last_rows`. For
+exact boxes the row is the derivative of the signed distance, not of the centre distance, so use
+``measure="signed"`` there to keep the record consistent with the rows.
 
 The paper switches between the mode-1 and mode-2 sphere and obstacle sets by switching tasks in
 the hierarchy: build one :class:`ObstacleAvoidance` per mode and enable/disable them in the
