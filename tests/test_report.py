@@ -1,0 +1,301 @@
+"""Tests of tpqp.report: run-folder loading and the report figures.
+
+The run folder is synthetic (:func:`write_synthetic_run`, also used by tests/test_viz.py): the
+files `tpqp run ... --out DIR` writes (docs/run_format.md) with plausible arrays.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+from matplotlib.figure import Figure
+
+from tpqp.report import (
+    TRAJECTORY_ARRAYS,
+    RunFileError,
+    load_run,
+    plot_activation,
+    plot_clearance,
+    plot_compare,
+    plot_residuals,
+    plot_solver_time,
+    plot_sphere_activity,
+    plot_timeline,
+    report_figure,
+    write_report,
+)
+
+TEST_MAP = Path(__file__).parent / "data" / "iauv_testmap.bt"
+LEVEL_NAMES = ["joint_limits", "obstacles", "tool_pose", "random_noise"]
+
+# Mission near the test map (occupied x -3.05..3.75, y 2.25..4.05, z -4.45..-1.55, NED).
+MISSION_YAML = """\
+name: synthetic
+scene: testmap
+control_period: 0.1
+frame: tool
+start: [-2.0, 0.0, -3.0, 0.0, 0.0, 0.3, -0.3, 0.0]
+waypoints:
+  - name: approach
+    kind: inspection
+    position: [-0.5, 0.6, -2.4]
+    quaternion: [0.0, 0.0, 0.0, 1.0]
+  - name: grasp
+    kind: intervention
+    position: [0.5, 1.0, -2.4]
+    quaternion: [0.0, 0.0, 0.7071067811865476, 0.7071067811865476]
+  - name: leave
+    kind: inspection
+    position: [1.5, 0.4, -2.6]
+    quaternion: [0.0, 0.0, 0.0, 1.0]
+"""
+
+
+def synthetic_arrays(steps: int = 300, dt: float = 0.1, compare: bool = True) -> dict:
+    """Plausible per-step arrays of a three-waypoint run (deterministic)."""
+    rng = np.random.default_rng(7)
+    t = dt * np.arange(steps)
+    s = np.linspace(0.0, 1.0, steps)
+    q = np.zeros((steps, 8))
+    q[:, 0] = -2.0 + 3.0 * s  # base moves north
+    q[:, 1] = 0.2 * np.sin(2 * np.pi * s)
+    q[:, 2] = -3.0 + 0.2 * s
+    q[:, 3] = 0.3 * np.sin(np.pi * s)
+    q[:, 4] = 0.5 + 0.4 * np.sin(3 * np.pi * s)
+    q[:, 5] = 0.3 + 0.3 * s
+    q[:, 6] = -0.3 - 0.4 * s
+    q[:, 7] = 2.0 * s
+    dq = np.gradient(q, dt, axis=0)
+    waypoint = np.minimum((3 * s).astype(int), 2)
+    mode = np.where(waypoint == 1, 2, 1)
+    tool = q[:, :3] + np.array([1.2, 0.0, 0.6])
+    targets = np.array([[-0.5, 0.6, -2.4], [0.5, 1.0, -2.4], [1.5, 0.4, -2.6]])
+    position_error = np.linalg.norm(tool - targets[waypoint], axis=1)
+    clearance = 0.6 + 0.5 * np.cos(4 * np.pi * s)
+    clearance[150] = -0.01  # one colliding step
+    residual = np.abs(rng.normal(size=(steps, 4))) * np.array([0.0, 1e-3, 1e-2, 1e-1])
+    level_rows = np.tile([8, 6, 6, 8], (steps, 1))
+    level_active = np.zeros((steps, 4), dtype=int)
+    level_active[100:140, 0] = 1
+    level_active[130:200, 1] = (rng.random(70) < 0.5).astype(int) + 1
+    sphere_1 = np.zeros((steps, 3), dtype=bool)
+    sphere_1[40:80, 0] = True
+    sphere_1[220:240, 2] = True
+    sphere_2 = np.zeros((steps, 11), dtype=bool)
+    sphere_2[120:170, 5] = True
+    sphere_2[133, 9] = True  # a single-step activation, kept by pooling
+    arrays = {
+        "t": t,
+        "q": q,
+        "dq": dq,
+        "mode": mode,
+        "waypoint": waypoint,
+        "tool_position": tool,
+        "target_position": tool + 0.02,
+        "position_error": position_error,
+        "angle_error": 0.1 * (1 - s),
+        "clearance": clearance,
+        "level_residual": residual,
+        "level_rows": level_rows,
+        "level_active": level_active,
+        "obstacle_rows": np.where(mode == 2, 11, 3),
+        "sphere_active_1": sphere_1,
+        "sphere_active_2": sphere_2,
+        "random_noise": (s > 0.8) & (s < 0.9),
+        "solver_time": 1e-3 * (1.0 + rng.gamma(2.0, 0.5, steps)),
+    }
+    if compare:
+        arrays["dq_other"] = dq + 1e-7 * rng.normal(size=dq.shape)
+    return arrays
+
+
+def write_synthetic_run(
+    directory: Path, steps: int = 300, dt: float = 0.1, compare: bool = True
+) -> Path:
+    """Write summary.json, trajectory.npz, scene.bt and mission.yaml into ``directory``."""
+    directory.mkdir(parents=True, exist_ok=True)
+    arrays = synthetic_arrays(steps, dt, compare)
+    np.savez_compressed(directory / "trajectory.npz", **arrays)
+    shutil.copyfile(TEST_MAP, directory / "scene.bt")
+    (directory / "mission.yaml").write_text(MISSION_YAML)
+    t = arrays["t"]
+    reached_at = [float(t[steps // 3]), float(t[2 * steps // 3]), float(t[-1])]
+    summary = {
+        "all_reached": True,
+        "waypoints_reached": 3,
+        "waypoints_total": 3,
+        "collisions": 1,
+        "min_clearance_m": float(arrays["clearance"].min()),
+        "steps": steps,
+        "sim_time_s": float(t[-1]),
+        "wall_s": 1.5,
+        "solver": "hqp",
+        "seed": 0,
+        "mission": "synthetic",
+        "scene": "testmap",
+        "random_noise": True,
+        "control_period_s": dt,
+        "valve_turned_deg": None,
+        "level_names": LEVEL_NAMES,
+        "waypoints": [
+            {
+                "name": name,
+                "kind": kind,
+                "mode": mode,
+                "position": position,
+                "quaternion": [0.0, 0.0, 0.0, 1.0],
+                "reached": True,
+                "reached_at_s": at,
+                "final_position_error_m": 0.004,
+                "final_angle_error_deg": 0.3,
+            }
+            for name, kind, mode, position, at in zip(
+                ["approach", "grasp", "leave"],
+                ["inspection", "intervention", "inspection"],
+                [1, 2, 1],
+                [[-0.5, 0.6, -2.4], [0.5, 1.0, -2.4], [1.5, 0.4, -2.6]],
+                reached_at,
+                strict=True,
+            )
+        ],
+        "obstacle_cells": {"1": 40, "2": 300},
+        "solver_time_ms": {"median": 1.9, "p95": 3.4, "max": 6.0},
+        "nan_steps": 0,
+        "solver_failures": 0,
+        "random_noise_steps": int(arrays["random_noise"].sum()),
+    }
+    (directory / "summary.json").write_text(json.dumps(summary, indent=2))
+    return directory
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return write_synthetic_run(tmp_path_factory.mktemp("run"))
+
+
+@pytest.fixture(scope="module")
+def run_dir_no_compare(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return write_synthetic_run(tmp_path_factory.mktemp("run_plain"), compare=False)
+
+
+def _png_size(path: Path) -> tuple[int, int]:
+    header = path.read_bytes()[:24]
+    assert header[:8] == b"\x89PNG\r\n\x1a\n", f"{path} is not a PNG"
+    return int.from_bytes(header[16:20], "big"), int.from_bytes(header[20:24], "big")
+
+
+def test_load_run_reads_every_documented_array(run_dir: Path) -> None:
+    run = load_run(run_dir)
+    assert set(TRAJECTORY_ARRAYS) <= set(run.arrays)
+    assert run.has_compare
+    assert run.steps == 300
+    assert run.level_names == LEVEL_NAMES
+    assert run.summary["mission"] == "synthetic"
+
+
+def test_load_run_names_missing_folder(tmp_path: Path) -> None:
+    with pytest.raises(RunFileError, match="trajectory.npz"):
+        load_run(tmp_path / "nowhere")
+
+
+def test_load_run_rejects_inconsistent_lengths(tmp_path: Path) -> None:
+    np.savez(tmp_path / "trajectory.npz", t=np.arange(5.0), clearance=np.zeros(4))
+    with pytest.raises(RunFileError, match="'clearance'"):
+        load_run(tmp_path)
+
+
+def test_load_run_rejects_bad_summary(tmp_path: Path) -> None:
+    np.savez(tmp_path / "trajectory.npz", t=np.arange(5.0))
+    (tmp_path / "summary.json").write_text("[1, 2")
+    with pytest.raises(RunFileError, match="summary.json"):
+        load_run(tmp_path)
+
+
+def test_write_report_with_compare(run_dir: Path) -> None:
+    written = write_report(run_dir)
+    assert [p.name for p in written] == ["report.png", "compare.png"]
+    for path in written:
+        width, height = _png_size(path)
+        assert width > 800 and height > 500
+        assert path.stat().st_size > 20_000
+
+
+def test_write_report_without_dq_other(run_dir_no_compare: Path) -> None:
+    written = write_report(run_dir_no_compare)
+    assert [p.name for p in written] == ["report.png"]
+    assert not (run_dir_no_compare / "compare.png").exists()
+
+
+def test_report_figure_panels(run_dir: Path) -> None:
+    figure = report_figure(run_dir)
+    titles = [ax.get_title() for ax in figure.axes]
+    assert len(figure.axes) == 7  # five time panels, solver time, summary text
+    for expected in ("task residual", "set-based rows", "safety spheres", "clearance", "waypoints"):
+        assert any(expected in title for title in titles), (expected, titles)
+    residual_axis = figure.axes[0]
+    assert residual_axis.get_yscale() == "log"
+    assert len(residual_axis.get_lines()) == len(LEVEL_NAMES)
+
+
+def test_clearance_panel_marks_the_minimum(run_dir: Path) -> None:
+    run = load_run(run_dir)
+    figure = plot_clearance(run)
+    ax = figure.axes[0]
+    marker = [line for line in ax.get_lines() if line.get_marker() == "v"]
+    assert len(marker) == 1
+    x, y = marker[0].get_data()
+    index = int(np.argmin(run.arrays["clearance"]))
+    assert float(np.asarray(x)[0]) == pytest.approx(run.t[index])
+    assert float(np.asarray(y)[0]) == pytest.approx(run.arrays["clearance"].min())
+    zero_lines = [line for line in ax.get_lines() if np.allclose(line.get_ydata(), 0.0)]
+    assert zero_lines, "the zero-clearance line is drawn"
+
+
+def test_sphere_raster_codes(run_dir: Path) -> None:
+    run = load_run(run_dir)
+    figure = plot_sphere_activity(run)
+    raster = figure.axes[0].get_images()[0].get_array()
+    assert raster.shape == (14, run.steps)
+    mode = run.arrays["mode"]
+    # mode-1 sphere 0 is active on steps 40..79 (mode 1 there): code 2
+    assert np.all(raster[0, 40:80] == 2)
+    # mode-2 rows are "not in use" (code 0) wherever mode 1 is active
+    assert np.all(raster[3:, mode == 1] == 0)
+    assert raster[3 + 9, 133] == 2
+
+
+@pytest.mark.parametrize(
+    "plot",
+    [plot_residuals, plot_activation, plot_sphere_activity, plot_clearance, plot_timeline],
+)
+def test_panels_survive_missing_arrays(tmp_path: Path, plot) -> None:
+    np.savez(tmp_path / "trajectory.npz", t=np.arange(10.0))
+    figure = plot(load_run(tmp_path))
+    assert isinstance(figure, Figure)
+    texts = [text.get_text() for text in figure.axes[0].texts]
+    assert any("not in this run" in text for text in texts)
+
+
+def test_solver_time_histogram_counts_every_step(run_dir: Path) -> None:
+    run = load_run(run_dir)
+    figure = plot_solver_time(run)
+    patches = figure.axes[0].patches
+    assert sum(patch.get_height() for patch in patches) == run.steps
+
+
+def test_compare_needs_dq_other(run_dir_no_compare: Path) -> None:
+    with pytest.raises(RunFileError, match="dq_other"):
+        plot_compare(run_dir_no_compare)
+
+
+def test_compare_difference_matches(run_dir: Path) -> None:
+    run = load_run(run_dir)
+    figure = plot_compare(run)
+    assert len(figure.axes) == 3
+    drawn = figure.axes[0].get_lines()[0].get_ydata()
+    expected = np.linalg.norm(run.arrays["dq"] - run.arrays["dq_other"], axis=1)
+    np.testing.assert_allclose(drawn, expected, rtol=1e-12)
