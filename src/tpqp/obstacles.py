@@ -1,0 +1,648 @@
+"""Obstacle models built from octree cells, and the proximity queries of every control step.
+
+Two obstacle models of a set of occupied cells of side :math:`s` (``kind``):
+
+* ``"spheres"``: the paper's tolerance spheres, one per cell, centred on it with radius
+  :math:`\\rho = s \\sqrt{3} / 2` (the sphere through the cell's corners);
+* ``"boxes"``: the exact cells, axis-aligned cubes of side :math:`s`.
+
+:class:`ProximityQuery` answers, for a set of safety spheres (centres :math:`p_S`, radii
+:math:`\\varrho`), every (sphere, obstacle) pair whose signed distance is within the activation
+distance, keeping the nearest few per sphere. :func:`clearance` measures the exact signed
+distance between Coal collision geometries (the robot's links) and the full-resolution map.
+
+Signed distances (negative = overlap), for a sphere :math:`(p_S, \\varrho)`:
+
+.. math::
+
+    d_{sphere} = \\|p_S - p_O\\| - \\rho - \\varrho, \\qquad
+    d_{box} = \\operatorname{sd}_{box}(p_S) - \\varrho,
+
+with :math:`\\operatorname{sd}_{box}(p) = \\|\\max(|p - p_O| - s/2, 0)\\|` outside the cube and
+minus the distance to the nearest face inside it.
+"""
+
+from __future__ import annotations
+
+import math
+import weakref
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Literal, NamedTuple
+
+import coal
+import numpy as np
+import numpy.typing as npt
+import pinocchio as pin
+from scipy.spatial import cKDTree
+
+from tpqp.errors import OctreeError, TpqpError
+from tpqp.octree import Cells, OctreeMap
+
+FloatArray = npt.NDArray[np.float64]
+IntArray = npt.NDArray[np.intp]
+ObstacleKind = Literal["spheres", "boxes"]
+OBSTACLE_KINDS: tuple[str, ...] = ("spheres", "boxes")
+PairGeometry = tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]
+PairFunction = Callable[[FloatArray, FloatArray, FloatArray, float], PairGeometry]
+
+_DEGENERATE_NORMAL = np.array([0.0, 0.0, -1.0])  # used when p_S == p_O: world up (NED)
+
+
+class ObstacleError(TpqpError, ValueError):
+    """Bad obstacle-set or proximity-query input (shape, kind, NaN, negative distance)."""
+
+
+# ================================================================================================
+# obstacle sets
+# ================================================================================================
+@dataclass(frozen=True)
+class ObstacleSet:
+    """Obstacles of one size: tolerance spheres or exact boxes around cell centres.
+
+    Attributes:
+        centers: (k, 3) obstacle centres [m] (read-only; k may be 0).
+        cell_size: side :math:`s` of the cells [m].
+        kind: ``"spheres"`` (radius :math:`\\rho = s\\sqrt3/2`) or ``"boxes"`` (cubes of side s).
+    """
+
+    centers: FloatArray
+    cell_size: float
+    kind: ObstacleKind = "spheres"
+
+    def __post_init__(self) -> None:
+        centers = np.array(self.centers, dtype=np.float64).reshape(-1, 3)
+        if np.asarray(self.centers).size and np.asarray(self.centers).shape[-1] != 3:
+            raise ObstacleError(f"obstacle centres must be (k, 3), got {np.shape(self.centers)}")
+        if not np.all(np.isfinite(centers)):
+            raise ObstacleError("obstacle centres contain NaN or inf")
+        if not (math.isfinite(self.cell_size) and self.cell_size > 0):
+            raise ObstacleError(f"obstacle cell size must be > 0, got {self.cell_size}")
+        if self.kind not in OBSTACLE_KINDS:
+            raise ObstacleError(
+                f"unknown obstacle kind {self.kind!r}; use one of {', '.join(OBSTACLE_KINDS)}"
+            )
+        centers.setflags(write=False)
+        object.__setattr__(self, "centers", centers)
+        object.__setattr__(self, "cell_size", float(self.cell_size))
+
+    @classmethod
+    def from_cells(cls, cells: Cells, kind: ObstacleKind = "spheres") -> ObstacleSet:
+        """One obstacle per occupied cell of an :meth:`OctreeMap.cells` answer."""
+        return cls(cells.centers, cells.size, kind)
+
+    @property
+    def radius(self) -> float:
+        """Tolerance-sphere radius :math:`\\rho = s\\sqrt3/2` [m] (also bounds the boxes)."""
+        return self.cell_size * math.sqrt(3.0) / 2.0
+
+    @property
+    def half_size(self) -> float:
+        """Half the cell side [m]."""
+        return self.cell_size / 2.0
+
+    def __len__(self) -> int:
+        return int(self.centers.shape[0])
+
+    def _mask(self, mask: npt.ArrayLike) -> npt.NDArray[np.bool_]:
+        selection = np.asarray(mask)
+        if selection.dtype != np.bool_ or selection.shape != (len(self),):
+            raise ObstacleError(
+                f"obstacle mask must be a boolean array of shape ({len(self)},), "
+                f"got dtype {selection.dtype} shape {selection.shape}"
+            )
+        return selection
+
+    def select(self, mask: npt.ArrayLike) -> ObstacleSet:
+        """The obstacles where ``mask`` (boolean, (k,)) is True."""
+        return ObstacleSet(self.centers[self._mask(mask)], self.cell_size, self.kind)
+
+    def without(self, mask: npt.ArrayLike) -> ObstacleSet:
+        """The obstacles where ``mask`` (boolean, (k,)) is False."""
+        return ObstacleSet(self.centers[~self._mask(mask)], self.cell_size, self.kind)
+
+    def centered_in(self, center: npt.ArrayLike, radius: float) -> npt.NDArray[np.bool_]:
+        """Boolean mask of the obstacles whose centre lies within ``radius`` of ``center``."""
+        offsets = self.centers - np.asarray(center, dtype=np.float64)
+        return np.asarray(np.einsum("ij,ij->i", offsets, offsets) <= radius * radius)
+
+
+# ================================================================================================
+# proximity of safety spheres
+# ================================================================================================
+class Proximity(NamedTuple):
+    """(safety sphere, obstacle) pairs within the activation distance; p pairs.
+
+    Pairs are grouped by sphere (ascending) and sorted by distance within a sphere.
+
+    Attributes:
+        sphere_index: (p,) index of the safety sphere.
+        obstacle_index: (p,) index of the obstacle in the query's :class:`ObstacleSet`.
+        distance: (p,) signed distance between sphere and obstacle [m] (negative = overlap).
+        center_distance: (p,) :math:`\\sigma = \\|p_S - p_O\\|` [m] (the paper's task value).
+        point_on_sphere: (p, 3) closest point on the safety sphere's surface [m].
+        point_on_obstacle: (p, 3) closest point on the obstacle's surface [m].
+        normal: (p, 3) unit vector from the obstacle towards the sphere, the gradient of
+            ``distance`` with respect to :math:`p_S`.
+        threshold: (p,) :math:`\\sigma_{min}` with ``distance = center_distance - threshold``;
+            :math:`\\rho + \\varrho` for spheres (the set :math:`[\\rho + \\varrho, \\infty)`),
+            the local equivalent for boxes.
+    """
+
+    sphere_index: IntArray
+    obstacle_index: IntArray
+    distance: FloatArray
+    center_distance: FloatArray
+    point_on_sphere: FloatArray
+    point_on_obstacle: FloatArray
+    normal: FloatArray
+    threshold: FloatArray
+
+    def __len__(self) -> int:  # type: ignore[override]
+        """Number of pairs (not the number of fields)."""
+        return int(self.sphere_index.shape[0])
+
+    @property
+    def num_pairs(self) -> int:
+        """Number of pairs p."""
+        return int(self.sphere_index.shape[0])
+
+
+def _empty_proximity() -> Proximity:
+    empty_index = np.zeros(0, dtype=np.intp)
+    empty = np.zeros(0)
+    return Proximity(
+        empty_index, empty_index, empty, empty, np.zeros((0, 3)), np.zeros((0, 3)),
+        np.zeros((0, 3)), empty,
+    )  # fmt: skip
+
+
+def sphere_sphere_pairs(
+    sphere_centers: FloatArray,
+    sphere_radii: FloatArray,
+    obstacle_centers: FloatArray,
+    obstacle_radius: float,
+) -> PairGeometry:
+    """Distances of paired spheres (row i of each input is one pair).
+
+    Returns:
+        distance, center_distance, normal, point_on_sphere, point_on_obstacle.
+    """
+    offset = sphere_centers - obstacle_centers
+    center_distance = np.sqrt(np.einsum("ij,ij->i", offset, offset))
+    degenerate = center_distance == 0.0
+    normal = offset / np.where(degenerate, 1.0, center_distance)[:, None]
+    normal[degenerate] = _DEGENERATE_NORMAL
+    distance = center_distance - obstacle_radius - sphere_radii
+    point_on_sphere = sphere_centers - sphere_radii[:, None] * normal
+    point_on_obstacle = obstacle_centers + obstacle_radius * normal
+    return distance, center_distance, normal, point_on_sphere, point_on_obstacle
+
+
+def sphere_box_pairs(
+    sphere_centers: FloatArray,
+    sphere_radii: FloatArray,
+    box_centers: FloatArray,
+    half_size: float,
+) -> PairGeometry:
+    """Exact distances of paired spheres and axis-aligned cubes of half side ``half_size``.
+
+    Outside the cube the closest point is the clamp :math:`q = p_O + \\mathrm{clip}(p_S - p_O,
+    -h, h)`; inside, it is the projection on the nearest face and the distance is negative.
+
+    Returns:
+        distance, center_distance, normal, point_on_sphere, point_on_obstacle.
+    """
+    offset = sphere_centers - box_centers
+    center_distance = np.sqrt(np.einsum("ij,ij->i", offset, offset))
+    clamped = np.clip(offset, -half_size, half_size)
+    outside_vector = offset - clamped
+    outside_distance = np.sqrt(np.einsum("ij,ij->i", outside_vector, outside_vector))
+    inside = outside_distance == 0.0
+    gaps = half_size - np.abs(offset)  # >= 0 on every axis when inside
+    face_axis = np.argmin(gaps, axis=1)
+    rows = np.arange(offset.shape[0])
+    face_sign = np.where(offset[rows, face_axis] < 0.0, -1.0, 1.0)
+    normal = outside_vector / np.where(inside, 1.0, outside_distance)[:, None]
+    point_on_obstacle = box_centers + clamped
+    if np.any(inside):
+        inner = np.flatnonzero(inside)
+        normal[inner] = 0.0
+        normal[inner, face_axis[inner]] = face_sign[inner]
+        point_on_obstacle[inner, face_axis[inner]] = (
+            box_centers[inner, face_axis[inner]] + face_sign[inner] * half_size
+        )
+    point_distance = np.where(inside, -gaps[rows, face_axis], outside_distance)
+    distance = point_distance - sphere_radii
+    point_on_sphere = sphere_centers - sphere_radii[:, None] * normal
+    return distance, center_distance, normal, point_on_sphere, point_on_obstacle
+
+
+class ProximityQuery:
+    """Nearby obstacles of a set of safety spheres; built once per obstacle set.
+
+    Method (chosen by measurement, see the module's tests and the scene report): a
+    ``scipy.spatial.cKDTree`` over the obstacle centres gives, in one call for all spheres,
+    the candidates whose centre is within :math:`\\varrho_j + a + \\rho` of sphere j (a =
+    activation distance). Both obstacle kinds fit in their tolerance sphere, so this ball
+    contains every obstacle within the activation distance. Exact distances of the candidate
+    pairs are then computed with numpy, pairs beyond the activation distance are dropped, and
+    the ``max_per_sphere`` nearest are kept for each sphere. For a few hundred obstacles this
+    takes tens of microseconds; Coal's broad phase costs more per call from Python and a Coal
+    OcTree distance is wrong on overlap (see ``docs`` of :func:`clearance`).
+
+    Args:
+        obstacles: the obstacle set (may be empty).
+        activation_distance: a pair is reported when its signed distance is <= this [m].
+        max_per_sphere: at most this many pairs per sphere (the nearest ones; ties broken by
+            obstacle index). A sphere beside a wall of 0.12 m cells sees hundreds within the
+            margin; the nearest few carry the constraint.
+
+    Raises:
+        ObstacleError: negative activation distance or max_per_sphere < 1.
+    """
+
+    def __init__(
+        self,
+        obstacles: ObstacleSet,
+        activation_distance: float = 0.5,
+        max_per_sphere: int = 8,
+    ) -> None:
+        if not (math.isfinite(activation_distance) and activation_distance >= 0):
+            raise ObstacleError(f"activation distance must be >= 0, got {activation_distance}")
+        if isinstance(max_per_sphere, bool) or int(max_per_sphere) != max_per_sphere:
+            raise ObstacleError(f"max_per_sphere must be an integer, got {max_per_sphere!r}")
+        if max_per_sphere < 1:
+            raise ObstacleError(f"max_per_sphere must be >= 1, got {max_per_sphere}")
+        self._obstacles = obstacles
+        self._activation = float(activation_distance)
+        self._max_per_sphere = int(max_per_sphere)
+        self._tree = cKDTree(obstacles.centers) if len(obstacles) else None
+        # k of the k-nearest-neighbour search (see _candidates)
+        factor = 1 if obstacles.kind == "spheres" else 4
+        self._neighbours = factor * self._max_per_sphere
+        self._pairs: PairFunction
+        if obstacles.kind == "spheres":
+            self._pairs = sphere_sphere_pairs
+            self._size_parameter = obstacles.radius
+        else:
+            self._pairs = sphere_box_pairs
+            self._size_parameter = obstacles.half_size
+
+    @property
+    def obstacles(self) -> ObstacleSet:
+        """The obstacle set queried."""
+        return self._obstacles
+
+    @property
+    def activation_distance(self) -> float:
+        """Largest signed distance of a reported pair [m]."""
+        return self._activation
+
+    @property
+    def max_per_sphere(self) -> int:
+        """Most pairs kept per sphere."""
+        return self._max_per_sphere
+
+    def query(self, sphere_centers: npt.ArrayLike, sphere_radii: npt.ArrayLike) -> Proximity:
+        """Pairs of the spheres with the obstacles within the activation distance.
+
+        Args:
+            sphere_centers: (s, 3) safety-sphere centres in the world [m].
+            sphere_radii: (s,) radii :math:`\\varrho` [m].
+
+        Raises:
+            ObstacleError: bad shapes, NaN, or non-positive radii.
+        """
+        centers = np.asarray(sphere_centers, dtype=np.float64)
+        radii = np.asarray(sphere_radii, dtype=np.float64)
+        if centers.ndim != 2 or centers.shape[1] != 3 or radii.shape != (centers.shape[0],):
+            raise ObstacleError(
+                f"sphere centres must be (s, 3) and radii (s,), got {centers.shape} and "
+                f"{radii.shape}"
+            )
+        if not (np.all(np.isfinite(centers)) and np.all(np.isfinite(radii))):
+            raise ObstacleError("sphere centres or radii contain NaN or inf")
+        if np.any(radii <= 0.0):
+            raise ObstacleError(f"sphere radii must be > 0, got {radii}")
+        if self._tree is None or centers.shape[0] == 0:
+            return _empty_proximity()
+        sphere_index, obstacle_index = self._nearest_pairs(centers, radii)
+        if sphere_index.size == 0:
+            return _empty_proximity()
+        distance, center_distance, normal, on_sphere, on_obstacle = self._pairs(
+            centers[sphere_index],
+            radii[sphere_index],
+            self._obstacles.centers[obstacle_index],
+            self._size_parameter,
+        )
+        return Proximity(
+            sphere_index=sphere_index,
+            obstacle_index=obstacle_index,
+            distance=distance,
+            center_distance=center_distance,
+            point_on_sphere=on_sphere,
+            point_on_obstacle=on_obstacle,
+            normal=normal,
+            threshold=center_distance - distance,
+        )
+
+    def _pair_distance(self, offset: FloatArray, sphere_radii: FloatArray) -> FloatArray:
+        """Signed distances from centre offsets :math:`p_S - p_O` (shape (..., 3))."""
+        if self._obstacles.kind == "spheres":
+            center_distance = np.sqrt(np.einsum("...i,...i->...", offset, offset))
+            return center_distance - self._obstacles.radius - sphere_radii
+        excess = np.abs(offset) - self._obstacles.half_size
+        positive = np.maximum(excess, 0.0)
+        outside = np.sqrt(np.einsum("...i,...i->...", positive, positive))
+        return outside + np.minimum(excess.max(axis=-1), 0.0) - sphere_radii
+
+    def _nearest_pairs(self, centers: FloatArray, radii: FloatArray) -> tuple[IntArray, IntArray]:
+        """(sphere, obstacle) index pairs: the max_per_sphere nearest within the activation.
+
+        One k-nearest-neighbour call for all spheres, within the search radius
+        :math:`r_j = \\varrho_j + a + \\rho` of sphere j (no obstacle beyond it is within the
+        activation distance a). For spheres the k = max_per_sphere nearest centres are the
+        nearest obstacles. For boxes k = 4 max_per_sphere; since the box distance lies in
+        :math:`[\\sigma - \\rho, \\sigma - s/2] - \\varrho_j` (:math:`\\sigma` the centre
+        distance), an obstacle beyond the k-th neighbour (centre distance :math:`\\sigma_k`) is
+        at least :math:`\\sigma_k - \\rho - \\varrho_j` away; when that is not more than the
+        max_per_sphere-th best distance found (capped by a), the sphere falls back to an
+        exhaustive ball query.
+        """
+        assert self._tree is not None
+        num_spheres = centers.shape[0]
+        search_radii = radii + (self._activation + self._obstacles.radius)
+        count = min(self._neighbours, len(self._obstacles))
+        center_distance, index = self._tree.query(
+            centers, k=count, distance_upper_bound=float(search_radii.max())
+        )
+        center_distance = center_distance.reshape(num_spheres, count)
+        index = index.reshape(num_spheres, count)
+        valid = center_distance <= search_radii[:, None]
+        index = np.where(valid, index, 0)
+        offset = centers[:, None, :] - self._obstacles.centers[index]
+        distance = self._pair_distance(offset, radii[:, None])
+        distance[~valid] = np.inf
+        kept = min(self._max_per_sphere, count)
+        if self._obstacles.kind == "spheres" or count == len(self._obstacles):
+            unsure = np.zeros(num_spheres, dtype=bool)
+        else:
+            cutoff = np.minimum(
+                np.partition(distance, kept - 1, axis=1)[:, kept - 1], self._activation
+            )
+            beyond = center_distance[:, -1] - self._obstacles.radius - radii
+            unsure = valid[:, -1] & (beyond <= cutoff)
+        distance[distance > self._activation] = np.inf
+        best = np.argsort(distance, axis=1, kind="stable")[:, :kept]
+        best_distance = np.take_along_axis(distance, best, axis=1)
+        best_distance[unsure] = np.inf
+        rows, columns = np.nonzero(np.isfinite(best_distance))
+        sphere_index = rows.astype(np.intp)
+        obstacle_index = index[rows, best[rows, columns]].astype(np.intp)
+        if not np.any(unsure):
+            return sphere_index, obstacle_index
+        parts = [(sphere_index, obstacle_index)]
+        for sphere in np.flatnonzero(unsure):
+            ball = np.asarray(
+                self._tree.query_ball_point(centers[sphere], search_radii[sphere]), dtype=np.intp
+            )
+            ball_distance = self._pair_distance(
+                centers[sphere] - self._obstacles.centers[ball], radii[sphere]
+            )
+            inside = ball_distance <= self._activation
+            ball, ball_distance = ball[inside], ball_distance[inside]
+            nearest = ball[np.lexsort((ball, ball_distance))[: self._max_per_sphere]]
+            parts.append((np.full(nearest.size, sphere, dtype=np.intp), nearest))
+        sphere_index = np.concatenate([part[0] for part in parts])
+        obstacle_index = np.concatenate([part[1] for part in parts])
+        order = np.argsort(sphere_index, kind="stable")
+        return sphere_index[order], obstacle_index[order]
+
+
+# ================================================================================================
+# clearance of collision geometries against the full-resolution map
+# ================================================================================================
+class Clearance(NamedTuple):
+    """Signed distance between a set of collision geometries and an occupancy map.
+
+    Attributes:
+        distance: min over all geometries and occupied cells of the signed distance [m];
+            negative = collision. When nothing is within ``max_distance`` it is
+            ``max_distance`` (a lower bound) and ``in_range`` is False.
+        geometry: name of the closest geometry (None when not ``in_range``).
+        point_on_geometry: (3,) closest point on that geometry (NaN when not ``in_range``).
+        point_on_map: (3,) closest point on the closest cell (NaN when not ``in_range``).
+        cell_center: (3,) centre of the closest cell (NaN when not ``in_range``).
+        in_range: True when ``distance`` is exact (<= max_distance).
+    """
+
+    distance: float
+    geometry: str | None
+    point_on_geometry: FloatArray
+    point_on_map: FloatArray
+    cell_center: FloatArray
+    in_range: bool
+
+
+Placement = tuple[str, coal.CollisionGeometry, "pin.SE3 | coal.Transform3s"]
+
+
+def _rotation_translation(placement: object) -> tuple[FloatArray, FloatArray]:
+    if isinstance(placement, pin.SE3):
+        return np.asarray(placement.rotation), np.asarray(placement.translation)
+    if isinstance(placement, coal.Transform3s):
+        return np.asarray(placement.getRotation()), np.asarray(placement.getTranslation())
+    raise ObstacleError(
+        f"placement must be a pin.SE3 or coal.Transform3s, got {type(placement).__name__}"
+    )
+
+
+def _point_signed_distance(
+    geometry: coal.CollisionGeometry, points: FloatArray
+) -> FloatArray | None:
+    """Exact signed distance of points (geometry frame) to a primitive; None if not a primitive."""
+    if isinstance(geometry, coal.Sphere):
+        return np.sqrt(np.einsum("ij,ij->i", points, points)) - geometry.radius
+    if isinstance(geometry, coal.Box):
+        excess = np.abs(points) - np.asarray(geometry.halfSide)
+        outside = np.linalg.norm(np.maximum(excess, 0.0), axis=1)
+        return outside + np.minimum(excess.max(axis=1), 0.0)
+    if isinstance(geometry, coal.Cylinder):
+        radial = np.hypot(points[:, 0], points[:, 1]) - geometry.radius
+        axial = np.abs(points[:, 2]) - geometry.halfLength
+        outside = np.hypot(np.maximum(radial, 0.0), np.maximum(axial, 0.0))
+        return outside + np.minimum(np.maximum(radial, axial), 0.0)
+    if isinstance(geometry, coal.Capsule):
+        axial = points[:, 2] - np.clip(points[:, 2], -geometry.halfLength, geometry.halfLength)
+        return np.sqrt(points[:, 0] ** 2 + points[:, 1] ** 2 + axial**2) - geometry.radius
+    return None
+
+
+def _bounding_sphere(geometry: coal.CollisionGeometry) -> tuple[FloatArray, float]:
+    """Centre (geometry frame) and radius of a sphere enclosing the geometry."""
+    if isinstance(geometry, coal.Sphere):
+        return np.zeros(3), float(geometry.radius)
+    if isinstance(geometry, coal.Box):
+        return np.zeros(3), float(np.linalg.norm(geometry.halfSide))
+    if isinstance(geometry, coal.Cylinder):
+        return np.zeros(3), math.hypot(geometry.radius, geometry.halfLength)
+    if isinstance(geometry, coal.Capsule):
+        return np.zeros(3), float(geometry.radius + geometry.halfLength)
+    geometry.computeLocalAABB()
+    return np.asarray(geometry.aabb_center, dtype=np.float64), float(geometry.aabb_radius)
+
+
+class ClearanceQuery:
+    """Exact clearance of collision geometries against one map; built once per map.
+
+    For each geometry :math:`G` with world placement :math:`(R, t)`:
+
+    1. broad phase: a ``cKDTree`` over the full-resolution cell centres returns the cells
+       centred within :math:`r_G + d_{max} + \\delta` of the centre of :math:`G`'s bounding
+       sphere (radius :math:`r_G`), :math:`\\delta = s\\sqrt3/2` the cell half-diagonal;
+    2. bounds: for a primitive (sphere, box, cylinder, capsule) the exact signed distance
+       :math:`\\phi(c)` of each cell centre to :math:`G` is computed in numpy; the cell-to-
+       :math:`G` signed distance lies in :math:`[\\phi(c) - \\delta, \\phi(c)]` (the cell is
+       within the ball of radius :math:`\\delta` around c, and G is convex);
+    3. exact: ``coal.distance`` (GJK/EPA, signed) of :math:`G` against the cell boxes in order
+       of increasing lower bound, stopping when the lower bound exceeds the best distance.
+
+    Non-primitive geometries use the bounding-sphere lower bound only (slower, still exact).
+    A negative clearance is the deepest penetration into a single cell box (at most half a
+    cell), not into the union of cells; it flags a collision either way.
+    """
+
+    def __init__(self, octree_map: OctreeMap) -> None:
+        self._map = octree_map
+        self._centers = octree_map.full_resolution_centers
+        self._tree = cKDTree(self._centers)
+        resolution = octree_map.resolution
+        self._half_diagonal = resolution * math.sqrt(3.0) / 2.0
+        self._cell = coal.Box(resolution, resolution, resolution)
+        self._request = coal.DistanceRequest()
+        self._request.enable_signed_distance = True
+
+    @property
+    def octree_map(self) -> OctreeMap:
+        """The map measured against."""
+        return self._map
+
+    def query(self, placements: list[Placement], max_distance: float = 0.5) -> Clearance:
+        """Clearance of the placed geometries (see :class:`ClearanceQuery`).
+
+        Args:
+            placements: ``(name, coal geometry, pin.SE3 or coal.Transform3s)`` in the world.
+            max_distance: distances above this are not computed [m] (returned as a bound).
+
+        Raises:
+            ObstacleError: bad placement type or max_distance < 0.
+        """
+        if not (math.isfinite(max_distance) and max_distance >= 0):
+            raise ObstacleError(f"clearance max_distance must be >= 0, got {max_distance}")
+        best = _NearestCell(max_distance)
+        for name, geometry, placement in placements:
+            rotation, translation = _rotation_translation(placement)
+            self._measure(name, geometry, rotation, translation, best)
+        if best.name is None or best.distance > max_distance:
+            nan = np.full(3, np.nan)
+            return Clearance(float(max_distance), None, nan, nan.copy(), nan.copy(), False)
+        return Clearance(
+            best.distance, best.name, best.point_on_geometry, best.point_on_map,
+            best.cell_center, True,
+        )  # fmt: skip
+
+    def _measure(
+        self,
+        name: str,
+        geometry: coal.CollisionGeometry,
+        rotation: FloatArray,
+        translation: FloatArray,
+        best: _NearestCell,
+    ) -> None:
+        """Lower ``best`` with the exact distance of one geometry if it is smaller."""
+        local_center, bounding_radius = _bounding_sphere(geometry)
+        world_center = rotation @ local_center + translation
+        search = bounding_radius + best.bound + self._half_diagonal
+        candidates = np.asarray(self._tree.query_ball_point(world_center, search), dtype=np.intp)
+        if candidates.size == 0:
+            return
+        cell_centers = self._centers[candidates]
+        point_distance = _point_signed_distance(geometry, (cell_centers - translation) @ rotation)
+        if point_distance is None:
+            gap = np.linalg.norm(cell_centers - world_center, axis=1) - bounding_radius
+            lower = gap - self._half_diagonal
+        else:
+            lower = point_distance - self._half_diagonal
+            best.bound = min(best.bound, float(point_distance.min()))
+        possible = np.flatnonzero(lower <= best.bound)
+        if possible.size == 0:
+            return
+        possible = possible[np.argsort(lower[possible], kind="stable")]
+        geometry_transform = coal.Transform3s(rotation, translation)
+        cell_transform = coal.Transform3s()
+        for row in possible:
+            if lower[row] > best.bound:
+                break
+            cell_transform.setTranslation(cell_centers[row])
+            result = coal.DistanceResult()
+            distance = coal.distance(
+                geometry, geometry_transform, self._cell, cell_transform, self._request, result
+            )
+            if distance < best.distance:
+                best.distance = float(distance)
+                best.bound = min(best.bound, best.distance)
+                best.name = name
+                best.point_on_geometry = np.array(result.getNearestPoint1(), dtype=np.float64)
+                best.point_on_map = np.array(result.getNearestPoint2(), dtype=np.float64)
+                best.cell_center = cell_centers[row].copy()
+
+
+class _NearestCell:
+    """Running minimum of :meth:`ClearanceQuery.query` (mutable scratch, not exported).
+
+    ``distance`` is the smallest exact distance found (inf before the first); ``bound`` an
+    upper bound of the true minimum used for pruning (starts at ``max_distance``).
+    """
+
+    def __init__(self, max_distance: float) -> None:
+        self.distance = math.inf
+        self.bound = float(max_distance)
+        self.name: str | None = None
+        self.point_on_geometry = np.full(3, np.nan)
+        self.point_on_map = np.full(3, np.nan)
+        self.cell_center = np.full(3, np.nan)
+
+
+_CLEARANCE_QUERIES: weakref.WeakKeyDictionary[OctreeMap, ClearanceQuery] = (
+    weakref.WeakKeyDictionary()
+)
+
+
+def clearance(
+    octree_map: OctreeMap, placements: list[Placement], max_distance: float = 0.5
+) -> Clearance:
+    """Exact signed clearance of placed Coal geometries against the full-resolution map.
+
+    The acceleration structure is built on the first call for a map and reused (see
+    :class:`ClearanceQuery` for the method). Coal's own ``distance`` against a ``coal.OcTree``
+    is not used: it is wrong when the shapes overlap and slow when they are far apart.
+
+    Args:
+        octree_map: the map (its depth-16 cells are the obstacles).
+        placements: ``(name, geometry, pin.SE3 or coal.Transform3s)`` in the world, as
+            ``RobotState.collision_placements()`` returns them.
+        max_distance: beyond this the clearance is reported as ``max_distance``, a lower bound,
+            with ``in_range`` False [m].
+
+    Raises:
+        ObstacleError: bad placement or max_distance.
+        OctreeError: the map is not an :class:`OctreeMap`.
+    """
+    if not isinstance(octree_map, OctreeMap):
+        raise OctreeError(f"clearance needs an OctreeMap, got {type(octree_map).__name__}")
+    query = _CLEARANCE_QUERIES.get(octree_map)
+    if query is None:
+        query = ClearanceQuery(octree_map)
+        _CLEARANCE_QUERIES[octree_map] = query
+    return query.query(placements, max_distance)
