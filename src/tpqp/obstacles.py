@@ -71,9 +71,11 @@ class ObstacleSet:
     kind: ObstacleKind = "spheres"
 
     def __post_init__(self) -> None:
-        centers = np.array(self.centers, dtype=np.float64).reshape(-1, 3)
-        if np.asarray(self.centers).size and np.asarray(self.centers).shape[-1] != 3:
-            raise ObstacleError(f"obstacle centres must be (k, 3), got {np.shape(self.centers)}")
+        centers = np.array(self.centers, dtype=np.float64)
+        if centers.size == 0:
+            centers = centers.reshape(0, 3)
+        if centers.ndim != 2 or centers.shape[1] != 3:
+            raise ObstacleError(f"obstacle centres must be (k, 3), got shape {centers.shape}")
         if not np.all(np.isfinite(centers)):
             raise ObstacleError("obstacle centres contain NaN or inf")
         if not (math.isfinite(self.cell_size) and self.cell_size > 0):
