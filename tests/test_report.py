@@ -32,25 +32,26 @@ from tpqp.report import (
 TEST_MAP = Path(__file__).parent / "data" / "iauv_testmap.bt"
 LEVEL_NAMES = ["joint_limits", "obstacles", "tool_pose", "random_noise"]
 
-# Mission near the test map (occupied x -3.05..3.75, y 2.25..4.05, z -4.45..-1.55, NED).
+# Mission near the test map (occupied x -3.05..3.75, y 2.25..4.05, z -4.45..-1.55, NED; a wall
+# at y = 3.8): the intervention waypoint is 1.4 m from the wall, so mode 2 has cells.
 MISSION_YAML = """\
 name: synthetic
 scene: testmap
 control_period: 0.1
 frame: tool
-start: [-2.0, 0.0, -3.0, 0.0, 0.0, 0.3, -0.3, 0.0]
+start: [-2.0, 1.0, -3.0, 0.0, 0.0, 0.3, -0.3, 0.0]
 waypoints:
   - name: approach
     kind: inspection
-    position: [-0.5, 0.6, -2.4]
+    position: [-0.5, 1.6, -2.4]
     quaternion: [0.0, 0.0, 0.0, 1.0]
   - name: grasp
     kind: intervention
-    position: [0.5, 1.0, -2.4]
+    position: [0.5, 2.4, -2.8]
     quaternion: [0.0, 0.0, 0.7071067811865476, 0.7071067811865476]
   - name: leave
     kind: inspection
-    position: [1.5, 0.4, -2.6]
+    position: [1.5, 1.6, -2.6]
     quaternion: [0.0, 0.0, 0.0, 1.0]
 """
 
@@ -62,7 +63,7 @@ def synthetic_arrays(steps: int = 300, dt: float = 0.1, compare: bool = True) ->
     s = np.linspace(0.0, 1.0, steps)
     q = np.zeros((steps, 8))
     q[:, 0] = -2.0 + 3.0 * s  # base moves north
-    q[:, 1] = 0.2 * np.sin(2 * np.pi * s)
+    q[:, 1] = 1.0 + 0.2 * np.sin(2 * np.pi * s)
     q[:, 2] = -3.0 + 0.2 * s
     q[:, 3] = 0.3 * np.sin(np.pi * s)
     q[:, 4] = 0.5 + 0.4 * np.sin(3 * np.pi * s)
@@ -73,21 +74,25 @@ def synthetic_arrays(steps: int = 300, dt: float = 0.1, compare: bool = True) ->
     waypoint = np.minimum((3 * s).astype(int), 2)
     mode = np.where(waypoint == 1, 2, 1)
     tool = q[:, :3] + np.array([1.2, 0.0, 0.6])
-    targets = np.array([[-0.5, 0.6, -2.4], [0.5, 1.0, -2.4], [1.5, 0.4, -2.6]])
+    targets = np.array([[-0.5, 1.6, -2.4], [0.5, 2.4, -2.8], [1.5, 1.6, -2.6]])
     position_error = np.linalg.norm(tool - targets[waypoint], axis=1)
+
+    def at(step: int) -> int:  # a step of the 300-step run, scaled to ``steps``
+        return step * steps // 300
+
     clearance = 0.6 + 0.5 * np.cos(4 * np.pi * s)
-    clearance[150] = -0.01  # one colliding step
+    clearance[at(150)] = -0.01  # one colliding step
     residual = np.abs(rng.normal(size=(steps, 4))) * np.array([0.0, 1e-3, 1e-2, 1e-1])
     level_rows = np.tile([8, 6, 6, 8], (steps, 1))
     level_active = np.zeros((steps, 4), dtype=int)
-    level_active[100:140, 0] = 1
-    level_active[130:200, 1] = (rng.random(70) < 0.5).astype(int) + 1
+    level_active[at(100) : at(140), 0] = 1
+    level_active[at(130) : at(200), 1] = (rng.random(at(200) - at(130)) < 0.5).astype(int) + 1
     sphere_1 = np.zeros((steps, 3), dtype=bool)
-    sphere_1[40:80, 0] = True
-    sphere_1[220:240, 2] = True
+    sphere_1[at(40) : at(80), 0] = True
+    sphere_1[at(220) : at(240), 2] = True
     sphere_2 = np.zeros((steps, 11), dtype=bool)
-    sphere_2[120:170, 5] = True
-    sphere_2[133, 9] = True  # a single-step activation, kept by pooling
+    sphere_2[at(120) : at(170), 5] = True
+    sphere_2[at(133), 9] = True  # a single-step activation, kept by pooling
     arrays = {
         "t": t,
         "q": q,
@@ -157,7 +162,7 @@ def write_synthetic_run(
                 ["approach", "grasp", "leave"],
                 ["inspection", "intervention", "inspection"],
                 [1, 2, 1],
-                [[-0.5, 0.6, -2.4], [0.5, 1.0, -2.4], [1.5, 0.4, -2.6]],
+                [[-0.5, 1.6, -2.4], [0.5, 2.4, -2.8], [1.5, 1.6, -2.6]],
                 reached_at,
                 strict=True,
             )

@@ -1,0 +1,442 @@
+"""Self-contained HTML replay of a run folder (``tpqp run ... --out DIR``).
+
+:func:`write_replay` reads ``trajectory.npz``, ``summary.json``, ``mission.yaml`` and
+``scene.bt`` of a run and writes ``replay.html``: a MeshCat page (no server, no network) with
+one animation holding every track:
+
+* the robot's visual geometry (position + quaternion of each geometry, per keyframe);
+* the safety spheres of both modes following the robot; a group per mode visible while that
+  mode is in use, and each sphere switching from its idle to its "active" copy while its
+  avoidance row is active (three.js ``visible`` boolean tracks);
+* the obstacle cells of each mode as one merged mesh, visible while the mode is in use;
+* the waypoints as triads, a marker on the current waypoint, a marker on the moving reference;
+* the end-effector path, growing (chunks appearing as the tool passes) or shown whole.
+
+Long runs are subsampled to at most ``max_fps`` keyframes per simulated second and at most
+``max_keyframes`` keyframes; boolean tracks are max-pooled over each keyframe's window so a
+short activation is never lost. Key times are simulated seconds (the GUI's time slider reads
+simulated time; ``playback_speed`` sets the initial speed-up).
+"""
+
+from __future__ import annotations
+
+import html
+import json
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from meshcat.animation import Animation
+from scipy.spatial.transform import Rotation
+
+from tpqp.errors import ConfigurationError, MissionError, OctreeError
+from tpqp.report import RunRecord, load_run, summary_lines
+from tpqp.viz.viewer import (
+    CELL_COLOR,
+    CELL_OPACITY,
+    PATH_COLOR,
+    ArrayTrack,
+    Viewer,
+    ViewerError,
+    boolean_change_track,
+    new_clip,
+)
+
+#: Octree depth of the obstacle cells of each mode (paper: 0.96 m and 0.12 m cells at 3 cm).
+MODE_DEPTH = {1: 11, 2: 14}
+DEFAULT_INTERVENTION_RADIUS = 2.0  # [m] mode-2 cells are within this radius of the centre
+MAX_PATH_CHUNKS = 120
+
+
+@dataclass(frozen=True)
+class WaypointMarks:
+    """Waypoint poses to draw.
+
+    Attributes:
+        names: labels (n,).
+        positions: (n, 3) [m], NED world.
+        quaternions: (n, 4) (x, y, z, w).
+        modes: (n,) obstacle mode of each waypoint.
+    """
+
+    names: tuple[str, ...]
+    positions: np.ndarray
+    quaternions: np.ndarray
+    modes: np.ndarray
+
+
+def keyframe_indices(t: np.ndarray, max_fps: float = 10.0, max_keyframes: int = 2000) -> np.ndarray:
+    """Indices of the steps used as keyframes: a regular stride, always with the last step.
+
+    The stride is the smallest integer keeping the keyframe rate at or below ``max_fps`` per
+    simulated second and the count at or below ``max_keyframes``.
+
+    Raises:
+        ViewerError: ``max_fps`` or ``max_keyframes`` not positive.
+    """
+    if not max_fps > 0 or max_keyframes < 2:
+        raise ViewerError(
+            f"need max_fps > 0 and max_keyframes >= 2, got {max_fps} and {max_keyframes}"
+        )
+    steps = len(t)
+    if steps == 0:
+        return np.zeros(0, dtype=np.int64)
+    dt = float(np.median(np.diff(t))) if steps > 1 else 1.0
+    rate = 1.0 / dt if dt > 0 else math.inf
+    stride = max(1, math.ceil(rate / max_fps - 1e-9), math.ceil((steps - 1) / (max_keyframes - 1)))
+    indices = np.arange(0, steps, stride, dtype=np.int64)
+    if indices[-1] != steps - 1:
+        indices = np.append(indices, steps - 1)
+    return indices
+
+
+def pooled_any(flags: np.ndarray, indices: np.ndarray) -> np.ndarray:
+    """``out[i] = any(flags[indices[i]:indices[i+1]])`` (the last window is the last index on)."""
+    flags = np.asarray(flags, dtype=bool)
+    return np.logical_or.reduceat(flags, indices, axis=0)
+
+
+def waypoint_marks(run: RunRecord, nq: int) -> WaypointMarks:
+    """Waypoints from the run's ``mission.yaml``, else from ``summary.json``."""
+    from tpqp.mission import MODE_OF_KIND, load_mission
+
+    mission_path = run.directory / "mission.yaml"
+    if mission_path.is_file():
+        try:
+            mission = load_mission(mission_path, nq=nq)
+        except MissionError:
+            mission = None
+        if mission is not None:
+            return WaypointMarks(
+                names=tuple(w.name for w in mission.waypoints),
+                positions=np.array([w.position for w in mission.waypoints], dtype=float),
+                quaternions=np.array([w.quaternion for w in mission.waypoints], dtype=float),
+                modes=np.array([w.mode for w in mission.waypoints], dtype=int),
+            )
+    entries = [w for w in run.summary.get("waypoints", []) if "position" in w]
+    return WaypointMarks(
+        names=tuple(str(w.get("name", i)) for i, w in enumerate(entries)),
+        positions=np.array([w["position"] for w in entries], dtype=float).reshape(-1, 3),
+        quaternions=np.array(
+            [w.get("quaternion", [0.0, 0.0, 0.0, 1.0]) for w in entries], dtype=float
+        ).reshape(-1, 4),
+        modes=np.array(
+            [w.get("mode", MODE_OF_KIND.get(w.get("kind", ""), 1)) for w in entries], dtype=int
+        ),
+    )
+
+
+def _intervention_region(run: RunRecord, marks: WaypointMarks) -> tuple[np.ndarray | None, float]:
+    """Centre and radius of the mode-2 obstacle region (first intervention waypoint)."""
+    radius = DEFAULT_INTERVENTION_RADIUS
+    mission_path = run.directory / "mission.yaml"
+    if mission_path.is_file():
+        try:
+            import yaml
+
+            document = yaml.safe_load(mission_path.read_text())
+            radius = float(document.get("intervention_radius", radius))
+        except (OSError, ValueError, AttributeError, yaml.YAMLError):
+            pass
+    intervention = np.flatnonzero(marks.modes == 2)
+    center = marks.positions[intervention[0]] if len(intervention) else None
+    return center, radius
+
+
+def _mode_cells(
+    run: RunRecord, marks: WaypointMarks, modes: Sequence[int]
+) -> dict[int, tuple[np.ndarray, float]]:
+    """Obstacle cells (centres, size) of each mode read from the run's ``scene.bt``."""
+    scene_path = run.directory / "scene.bt"
+    if not scene_path.is_file():
+        return {}
+    from tpqp.octree import OctreeMap
+
+    try:
+        octree = OctreeMap.from_bt(scene_path)
+    except OctreeError:
+        return {}
+    center, radius = _intervention_region(run, marks)
+    cells: dict[int, tuple[np.ndarray, float]] = {}
+    for mode in modes:
+        if mode == 1:
+            selected = octree.cells(MODE_DEPTH[1])
+        elif center is not None:
+            selected = octree.cells(MODE_DEPTH[2], center=center, radius=radius)
+        else:
+            continue
+        cells[mode] = (np.asarray(selected.centers, dtype=float), float(selected.size))
+    return cells
+
+
+def _scene_center(points: Sequence[np.ndarray]) -> tuple[np.ndarray, float]:
+    stacked = np.concatenate([np.asarray(p, float).reshape(-1, 3) for p in points if len(p)])
+    low, high = stacked.min(axis=0), stacked.max(axis=0)
+    return 0.5 * (low + high), float(np.max(high - low))
+
+
+def _add_path(
+    viewer: Viewer,
+    clip_tracks: list[tuple[str, ArrayTrack]],
+    points: np.ndarray,
+    times: np.ndarray,
+    modes: np.ndarray,
+    path_mode: str,
+) -> None:
+    colors = np.array([PATH_COLOR.get(int(m), (0.5, 0.5, 0.5)) for m in modes])
+    if path_mode == "whole" or len(points) < 3:
+        viewer.add_path(points, "path/whole", colors)
+        return
+    chunks = min(MAX_PATH_CHUNKS, len(points) - 1)
+    bounds = np.unique(np.linspace(0, len(points) - 1, chunks + 1).round().astype(int))
+    for number, (start, stop) in enumerate(zip(bounds[:-1], bounds[1:], strict=True)):
+        name = f"path/grow/{number:03d}"
+        viewer.add_path(points[start : stop + 1], name, colors[start : stop + 1])
+        appear = float(times[stop])
+        track = ArrayTrack("visible", "boolean", np.array([times[0], appear]), np.array([0, 1]))
+        clip_tracks.append((name, track))
+
+
+def build_replay(
+    run: RunRecord,
+    robot: Any,
+    *,
+    max_fps: float = 10.0,
+    max_keyframes: int = 2000,
+    path_mode: str = "grow",
+) -> tuple[Viewer, Animation, np.ndarray]:
+    """Build the offline scene and the animation of a run.
+
+    Returns:
+        ``(viewer, animation, keyframes)`` with the animation already sent to the viewer and
+        the indices of the steps used as keyframes.
+
+    Raises:
+        ConfigurationError: ``q`` does not match the robot's ``nq``.
+        ViewerError: unknown ``path_mode`` or bad subsampling limits.
+        RunFileError: a required array is missing.
+    """
+    if path_mode not in ("grow", "whole"):
+        raise ViewerError(f"path_mode must be 'grow' or 'whole', got {path_mode!r}")
+    q_all = np.asarray(run.array("q"), dtype=float)
+    if q_all.ndim != 2 or q_all.shape[1] != robot.nq:
+        raise ConfigurationError(
+            f"{run.directory / 'trajectory.npz'}: q has shape {q_all.shape}, the robot has "
+            f"nq = {robot.nq}"
+        )
+    keys = keyframe_indices(run.t, max_fps, max_keyframes)
+    times = np.asarray(run.t, dtype=float)[keys]
+    q = q_all[keys]
+    steps = run.steps
+    mode_all = np.asarray(run.arrays.get("mode", np.ones(steps, int)), dtype=int)
+    mode = mode_all[keys]
+    modes = sorted({1, 2} | set(np.unique(mode_all).tolist()))
+    tool = np.asarray(run.arrays.get("tool_position", np.zeros((steps, 3))), float)[keys]
+    marks = waypoint_marks(run, robot.nq)
+    cells = _mode_cells(run, marks, modes)
+
+    center, extent = _scene_center([tool, q[:, :3], marks.positions])
+    viewer = Viewer(robot, center=center)
+    tracks: list[tuple[str, ArrayTrack]] = []
+
+    # robot geometry
+    placements = np.array([viewer.geometry_placements(qk) for qk in q])  # (n, g, 4, 4)
+    for geometry_index, node_name in viewer.geometry_nodes():
+        frames = placements[:, geometry_index]
+        quaternions = Rotation.from_matrix(frames[:, :3, :3]).as_quat()  # (x, y, z, w)
+        tracks.append((node_name, ArrayTrack("position", "vector3", times, frames[:, :3, 3])))
+        tracks.append((node_name, ArrayTrack("quaternion", "quaternion", times, quaternions)))
+
+    # safety spheres of each mode
+    states = [robot.state(qk) for qk in q]
+    for m in modes:
+        try:
+            spheres = robot.safety_spheres(m)
+        except (ValueError, KeyError):
+            continue
+        names = viewer.add_spheres(m)
+        centers = np.array([s.sphere_centers(spheres) for s in states])  # (n, k, 3)
+        name_active = f"sphere_active_{m}"
+        if name_active in run.arrays:
+            flags = np.asarray(run.arrays[name_active], bool).reshape(steps, -1)
+            active = pooled_any(flags & (mode_all == m)[:, None], keys)
+        else:
+            active = np.zeros((len(keys), len(names)), dtype=bool)
+        tracks.append((f"spheres/mode{m}", boolean_change_track("visible", times, mode == m)))
+        for j, name in enumerate(names):
+            node = f"spheres/mode{m}/{name}"
+            tracks.append((node, ArrayTrack("position", "vector3", times, centers[:, j])))
+            tracks.append((f"{node}/active", boolean_change_track("visible", times, active[:, j])))
+            tracks.append((f"{node}/idle", boolean_change_track("visible", times, ~active[:, j])))
+
+    # obstacle cells, one merged mesh per mode
+    for m, (cell_centers, size) in cells.items():
+        node = f"obstacles/mode{m}"
+        viewer.add_cells(node, cell_centers, size, CELL_COLOR.get(m, 0x999999), CELL_OPACITY[m])
+        tracks.append((node, boolean_change_track("visible", times, mode == m)))
+
+    # waypoints, markers, path
+    if len(marks.positions):
+        viewer.add_waypoints(marks.positions, marks.quaternions, marks.names)
+    viewer.add_markers()
+    if "waypoint" in run.arrays and len(marks.positions):
+        current = np.clip(np.asarray(run.arrays["waypoint"], int)[keys], 0, len(marks.names) - 1)
+        tracks.append(
+            (
+                "waypoints/current",
+                ArrayTrack("position", "vector3", times, marks.positions[current]),
+            )
+        )
+    if "target_position" in run.arrays:
+        target = np.asarray(run.arrays["target_position"], float)[keys]
+        tracks.append(("target", ArrayTrack("position", "vector3", times, target)))
+    _add_path(viewer, tracks, tool, times, mode, path_mode)
+
+    # camera and floor
+    all_cells = [c for c, _ in cells.values()]
+    floor = max([float(np.max(p[:, 2])) for p in [tool, q[:, :3], *all_cells] if len(p)])
+    viewer.set_floor(floor + 0.5)
+    distance = max(2.5, 0.8 * extent)
+    viewer.set_camera([0.7 * distance, -0.8 * distance, 0.5 * distance])
+
+    animation = Animation(default_framerate=1)
+    for node_name, track in tracks:
+        path = viewer.path_of(node_name)
+        clip = animation.clips.setdefault(path, new_clip())
+        clip.tracks[track.name] = track
+    viewer.animate(animation, play=True)
+    return viewer, animation, keys
+
+
+def _overlay(run: RunRecord, marks: WaypointMarks) -> str:
+    lines = "<br>".join(html.escape(line) for line in summary_lines(run))
+    legend = (
+        '<span style="color:#2E86C1">&#9679;</span> spheres mode 1 '
+        '<span style="color:#28B463">&#9679;</span> mode 2 '
+        '<span style="color:#E74C3C">&#9679;</span> avoidance row active<br>'
+        '<span style="color:#7F8C8D">&#9632;</span> cells mode 1 '
+        '<span style="color:#E67E22">&#9632;</span> cells mode 2 '
+        '<span style="color:#FFD900">&#9473;</span> path mode 1 '
+        '<span style="color:#FF4D1A">&#9473;</span> mode 2<br>'
+        '<span style="color:#FF00FF">&#9679;</span> current waypoint '
+        '<span style="color:#C0392B">&#9679;</span> reference'
+    )
+    return (
+        '<div id="tpqp-overlay" style="position:absolute;left:8px;top:8px;padding:6px 10px;'
+        "background:rgba(255,255,255,0.82);font:12px monospace;border-radius:4px;"
+        'pointer-events:none;max-width:46vw">'
+        f"<b>{html.escape(str(run.summary.get('mission', run.directory.name)))}</b><br>"
+        f"{lines}<br>{legend}<br>"
+        '<span id="tpqp-status"></span></div>'
+    )
+
+
+def _status_script(
+    run: RunRecord, keys: np.ndarray, marks: WaypointMarks, playback_speed: float
+) -> str:
+    steps = run.steps
+    data = {
+        "t": np.round(run.t[keys], 3).tolist(),
+        "wp": np.asarray(run.arrays.get("waypoint", np.zeros(steps, int)))[keys].tolist(),
+        "mode": np.asarray(run.arrays.get("mode", np.ones(steps, int)))[keys].tolist(),
+        "clr": np.round(np.asarray(run.arrays.get("clearance", np.full(steps, np.nan)))[keys], 3)
+        .astype(float)
+        .tolist(),
+        "names": list(marks.names),
+    }
+    payload = json.dumps(data).replace("NaN", "null")
+    return f"""
+(function () {{
+  var d = {payload};
+  try {{ viewer.animator.mixer.timeScale = {float(playback_speed)}; }} catch (e) {{}}
+  var el = document.getElementById("tpqp-status");
+  function index(time) {{
+    var lo = 0, hi = d.t.length - 1;
+    while (lo < hi) {{
+      var mid = (lo + hi + 1) >> 1;
+      if (d.t[mid] <= time) lo = mid; else hi = mid - 1;
+    }}
+    return lo;
+  }}
+  function update() {{
+    var i = index(viewer.animator.time || 0);
+    var w = d.wp[i], name = (w >= 0 && w < d.names.length) ? d.names[w] : "";
+    var c = d.clr[i] === null ? "n/a" : d.clr[i].toFixed(3) + " m";
+    el.textContent = "t = " + d.t[i].toFixed(1) + " s | waypoint " + w + " " + name +
+      " | mode " + d.mode[i] + " | clearance " + c;
+    requestAnimationFrame(update);
+  }}
+  requestAnimationFrame(update);
+}})();
+"""
+
+
+def replay_html(
+    run_dir: str | Path,
+    robot: Any = None,
+    *,
+    max_fps: float = 10.0,
+    max_keyframes: int = 2000,
+    path_mode: str = "grow",
+    playback_speed: float = 1.0,
+) -> str:
+    """The replay page of a run folder as a string (see :func:`write_replay`)."""
+    run = load_run(run_dir)
+    if robot is None:
+        from tpqp.robot import Robot
+
+        robot = Robot.girona500()
+    viewer, _, keys = build_replay(
+        run, robot, max_fps=max_fps, max_keyframes=max_keyframes, path_mode=path_mode
+    )
+    marks = waypoint_marks(run, robot.nq)
+    title = f"tpqp replay: {run.summary.get('mission', run.directory.name)}"
+    return viewer.static_html(
+        title=title,
+        overlay_html=_overlay(run, marks),
+        extra_script=_status_script(run, keys, marks, playback_speed),
+    )
+
+
+def write_replay(
+    run_dir: str | Path,
+    out_path: str | Path | None = None,
+    robot: Any = None,
+    *,
+    max_fps: float = 10.0,
+    max_keyframes: int = 2000,
+    path_mode: str = "grow",
+    playback_speed: float = 1.0,
+) -> Path:
+    """Write the self-contained MeshCat replay of a run folder.
+
+    Args:
+        run_dir: folder written by ``tpqp run ... --out DIR``.
+        out_path: output file; ``run_dir/replay.html`` by default.
+        robot: the robot of the run; ``Robot.girona500()`` by default.
+        max_fps: keyframes per simulated second, at most.
+        max_keyframes: keyframes in total, at most.
+        path_mode: ``"grow"`` (the end-effector path appears as the tool moves) or ``"whole"``.
+        playback_speed: initial playback speed-up (the GUI's ``timeScale``).
+
+    Returns:
+        the path written.
+
+    Raises:
+        RunFileError: the run folder cannot be read.
+        ConfigurationError: the run's ``q`` does not match the robot.
+    """
+    target = Path(out_path) if out_path is not None else Path(run_dir) / "replay.html"
+    page = replay_html(
+        run_dir,
+        robot,
+        max_fps=max_fps,
+        max_keyframes=max_keyframes,
+        path_mode=path_mode,
+        playback_speed=playback_speed,
+    )
+    target.write_text(page, encoding="utf-8")
+    return target
