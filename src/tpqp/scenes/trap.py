@@ -111,7 +111,7 @@ def trap_layout() -> TrapLayout:
     bounds = (
         np.array(
             [
-                CUP_MOUTH_X,
+                CUP_MOUTH_X - half_wall,  # the roof overhangs the mouth by half a wall
                 CUP_AXIS_Y - CUP_HALF_WIDTH - half_wall,
                 CUP_AXIS_Z - CUP_HALF_HEIGHT - half_wall,
             ]
