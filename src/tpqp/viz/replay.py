@@ -15,7 +15,8 @@ one animation holding every track:
 Long runs are subsampled to at most ``max_fps`` keyframes per simulated second and at most
 ``max_keyframes`` keyframes; boolean tracks are max-pooled over each keyframe's window so a
 short activation is never lost. Key times are simulated seconds (the GUI's time slider reads
-simulated time; ``playback_speed`` sets the initial speed-up).
+simulated time; ``playback_speed`` sets the initial speed-up). ``replay.html#t=12.5`` opens
+the page paused at simulated time 12.5 s.
 """
 
 from __future__ import annotations
@@ -178,6 +179,32 @@ def _scene_center(points: Sequence[np.ndarray]) -> tuple[np.ndarray, float]:
     return 0.5 * (low + high), float(np.max(high - low))
 
 
+def _camera_offset(
+    center: np.ndarray,
+    obstacle_centers: Sequence[np.ndarray],
+    path: np.ndarray,
+    distance: float,
+) -> np.ndarray:
+    """Camera offset (display axes, z up): above the scene, on the side away from the
+    obstacles and turned towards where the path goes (so the vehicle is seen from the front).
+    """
+    horizontal = np.array([0.7, 0.8])  # display (x, y): north-west of the scene by default
+    cells = [c for c in obstacle_centers if len(c)]
+    if cells:
+        away = center - np.concatenate(cells).mean(axis=0)  # NED
+        away_display = np.array([away[0], -away[1]])
+        norm = float(np.linalg.norm(away_display))
+        if norm > 1e-6:
+            side = np.array([-away_display[1], away_display[0]])
+            travel = path[-1] - path[0] if len(path) > 1 else np.zeros(3)
+            if side @ np.array([travel[0], -travel[1]]) < 0.0:
+                side = -side
+            horizontal = (away_display + side) / norm
+            horizontal /= float(np.linalg.norm(horizontal))
+    horizontal = 1.05 * distance * horizontal
+    return np.array([horizontal[0], horizontal[1], 0.7 * distance])
+
+
 def _add_path(
     viewer: Viewer,
     clip_tracks: list[tuple[str, ArrayTrack]],
@@ -300,7 +327,7 @@ def build_replay(
     floor = max([float(np.max(p[:, 2])) for p in [tool, q[:, :3], *all_cells] if len(p)])
     viewer.set_floor(floor + 0.5)
     distance = max(2.5, 0.8 * extent)
-    viewer.set_camera([0.7 * distance, -0.8 * distance, 0.5 * distance])
+    viewer.set_camera(_camera_offset(center, all_cells, tool, distance))
 
     animation = Animation(default_framerate=1)
     for node_name, track in tracks:
@@ -352,6 +379,13 @@ def _status_script(
 (function () {{
   var d = {payload};
   try {{ viewer.animator.mixer.timeScale = {float(playback_speed)}; }} catch (e) {{}}
+  // replay.html#t=12.5 opens paused at simulated time 12.5 s
+  var start = /(?:^#|&)t=([0-9.]+)/.exec(window.location.hash);
+  if (start !== null) {{
+    viewer.animator.pause();
+    viewer.animator.seek(parseFloat(start[1]));
+    viewer.animator.display_progress(parseFloat(start[1]));
+  }}
   var el = document.getElementById("tpqp-status");
   function index(time) {{
     var lo = 0, hi = d.t.length - 1;
