@@ -469,3 +469,28 @@ def test_box_nearest_beyond_the_k_nearest_centres() -> None:
     proximity = ProximityQuery(obstacles, 2.0, 1).query(np.zeros((1, 3)), np.array([0.01]))
     assert proximity.obstacle_index.tolist() == [4]
     assert proximity.distance[0] == pytest.approx(1.05 - half * math.sqrt(3.0) - 0.01)
+
+
+def test_clearance_exclusion_balls(small_map: OctreeMap) -> None:
+    cell = small_map.full_resolution_centers[100]
+    placements = [("ball", coal.Sphere(0.03), pin.SE3(np.eye(3), cell))]
+    assert clearance(small_map, placements).distance < 0.0
+    excluded = clearance(small_map, placements, max_distance=1.0, exclude=[(cell, 0.2)])
+    # brute force over the cells outside the ball
+    kept = small_map.full_resolution_centers
+    kept = kept[np.linalg.norm(kept - cell, axis=1) > 0.2]
+    box = coal.Box(0.04, 0.04, 0.04)
+    sphere_placement = coal.Transform3s(np.eye(3), cell)
+    expected = min(
+        coal.distance(
+            coal.Sphere(0.03), sphere_placement, box, coal.Transform3s(np.eye(3), center),
+            coal.DistanceRequest(), coal.DistanceResult(),
+        )
+        for center in kept
+    )  # fmt: skip
+    assert excluded.distance == pytest.approx(min(expected, 1.0), abs=1e-9)
+    assert excluded.distance > 0.1
+    with pytest.raises(ObstacleError, match="radii"):
+        clearance(small_map, placements, exclude=[(cell, -1.0)])
+    with pytest.raises(ObstacleError, match="centre"):
+        clearance(small_map, placements, exclude=[(np.zeros(2), 1.0)])

@@ -280,3 +280,27 @@ def test_bad_resolution(resolution: float) -> None:
 def test_depth_other_than_16_is_refused() -> None:
     with pytest.raises(DepthError, match="16"):
         OctreeMap.from_points(np.zeros((3, 3)), resolution=0.1, depth=12)
+
+
+def test_is_occupied_matches_octomap_search(real_map: OctreeMap) -> None:
+    tree = real_map.octomap_tree
+    rng = np.random.default_rng(9)
+    low, high = real_map.bounds
+    # points near occupied cells and random points in the bounding box
+    near = real_map.full_resolution_centers[rng.choice(3197, 200)] + rng.uniform(
+        -0.04, 0.04, (200, 3)
+    )
+    points = np.concatenate([near, rng.uniform(low, high, size=(300, 3))])
+    expected = []
+    for point in points:
+        try:
+            expected.append(bool(tree.isNodeOccupied(tree.search(point))))  # type: ignore[attr-defined]
+        except Exception:  # unknown space: null node
+            expected.append(False)
+    found = real_map.is_occupied(points)
+    np.testing.assert_array_equal(found, expected)
+    assert any(expected) and not all(expected)
+    assert real_map.is_occupied(real_map.full_resolution_centers[0]) is True
+    assert real_map.is_occupied(np.array([1e6, 0.0, 0.0])) is False
+    with pytest.raises(OctreeError, match="is_occupied"):
+        real_map.is_occupied(np.array([np.nan, 0.0, 0.0]))

@@ -229,9 +229,17 @@ def test_scene_registry() -> None:
     assert "bop" in SCENES and "nope" not in SCENES
     scene = get_scene("bop")
     assert isinstance(scene, Scene)
-    assert scene.octree_map is bop_structure()
+    assert scene.octree is bop_structure()
     assert scene.layout is bop_layout()
-    assert get_scene("trap").octree_map is trap_structure()
+    np.testing.assert_array_equal(
+        scene.handle_region("valve3")[0], bop_layout().handle_region("valve3")[0]
+    )
+    trap = get_scene("trap")
+    assert trap.octree is trap_structure()
+    with pytest.raises(SceneError, match="no valves"):
+        trap.handle_region("valve1")
+    with pytest.raises(SceneError, match="unknown valve"):
+        scene.handle_region("valve7")
 
 
 @pytest.mark.parametrize("name", ["BOP", "", "valve", None])

@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import math
 import weakref
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Literal, NamedTuple
 
@@ -530,22 +530,30 @@ class ClearanceQuery:
         """The map measured against."""
         return self._map
 
-    def query(self, placements: list[Placement], max_distance: float = 0.5) -> Clearance:
+    def query(
+        self,
+        placements: Sequence[Placement],
+        max_distance: float = 0.5,
+        exclude: Sequence[tuple[npt.ArrayLike, float]] = (),
+    ) -> Clearance:
         """Clearance of the placed geometries (see :class:`ClearanceQuery`).
 
         Args:
             placements: ``(name, coal geometry, pin.SE3 or coal.Transform3s)`` in the world.
             max_distance: distances above this are not computed [m] (returned as a bound).
+            exclude: balls ``(centre (3,), radius)``; cells centred in any of them are ignored
+                (e.g. a valve handle the tool is meant to touch).
 
         Raises:
-            ObstacleError: bad placement type or max_distance < 0.
+            ObstacleError: bad placement type, bad exclusion ball or max_distance < 0.
         """
         if not (math.isfinite(max_distance) and max_distance >= 0):
             raise ObstacleError(f"clearance max_distance must be >= 0, got {max_distance}")
+        balls = _exclusion_balls(exclude)
         best = _NearestCell(max_distance)
         for name, geometry, placement in placements:
             rotation, translation = _rotation_translation(placement)
-            self._measure(name, geometry, rotation, translation, best)
+            self._measure(name, geometry, rotation, translation, best, balls)
         if best.name is None or best.distance > max_distance:
             nan = np.full(3, np.nan)
             return Clearance(float(max_distance), None, nan, nan.copy(), nan.copy(), False)
@@ -561,6 +569,7 @@ class ClearanceQuery:
         rotation: FloatArray,
         translation: FloatArray,
         best: _NearestCell,
+        balls: tuple[FloatArray, FloatArray],
     ) -> None:
         """Lower ``best`` with the exact distance of one geometry if it is smaller."""
         local_center, bounding_radius = _bounding_sphere(geometry)
@@ -570,6 +579,13 @@ class ClearanceQuery:
         if candidates.size == 0:
             return
         cell_centers = self._centers[candidates]
+        ball_centers, ball_radii = balls
+        if ball_radii.size:
+            offsets = cell_centers[:, None, :] - ball_centers[None, :, :]
+            excluded = np.any(np.einsum("ijk,ijk->ij", offsets, offsets) <= ball_radii**2, axis=1)
+            cell_centers = cell_centers[~excluded]
+            if cell_centers.shape[0] == 0:
+                return
         point_distance = _point_signed_distance(geometry, (cell_centers - translation) @ rotation)
         if point_distance is None:
             gap = np.linalg.norm(cell_centers - world_center, axis=1) - bounding_radius
@@ -600,6 +616,24 @@ class ClearanceQuery:
                 best.cell_center = cell_centers[row].copy()
 
 
+def _exclusion_balls(
+    exclude: Sequence[tuple[npt.ArrayLike, float]],
+) -> tuple[FloatArray, FloatArray]:
+    """(b, 3) centres and (b,) radii of the exclusion balls, validated."""
+    if len(exclude) == 0:
+        return np.zeros((0, 3)), np.zeros(0)
+    try:
+        centers = np.array([np.asarray(center, dtype=np.float64) for center, _ in exclude])
+        radii = np.array([float(radius) for _, radius in exclude])
+    except (TypeError, ValueError) as error:
+        raise ObstacleError(f"exclusion balls must be (centre, radius) pairs: {error}") from None
+    if centers.shape != (len(exclude), 3) or not np.all(np.isfinite(centers)):
+        raise ObstacleError(f"exclusion ball centres must be finite (3,) vectors, got {centers}")
+    if not np.all(np.isfinite(radii) & (radii >= 0)):
+        raise ObstacleError(f"exclusion ball radii must be >= 0, got {radii}")
+    return centers, radii
+
+
 class _NearestCell:
     """Running minimum of :meth:`ClearanceQuery.query` (mutable scratch, not exported).
 
@@ -622,7 +656,10 @@ _CLEARANCE_QUERIES: weakref.WeakKeyDictionary[OctreeMap, ClearanceQuery] = (
 
 
 def clearance(
-    octree_map: OctreeMap, placements: list[Placement], max_distance: float = 0.5
+    octree_map: OctreeMap,
+    placements: Sequence[Placement],
+    max_distance: float = 0.5,
+    exclude: Sequence[tuple[npt.ArrayLike, float]] = (),
 ) -> Clearance:
     """Exact signed clearance of placed Coal geometries against the full-resolution map.
 
@@ -636,6 +673,8 @@ def clearance(
             ``RobotState.collision_placements()`` returns them.
         max_distance: beyond this the clearance is reported as ``max_distance``, a lower bound,
             with ``in_range`` False [m].
+        exclude: balls ``(centre, radius)`` whose cells are ignored (intended contact, e.g.
+            :meth:`BopLayout.handle_region` of the valve being turned).
 
     Raises:
         ObstacleError: bad placement or max_distance.
@@ -647,4 +686,4 @@ def clearance(
     if query is None:
         query = ClearanceQuery(octree_map)
         _CLEARANCE_QUERIES[octree_map] = query
-    return query.query(placements, max_distance)
+    return query.query(placements, max_distance, exclude)

@@ -322,6 +322,39 @@ class OctreeMap:
         return coal.makeOctree(self.full_resolution_centers, self._resolution)
 
     # -- queries --------------------------------------------------------------------------------
+    def is_occupied(self, points: npt.ArrayLike) -> bool | npt.NDArray[np.bool_]:
+        """Whether each point lies in an occupied full-resolution cell.
+
+        Args:
+            points: (3,) point or (n, 3) points [m].
+
+        Returns:
+            A bool for one point, a (n,) boolean array for several. Points outside the key range
+            are free.
+
+        Raises:
+            OctreeError: bad shape or NaN.
+        """
+        array = np.asarray(points, dtype=np.float64)
+        single = array.shape == (3,)
+        array = array.reshape(-1, 3) if single else array
+        if array.ndim != 2 or array.shape[1] != 3 or not np.all(np.isfinite(array)):
+            raise OctreeError(
+                f"is_occupied(): points must be finite (3,) or (n, 3), got {points!r}"
+            )
+        keys = np.floor(array * (1.0 / self._resolution)).astype(np.int64) + _KEY_CENTER
+        in_range = np.all((keys >= 0) & (keys < 2 * _KEY_CENTER), axis=1)
+        packed = _pack(np.where(in_range[:, None], keys, 0))
+        occupied_keys = self._full_resolution_keys
+        position = np.minimum(np.searchsorted(occupied_keys, packed), len(occupied_keys) - 1)
+        found = in_range & (occupied_keys[position] == packed)
+        return bool(found[0]) if single else found
+
+    @functools.cached_property
+    def _full_resolution_keys(self) -> IntArray:
+        """Sorted packed keys of the occupied depth-16 cells."""
+        return _pack(_node_indices_at_depth(self._leaf_keys, self._leaf_depths, TREE_DEPTH))
+
     def cell_size(self, depth: int) -> float:
         """Side of a cell at ``depth`` [m]: ``resolution * 2**(16 - depth)``."""
         return self._resolution * float(1 << (TREE_DEPTH - _check_depth(depth)))

@@ -14,6 +14,9 @@ from __future__ import annotations
 from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass
 
+import numpy as np
+import numpy.typing as npt
+
 from tpqp.errors import SceneError
 from tpqp.octree import OctreeMap
 from tpqp.scenes.bop import BopLayout, bop_layout, bop_structure
@@ -28,11 +31,13 @@ __all__ = [
     "bop_layout",
     "bop_structure",
     "get_scene",
+    "load_scene",
     "trap_layout",
     "trap_structure",
 ]
 
 Layout = BopLayout | TrapLayout
+FloatArray = npt.NDArray[np.float64]
 
 
 @dataclass(frozen=True)
@@ -50,8 +55,18 @@ class Scene:
     """A built scene: name, octomap and layout."""
 
     name: str
-    octree_map: OctreeMap
+    octree: OctreeMap
     layout: Layout
+
+    def handle_region(self, valve: str) -> tuple[FloatArray, float]:
+        """Ball (centre, radius) around a valve handle (see :meth:`BopLayout.handle_region`).
+
+        Raises:
+            SceneError: the scene has no valves, or no valve of that name.
+        """
+        if not isinstance(self.layout, BopLayout):
+            raise SceneError(f"scene {self.name!r} has no valves (asked for {valve!r})")
+        return self.layout.handle_region(valve)
 
 
 class _SceneRegistry(Mapping[str, SceneSpec]):
@@ -109,4 +124,8 @@ def get_scene(name: str) -> Scene:
         SceneError: unknown name; the message lists the known scenes.
     """
     spec = SCENES[name]
-    return Scene(name=spec.name, octree_map=spec.structure(), layout=spec.layout())
+    return Scene(name=spec.name, octree=spec.structure(), layout=spec.layout())
+
+
+load_scene = get_scene
+"""Alias of :func:`get_scene`."""
