@@ -234,8 +234,17 @@ def build_replay(
     max_fps: float = 10.0,
     max_keyframes: int = 2000,
     path_mode: str = "grow",
+    viewer: Viewer | None = None,
 ) -> tuple[Viewer, Animation, np.ndarray]:
-    """Build the offline scene and the animation of a run.
+    """Build the scene and the animation of a run.
+
+    Args:
+        run: the run folder's content.
+        robot: the robot of the run.
+        max_fps: keyframes per simulated second, at most.
+        max_keyframes: keyframes in total, at most.
+        path_mode: ``"grow"`` or ``"whole"`` (see :func:`write_replay`).
+        viewer: draw into this viewer (e.g. a live one); a new offline viewer by default.
 
     Returns:
         ``(viewer, animation, keyframes)`` with the animation already sent to the viewer and
@@ -266,7 +275,10 @@ def build_replay(
     cells = _mode_cells(run, marks, modes)
 
     center, extent = _scene_center([tool, q[:, :3], marks.positions])
-    viewer = Viewer(robot, center=center)
+    if viewer is None:
+        viewer = Viewer(robot, center=center)
+    else:
+        viewer.set_center(center)
     tracks: list[tuple[str, ArrayTrack]] = []
 
     # robot geometry

@@ -28,6 +28,7 @@ import subprocess
 import sys
 import time
 from collections.abc import Sequence
+from pathlib import Path
 from types import TracebackType
 from typing import Any
 
@@ -315,8 +316,8 @@ class Viewer:
             self._window = Recorder()
         self.vis = meshcat.Visualizer(window=self._window)
         self.world = self.vis["world"]
-        self.center = np.asarray(center, dtype=float).copy()
-        self.world.set_transform(display_transform(self.center))
+        self.center = np.zeros(3)
+        self.set_center(center)
         visual_model = robot.visual_model
         # the collision geometry is drawn only when the robot has no visual geometry
         collision_model = robot.collision_model if visual_model is None else None
@@ -487,6 +488,24 @@ class Viewer:
             vertexColors=color_array is not None,
         )
         self.node(name).set_object(mg.Line(geometry, material))
+
+    def set_center(self, center: Sequence[float] | np.ndarray) -> None:
+        """Show the world point ``center`` [m] (NED) at the viewer origin (the orbit centre)."""
+        self.center = np.asarray(center, dtype=float).reshape(3).copy()
+        self.world.set_transform(display_transform(self.center))
+
+    def show_run(self, run_dir: str | Path, **options: Any) -> None:
+        """Draw a run folder and play its animation in this viewer (live or offline).
+
+        Args:
+            run_dir: folder written by ``tpqp run ... --out DIR``.
+            options: ``max_fps``, ``max_keyframes``, ``path_mode`` of
+                :func:`tpqp.viz.replay.build_replay`.
+        """
+        from tpqp.report import load_run
+        from tpqp.viz.replay import build_replay
+
+        build_replay(load_run(run_dir), self.robot, viewer=self, **options)
 
     def set_camera(self, offset: Sequence[float] | np.ndarray) -> None:
         """Put the camera at ``offset`` from the scene centre, in display axes (z up)."""
