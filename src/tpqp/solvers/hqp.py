@@ -1,7 +1,6 @@
 """Hierarchical QP: a lexicographic cascade of QPs with native inequalities at every level.
 
-Level :math:`k` (rows :math:`l_k \\le A_k \\dot q \\le u_k`, :math:`m_k` rows) is solved over
-:math:`x = (\\dot q, w)`, :math:`w \\in \\mathbb{R}^{m_k}`:
+Level :math:`k` (rows :math:`l_k \\le A_k \\dot q \\le u_k`) is the QP
 
 .. math::
 
@@ -11,21 +10,40 @@ Level :math:`k` (rows :math:`l_k \\le A_k \\dot q \\le u_k`, :math:`m_k` rows) i
 
 where :math:`w` is the signed violation (0 for a row inside its set) and every higher level is
 kept at its optimum through relaxed bounds :math:`l'_j = \\min(l_j, a_j)`,
-:math:`u'_j = \\max(u_j, a_j)`, :math:`a_j = A_j \\dot q_j^*`. A met inequality keeps its bounds,
-a violated one cannot get worse, an equality row is fixed at :math:`a_j` (equality block, rows
-orthonormalised by an SVD so that rank-deficient stacks stay consistent and independent). The
-optimal slack is unique, so the cascade does not depend on which minimiser a backend returns.
+:math:`u'_j = \\max(u_j, a_j)`, :math:`a_j = A_j \\dot q_j^*`: a met inequality keeps its bounds,
+a violated one cannot get worse, an equality row is fixed at :math:`a_j`. The optimal slack is
+unique, so the cascade does not depend on which minimiser a backend returns.
+
+Implementation (same optimum, better conditioned): the equality rows fixed so far are not passed
+as constraints but eliminated, :math:`\\dot q = \\dot q_{k-1} + Z_{k-1} y` with :math:`Z_{k-1}` an
+orthonormal basis of their null space (exact SVD, absolute rank tolerance, as in the recursion),
+which keeps them at :math:`a_j` by construction even for rank-deficient stacks; the slack of an
+equality row is eliminated too (:math:`w = b - A \\dot q`). Each QP is then
+
+.. math::
+
+    \\min_{y, w_I} \\; \\|\\bar A_E y - e_E\\|^2 + \\|w_I\\|^2 + \\lambda^2 \\|y\\|^2
+    \\quad \\text{s.t.} \\quad l_I \\le A_I \\dot q_{k-1} + \\bar A_I y + w_I \\le u_I,
+    \\quad \\text{relaxed higher inequality rows},
+
+with :math:`\\bar A = A Z_{k-1}`, only inequality constraints. When the null space is exhausted
+(:math:`Z` empty) no QP is solved: the level cannot move :math:`\\dot q`.
 
 With :math:`\\lambda = 0` one last QP, :math:`\\min \\|\\dot q\\|^2` subject to every level's
 relaxed bounds, picks the least-norm lexicographic optimum (the exact recursion's answer for
 equality levels). With :math:`\\lambda > 0` the per-level regularisation is the damped recursion
 and there is no final QP.
 
-Backends: ``"proxsuite"`` uses ``proxsuite.proxqp.dense.QP`` objects cached per problem shape and
-warm-started from their previous result; any other name goes through ``qpsolvers`` (two-sided
-rows split into one-sided ones; backends that need a strictly convex Hessian get
-``regularization`` :math:`\\epsilon \\|\\dot q - \\dot q_{k-1}\\|^2` added when
-:math:`\\lambda = 0`).
+Numerics: relaxed inequality bounds kept since stage :math:`j` are widened by
+``margin * (k - j)`` at stage :math:`k` (default ``1e-9``) so that every stage is strictly
+feasible at the previous solution (active-set backends, and at times ProxQP, report exactly tight
+degenerate constraint sets as infeasible). Backends that need a strictly convex Hessian (daqp,
+quadprog) get :math:`\\epsilon \\|y - y_c\\|^2` when :math:`\\lambda = 0`, with proximal-point
+re-solves (:math:`y_c` = last solution) that remove its bias.
+
+Backends: ``"proxsuite"`` uses ``proxsuite.proxqp.dense.QP`` objects cached per stage and shape
+and warm-started from their previous result; any other name goes through ``qpsolvers``
+(two-sided rows split into one-sided ones).
 """
 
 from __future__ import annotations
@@ -37,21 +55,24 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from tpqp.errors import UnknownBackendError
 from tpqp.levels import FloatArray, Level, check_levels
 from tpqp.solvers.base import Solver, SolveResult, build_result
-from tpqp.solvers.linalg import row_space_basis
+from tpqp.solvers.linalg import null_space_update
 from tpqp.solvers.recursive import SolverSettingsError, check_nonnegative
 
-__all__ = ["HQPSolver", "StageFailedError"]
+__all__ = ["HQPSolver"]
 
 NATIVE_BACKEND = "proxsuite"
 # qpsolvers backends that accept a positive semi-definite Hessian; the others get regularised.
 SEMIDEFINITE_BACKENDS = frozenset(
     {"proxsuite", "proxqp", "osqp", "clarabel", "piqp", "scs", "ecos", "cvxopt", "qpalm", "highs"}
 )
-DEFAULT_REGULARIZATION = 1e-8
+DEFAULT_REGULARIZATION = 1e-6
+DEFAULT_MARGIN = 1e-9
+INNER_ITERATIONS = 50  # ProxQP inner iterations per outer one (bounds the solve time)
 
 
 class StageFailedError(Exception):
@@ -60,56 +81,49 @@ class StageFailedError(Exception):
 
 @dataclass
 class _QP:
-    """Dense QP: min 0.5 x^T H x + g^T x subject to E x = e and lower <= C x <= upper."""
+    """Dense QP: min 0.5 x^T H x + g^T x subject to lower <= C x <= upper."""
 
     H: FloatArray
     g: FloatArray
-    E: FloatArray
-    e: FloatArray
     C: FloatArray
     lower: FloatArray
     upper: FloatArray
 
 
-@dataclass
-class _Fixed:
-    """Constraints that keep the levels solved so far at their optimum."""
+class _HeldRows:
+    """Inequality rows of the levels solved so far, with their relaxed bounds."""
 
-    equality_rows: list[FloatArray]
-    equality_values: list[FloatArray]
-    inequality_rows: list[FloatArray]
-    inequality_lower: list[FloatArray]
-    inequality_upper: list[FloatArray]
+    def __init__(self, n: int) -> None:
+        self.rows = np.zeros((0, n))
+        self.lower = np.zeros(0)
+        self.upper = np.zeros(0)
+        self.stage = np.zeros(0, dtype=np.int_)
 
-    def stacked(self, n: int, rank_tolerance: float) -> tuple[FloatArray, ...]:
-        """``(E, e, C, l, u)`` over ``dq`` with the equality rows orthonormalised."""
-        if self.equality_rows:
-            E, e = row_space_basis(
-                np.vstack(self.equality_rows),
-                np.concatenate(self.equality_values),
-                rank_tolerance,
-            )
-        else:
-            E, e = np.zeros((0, n)), np.zeros(0)
-        if self.inequality_rows:
-            C = np.vstack(self.inequality_rows)
-            lower = np.concatenate(self.inequality_lower)
-            upper = np.concatenate(self.inequality_upper)
-        else:
-            C, lower, upper = np.zeros((0, n)), np.zeros(0), np.zeros(0)
-        return E, e, C, lower, upper
+    def __len__(self) -> int:
+        return int(self.rows.shape[0])
 
-    def keep(self, level: Level, reached: FloatArray) -> None:
-        """Add ``level``'s rows held at the values ``reached = A dq*`` (relaxed bounds)."""
-        equality = level.equality_mask
-        if equality.any():
-            self.equality_rows.append(level.A[equality])
-            self.equality_values.append(reached[equality])
-        inequality = level.inequality_mask & (np.isfinite(level.lower) | np.isfinite(level.upper))
-        if inequality.any():
-            self.inequality_rows.append(level.A[inequality])
-            self.inequality_lower.append(np.minimum(level.lower[inequality], reached[inequality]))
-            self.inequality_upper.append(np.maximum(level.upper[inequality], reached[inequality]))
+    def keep(
+        self, A: FloatArray, lower: FloatArray, upper: FloatArray, reached: FloatArray, stage: int
+    ) -> None:
+        """Hold rows ``lower <= A dq <= upper`` solved at ``stage`` with ``reached = A dq*``."""
+        if A.shape[0]:
+            self.rows = np.vstack((self.rows, A))
+            self.lower = np.concatenate((self.lower, np.minimum(lower, reached)))
+            self.upper = np.concatenate((self.upper, np.maximum(upper, reached)))
+            self.stage = np.concatenate((self.stage, np.full(A.shape[0], stage)))
+
+    def release(self, mask: NDArray[np.bool_]) -> FloatArray:
+        """Drop the rows in ``mask`` (they become fixed equalities); return them."""
+        released = self.rows[mask]
+        keep = ~mask
+        self.rows, self.lower = self.rows[keep], self.lower[keep]
+        self.upper, self.stage = self.upper[keep], self.stage[keep]
+        return released
+
+    def stacked(self, stage: int, margin: float) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """``(C, l, u)`` over ``dq`` for ``stage``, widened by ``margin * (stage - j)``."""
+        widening = margin * (stage - self.stage)
+        return self.rows, self.lower - widening, self.upper + widening
 
 
 def _available_backends() -> list[str]:
@@ -130,16 +144,27 @@ class HQPSolver(Solver):
         damping: :math:`\\lambda \\ge 0`, weight of :math:`\\|\\dot q - \\dot q_{k-1}\\|` per level.
         eps_abs: Absolute accuracy asked of the backend (where it has such a setting).
         max_iter: Iteration cap of every QP (where the backend has one).
-        rank_tolerance: Singular-value cut-off used to orthonormalise the fixed equality rows.
+        rank_tolerance: Absolute singular-value cut-off of the null-space bases of fixed rows.
         regularization: :math:`\\epsilon` added on ``dq`` when :math:`\\lambda = 0` for backends
             that need a strictly convex Hessian; None picks 0 for semi-definite-capable backends
-            and ``1e-8`` for the others (daqp, quadprog...). Its bias is removed by up to
+            and ``1e-6`` for the others (daqp, quadprog...). Its bias is removed by up to
             ``proximal_steps`` proximal-point re-solves centred on the last ``dq``.
         tolerance: Residual below which a level counts as met (reports).
         cache_size: Number of proxsuite QP objects kept (one per stage and shape).
         proximal_steps: Cap on proximal-point re-solves per level (regularised backends only):
             each contracts the regularisation error by
             :math:`\\epsilon / (\\sigma^2 + \\epsilon)`.
+        margin: Widening per stage of the relaxed inequality bounds that hold higher levels (a
+            feasible higher set may then be left by at most ``L * margin``). It keeps every
+            stage strictly feasible: exactly tight, degenerate constraint sets are reported as
+            infeasible by active-set backends (daqp, quadprog) and at times by ProxQP.
+        duality_gap: Absolute duality-gap tolerance of ProxQP (proxsuite and proxqp backends).
+            Without a gap test ProxQP may stop with a nearly active row off by ~1e-5; a gap
+            tolerance of ``eps_abs`` cannot be met on degenerate stages (tight, nearly
+            parallel rows), hence the separate, looser default.
+        freeze_tolerance: With ``damping == 0``, a set-based row whose multiplier exceeds this at
+            the optimum of a stage is active in every optimum of that stage, so it is fixed as an
+            equality (eliminated like equality rows) for the stages below.
 
     Raises:
         UnknownBackendError: ``backend`` is neither proxsuite nor an installed qpsolvers backend.
@@ -156,7 +181,10 @@ class HQPSolver(Solver):
         regularization: float | None = None,
         tolerance: float = 1e-6,
         cache_size: int = 64,
-        proximal_steps: int = 5,
+        proximal_steps: int = 10,
+        margin: float = DEFAULT_MARGIN,
+        duality_gap: float = 1e-7,
+        freeze_tolerance: float = 1e-7,
     ) -> None:
         available = _available_backends()
         if backend not in available:
@@ -176,6 +204,9 @@ class HQPSolver(Solver):
         self.regularization = check_nonnegative("regularization", regularization)
         self.cache_size = max(1, int(cache_size))
         self.proximal_steps = max(0, int(proximal_steps))
+        self.margin = check_nonnegative("margin", margin)
+        self.duality_gap = check_nonnegative("duality_gap", duality_gap, strict=True)
+        self.freeze_tolerance = check_nonnegative("freeze_tolerance", freeze_tolerance, strict=True)
         self._cache: OrderedDict[tuple[object, ...], Any] = OrderedDict()
 
     @property
@@ -188,36 +219,41 @@ class HQPSolver(Solver):
         started = time.perf_counter()
         n = check_levels(levels)
         level_list = list(levels)
-        fixed = _Fixed([], [], [], [], [])
+        held = _HeldRows(n)
         dq = np.zeros(n)
+        basis = np.eye(n)
         iterations, failure = 0, ""
-        weight = self.damping**2 if self.damping > 0.0 else self.regularization
         try:
             for index, level in enumerate(level_list):
                 if level.m == 0:
                     continue
-                label = f"level {index} {level.name!r}"
-                problem = self._level_qp(level, fixed, dq, weight)
-                x, used = self._solve_qp(("level", index), problem, label)
+                set_rows = level.inequality_mask & (
+                    np.isfinite(level.lower) | np.isfinite(level.upper)
+                )
+                fixed = level.A[level.equality_mask]
+                if basis.shape[1]:
+                    y, multipliers, used = self._solve_level(index, level, held, dq, basis)
+                    iterations += used
+                    dq = dq + basis @ y
+                    if self.damping == 0.0 and multipliers.size:
+                        # rows with a non-zero multiplier are active in every optimum of this
+                        # stage (complementarity): fix them like equalities from now on
+                        binding = np.abs(multipliers) > self.freeze_tolerance
+                        frozen_held = held.release(binding[: len(held)])
+                        own_binding = binding[binding.size - int(set_rows.sum()) :]
+                        own = np.zeros(level.m, dtype=bool)
+                        own[np.flatnonzero(set_rows)[own_binding]] = True
+                        set_rows = set_rows & ~own
+                        fixed = np.vstack((fixed, frozen_held, level.A[own]))
+                    if fixed.shape[0]:
+                        basis = null_space_update(fixed, basis, self.rank_tolerance)
+                reached = level.A[set_rows] @ dq
+                held.keep(
+                    level.A[set_rows], level.lower[set_rows], level.upper[set_rows], reached, index
+                )
+            if self.damping == 0.0 and basis.shape[1]:
+                dq, used = self._least_norm(len(level_list), held, dq, basis)
                 iterations += used
-                if self.damping == 0.0 and weight > 0.0:
-                    # proximal-point refinement removes the bias of the regularisation
-                    for _ in range(self.proximal_steps):
-                        problem = self._level_qp(level, fixed, x[:n], weight)
-                        refined, used = self._solve_qp(("level", index), problem, label)
-                        iterations += used
-                        change = float(np.abs(refined - x).max())
-                        x = refined
-                        if change <= self.eps_abs:
-                            break
-                dq = x[:n]
-                fixed.keep(level, level.A @ dq)
-            if self.damping == 0.0 and (fixed.equality_rows or fixed.inequality_rows):
-                E, e, C, lower, upper = fixed.stacked(n, self.rank_tolerance)
-                problem = _QP(np.eye(n), np.zeros(n), E, e, C, lower, upper)
-                x, used = self._solve_qp(("least-norm",), problem, "least-norm stage")
-                iterations += used
-                dq = x
         except StageFailedError as error:
             failure = str(error)
         return build_result(
@@ -230,62 +266,128 @@ class HQPSolver(Solver):
             failure=failure,
         )
 
-    def _level_qp(self, level: Level, fixed: _Fixed, previous: FloatArray, weight: float) -> _QP:
-        """QP of one level over ``x = (dq, w)``."""
-        n, m = level.n, level.m
-        E_fixed, e_fixed, C_fixed, l_fixed, u_fixed = fixed.stacked(n, self.rank_tolerance)
+    def _solve_level(
+        self, index: int, level: Level, held: _HeldRows, dq: FloatArray, basis: FloatArray
+    ) -> tuple[FloatArray, FloatArray, int]:
+        """Step ``y`` (null-space coordinates), constraint multipliers and iterations."""
+        label = f"level {index} {level.name!r}"
+        r = basis.shape[1]
+        set_rows = level.inequality_mask & (np.isfinite(level.lower) | np.isfinite(level.upper))
+        if not set_rows.any():
+            projected = level.A[level.equality_mask] @ basis
+            if not projected.size or np.linalg.norm(projected, 2) <= self.rank_tolerance:
+                # the level lies in the span of the rows above: it cannot move dq (a zero QP
+                # would be ill-posed for some backends)
+                return np.zeros(r), np.zeros(len(held)), 0
+        weight = self.damping**2 if self.damping > 0.0 else self.regularization
+        problem = self._level_qp(index, level, set_rows, held, dq, basis, weight, np.zeros(r))
+        x, multipliers, iterations = self._solve_qp(("level", index), problem, label)
+        if self.damping == 0.0 and weight > 0.0:
+            # proximal-point re-solves centred on the last y remove the regularisation bias
+            for _ in range(self.proximal_steps):
+                problem = self._level_qp(index, level, set_rows, held, dq, basis, weight, x[:r])
+                refined, multipliers, used = self._solve_qp(("level", index), problem, label)
+                iterations += used
+                change = float(np.abs(refined - x).max(initial=0.0))
+                x = refined
+                if change <= self.eps_abs:
+                    break
+        return x[:r], multipliers, iterations
+
+    def _level_qp(
+        self,
+        index: int,
+        level: Level,
+        set_rows: NDArray[np.bool_],
+        held: _HeldRows,
+        dq: FloatArray,
+        basis: FloatArray,
+        weight: float,
+        center: FloatArray,
+    ) -> _QP:
+        """QP of one level over ``x = (y, w_I)``, ``dq_k = dq + basis y``.
+
+        Constraint rows: the held rows first, then the level's own set-based rows.
+        """
+        r = basis.shape[1]
         equality = level.equality_mask
-        inequality = ~equality
-        slack = np.eye(m)
-        H = np.diag(np.concatenate((np.full(n, weight), np.ones(m))))
-        g = np.concatenate((-weight * previous, np.zeros(m)))
-        E = np.block(
-            [[E_fixed, np.zeros((E_fixed.shape[0], m))], [level.A[equality], slack[equality]]]
-        )
-        e = np.concatenate((e_fixed, level.lower[equality]))
+        m_in = int(set_rows.sum())
+        value = level.A @ dq
+        A_eq = level.A[equality] @ basis
+        error_eq = level.lower[equality] - value[equality]
+        H = np.zeros((r + m_in, r + m_in))
+        H[:r, :r] = A_eq.T @ A_eq + weight * np.eye(r)
+        H[r:, r:] = np.eye(m_in)
+        g = np.concatenate((-(A_eq.T @ error_eq) - weight * center, np.zeros(m_in)))
+        C_held, l_held, u_held = held.stacked(index, self.margin)
+        held_value = C_held @ dq
         C = np.block(
-            [[C_fixed, np.zeros((C_fixed.shape[0], m))], [level.A[inequality], slack[inequality]]]
+            [
+                [C_held @ basis, np.zeros((C_held.shape[0], m_in))],
+                [level.A[set_rows] @ basis, np.eye(m_in)],
+            ]
         )
-        lower = np.concatenate((l_fixed, level.lower[inequality]))
-        upper = np.concatenate((u_fixed, level.upper[inequality]))
-        return _QP(H, g, E, e, C, lower, upper)
+        lower = np.concatenate((l_held - held_value, level.lower[set_rows] - value[set_rows]))
+        upper = np.concatenate((u_held - held_value, level.upper[set_rows] - value[set_rows]))
+        return _QP(H, g, C, lower, upper)
+
+    def _least_norm(
+        self, stage: int, held: _HeldRows, dq: FloatArray, basis: FloatArray
+    ) -> tuple[FloatArray, int]:
+        """Least-norm point ``dq + basis y`` that keeps every level at its optimum."""
+        if len(held) == 0:  # closed form: remove the component of dq in range(basis)
+            return dq - basis @ (basis.T @ dq), 0
+        C_held, l_held, u_held = held.stacked(stage, self.margin)
+        held_value = C_held @ dq
+        r = basis.shape[1]
+        problem = _QP(
+            np.eye(r), basis.T @ dq, C_held @ basis, l_held - held_value, u_held - held_value
+        )
+        y, _, used = self._solve_qp(("least-norm",), problem, "least-norm stage")
+        return dq + basis @ y, used
 
     # -- backends -------------------------------------------------------------------------------
     def _solve_qp(
         self, stage: tuple[object, ...], problem: _QP, label: str
-    ) -> tuple[FloatArray, int]:
-        """Solve one QP; return ``(x, iterations)`` or raise StageFailedError naming the stage."""
+    ) -> tuple[FloatArray, FloatArray, int]:
+        """Solve one QP: ``(x, multipliers of the C rows, iterations)``.
+
+        Raises:
+            StageFailedError: the backend failed (message names the stage and the status).
+        """
         if self.backend == NATIVE_BACKEND:
-            x, used = self._solve_proxsuite(stage, problem, label)
+            x, multipliers, used = self._solve_proxsuite(stage, problem, label)
         else:
-            x, used = self._solve_qpsolvers(problem, label)
-        if not np.isfinite(x).all():
+            x, multipliers, used = self._solve_qpsolvers(problem, label)
+        if not (np.isfinite(x).all() and np.isfinite(multipliers).all()):
             raise StageFailedError(f"{label}: {self.backend} returned a non-finite solution")
-        return x, used
+        return x, multipliers, used
 
     def _solve_proxsuite(
         self, stage: tuple[object, ...], problem: _QP, label: str
-    ) -> tuple[FloatArray, int]:
+    ) -> tuple[FloatArray, FloatArray, int]:
         from proxsuite import proxqp
 
-        n_var, n_eq, n_in = problem.H.shape[0], problem.E.shape[0], problem.C.shape[0]
-        key = (*stage, n_var, n_eq, n_in)
-        E = problem.E if n_eq else None
-        e = problem.e if n_eq else None
+        n_var, n_in = problem.H.shape[0], problem.C.shape[0]
+        key = (*stage, n_var, n_in)
         C = problem.C if n_in else None
         lower = problem.lower if n_in else None
         upper = problem.upper if n_in else None
         qp = self._cache.get(key)
         if qp is None:
-            qp = proxqp.dense.QP(n_var, n_eq, n_in)
+            qp = proxqp.dense.QP(n_var, 0, n_in)
             qp.settings.eps_abs = self.eps_abs
             qp.settings.eps_rel = 0.0
             qp.settings.max_iter = self.max_iter
-            qp.settings.max_iter_in = self.max_iter
+            qp.settings.max_iter_in = INNER_ITERATIONS
             qp.settings.verbose = False
             qp.settings.compute_timings = False
+            # without the duality-gap test ProxQP may stop with a nearly-active row off by ~mu_in
+            qp.settings.check_duality_gap = True
+            qp.settings.eps_duality_gap_abs = self.duality_gap
+            qp.settings.eps_duality_gap_rel = 0.0
             qp.settings.initial_guess = proxqp.InitialGuess.EQUALITY_CONSTRAINED_INITIAL_GUESS
-            qp.init(problem.H, problem.g, E, e, C, lower, upper)
+            qp.init(problem.H, problem.g, None, None, C, lower, upper)
             qp.solve()
             qp.settings.initial_guess = proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
             self._cache[key] = qp
@@ -293,7 +395,7 @@ class HQPSolver(Solver):
                 self._cache.popitem(last=False)
         else:
             self._cache.move_to_end(key)
-            qp.update(problem.H, problem.g, E, e, C, lower, upper, update_preconditioner=True)
+            qp.update(problem.H, problem.g, None, None, C, lower, upper, update_preconditioner=True)
             qp.solve()
         info = qp.results.info
         if info.status != proxqp.QPSolverOutput.PROXQP_SOLVED:
@@ -308,9 +410,11 @@ class HQPSolver(Solver):
                     f"{label}: proxsuite status {info.status.name} after {info.iter} iterations "
                     f"(max_iter = {self.max_iter})"
                 )
-        return np.array(qp.results.x, dtype=np.float64), int(info.iter)
+        x = np.array(qp.results.x, dtype=np.float64)
+        multipliers = np.array(qp.results.z, dtype=np.float64) if n_in else np.zeros(0)
+        return x, multipliers, int(info.iter)
 
-    def _solve_qpsolvers(self, problem: _QP, label: str) -> tuple[FloatArray, int]:
+    def _solve_qpsolvers(self, problem: _QP, label: str) -> tuple[FloatArray, FloatArray, int]:
         import qpsolvers
 
         upper_rows = np.isfinite(problem.upper)
@@ -322,8 +426,6 @@ class HQPSolver(Solver):
             problem.g,
             G if G.shape[0] else None,
             h if G.shape[0] else None,
-            problem.E if problem.E.shape[0] else None,
-            problem.e if problem.E.shape[0] else None,
         )
         try:
             solution = qpsolvers.solve_problem(qp, solver=self.backend, **self._backend_settings())
@@ -333,7 +435,13 @@ class HQPSolver(Solver):
             ) from None
         if not solution.found or solution.x is None:
             raise StageFailedError(f"{label}: {self.backend} found no solution")
-        return np.asarray(solution.x, dtype=np.float64), 1
+        multipliers = np.zeros(problem.C.shape[0])
+        if solution.z is not None and np.size(solution.z) == G.shape[0]:
+            z = np.asarray(solution.z, dtype=np.float64)
+            count = int(upper_rows.sum())
+            multipliers[upper_rows] += z[:count]
+            multipliers[lower_rows] -= z[count:]
+        return np.asarray(solution.x, dtype=np.float64), multipliers, 1
 
     def _backend_settings(self) -> dict[str, Any]:
         """Accuracy and iteration caps in each qpsolvers backend's own vocabulary."""
@@ -347,5 +455,12 @@ class HQPSolver(Solver):
                 "polishing": True,
             }
         if self.backend == "proxqp":
-            return {"max_iter": self.max_iter, "eps_abs": self.eps_abs, "eps_rel": 0.0}
+            return {
+                "max_iter": self.max_iter,
+                "eps_abs": self.eps_abs,
+                "eps_rel": 0.0,
+                "check_duality_gap": True,
+                "eps_duality_gap_abs": self.duality_gap,
+                "eps_duality_gap_rel": 0.0,
+            }
         return {}

@@ -19,7 +19,7 @@ import numpy as np
 
 from tpqp.levels import FloatArray
 
-__all__ = ["prioritized_step", "row_space_basis"]
+__all__ = ["null_space_update", "prioritized_step"]
 
 
 def prioritized_step(
@@ -62,17 +62,14 @@ def prioritized_step(
     return null_basis @ coordinates, null_basis @ Vt[rank:].T
 
 
-def row_space_basis(
-    A: FloatArray, values: FloatArray, rank_tolerance: float
-) -> tuple[FloatArray, FloatArray]:
-    """Orthonormal rows equivalent to the consistent system :math:`A x = a`.
+def null_space_update(J: FloatArray, null_basis: FloatArray, rank_tolerance: float) -> FloatArray:
+    """Basis of :math:`\\{Z y : J Z y = 0\\}`: ``Z V_0`` from the SVD of :math:`J Z`.
 
-    With :math:`A = U S V^T` of rank :math:`r`, returns :math:`(V_r^T, S_r^{-1} U_r^T a)`: the
-    same affine set when the system is consistent, with linearly independent rows (needed by
-    active-set QP backends and better conditioned for all).
+    Singular values at or below ``rank_tolerance`` (absolute) count as zero, as in
+    :func:`prioritized_step`.
     """
-    if A.shape[0] == 0:
-        return A, values
-    U, s, Vt = np.linalg.svd(A, full_matrices=False)
+    if null_basis.shape[1] == 0 or J.shape[0] == 0:
+        return null_basis
+    _, s, Vt = np.linalg.svd(J @ null_basis, full_matrices=True)
     rank = int(np.count_nonzero(s > rank_tolerance))
-    return Vt[:rank], (U[:, :rank].T @ values) / s[:rank]
+    return null_basis @ Vt[rank:].T
