@@ -47,6 +47,7 @@ PairGeometry = tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]
 PairFunction = Callable[[FloatArray, FloatArray, FloatArray, float], PairGeometry]
 
 _DEGENERATE_NORMAL = np.array([0.0, 0.0, -1.0])  # used when p_S == p_O: world up (NED)
+_LARGE_SEARCH = 1.0  # [m] clearance caps above this are first tightened with a k-NN bound
 
 
 class ObstacleError(TpqpError, ValueError):
@@ -243,15 +244,17 @@ def sphere_box_pairs(
 class ProximityQuery:
     """Nearby obstacles of a set of safety spheres; built once per obstacle set.
 
-    Method (chosen by measurement, see the module's tests and the scene report): a
-    ``scipy.spatial.cKDTree`` over the obstacle centres gives, in one call for all spheres,
-    the candidates whose centre is within :math:`\\varrho_j + a + \\rho` of sphere j (a =
-    activation distance). Both obstacle kinds fit in their tolerance sphere, so this ball
-    contains every obstacle within the activation distance. Exact distances of the candidate
-    pairs are then computed with numpy, pairs beyond the activation distance are dropped, and
-    the ``max_per_sphere`` nearest are kept for each sphere. For a few hundred obstacles this
-    takes tens of microseconds; Coal's broad phase costs more per call from Python and a Coal
-    OcTree distance is wrong on overlap (see ``docs`` of :func:`clearance`).
+    Method: a ``scipy.spatial.cKDTree`` over the obstacle centres, built here once; a query
+    is one k-nearest-neighbour call for all spheres (k = ``max_per_sphere``, 4x that for
+    boxes) bounded by the search radius :math:`\\varrho_j + a + \\rho` (a = activation
+    distance; both obstacle kinds fit in their tolerance sphere, so nothing beyond it can be
+    within a), then exact distances of the (s, k) candidates in numpy. Measured on the BOP
+    (2 cores, medians): 3 spheres vs the 200 mode-1 cells 60 us, 11 spheres vs 914 mode-2
+    cells 75 us (spheres) / 110-140 us (boxes). Alternatives measured and rejected: a ball
+    query returning index lists (250-300 us in mode 2, Python lists of hundreds of
+    candidates), numpy brute force over all cells (about 300 us in mode 2, grows with the
+    map); a Coal broad-phase manager or a Coal ``OcTree`` costs a Python call per pair or
+    per sphere and Coal's OcTree distance is wrong on overlap (see :func:`clearance`).
 
     Args:
         obstacles: the obstacle set (may be empty).
@@ -510,7 +513,10 @@ class ClearanceQuery:
     3. exact: ``coal.distance`` (GJK/EPA, signed) of :math:`G` against the cell boxes in order
        of increasing lower bound, stopping when the lower bound exceeds the best distance.
 
-    Non-primitive geometries use the bounding-sphere lower bound only (slower, still exact).
+    When the cap is above 1 m, the 16 nearest cell centres first give an upper bound that
+    shrinks the broad-phase ball. Non-primitive geometries use the bounding-sphere lower bound
+    only (slower, still exact). Measured on the BOP: 12 robot-sized primitives at the valve
+    standoff 0.4-0.5 ms, nothing within the cap 0.1 ms.
     A negative clearance is the deepest penetration into a single cell box (at most half a
     cell), not into the union of cells; it flags a collision either way.
     """
@@ -574,6 +580,12 @@ class ClearanceQuery:
         """Lower ``best`` with the exact distance of one geometry if it is smaller."""
         local_center, bounding_radius = _bounding_sphere(geometry)
         world_center = rotation @ local_center + translation
+        if best.bound > _LARGE_SEARCH:  # tighten a loose cap with the nearest few cells first
+            _, nearest = self._tree.query(world_center, k=min(16, len(self._centers)))
+            nearest_centers = self._centers[np.atleast_1d(nearest)]
+            upper = _point_signed_distance(geometry, (nearest_centers - translation) @ rotation)
+            if upper is not None:
+                best.bound = min(best.bound, float(upper.min()))
         search = bounding_radius + best.bound + self._half_diagonal
         candidates = np.asarray(self._tree.query_ball_point(world_center, search), dtype=np.intp)
         if candidates.size == 0:
@@ -665,7 +677,9 @@ def clearance(
 
     The acceleration structure is built on the first call for a map and reused (see
     :class:`ClearanceQuery` for the method). Coal's own ``distance`` against a ``coal.OcTree``
-    is not used: it is wrong when the shapes overlap and slow when they are far apart.
+    is not used: measured on the BOP, a 0.1 m sphere centred on the panel face gets -0.007 m
+    (exact: -0.1 m against the cell box it is in), a 0.05 m sphere on the ram-body wall
+    -0.000 m (exact -0.05 m), and a query 3 m away takes 1-4 ms.
 
     Args:
         octree_map: the map (its depth-16 cells are the obstacles).
