@@ -57,7 +57,7 @@ class ObstacleError(TpqpError, ValueError):
 # ================================================================================================
 # obstacle sets
 # ================================================================================================
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class ObstacleSet:
     """Obstacles of one size: tolerance spheres or exact boxes around cell centres.
 

@@ -121,7 +121,8 @@ class OctreeMap:
     """An occupancy octree (OctoMap) with vectorised depth queries.
 
     Build one with :meth:`from_points` or :meth:`from_bt`; the constructor takes an
-    ``octomap.OcTree`` that is already max-likelihood (as read from a ``.bt`` file).
+    ``octomap.OcTree`` and converts it in place to max-likelihood and prunes it (what OctoMap
+    does before writing a ``.bt`` file), so that ``from_bt(to_bt(m))`` has the same leaves.
 
     The occupied leaves are extracted once at construction as integer OctoMap keys and depths;
     :meth:`cells` caches its answer per depth. Raises :class:`OctreeError` for a map without
@@ -132,7 +133,8 @@ class OctreeMap:
         """Wrap an ``octomap.OcTree``.
 
         Args:
-            tree: an ``octomap.OcTree`` (max-likelihood, inner occupancy up to date).
+            tree: an ``octomap.OcTree`` with inner occupancy up to date (it is converted to
+                max-likelihood and pruned in place).
             source: where the map came from, used in error messages.
 
         Raises:
@@ -147,6 +149,9 @@ class OctreeMap:
         keys: list[tuple[int, int, int]] = []
         depths: list[int] = []
         if tree.size() > 0:  # type: ignore[attr-defined]
+            # max-likelihood + prune in place, as OctoMap does before writing a .bt file (the
+            # bytes are discarded): the leaves below are then those of the file to_bt writes
+            tree.writeBinary()  # type: ignore[attr-defined]
             is_occupied = tree.isNodeOccupied  # type: ignore[attr-defined]
             for leaf in tree.begin_leafs():  # type: ignore[attr-defined]
                 if is_occupied(leaf):
@@ -175,9 +180,8 @@ class OctreeMap:
         """Occupancy map with every cell that holds at least one point marked occupied.
 
         Points are binned on the OctoMap key grid, :math:`k = \\lfloor x / r \\rfloor + 2^{15}`;
-        each distinct cell is set occupied once, then the tree is converted to max-likelihood
-        and pruned exactly as OctoMap does before writing a ``.bt`` file, so that
-        ``from_bt(to_bt(m))`` has the same leaves as ``m``.
+        each distinct cell is set occupied once (at its centre, so the library bins it in the
+        same cell), then the tree is converted to max-likelihood and pruned (see the class).
 
         Args:
             points: (n, 3) points in the map frame [m].
@@ -214,7 +218,6 @@ class OctreeMap:
         tree = octomap.OcTree(float(resolution))
         tree.updateNodes(cell_centers, True, True)
         tree.updateInnerOccupancy()
-        tree.writeBinary()  # max-likelihood + prune in place (the bytes are discarded)
         return cls(tree, source=f"<{len(unique_keys)}-cell point cloud>")
 
     @classmethod

@@ -304,7 +304,7 @@ def bop_structure() -> OctreeMap:
 # ================================================================================================
 # layout
 # ================================================================================================
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class BopLayout:
     """Named places of the BOP scene (world frame NED) [m].
 

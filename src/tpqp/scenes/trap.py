@@ -42,7 +42,7 @@ GOAL = (9.5, 0.0, 0.0)
 DETOUR_Y = 5.0  # going around the east wall: |y| >= 2.4 + 1.7 keeps mode-1 spheres clear
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class TrapLayout:
     """Named places of the trap scene (world frame NED) [m].
 
