@@ -82,6 +82,14 @@ class SolveResult:
         return self.status == STATUS_OPTIMAL
 
 
+def _safe_norm(vector: FloatArray) -> float:
+    """Euclidean norm without overflow of the squares (rows scaled up to ~1e300)."""
+    largest = float(np.abs(vector).max(initial=0.0))
+    if largest == 0.0 or not np.isfinite(largest):
+        return largest
+    return largest * float(np.linalg.norm(vector / largest))
+
+
 def active_rows(level: Level, dq: FloatArray, tolerance: float) -> BoolArray:
     """Inequality rows of ``level`` that are violated or within ``tolerance`` of a finite bound."""
     value = level.A @ dq
@@ -122,7 +130,7 @@ def build_result(
     unmet_level: int | None = None
     unmet_by = 0.0
     for index, level in enumerate(levels):
-        residual = float(np.linalg.norm(level.violation(solution)))
+        residual = _safe_norm(level.violation(solution))
         active = active_rows(level, solution, tolerance)
         active.setflags(write=False)
         satisfied = residual <= tolerance

@@ -162,9 +162,10 @@ class HQPSolver(Solver):
             Without a gap test ProxQP may stop with a nearly active row off by ~1e-5; a gap
             tolerance of ``eps_abs`` cannot be met on degenerate stages (tight, nearly
             parallel rows), hence the separate, looser default.
-        freeze_tolerance: With ``damping == 0``, a set-based row whose multiplier exceeds this at
-            the optimum of a stage is active in every optimum of that stage, so it is fixed as an
-            equality (eliminated like equality rows) for the stages below.
+        freeze_tolerance: A set-based row whose multiplier exceeds this at the optimum of a stage
+            is fixed as an equality (eliminated like equality rows) for the stages below. With
+            ``damping == 0`` this is exact (such a row is active in every optimum of the stage);
+            with damping it keeps binding rows on their border, as the recursion does.
 
     Raises:
         UnknownBackendError: ``backend`` is neither proxsuite nor an installed qpsolvers backend.
@@ -235,9 +236,11 @@ class HQPSolver(Solver):
                     y, multipliers, used = self._solve_level(index, level, held, dq, basis)
                     iterations += used
                     dq = dq + basis @ y
-                    if self.damping == 0.0 and multipliers.size:
+                    if multipliers.size:
                         # rows with a non-zero multiplier are active in every optimum of this
-                        # stage (complementarity): fix them like equalities from now on
+                        # stage (complementarity): fix them like equalities from now on (with
+                        # damping this is a choice, as in the recursion: lower levels may not
+                        # move a binding row back inside its set; it removes degenerate stages)
                         binding = np.abs(multipliers) > self.freeze_tolerance
                         frozen_held = held.release(binding[: len(held)])
                         own_binding = binding[binding.size - int(set_rows.sum()) :]
