@@ -163,3 +163,16 @@ def test_nearly_singular_stack_stays_bounded(solver: Solver) -> None:
     assert np.linalg.norm(result.dq) < 10.0
     if getattr(solver, "damping", 0.0) == 0.0:
         assert result.levels[0].residual < 1e-6
+
+
+@pytest.mark.parametrize("damping", [0.0, 0.1])
+def test_cached_warm_started_qps_give_the_same_answer_as_fresh_ones(damping: float) -> None:
+    """ProxQP objects are cached per stage and shape and warm-started: results must not depend
+    on what was solved before."""
+    shared = HQPSolver(damping=damping)
+    stacks = [hierarchy(seed) for seed in (1, 2, 1, 3, 2)]
+    for levels in stacks:
+        reused = shared.solve(levels)
+        fresh = HQPSolver(damping=damping).solve(levels)
+        assert reused.success and fresh.success
+        np.testing.assert_allclose(reused.dq, fresh.dq, atol=1e-7)

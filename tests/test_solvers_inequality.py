@@ -288,3 +288,19 @@ def test_state_outside_its_set_is_brought_back_to_the_border() -> None:
     for kind in ("recursive", "proxsuite"):
         result = solver(kind).solve([recover, task])
         np.testing.assert_allclose(result.dq, [0.3, -1.3, 0.0], atol=1e-7, err_msg=kind)
+
+
+def test_difference_near_singular_task() -> None:
+    """sigma = 1e-6 is above the rank tolerance: the exact recursion and ProxQP invert it (a
+    1e6 step); a regularised backend (daqp, epsilon = 1e-6) behaves like a small damping there;
+    damping gives the same bounded answer in both solvers."""
+    A = np.array([[1.0, 0.0, 0.0], [1.0, 1e-6, 0.0]])
+    task = [Level.equality(A, [1.0, 2.0], name="task")]
+    exact = [solver("recursive").solve(task).dq, solver("proxsuite").solve(task).dq]
+    for dq in exact:
+        np.testing.assert_allclose(dq, [1.0, 1e6, 0.0], rtol=1e-6)
+    regularised = solver("daqp").solve(task)
+    assert regularised.success and np.linalg.norm(regularised.dq) < 10.0
+    damped = [solver(kind, 0.01).solve(task).dq for kind in ("recursive", "proxsuite")]
+    np.testing.assert_allclose(damped[0], damped[1], atol=1e-7)
+    assert np.linalg.norm(damped[0]) < 2.0

@@ -377,6 +377,7 @@ class HQPSolver(Solver):
         lower = problem.lower if n_in else None
         upper = problem.upper if n_in else None
         qp = self._cache.get(key)
+        warm = qp is not None
         if qp is None:
             qp = proxqp.dense.QP(n_var, 0, n_in)
             qp.settings.eps_abs = self.eps_abs
@@ -402,7 +403,7 @@ class HQPSolver(Solver):
             qp.solve()
         info = qp.results.info
         if info.status != proxqp.QPSolverOutput.PROXQP_SOLVED:
-            if qp.settings.initial_guess == proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT:
+            if warm:
                 # a stale warm start can stall ProxQP: retry once from scratch before failing
                 qp.settings.initial_guess = proxqp.InitialGuess.EQUALITY_CONSTRAINED_INITIAL_GUESS
                 qp.solve()
