@@ -1,0 +1,631 @@
+"""Robot model (Pinocchio) with a mobile base, and immutable kinematic states.
+
+A :class:`Robot` wraps a Pinocchio model loaded from a URDF with one of three base joints:
+
+* ``"planar4"``: the GIRONA 500 base, a composite joint of translations along x, y, z and a
+  rotation about z (yaw), so :math:`q = [x, y, z, \\psi, q_1 \\dots q_n]` with ``nq = nv``;
+* ``"free"``: a free-flyer (``nq = 7``, ``nv = 6`` for the base, quaternion orientation);
+* ``"fixed"``: no base joint, the URDF root is the world.
+
+A :class:`RobotState` holds one configuration and runs forward kinematics, joint Jacobians and
+frame placements once, on construction; every query after that is a read.
+
+Frames follow the project's convention: world NED, Jacobians ``LOCAL_WORLD_ALIGNED`` with the
+linear rows first,
+
+.. math:: \\begin{bmatrix} v \\\\ \\omega \\end{bmatrix} = J(q)\\,\\dot q .
+"""
+
+from __future__ import annotations
+
+import difflib
+import importlib.util
+import math
+import sys
+import xml.etree.ElementTree as ET
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Literal
+
+import numpy as np
+import pinocchio as pin
+
+from tpqp.errors import ConfigurationError, ModelFileError, SphereModeError, UnknownFrameError
+
+if TYPE_CHECKING:
+    import coal
+
+    from tpqp.spheres import SphereSet
+
+__all__ = [
+    "BaseKind",
+    "Robot",
+    "RobotState",
+    "WorkspaceBox",
+    "example_robot_urdf",
+    "GIRONA500_BASE_VELOCITY",
+    "DEFAULT_JOINT_VELOCITY",
+]
+
+BaseKind = Literal["planar4", "fixed", "free"]
+
+#: GIRONA 500 controller limits (cola2 ``controller.yaml``): x, y, z [m/s], yaw [rad/s].
+GIRONA500_BASE_VELOCITY = np.array([0.5, 0.25, 0.4, 0.3])
+#: Free-flyer base default: the GIRONA linear limits and 0.3 rad/s about every axis.
+FREE_BASE_VELOCITY = np.array([0.5, 0.25, 0.4, 0.3, 0.3, 0.3])
+#: Joint velocity [rad/s or m/s] used when a URDF joint has no positive finite ``velocity``.
+DEFAULT_JOINT_VELOCITY = 1.0
+
+_PLANAR4_DOF_NAMES = ("base_x", "base_y", "base_z", "base_yaw")
+_FREE_DOF_NAMES = ("base_x", "base_y", "base_z", "base_rx", "base_ry", "base_rz")
+_ROOT_JOINT_NAME = "base"
+_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+#: Limits beyond this magnitude are Pinocchio's "no limit" (it stores +-max float).
+_UNBOUNDED = 1e10
+
+
+@dataclass(frozen=True)
+class WorkspaceBox:
+    """Box of allowed base positions (world NED) and the allowed yaw range.
+
+    The defaults, :math:`x, y \\in [-20, 20]` m, :math:`z \\in [-10, 6]` m (z down: 10 m above
+    and 6 m below the origin, the scenario seabed being at z = +5) and
+    :math:`\\psi \\in [-2\\pi, 2\\pi]`, are generous bounds that make every base coordinate
+    finite so that joint-limit tasks and random sampling are well defined; scenes pass their
+    own box.
+
+    Attributes:
+        lower: Lower corner (x, y, z) [m].
+        upper: Upper corner (x, y, z) [m].
+        yaw: Yaw range (lower, upper) [rad] (used by the ``planar4`` base only).
+    """
+
+    lower: tuple[float, float, float] = (-20.0, -20.0, -10.0)
+    upper: tuple[float, float, float] = (20.0, 20.0, 6.0)
+    yaw: tuple[float, float] = (-2.0 * math.pi, 2.0 * math.pi)
+
+    def __post_init__(self) -> None:
+        lower = np.asarray(self.lower, dtype=float)
+        upper = np.asarray(self.upper, dtype=float)
+        yaw = np.asarray(self.yaw, dtype=float)
+        if lower.shape != (3,) or upper.shape != (3,) or yaw.shape != (2,):
+            raise ConfigurationError(
+                "workspace box needs lower and upper of 3 values and yaw of 2 values, got "
+                f"shapes {lower.shape}, {upper.shape}, {yaw.shape}"
+            )
+        bounds = np.concatenate([lower, upper, yaw])
+        if not np.all(np.isfinite(bounds)):
+            raise ConfigurationError(f"workspace box has non-finite bounds: {bounds.tolist()}")
+        if np.any(lower >= upper) or yaw[0] >= yaw[1]:
+            raise ConfigurationError(
+                f"workspace box needs lower < upper on every axis, got lower={lower.tolist()}, "
+                f"upper={upper.tolist()}, yaw={yaw.tolist()}"
+            )
+
+
+def _site_package_dirs() -> list[Path]:
+    """Folders where pip-installed packages live (for the example-robot-data wheel)."""
+    folders: list[Path] = []
+    spec = importlib.util.find_spec("pinocchio")
+    if spec is not None and spec.origin is not None:
+        # .../site-packages/cmeel.prefix/lib/pythonX.Y/site-packages/pinocchio/__init__.py
+        for parent in Path(spec.origin).resolve().parents:
+            if parent.name == "cmeel.prefix":
+                folders.append(parent.parent)
+                break
+    folders += [Path(p) for p in sys.path if p.endswith("site-packages")]
+    return folders
+
+
+def example_robot_urdf(name: str) -> tuple[Path, Path]:
+    """Locate a URDF shipped by the ``example-robot-data`` wheel.
+
+    The wheel installs ``<site-packages>/cmeel.prefix/share/example-robot-data/robots`` and no
+    Python loader. URDF ``package://example-robot-data/...`` URIs resolve with the ``share``
+    folder as package dir.
+
+    Args:
+        name: ``"panda"``, ``"ur5"`` (and the other names below) or ``"<folder>/<file>"`` relative
+            to the ``robots`` folder, e.g. ``"ur_description/urdf/ur10_robot.urdf"``.
+
+    Returns:
+        ``(urdf_path, package_dir)``.
+
+    Raises:
+        ModelFileError: If the wheel or the URDF cannot be found.
+    """
+    known = {
+        "panda": "panda_description/urdf/panda.urdf",
+        "ur3": "ur_description/urdf/ur3_robot.urdf",
+        "ur5": "ur_description/urdf/ur5_robot.urdf",
+        "ur10": "ur_description/urdf/ur10_robot.urdf",
+    }
+    relative = known.get(name, name)
+    for folder in _site_package_dirs():
+        share = folder / "cmeel.prefix" / "share"
+        candidate = share / "example-robot-data" / "robots" / relative
+        if candidate.is_file():
+            return candidate, share
+    raise ModelFileError(
+        f"example-robot-data URDF {relative!r} (robot {name!r}) not found; known short names: "
+        f"{sorted(known)}; is the example-robot-data wheel installed?"
+    )
+
+
+def _check_urdf_text(path: Path) -> None:
+    """Raise :class:`ModelFileError` unless ``path`` is a readable XML file with a <robot>."""
+    if not path.is_file():
+        raise ModelFileError(f"URDF file not found: {path}")
+    try:
+        root = ET.parse(path).getroot()
+    except (ET.ParseError, OSError, UnicodeDecodeError) as exc:
+        raise ModelFileError(f"URDF file {path} is not valid XML: {exc}") from exc
+    if root.tag != "robot":
+        raise ModelFileError(f"URDF file {path} has root element <{root.tag}>, expected <robot>")
+    if root.find("link") is None:
+        raise ModelFileError(f"URDF file {path} declares no <link>")
+
+
+def _root_joint(base: str) -> Any:
+    """The Pinocchio root joint of a base kind (None for a fixed base)."""
+    if base == "planar4":
+        composite = pin.JointModelComposite()
+        for axis_joint in (
+            pin.JointModelPX(),
+            pin.JointModelPY(),
+            pin.JointModelPZ(),
+            pin.JointModelRZ(),
+        ):
+            composite.addJoint(axis_joint)
+        return composite
+    if base == "free":
+        return pin.JointModelFreeFlyer()
+    if base == "fixed":
+        return None
+    raise ConfigurationError(f"unknown base kind {base!r}; expected 'planar4', 'fixed' or 'free'")
+
+
+def _build_models(
+    path: Path, base: str, package_dirs: Sequence[str | Path] | None
+) -> tuple[pin.Model, pin.GeometryModel, pin.GeometryModel]:
+    """Parse the URDF into a model and its collision and visual geometry (same root joint)."""
+    root_joint = _root_joint(base)
+    dirs = [str(d) for d in package_dirs] if package_dirs is not None else []
+    try:
+        if root_joint is None:
+            model = pin.buildModelFromUrdf(str(path))
+        else:
+            model = pin.buildModelFromUrdf(str(path), root_joint, _ROOT_JOINT_NAME)
+        collision = pin.buildGeomFromUrdf(model, str(path), pin.GeometryType.COLLISION, None, dirs)
+        visual = pin.buildGeomFromUrdf(model, str(path), pin.GeometryType.VISUAL, None, dirs)
+    except (ValueError, RuntimeError, OSError, IndexError) as exc:
+        raise ModelFileError(f"Pinocchio could not parse URDF {path}: {exc}") from exc
+    return model, collision, visual
+
+
+def _as_vector(values: Any, size: int, what: str) -> np.ndarray:
+    """Float copy of ``values`` checked to be a finite vector of ``size`` entries."""
+    try:
+        vector = np.array(values, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ConfigurationError(f"{what} is not a numeric vector: {exc}") from exc
+    if vector.ndim != 1 or vector.size != size:
+        raise ConfigurationError(f"{what} must have shape ({size},), got {vector.shape}")
+    bad = np.flatnonzero(~np.isfinite(vector))
+    if bad.size:
+        raise ConfigurationError(f"{what} has non-finite entries at indices {bad.tolist()}")
+    return vector
+
+
+class Robot:
+    """A Pinocchio robot with a mobile base, limits and collision geometry.
+
+    Build with :meth:`girona500` or :meth:`from_urdf`. The Robot owns its Pinocchio model; it
+    never attaches attributes to it. Position limits of the base come from a
+    :class:`WorkspaceBox`; velocity limits of the base from :data:`GIRONA500_BASE_VELOCITY`
+    (``planar4``) or :data:`FREE_BASE_VELOCITY` (``free``), those of the joints from the URDF
+    ``<limit velocity>`` (falling back to :data:`DEFAULT_JOINT_VELOCITY`).
+    """
+
+    def __init__(
+        self,
+        urdf_path: Path,
+        base: BaseKind,
+        model: pin.Model,
+        collision_model: pin.GeometryModel,
+        visual_model: pin.GeometryModel,
+        workspace: WorkspaceBox,
+        velocity_limit: np.ndarray | None,
+    ) -> None:
+        """Assemble a robot from parsed models (use :meth:`from_urdf` instead)."""
+        self._urdf_path = urdf_path
+        self._base: BaseKind = base
+        self._model = model
+        self._collision_model = collision_model
+        self._visual_model = visual_model
+        self._workspace = workspace
+        self._frame_ids: dict[str, int] = {}
+        for frame_id, frame in enumerate(model.frames):
+            self._frame_ids.setdefault(frame.name, frame_id)
+        self._sphere_cache: dict[int, SphereSet] = {}
+
+        lower = np.array(model.lowerPositionLimit, dtype=float)
+        upper = np.array(model.upperPositionLimit, dtype=float)
+        box_lower = np.asarray(workspace.lower, dtype=float)
+        box_upper = np.asarray(workspace.upper, dtype=float)
+        if base == "planar4":
+            lower[:4] = [*box_lower, workspace.yaw[0]]
+            upper[:4] = [*box_upper, workspace.yaw[1]]
+            base_names: tuple[str, ...] = _PLANAR4_DOF_NAMES
+            base_velocity: np.ndarray = GIRONA500_BASE_VELOCITY
+        elif base == "free":
+            lower[:7] = [*box_lower, -1.0, -1.0, -1.0, -1.0]
+            upper[:7] = [*box_upper, 1.0, 1.0, 1.0, 1.0]
+            base_names = _FREE_DOF_NAMES
+            base_velocity = FREE_BASE_VELOCITY
+        else:
+            base_names = ()
+            base_velocity = np.zeros(0)
+        self._lower = lower
+        self._upper = upper
+        # The Robot built this model itself: keeping its limit vectors in sync lets Pinocchio
+        # helpers (randomConfiguration, viewers) see the same bounds.
+        model.lowerPositionLimit = lower.copy()
+        model.upperPositionLimit = upper.copy()
+
+        first_urdf_joint = 1 if base == "fixed" else 2  # joint 1 is the base joint otherwise
+        joint_names = [
+            str(model.names[j])
+            for j in range(first_urdf_joint, model.njoints)
+            for _ in range(model.joints[j].nv)
+        ]
+        self._dof_names = [*base_names, *joint_names]
+
+        if velocity_limit is None:
+            joints_velocity = np.array(model.velocityLimit[len(base_names) :], dtype=float)
+            unusable = ~np.isfinite(joints_velocity) | (joints_velocity <= 0.0)
+            joints_velocity[unusable] = DEFAULT_JOINT_VELOCITY
+            velocity = np.concatenate([base_velocity, joints_velocity])
+        else:
+            velocity = _as_vector(velocity_limit, model.nv, "velocity_limit")
+            if np.any(velocity <= 0.0):
+                raise ConfigurationError(
+                    f"velocity_limit must be positive, got {velocity.tolist()}"
+                )
+        self._velocity_limit = velocity
+        for array in (self._lower, self._upper, self._velocity_limit):
+            array.flags.writeable = False
+
+    # -- construction ---------------------------------------------------------------------------
+    @classmethod
+    def from_urdf(
+        cls,
+        path: str | Path,
+        base: BaseKind = "planar4",
+        package_dirs: Sequence[str | Path] | None = None,
+        workspace: WorkspaceBox | None = None,
+        velocity_limit: Sequence[float] | np.ndarray | None = None,
+    ) -> Robot:
+        """Load a robot from a URDF file.
+
+        Args:
+            path: URDF file.
+            base: ``"planar4"`` (x, y, z, yaw), ``"free"`` (free-flyer) or ``"fixed"``.
+            package_dirs: Folders that ``package://`` mesh URIs resolve against.
+            workspace: Base position box (default :class:`WorkspaceBox()`).
+            velocity_limit: Optional (nv,) velocity limits replacing the defaults.
+
+        Raises:
+            ModelFileError: Missing file, not XML, no <robot>, or a Pinocchio parse failure.
+            ConfigurationError: Unknown base kind or a bad ``velocity_limit``.
+        """
+        urdf_path = Path(path)
+        _root_joint(base)  # validate the base kind before touching the file
+        _check_urdf_text(urdf_path)
+        model, collision, visual = _build_models(urdf_path, base, package_dirs)
+        velocity = None if velocity_limit is None else np.asarray(velocity_limit, dtype=float)
+        return cls(urdf_path, base, model, collision, visual, workspace or WorkspaceBox(), velocity)
+
+    @classmethod
+    def girona500(cls, workspace: WorkspaceBox | None = None) -> Robot:
+        """The bundled GIRONA 500 I-AUV with its 4-DOF arm (``nq = nv = 8``)."""
+        from tpqp.resources import girona500_urdf
+
+        return cls.from_urdf(girona500_urdf(), base="planar4", workspace=workspace)
+
+    # -- properties -------------------------------------------------------------------------------
+    @property
+    def model(self) -> pin.Model:
+        """The Pinocchio model (owned by this Robot; do not mutate)."""
+        return self._model
+
+    @property
+    def collision_model(self) -> pin.GeometryModel:
+        """Collision geometry (URDF ``<collision>`` elements)."""
+        return self._collision_model
+
+    @property
+    def visual_model(self) -> pin.GeometryModel:
+        """Visual geometry (URDF ``<visual>`` elements)."""
+        return self._visual_model
+
+    @property
+    def urdf_path(self) -> Path:
+        """The URDF file this robot was loaded from."""
+        return self._urdf_path
+
+    @property
+    def name(self) -> str:
+        """Robot name from the URDF ``<robot name=...>``."""
+        return str(self._model.name)
+
+    @property
+    def base(self) -> BaseKind:
+        """Base kind: ``"planar4"``, ``"free"`` or ``"fixed"``."""
+        return self._base
+
+    @property
+    def workspace(self) -> WorkspaceBox:
+        """The base position box."""
+        return self._workspace
+
+    @property
+    def nq(self) -> int:
+        """Size of a configuration vector."""
+        return int(self._model.nq)
+
+    @property
+    def nv(self) -> int:
+        """Size of a velocity vector."""
+        return int(self._model.nv)
+
+    @property
+    def position_lower(self) -> np.ndarray:
+        """(nq,) lower position limits (read-only)."""
+        return self._lower
+
+    @property
+    def position_upper(self) -> np.ndarray:
+        """(nq,) upper position limits (read-only)."""
+        return self._upper
+
+    @property
+    def velocity_limit(self) -> np.ndarray:
+        """(nv,) symmetric velocity limits :math:`|\\dot q_i| \\le \\bar v_i` (read-only)."""
+        return self._velocity_limit
+
+    @property
+    def dof_names(self) -> list[str]:
+        """Names of the nv degrees of freedom (base first, then URDF joints)."""
+        return list(self._dof_names)
+
+    # -- configurations ---------------------------------------------------------------------------
+    def neutral(self) -> np.ndarray:
+        """The neutral configuration (zeros, identity quaternion for a free base)."""
+        return np.array(pin.neutral(self._model), dtype=float)
+
+    def random_configuration(self, rng: np.random.Generator) -> np.ndarray:
+        """A configuration drawn uniformly within the position limits.
+
+        Vector-space joints are uniform in their limits (infinite limits clipped to
+        :math:`\\pm\\pi`), unbounded revolute joints uniform in angle, free-flyer orientations
+        uniform on SO(3) (normalised Gaussian quaternion).
+        """
+        q = self.neutral()
+        for joint in self._model.joints[1:]:
+            iq, nq, nv = joint.idx_q, joint.nq, joint.nv
+            shortname = joint.shortname()
+            if nq == nv:
+                lower = self._lower[iq : iq + nq]
+                upper = self._upper[iq : iq + nq]
+                unbounded = (np.abs(lower) > _UNBOUNDED) | (np.abs(upper) > _UNBOUNDED)
+                lower = np.where(unbounded, -math.pi, lower)
+                upper = np.where(unbounded, math.pi, upper)
+                q[iq : iq + nq] = rng.uniform(lower, upper)
+            elif "FreeFlyer" in shortname:
+                q[iq : iq + 3] = rng.uniform(self._lower[iq : iq + 3], self._upper[iq : iq + 3])
+                quaternion = rng.normal(size=4)
+                q[iq + 3 : iq + 7] = quaternion / np.linalg.norm(quaternion)
+            elif nq == 2 and nv == 1:
+                angle = rng.uniform(-math.pi, math.pi)
+                q[iq : iq + 2] = [math.cos(angle), math.sin(angle)]
+            else:  # spherical, planar, ...: rare in URDF; use Pinocchio's sampler
+                sample = pin.randomConfiguration(self._model, self._lower, self._upper)
+                q[iq : iq + nq] = sample[iq : iq + nq]
+        return q
+
+    def state(self, q: Sequence[float] | np.ndarray) -> RobotState:
+        """The kinematic state at configuration ``q`` (see :class:`RobotState`)."""
+        return RobotState(self, q)
+
+    # -- frames -----------------------------------------------------------------------------------
+    def has_frame(self, name: str) -> bool:
+        """Whether the model has a frame called ``name``."""
+        return name in self._frame_ids
+
+    def frame_id(self, name: str) -> int:
+        """Pinocchio frame index of ``name``.
+
+        Raises:
+            UnknownFrameError: If the model has no such frame (the message lists some).
+        """
+        try:
+            return self._frame_ids[name]
+        except KeyError:
+            bodies = [f.name for f in self._model.frames if f.type == pin.FrameType.BODY]
+            close = difflib.get_close_matches(name, list(self._frame_ids), n=3)
+            hint = f"did you mean {', '.join(close)}? " if close else ""
+            listed = ", ".join(bodies[:16]) + (", ..." if len(bodies) > 16 else "")
+            raise UnknownFrameError(
+                f"robot '{self.name}' has no frame '{name}'; {hint}link frames: {listed}"
+            ) from None
+
+    # -- safety spheres ---------------------------------------------------------------------------
+    def safety_spheres(self, mode: int) -> SphereSet:
+        """The paper's safety spheres for ``mode`` (1 navigation/inspection, 2 intervention).
+
+        Raises:
+            SphereModeError: Unknown mode, or no sphere set is defined for this robot.
+        """
+        from tpqp.spheres import SphereSet, sphere_definitions
+
+        definitions = sphere_definitions(self.name)
+        if definitions is None:
+            raise SphereModeError(
+                f"no safety-sphere set is defined for robot '{self.name}' "
+                "(sphere sets exist for girona500_arm only)"
+            )
+        if isinstance(mode, bool) or not isinstance(mode, int) or mode not in definitions:
+            raise SphereModeError(
+                f"unknown safety-sphere mode {mode!r} for robot '{self.name}'; modes are "
+                + ", ".join(str(m) for m in sorted(definitions))
+                + " (1 navigation/inspection, 2 intervention)"
+            )
+        if mode in self._sphere_cache:
+            return self._sphere_cache[mode]
+        spheres = SphereSet(mode, definitions[mode])
+        for frame in spheres.unique_frames:
+            self.frame_id(frame)  # raises UnknownFrameError for a missing frame
+        self._sphere_cache[mode] = spheres
+        return spheres
+
+    def __repr__(self) -> str:
+        return f"Robot(name={self.name!r}, base={self._base!r}, nq={self.nq}, nv={self.nv})"
+
+
+class RobotState:
+    """Immutable kinematic state of a :class:`Robot` at one configuration.
+
+    On construction it runs, once, on its own ``pin.Data``: ``forwardKinematics``,
+    ``computeJointJacobians`` and ``updateFramePlacements``. Collision placements are computed
+    lazily, once, on a ``GeometryData`` owned by the state.
+
+    Args:
+        robot: The robot.
+        q: Configuration, shape (nq,), finite (unit quaternion for a free base).
+
+    Raises:
+        ConfigurationError: Wrong size, non-finite entries or a non-unit quaternion.
+    """
+
+    __slots__ = ("_robot", "_q", "_data", "_geometry_data")
+    _robot: Robot
+    _q: np.ndarray
+    _data: pin.Data
+    _geometry_data: pin.GeometryData | None
+
+    def __init__(self, robot: Robot, q: Sequence[float] | np.ndarray) -> None:
+        configuration = _as_vector(q, robot.nq, f"configuration q of robot '{robot.name}'")
+        model = robot.model
+        if not pin.isNormalized(model, configuration, 1e-6):
+            raise ConfigurationError(
+                f"configuration q of robot '{robot.name}' has a non-unit quaternion"
+            )
+        configuration.flags.writeable = False
+        data = model.createData()
+        pin.forwardKinematics(model, data, configuration)
+        pin.computeJointJacobians(model, data, configuration)
+        pin.updateFramePlacements(model, data)
+        object.__setattr__(self, "_robot", robot)
+        object.__setattr__(self, "_q", configuration)
+        object.__setattr__(self, "_data", data)
+        object.__setattr__(self, "_geometry_data", None)
+
+    def __setattr__(self, name: str, value: object) -> None:
+        raise AttributeError(f"RobotState is immutable (cannot set {name!r})")
+
+    @property
+    def robot(self) -> Robot:
+        """The robot this state belongs to."""
+        return self._robot
+
+    @property
+    def q(self) -> np.ndarray:
+        """(nq,) configuration (read-only array)."""
+        return self._q
+
+    # -- frames -----------------------------------------------------------------------------------
+    def frame_placement(self, name: str) -> pin.SE3:
+        """World placement :math:`{}^{W}T_{F}` of frame ``name`` (a copy)."""
+        return pin.SE3(self._data.oMf[self._robot.frame_id(name)])
+
+    def frame_position(self, name: str) -> np.ndarray:
+        """(3,) world position of frame ``name`` [m]."""
+        return np.array(self._data.oMf[self._robot.frame_id(name)].translation)
+
+    def frame_rotation(self, name: str) -> np.ndarray:
+        """(3, 3) rotation :math:`{}^{W}R_{F}` of frame ``name``."""
+        return np.array(self._data.oMf[self._robot.frame_id(name)].rotation)
+
+    def frame_jacobian(self, name: str) -> np.ndarray:
+        """(6, nv) ``LOCAL_WORLD_ALIGNED`` Jacobian of frame ``name``, linear rows first."""
+        return self._frame_jacobian_by_id(self._robot.frame_id(name))
+
+    def frame_position_jacobian(self, name: str) -> np.ndarray:
+        """(3, nv) Jacobian of the world position of frame ``name``: :math:`\\dot p = J\\dot q`."""
+        return self.frame_jacobian(name)[:3]
+
+    def _frame_jacobian_by_id(self, frame_id: int) -> np.ndarray:
+        return np.array(
+            pin.getFrameJacobian(self._robot.model, self._data, frame_id, _LWA), dtype=float
+        )
+
+    # -- spheres ----------------------------------------------------------------------------------
+    def _sphere_frames(self, spheres: SphereSet) -> tuple[np.ndarray, np.ndarray]:
+        """Rotations (k, 3, 3) and origins (k, 3) of the frame each sphere rides on."""
+        ids = [self._robot.frame_id(f) for f in spheres.unique_frames]
+        rotations = np.array([self._data.oMf[i].rotation for i in ids])
+        origins = np.array([self._data.oMf[i].translation for i in ids])
+        index = spheres.frame_index
+        return rotations[index], origins[index]
+
+    def sphere_centers(self, spheres: SphereSet) -> np.ndarray:
+        """(k, 3) world centres :math:`c_k = p_{F_k} + R_{F_k} o_k` of the spheres."""
+        rotations, origins = self._sphere_frames(spheres)
+        return origins + np.einsum("kij,kj->ki", rotations, spheres.offsets)
+
+    def sphere_jacobians(self, spheres: SphereSet) -> np.ndarray:
+        """(k, 3, nv) Jacobians of the sphere centres.
+
+        With :math:`r_k = R_{F_k} o_k` and the frame Jacobian :math:`[J_v; J_\\omega]`,
+        :math:`J_{c_k} = J_v - [r_k]_\\times J_\\omega` (one Pinocchio call per distinct frame).
+        """
+        ids = [self._robot.frame_id(f) for f in spheres.unique_frames]
+        jacobians = np.array([self._frame_jacobian_by_id(i) for i in ids])[spheres.frame_index]
+        rotations, _ = self._sphere_frames(spheres)
+        arms = np.einsum("kij,kj->ki", rotations, spheres.offsets)
+        angular_part = np.cross(arms[:, :, None], jacobians[:, 3:, :], axisa=1, axisb=1, axisc=1)
+        return jacobians[:, :3, :] - angular_part
+
+    # -- collision geometry -----------------------------------------------------------------------
+    def collision_placements(self) -> list[tuple[str, coal.CollisionGeometry, pin.SE3]]:
+        """World placement of every collision geometry object: (name, geometry, placement)."""
+        robot = self._robot
+        geometry_data = self._geometry_data
+        if geometry_data is None:
+            geometry_data = pin.GeometryData(robot.collision_model)
+            pin.updateGeometryPlacements(
+                robot.model, self._data, robot.collision_model, geometry_data
+            )
+            object.__setattr__(self, "_geometry_data", geometry_data)
+        return [
+            (obj.name, obj.geometry, pin.SE3(geometry_data.oMg[i]))
+            for i, obj in enumerate(robot.collision_model.geometryObjects)
+        ]
+
+    # -- motion -----------------------------------------------------------------------------------
+    def integrate(self, dq: Sequence[float] | np.ndarray, dt: float) -> RobotState:
+        """New state at :math:`q \\oplus \\dot q\\,\\Delta t` (``pin.integrate``), self unchanged.
+
+        Raises:
+            ConfigurationError: ``dq`` of the wrong size or non-finite, or non-finite ``dt``.
+        """
+        velocity = _as_vector(dq, self._robot.nv, f"velocity dq of robot '{self._robot.name}'")
+        if not math.isfinite(dt):
+            raise ConfigurationError(f"time step dt must be finite, got {dt}")
+        q_next = pin.integrate(self._robot.model, self._q, velocity * dt)
+        return RobotState(self._robot, q_next)
+
+    def __repr__(self) -> str:
+        return f"RobotState(robot={self._robot.name!r}, q={np.array2string(self._q, precision=4)})"

@@ -1,0 +1,221 @@
+"""Safety spheres that wrap the robot (Simoni et al., Fig. 1).
+
+The paper wraps the I-AUV in virtual *safety spheres* and keeps them out of the obstacles'
+tolerance spheres. Two modes:
+
+* mode 1, navigation and inspection: 2 spheres on the vehicle and 1 on the arm, wrapping
+  everything, the jaw included;
+* mode 2, intervention: 9 smaller spheres on the vehicle and 2 on the arm, so the vehicle can
+  get close to a structure. The jaw beyond the ``end_effector`` (F/T) frame is deliberately
+  left outside so the tool can touch a valve.
+
+Each :class:`SafetySphere` rides on a Pinocchio frame with a constant offset; its world centre
+is :math:`c = p_F + R_F\\,o`. The GIRONA 500 sets below are data produced by
+``scripts/fit_spheres.py``: the script samples every collision primitive of
+``urdf/girona500_arm.urdf`` on a lattice that fills it (fill radius :math:`\\delta`), sweeps
+the arm links over the joint ranges of the joints after each sphere's frame, fits minimal
+enclosing spheres (vehicle: k-means split of the points first) and adds a margin equal to the
+sampling bound, so that *every* point of the wrapped geometry is inside the union of the
+mode's spheres for *every* arm configuration within limits. ``tests/test_spheres.py`` checks
+this by independent random sampling.
+
+Vehicle spheres of mode 1 also wrap the arm mount and link 1 over the whole joint-1 range;
+mode 2's vehicle spheres do too (the arm spheres start at link 2).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import coal
+import numpy as np
+
+from tpqp.errors import TpqpError
+
+if TYPE_CHECKING:
+    from tpqp.robot import RobotState
+
+__all__ = [
+    "SafetySphere",
+    "SphereSet",
+    "SphereDefinitionError",
+    "GIRONA500_SPHERES",
+    "GIRONA500_JAW_FRAME",
+    "sphere_definitions",
+]
+
+
+class SphereDefinitionError(TpqpError, ValueError):
+    """A safety sphere with a non-positive radius, a bad offset or an empty set."""
+
+
+@dataclass(frozen=True)
+class SafetySphere:
+    """One safety sphere riding on a robot frame.
+
+    Attributes:
+        name: Unique name within its set (e.g. ``"vehicle_0"``, ``"arm_wrist"``).
+        frame: Pinocchio frame the sphere moves with.
+        offset: Centre in that frame :math:`o \\in \\mathbb{R}^3` [m].
+        radius: Radius :math:`\\varrho > 0` [m].
+    """
+
+    name: str
+    frame: str
+    offset: tuple[float, float, float]
+    radius: float
+
+    def __post_init__(self) -> None:
+        offset = tuple(float(v) for v in self.offset)
+        if len(offset) != 3 or not all(math.isfinite(v) for v in offset):
+            raise SphereDefinitionError(
+                f"safety sphere '{self.name}' needs a finite 3-vector offset, got {self.offset}"
+            )
+        if not (math.isfinite(self.radius) and self.radius > 0.0):
+            raise SphereDefinitionError(
+                f"safety sphere '{self.name}' needs a positive radius, got {self.radius}"
+            )
+        object.__setattr__(self, "offset", offset)
+        object.__setattr__(self, "radius", float(self.radius))
+
+    @property
+    def volume(self) -> float:
+        """:math:`\\tfrac{4}{3}\\pi\\varrho^3` [m^3]."""
+        return 4.0 / 3.0 * math.pi * self.radius**3
+
+
+class SphereSet:
+    """The safety spheres of one mode, as arrays, with Coal objects for proximity queries.
+
+    Args:
+        mode: Mode number (1 or 2 for the paper's sets).
+        spheres: The spheres (unique names).
+
+    Raises:
+        SphereDefinitionError: Empty set or duplicate names.
+    """
+
+    def __init__(self, mode: int, spheres: Sequence[SafetySphere]) -> None:
+        self._mode = int(mode)
+        self._spheres = tuple(spheres)
+        if not self._spheres:
+            raise SphereDefinitionError(f"safety-sphere set of mode {mode} is empty")
+        names = [s.name for s in self._spheres]
+        duplicates = sorted({n for n in names if names.count(n) > 1})
+        if duplicates:
+            raise SphereDefinitionError(
+                f"safety-sphere set of mode {mode} repeats names {duplicates}"
+            )
+        self._radii = np.array([s.radius for s in self._spheres])
+        self._offsets = np.array([s.offset for s in self._spheres], dtype=float)
+        frames = tuple(s.frame for s in self._spheres)
+        self._unique_frames = tuple(dict.fromkeys(frames))
+        self._frame_index = np.array([self._unique_frames.index(f) for f in frames])
+        for array in (self._radii, self._offsets, self._frame_index):
+            array.flags.writeable = False
+        self._collision_objects = [coal.CollisionObject(coal.Sphere(r)) for r in self._radii]
+
+    @property
+    def mode(self) -> int:
+        """Mode number."""
+        return self._mode
+
+    @property
+    def spheres(self) -> tuple[SafetySphere, ...]:
+        """The spheres, in order."""
+        return self._spheres
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        """Sphere names, in order."""
+        return tuple(s.name for s in self._spheres)
+
+    @property
+    def frames(self) -> tuple[str, ...]:
+        """Frame of each sphere, in order."""
+        return tuple(s.frame for s in self._spheres)
+
+    @property
+    def unique_frames(self) -> tuple[str, ...]:
+        """Distinct frames, in order of first use."""
+        return self._unique_frames
+
+    @property
+    def frame_index(self) -> np.ndarray:
+        """(k,) index of each sphere's frame in :attr:`unique_frames`."""
+        return self._frame_index
+
+    @property
+    def radii(self) -> np.ndarray:
+        """(k,) radii [m] (read-only)."""
+        return self._radii
+
+    @property
+    def offsets(self) -> np.ndarray:
+        """(k, 3) centres in their frames [m] (read-only)."""
+        return self._offsets
+
+    @property
+    def volume(self) -> float:
+        """Sum of the sphere volumes :math:`\\sum_k \\tfrac{4}{3}\\pi\\varrho_k^3` [m^3]."""
+        return float(np.sum(4.0 / 3.0 * np.pi * self._radii**3))
+
+    def subset_volume(self, frames: Sequence[str]) -> float:
+        """Summed volume of the spheres riding on any of ``frames`` [m^3]."""
+        mask = np.isin(np.array(self.frames), list(frames))
+        return float(np.sum(4.0 / 3.0 * np.pi * self._radii[mask] ** 3))
+
+    @property
+    def collision_objects(self) -> list[coal.CollisionObject]:
+        """One ``coal.CollisionObject(coal.Sphere(r))`` per sphere (placed by
+        :meth:`update_collision_objects`)."""
+        return self._collision_objects
+
+    def update_collision_objects(self, state: RobotState) -> None:
+        """Move every collision object to its sphere centre at ``state`` (in place)."""
+        for obj, center in zip(self._collision_objects, state.sphere_centers(self), strict=True):
+            obj.setTranslation(center)
+
+    def __len__(self) -> int:
+        return len(self._spheres)
+
+    def __repr__(self) -> str:
+        return f"SphereSet(mode={self._mode}, k={len(self)}, volume={self.volume:.4f} m^3)"
+
+
+#: Frame whose geometry (jaw base and fingers) mode 2 leaves outside the spheres.
+GIRONA500_JAW_FRAME = "jaw"
+
+# -- GIRONA 500 sphere sets: output of scripts/fit_spheres.py (do not edit by hand) -------------
+# BEGIN FITTED SPHERES
+GIRONA500_SPHERES: dict[int, tuple[SafetySphere, ...]] = {
+    1: (
+        SafetySphere("vehicle_0", "base_link", (0.551, 0.000, -0.073), 0.625),
+        SafetySphere("vehicle_1", "base_link", (-0.214, -0.010, -0.079), 0.861),
+        SafetySphere("arm", "link2", (0.230, -0.000, 0.227), 0.373),
+    ),
+    2: (
+        SafetySphere("vehicle_0", "base_link", (0.295, -0.010, 0.256), 0.361),
+        SafetySphere("vehicle_1", "base_link", (-0.432, 0.313, -0.316), 0.431),
+        SafetySphere("vehicle_2", "base_link", (-0.610, 0.000, 0.361), 0.273),
+        SafetySphere("vehicle_3", "base_link", (0.326, 0.322, -0.321), 0.433),
+        SafetySphere("vehicle_4", "base_link", (-0.169, -0.012, 0.235), 0.368),
+        SafetySphere("vehicle_5", "base_link", (0.702, 0.004, 0.401), 0.216),
+        SafetySphere("vehicle_6", "base_link", (-0.604, -0.363, -0.451), 0.344),
+        SafetySphere("vehicle_7", "base_link", (0.446, -0.268, -0.276), 0.375),
+        SafetySphere("vehicle_8", "base_link", (-0.071, -0.254, -0.266), 0.383),
+        SafetySphere("arm_upper", "link2", (0.117, -0.000, 0.000), 0.128),
+        SafetySphere("arm_wrist", "link3", (0.071, 0.000, 0.108), 0.165),
+    ),
+}
+# END FITTED SPHERES
+
+
+def sphere_definitions(robot_name: str) -> dict[int, tuple[SafetySphere, ...]] | None:
+    """Sphere sets per mode defined for the robot called ``robot_name`` (None if none)."""
+    if robot_name == "girona500_arm":
+        return GIRONA500_SPHERES
+    return None
