@@ -90,6 +90,19 @@ def test_recorder_follows_the_server_tree_rules() -> None:
     assert recorder.scene_commands() == []
 
 
+def test_recorder_puts_the_animation_after_the_scene() -> None:
+    recorder = Recorder()
+    vis = meshcat.Visualizer(window=recorder)
+    animation = Animation()
+    with animation.at_frame(vis, 0) as frame:
+        frame["late"].set_property("visible", "boolean", True)
+    vis.set_animation(animation)  # sent first, on the root path
+    vis["late"].set_object(mg.Box([1, 1, 1]))
+    vis["late"].set_property("visible", False)
+    kinds = [umsgpack.unpackb(data)["type"] for data in recorder.scene_commands()]
+    assert kinds == ["set_object", "set_property", "set_animation"]
+
+
 def test_static_html_is_self_contained_and_round_trips() -> None:
     recorder = Recorder()
     vis = meshcat.Visualizer(window=recorder)

@@ -127,12 +127,17 @@ class Recorder:
 
     # -- scene export ----------------------------------------------------------------------------
     def scene_commands(self) -> list[bytes]:
-        """The msgpack commands that rebuild the scene, in the server's ``send_scene`` order.
+        """The msgpack commands that rebuild the scene.
 
-        Each node contributes its object, then its properties, its transform and its animation;
-        a parent always comes before its children.
+        As in the server's ``send_scene``, each node contributes its object, then its properties
+        and its transform, a parent before its children; unlike it, animations come last. The
+        viewer binds an animation to the objects present when it loads and three.js' mixer
+        only writes a property when the animated value differs from the last one it saw, so a
+        ``set_property`` arriving after the animation (e.g. ``visible``) could otherwise hide
+        an animated change when the page opens at a given time.
         """
         commands: list[bytes] = []
+        animations: list[bytes] = []
         for node in walk(self._tree):
             if node.object is not None:
                 commands.append(node.object)
@@ -140,8 +145,8 @@ class Recorder:
             if node.transform is not None:
                 commands.append(node.transform)
             if node.animation is not None:
-                commands.append(node.animation)
-        return commands
+                animations.append(node.animation)
+        return commands + animations
 
     def static_html(
         self, title: str = "MeshCat", overlay_html: str = "", extra_script: str = ""
