@@ -213,6 +213,16 @@ def test_load_run_rejects_inconsistent_lengths(tmp_path: Path) -> None:
         load_run(tmp_path)
 
 
+def test_load_run_keeps_other_arrays_as_extras(tmp_path: Path) -> None:
+    names = np.array(["a", "b"])
+    np.savez(tmp_path / "trajectory.npz", t=np.arange(5.0), level_residual=np.ones((5, 2)),
+             level_names=names)  # fmt: skip
+    run = load_run(tmp_path)
+    assert "level_names" not in run.arrays
+    np.testing.assert_array_equal(run.extras["level_names"], names)
+    assert run.level_names == ["a", "b"]  # no summary.json: names from the archive
+
+
 def test_load_run_rejects_bad_summary(tmp_path: Path) -> None:
     np.savez(tmp_path / "trajectory.npz", t=np.arange(5.0))
     (tmp_path / "summary.json").write_text("[1, 2")

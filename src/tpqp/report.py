@@ -65,12 +65,14 @@ class RunRecord:
     Attributes:
         directory: the run folder.
         summary: the content of ``summary.json`` (empty if the file is absent).
-        arrays: every array of ``trajectory.npz``, each with ``len(t)`` rows.
+        arrays: the per-step arrays of ``trajectory.npz``, each with ``len(t)`` rows.
+        extras: other arrays of ``trajectory.npz`` that are not per step (e.g. names).
     """
 
     directory: Path
     summary: Mapping[str, Any]
     arrays: Mapping[str, np.ndarray] = field(repr=False)
+    extras: Mapping[str, np.ndarray] = field(default_factory=dict, repr=False)
 
     @property
     def t(self) -> np.ndarray:
@@ -86,7 +88,9 @@ class RunRecord:
     def level_names(self) -> list[str]:
         """Names of the priority levels (``summary.json``), ``level i`` when not given."""
         count = self.arrays["level_residual"].shape[1] if "level_residual" in self.arrays else 0
-        names = list(self.summary.get("level_names", []))
+        names = [
+            str(n) for n in self.summary.get("level_names", self.extras.get("level_names", []))
+        ]
         return names[:count] + [f"level {i}" for i in range(len(names), count)]
 
     @property
@@ -117,8 +121,9 @@ def load_run(run_dir: str | Path) -> RunRecord:
 
     Raises:
         RunFileError: the folder or ``trajectory.npz`` is missing or unreadable, ``t`` is
-            missing, an array has a first dimension other than ``len(t)``, or ``summary.json``
-            is not a JSON object.
+            missing, a documented array has a first dimension other than ``len(t)``, or
+            ``summary.json`` is not a JSON object. Undocumented arrays that are not per step
+            are kept in :attr:`RunRecord.extras`.
     """
     directory = Path(run_dir)
     trajectory_path = directory / "trajectory.npz"
@@ -132,12 +137,18 @@ def load_run(run_dir: str | Path) -> RunRecord:
     if "t" not in arrays:
         raise RunFileError(f"{trajectory_path}: no time array 't'")
     steps = len(arrays["t"])
+    per_step = {}
+    extras = {}
     for name, values in arrays.items():
-        if values.ndim == 0 or len(values) != steps:
+        if values.ndim > 0 and len(values) == steps:
+            per_step[name] = values
+        elif name in TRAJECTORY_ARRAYS or name in OPTIONAL_ARRAYS:
             raise RunFileError(
                 f"{trajectory_path}: array '{name}' has shape {values.shape}, expected "
                 f"{steps} rows (one per step of 't')"
             )
+        else:
+            extras[name] = values
     summary: dict[str, Any] = {}
     summary_path = directory / "summary.json"
     if summary_path.is_file():
@@ -147,7 +158,7 @@ def load_run(run_dir: str | Path) -> RunRecord:
             raise RunFileError(f"{summary_path}: not valid JSON: {exc}") from None
         if not isinstance(summary, dict):
             raise RunFileError(f"{summary_path}: expected a JSON object")
-    return RunRecord(directory=directory, summary=summary, arrays=arrays)
+    return RunRecord(directory=directory, summary=summary, arrays=per_step, extras=extras)
 
 
 # -- helpers ------------------------------------------------------------------------------------
