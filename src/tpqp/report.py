@@ -336,6 +336,7 @@ def plot_clearance(run: RunRecord | str | Path, ax: Axes | None = None) -> Figur
             textcoords="offset points",
             fontsize="small",
             color="#C0392B",
+            bbox={"facecolor": "white", "alpha": 0.8, "lw": 0, "pad": 1.5},
         )
         collisions = int(np.count_nonzero(clearance[finite] < 0.0))
         if collisions:
@@ -359,15 +360,17 @@ def plot_timeline(run: RunRecord | str | Path, ax: Axes | None = None) -> Figure
     waypoint = np.asarray(run.arrays["waypoint"])
     mode = np.asarray(run.arrays["mode"]) if run.has("mode") else np.ones(run.steps, int)
     described = list(run.summary.get("waypoints", []))
+    span = float(edges[-1] - edges[0]) or 1.0
     for number, (start, stop) in enumerate(_segments(waypoint)):
         color = MODE_COLORS.get(int(mode[start]), "0.5")
         ax.axvspan(edges[start], edges[stop], color=color, alpha=0.12 + 0.08 * (number % 2), lw=0)
         index = int(waypoint[start])
         name = described[index].get("name", str(index)) if 0 <= index < len(described) else index
+        wide = (edges[stop] - edges[start]) / span > 0.08  # room for the name
         ax.text(
             0.5 * (edges[start] + edges[stop]),
-            0.97,
-            f"{index}: {name}",
+            0.97 - 0.07 * (number % 2),
+            f"{index}: {name}" if wide else f"{index}",
             transform=ax.get_xaxis_transform(),
             ha="center",
             va="top",
@@ -405,7 +408,13 @@ def plot_solver_time(run: RunRecord | str | Path, ax: Axes | None = None) -> Fig
     if milliseconds.size == 0:
         _missing(ax, ["finite solver_time"])
         return figure
-    ax.hist(milliseconds, bins=40, color="#5D6D7E")
+    low, high = float(milliseconds.min()), float(milliseconds.max())
+    if low > 0.0 and high > 3.0 * low:
+        # long tails (a few slow solves) would squash a linear histogram into one bar
+        ax.hist(milliseconds, bins=np.geomspace(low, high, 41).tolist(), color="#5D6D7E")
+        ax.set_xscale("log")
+    else:
+        ax.hist(milliseconds, bins=40, color="#5D6D7E")
     for quantile, style in ((50, "-"), (95, "--")):
         value = float(np.percentile(milliseconds, quantile))
         ax.axvline(value, color="#C0392B", ls=style, lw=1.0, label=f"p{quantile} {value:.2f} ms")
@@ -420,6 +429,7 @@ def summary_lines(run: RunRecord) -> list[str]:
     summary = run.summary
     lines = [
         f"mission: {summary.get('mission', '?')}   scene: {summary.get('scene', '?')}",
+        *([f"failure: {summary['failure']}"] if summary.get("failure") else []),
         f"solver: {summary.get('solver', '?')}   seed: {summary.get('seed', '?')}",
         f"waypoints reached: {summary.get('waypoints_reached', '?')}"
         f" / {summary.get('waypoints_total', '?')}",
