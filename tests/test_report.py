@@ -295,6 +295,15 @@ def test_panels_survive_missing_arrays(tmp_path: Path, plot) -> None:
     assert any("not in this run" in text for text in texts)
 
 
+def test_activation_marks_solver_failures(tmp_path: Path) -> None:
+    ok = np.ones(10, dtype=bool)
+    ok[[2, 7]] = False
+    np.savez(tmp_path / "trajectory.npz", t=np.arange(10.0), solver_ok=ok)
+    ax = plot_activation(load_run(tmp_path)).axes[0]
+    (marks,) = [line for line in ax.get_lines() if line.get_marker() == "x"]
+    np.testing.assert_array_equal(marks.get_xdata(), [2.0, 7.0])
+
+
 def test_solver_time_histogram_counts_every_step(run_dir: Path) -> None:
     run = load_run(run_dir)
     figure = plot_solver_time(run)

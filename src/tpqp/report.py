@@ -238,7 +238,8 @@ def plot_residuals(run: RunRecord | str | Path, ax: Axes | None = None) -> Figur
 
 
 def plot_activation(run: RunRecord | str | Path, ax: Axes | None = None) -> Figure:
-    """Active set-based rows per level, obstacle rows compiled, random-noise periods."""
+    """Active set-based rows per level, obstacle rows compiled, random-noise periods (and
+    solver failures when the run records ``solver_ok``)."""
     run = _as_run(run)
     figure, ax = _target(ax)
     ax.set_title("set-based rows")
@@ -267,6 +268,10 @@ def plot_activation(run: RunRecord | str | Path, ax: Axes | None = None) -> Figu
             if noise[start]:
                 label = "random noise on" if number < 2 else None
                 ax.axvspan(edges[start], edges[stop], color="#8E44AD", alpha=0.2, lw=0, label=label)
+        drawn = True
+    if run.has("solver_ok") and not np.all(run.arrays["solver_ok"]):
+        failed = run.t[~np.asarray(run.arrays["solver_ok"], dtype=bool)]
+        ax.plot(failed, np.zeros_like(failed), "x", color="#C0392B", label="solver failure")
         drawn = True
     if not drawn:
         _missing(ax, ["level_active", "obstacle_rows", "random_noise"])
@@ -507,7 +512,8 @@ def plot_compare(run: RunRecord | str | Path) -> Figure:
     scale = np.maximum(np.linalg.norm(dq, axis=1), 1e-12)
     figure = Figure(figsize=(14.0, 8.0), layout="constrained")
     figure.suptitle(
-        f"solver comparison: {run.summary.get('solver', 'solver')} vs the other solver "
+        f"solver comparison: {run.summary.get('solver', 'solver')} vs "
+        f"{run.summary.get('compare_solver', 'the other solver')} "
         f"({run.summary.get('mission', run.directory.name)})"
     )
     grid = figure.add_gridspec(2, 2, width_ratios=(3.0, 1.0))
