@@ -29,7 +29,7 @@ from tpqp.levels import Level
 from tpqp.obstacles import ObstacleSet, ProximityQuery
 from tpqp.octree import OctreeMap
 from tpqp.robot import Robot, RobotState
-from tpqp.solvers import SolveResult, Solver
+from tpqp.solvers import Solver, SolveResult
 from tpqp.spheres import SphereSet
 from tpqp.stack import CompiledStack, TaskStack
 from tpqp.tasks import (

@@ -207,9 +207,7 @@ def _parse_action(raw: Any, where: str) -> TurnValve:
     return TurnValve(angle=math.radians(angle_deg), valve=valve, angular_speed=speed)
 
 
-def _parse_waypoint(
-    raw: Any, index: int, defaults: Mapping[str, Mapping[str, float]]
-) -> Waypoint:
+def _parse_waypoint(raw: Any, index: int, defaults: Mapping[str, Mapping[str, float]]) -> Waypoint:
     where = f"waypoints[{index}]"
     if not isinstance(raw, Mapping):
         raise MissionError(f"{where}: expected a mapping, got {raw!r}")
@@ -297,9 +295,7 @@ def mission_from_dict(data: Any, source: Path | None = None, nq: int = 8) -> Mis
             raise MissionError("waypoints: expected a list of waypoints")
         if len(raw_waypoints) == 0:
             raise MissionError("waypoints: a mission needs at least one waypoint")
-        waypoints = tuple(
-            _parse_waypoint(raw, i, defaults) for i, raw in enumerate(raw_waypoints)
-        )
+        waypoints = tuple(_parse_waypoint(raw, i, defaults) for i, raw in enumerate(raw_waypoints))
         frame = data.get("frame", "tool")
         if not isinstance(frame, str):
             raise MissionError(f"frame: expected a frame name, got {frame!r}")

@@ -34,7 +34,7 @@ import numpy as np
 import yaml
 
 from tpqp.controller import Controller, ControllerSettings, mode_obstacles, pose_error
-from tpqp.errors import MissionError
+from tpqp.errors import MissionError, SceneError
 from tpqp.mission import Mission, Waypoint, load_mission
 from tpqp.obstacles import clearance
 from tpqp.reference import (
@@ -117,10 +117,8 @@ def intended_contact(mission: Mission, scene: Scene) -> list[tuple[np.ndarray, f
             continue
         try:
             balls.append(scene.handle_region(waypoint.action.valve))
-        except KeyError as exc:
-            raise MissionError(
-                f"waypoints[{index}].action.turn_valve.valve: {exc.args[0] if exc.args else exc}"
-            ) from None
+        except SceneError as exc:
+            raise MissionError(f"waypoints[{index}].action.turn_valve.valve: {exc}") from None
     return balls
 
 
@@ -239,8 +237,20 @@ def simulate(
                     scene.octree, state.collision_placements(), exclude=contact
                 ).distance
                 _log_step(
-                    log, t, state, out, controller, index, ref_position, position_error,
-                    angle_error, true_clearance, n_levels, noise_on, shadow, robot.nv,
+                    log,
+                    t,
+                    state,
+                    out,
+                    controller,
+                    index,
+                    ref_position,
+                    position_error,
+                    angle_error,
+                    true_clearance,
+                    n_levels,
+                    noise_on,
+                    shadow,
+                    robot.nv,
                 )
                 obstacle_active = out.obstacle_rows > 0
                 if progress is not None:
@@ -286,8 +296,18 @@ def simulate(
     arrays = log.arrays()
     arrays["level_names"] = np.array(controller.level_names)
     summary = _summary(
-        mission, scene, controller, arrays, waypoint_results, all_reached, failed_reason,
-        valve_turned_deg, solver_obj, seed, random_noise, time.perf_counter() - wall_start,
+        mission,
+        scene,
+        controller,
+        arrays,
+        waypoint_results,
+        all_reached,
+        failed_reason,
+        valve_turned_deg,
+        solver_obj,
+        seed,
+        random_noise,
+        time.perf_counter() - wall_start,
     )
     return MissionRun(mission, scene, summary, arrays, controller.level_names)
 
