@@ -32,7 +32,7 @@ class SphereModeError(TpqpError, ValueError):
     """An unknown safety-sphere mode (the paper defines modes 1 and 2)."""
 
 
-# -- levels, tasks and solvers ----------------------------------------------------------------------
+# -- levels, tasks and solvers ---------------------------------------------------------------
 class LevelError(TpqpError, ValueError):
     """A priority level with inconsistent shapes, NaN entries or lower > upper."""
 

@@ -25,7 +25,7 @@ import math
 import shutil
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
@@ -33,7 +33,13 @@ from typing import Any
 import numpy as np
 import yaml
 
-from tpqp.controller import Controller, ControllerSettings, mode_obstacles, pose_error
+from tpqp.controller import (
+    Controller,
+    ControllerSettings,
+    StepOutput,
+    mode_obstacles,
+    pose_error,
+)
 from tpqp.errors import MissionError, SceneError
 from tpqp.mission import Mission, Waypoint, load_mission
 from tpqp.obstacles import clearance
@@ -162,6 +168,183 @@ class _Log:
         return {key: np.asarray(values) for key, values in self.rows.items()}
 
 
+@dataclass
+class _WaypointProgress:
+    """Where the loop is within one waypoint: its legs (reach, then the optional turn)."""
+
+    index: int
+    waypoint: Waypoint
+    legs: list[Leg]
+    started_at: float
+    leg_index: int = 0
+    reached_at: float | None = None
+    turn_start_rotation: np.ndarray | None = None
+
+    @property
+    def leg(self) -> Leg:
+        return self.legs[self.leg_index]
+
+    @property
+    def turning(self) -> bool:
+        return self.leg_index > 0
+
+
+class _MissionLoop:
+    """The state machine of one run: waypoint after waypoint, leg after leg, tick after tick."""
+
+    def __init__(
+        self,
+        mission: Mission,
+        scene: Scene,
+        robot: Robot,
+        controller: Controller,
+        other: Solver | None,
+        progress: ProgressCallback | None,
+    ) -> None:
+        self.mission = mission
+        self.scene = scene
+        self.robot = robot
+        self.controller = controller
+        self.other = other
+        self.progress = progress
+        self.contact = intended_contact(mission, scene)
+        self.log = _Log()
+        self.waypoint_results: list[dict[str, Any]] = []
+        self.valve_turned_deg: float | None = None
+        self.failure = ""
+
+    def run(self) -> None:
+        mission, frame = self.mission, self.mission.frame
+        dt = mission.control_period
+        state = self.robot.state(mission.start)
+        step = 0
+        obstacle_active = False
+        for index, waypoint in enumerate(mission.waypoints):
+            self.controller.set_mode(waypoint.mode if waypoint.mode in self.controller.modes else 1)
+            now = _WaypointProgress(index, waypoint, _phases(state, frame, waypoint), step * dt)
+            while True:
+                t = step * dt
+                leg = now.leg
+                leg.advance(dt, state.frame_position(frame))
+                ref_position, ref_rotation, twist = leg.reference()
+                self.controller.set_reference(
+                    ref_position, rotation_to_quaternion(ref_rotation), twist
+                )
+                goal_quaternion = rotation_to_quaternion(leg.goal_rotation)
+                position_error, angle_error = pose_error(
+                    state, frame, leg.goal_position, goal_quaternion
+                )
+                # The trap detector only listens while the robot is meant to travel: holding
+                # still on purpose (turning a valve, sitting on a reached goal) is no trap.
+                travelling = not now.turning and position_error > waypoint.position_tolerance
+                self.controller.update_random_noise(t, state, obstacle_active and travelling)
+                out = self.controller.step(state)
+                self._record(t, state, out, index, ref_position, position_error, angle_error)
+                obstacle_active = out.obstacle_rows > 0
+                if self.progress is not None:
+                    self.progress(t, index, len(mission.waypoints))
+                state = state.integrate(out.dq, dt)
+                step += 1
+                if (
+                    leg.done
+                    and position_error <= waypoint.position_tolerance
+                    and angle_error <= waypoint.angle_tolerance
+                ):
+                    if not now.turning:
+                        now.reached_at = t
+                    if now.leg_index + 1 == len(now.legs):
+                        break
+                    now.leg_index += 1
+                    now.turn_start_rotation = state.frame_rotation(frame)
+                    continue
+                if t - now.started_at > waypoint.timeout:
+                    self.failure = f"waypoint {index} ({waypoint.name}) timed out"
+                    break
+            self._finish_waypoint(now, state)
+            if self.failure:
+                return
+
+    def _finish_waypoint(self, now: _WaypointProgress, state: RobotState) -> None:
+        frame, waypoint, leg = self.mission.frame, now.waypoint, now.leg
+        if now.turn_start_rotation is not None and not self.failure:
+            angle, _ = angle_about_local_z(now.turn_start_rotation, state.frame_rotation(frame))
+            self.valve_turned_deg = math.degrees(angle)
+        position_error, angle_error = pose_error(
+            state, frame, leg.goal_position, rotation_to_quaternion(leg.goal_rotation)
+        )
+        self.waypoint_results.append(
+            {
+                "name": waypoint.name,
+                "kind": waypoint.kind,
+                "mode": waypoint.mode,
+                "position": waypoint.position.tolist(),
+                "quaternion": waypoint.quaternion.tolist(),
+                "reached": now.reached_at is not None and not self.failure,
+                "reached_at_s": now.reached_at,
+                "final_position_error_m": position_error,
+                "final_angle_error_deg": math.degrees(angle_error),
+            }
+        )
+
+    def _record(
+        self,
+        t: float,
+        state: RobotState,
+        out: StepOutput,
+        waypoint_index: int,
+        ref_position: np.ndarray,
+        position_error: float,
+        angle_error: float,
+    ) -> None:
+        controller = self.controller
+        n_levels = len(controller.level_names)
+        residual = np.zeros(n_levels)
+        rows = np.zeros(n_levels, dtype=int)
+        active = np.zeros(n_levels, dtype=int)
+        reports = iter(out.result.levels)
+        for level_index, level in enumerate(out.compiled.levels):
+            rows[level_index] = level.m
+            if level.m == 0:
+                continue
+            report = next(reports, None)
+            if report is None:
+                continue
+            residual[level_index] = report.residual
+            active[level_index] = int(np.count_nonzero(report.active))
+        sphere_active = {
+            mode: np.zeros(len(self.robot.safety_spheres(mode).radii), dtype=bool)
+            for mode in (1, 2)
+        }
+        sphere_active[controller.mode] = out.sphere_active
+        true_clearance = clearance(
+            self.scene.octree, state.collision_placements(), exclude=self.contact
+        ).distance
+        self.log.add(
+            t=t,
+            q=np.array(state.q),
+            dq=out.dq,
+            mode=controller.mode,
+            waypoint=waypoint_index,
+            tool_position=state.frame_position(controller.frame),
+            target_position=ref_position,
+            position_error=position_error,
+            angle_error=angle_error,
+            clearance=true_clearance,
+            level_residual=residual,
+            level_rows=rows,
+            level_active=active,
+            obstacle_rows=out.obstacle_rows,
+            sphere_active_1=sphere_active[1],
+            sphere_active_2=sphere_active[2],
+            random_noise=out.random_noise,
+            solver_time=out.result.solve_time,
+            solver_ok=out.result.success,
+        )
+        if self.other is not None:
+            shadow = self.other.solve(out.compiled.nonempty()).dq
+            self.log.add(dq_other=np.asarray(shadow, dtype=float).reshape(self.robot.nv))
+
+
 def simulate(
     mission: Mission | str | Path,
     solver: str | Solver = "recursive",
@@ -195,120 +378,17 @@ def simulate(
     check_against_scene(mission, scene, robot)
     solver_obj = make_solver(solver) if isinstance(solver, str) else solver
     other = make_solver(compare) if isinstance(compare, str) else compare
-    settings = (settings or ControllerSettings()).with_seed(seed)
-    if not random_noise:
-        settings = ControllerSettings(**{**settings.__dict__, "random_noise": False})
-    controller = build_controller(mission, scene, robot, solver_obj, settings)
-    contact = intended_contact(mission, scene)
-    dt = mission.control_period
-    n_levels = len(controller.level_names)
-
-    log = _Log()
-    state = robot.state(mission.start)
-    t = 0.0
-    waypoint_results: list[dict[str, Any]] = []
-    valve_turned_deg: float | None = None
-    obstacle_active = False
-    failed_reason = ""
-    all_reached = True
-
-    for index, waypoint in enumerate(mission.waypoints):
-        controller.set_mode(waypoint.mode if waypoint.mode in controller.modes else 1)
-        phases = _phases(state, mission.frame, waypoint)
-        started_at = t
-        reached_at: float | None = None
-        turn_start_rotation: np.ndarray | None = None
-        for phase_index, leg in enumerate(phases):
-            if phase_index == 1:
-                turn_start_rotation = state.frame_rotation(mission.frame)
-            goal_quaternion = rotation_to_quaternion(leg.goal_rotation)
-            while True:
-                position_now = state.frame_position(mission.frame)
-                leg.advance(dt, position_now)
-                ref_position, ref_rotation, twist = leg.reference()
-                controller.set_reference(ref_position, rotation_to_quaternion(ref_rotation), twist)
-                noise_on = controller.update_random_noise(t, state, obstacle_active)
-                out = controller.step(state)
-                shadow = other.solve(out.compiled.nonempty()).dq if other is not None else None
-                position_error, angle_error = pose_error(
-                    state, mission.frame, leg.goal_position, goal_quaternion
-                )
-                true_clearance = clearance(
-                    scene.octree, state.collision_placements(), exclude=contact
-                ).distance
-                _log_step(
-                    log,
-                    t,
-                    state,
-                    out,
-                    controller,
-                    index,
-                    ref_position,
-                    position_error,
-                    angle_error,
-                    true_clearance,
-                    n_levels,
-                    noise_on,
-                    shadow,
-                    robot.nv,
-                )
-                obstacle_active = out.obstacle_rows > 0
-                if progress is not None:
-                    progress(t, index, len(mission.waypoints))
-                if (
-                    leg.done
-                    and position_error <= waypoint.position_tolerance
-                    and angle_error <= waypoint.angle_tolerance
-                ):
-                    break
-                if t - started_at > waypoint.timeout:
-                    failed_reason = f"waypoint {index} ({waypoint.name}) timed out"
-                    break
-                state = state.integrate(out.dq, dt)
-                t += dt
-            if failed_reason:
-                break
-            if phase_index == 0:
-                reached_at = t
-        if turn_start_rotation is not None and not failed_reason:
-            angle, _ = angle_about_local_z(turn_start_rotation, state.frame_rotation(mission.frame))
-            valve_turned_deg = math.degrees(angle)
-        position_error, angle_error = pose_error(
-            state, mission.frame, waypoint.position, waypoint.quaternion
-        )
-        waypoint_results.append(
-            {
-                "name": waypoint.name,
-                "kind": waypoint.kind,
-                "mode": waypoint.mode,
-                "position": waypoint.position.tolist(),
-                "quaternion": waypoint.quaternion.tolist(),
-                "reached": reached_at is not None and not failed_reason,
-                "reached_at_s": reached_at,
-                "final_position_error_m": position_error,
-                "final_angle_error_deg": math.degrees(angle_error),
-            }
-        )
-        if failed_reason:
-            all_reached = False
-            break
-
-    arrays = log.arrays()
-    arrays["level_names"] = np.array(controller.level_names)
-    summary = _summary(
-        mission,
-        scene,
-        controller,
-        arrays,
-        waypoint_results,
-        all_reached,
-        failed_reason,
-        valve_turned_deg,
-        solver_obj,
-        seed,
-        random_noise,
-        time.perf_counter() - wall_start,
+    settings = replace(
+        settings or ControllerSettings(), noise_seed=int(seed), random_noise=bool(random_noise)
     )
+    controller = build_controller(mission, scene, robot, solver_obj, settings)
+    loop = _MissionLoop(mission, scene, robot, controller, other, progress)
+    loop.run()
+    arrays = loop.log.arrays()
+    arrays["level_names"] = np.array(controller.level_names)
+    summary = _summary(loop, solver_obj, seed, random_noise, time.perf_counter() - wall_start)
+    if other is not None:
+        summary["compare_solver"] = other.name
     return MissionRun(mission, scene, summary, arrays, controller.level_names)
 
 
@@ -339,107 +419,43 @@ def _phases(state: RobotState, frame: str, waypoint: Waypoint) -> list[Leg]:
     return legs
 
 
-def _log_step(
-    log: _Log,
-    t: float,
-    state: RobotState,
-    out: Any,
-    controller: Controller,
-    waypoint_index: int,
-    ref_position: np.ndarray,
-    position_error: float,
-    angle_error: float,
-    true_clearance: float,
-    n_levels: int,
-    noise_on: bool,
-    shadow: np.ndarray | None,
-    nv: int,
-) -> None:
-    residual = np.zeros(n_levels)
-    rows = np.zeros(n_levels, dtype=int)
-    active = np.zeros(n_levels, dtype=int)
-    reports = iter(out.result.levels)
-    for level_index, level in enumerate(out.compiled.levels):
-        rows[level_index] = level.m
-        if level.m == 0:
-            continue
-        report = next(reports, None)
-        if report is None:
-            continue
-        residual[level_index] = report.residual
-        active[level_index] = int(np.count_nonzero(report.active))
-    sphere_active = {1: np.zeros(3, dtype=bool), 2: np.zeros(11, dtype=bool)}
-    sphere_active[controller.mode] = out.sphere_active
-    log.add(
-        t=t,
-        q=np.array(state.q),
-        dq=out.dq,
-        mode=controller.mode,
-        waypoint=waypoint_index,
-        tool_position=state.frame_position(controller.frame),
-        target_position=ref_position,
-        position_error=position_error,
-        angle_error=angle_error,
-        clearance=true_clearance,
-        level_residual=residual,
-        level_rows=rows,
-        level_active=active,
-        obstacle_rows=out.obstacle_rows,
-        sphere_active_1=sphere_active[1],
-        sphere_active_2=sphere_active[2],
-        random_noise=noise_on,
-        solver_time=out.result.solve_time,
-        solver_ok=out.result.success,
-    )
-    if shadow is not None:
-        log.add(dq_other=np.asarray(shadow, dtype=float).reshape(nv))
-
-
 def _summary(
-    mission: Mission,
-    scene: Scene,
-    controller: Controller,
-    arrays: dict[str, np.ndarray],
-    waypoint_results: list[dict[str, Any]],
-    all_reached: bool,
-    failed_reason: str,
-    valve_turned_deg: float | None,
-    solver: Solver,
-    seed: int,
-    random_noise: bool,
-    wall_s: float,
+    loop: _MissionLoop, solver: Solver, seed: int, random_noise: bool, wall_s: float
 ) -> dict[str, Any]:
-    clearance_values = arrays["clearance"]
-    solver_ms = 1e3 * arrays["solver_time"]
-    reached = sum(1 for w in waypoint_results if w["reached"])
+    mission, controller = loop.mission, loop.controller
+    arrays = loop.log.rows
+    clearance_values = np.asarray(arrays["clearance"])
+    solver_ms = 1e3 * np.asarray(arrays["solver_time"])
+    dq = np.asarray(arrays["dq"])
+    reached = sum(1 for w in loop.waypoint_results if w["reached"])
     return {
         "mission": mission.name,
         "scene": mission.scene,
         "solver": solver.name,
         "seed": int(seed),
         "random_noise": bool(random_noise),
-        "all_reached": bool(all_reached and reached == len(mission.waypoints)),
+        "all_reached": bool(not loop.failure and reached == len(mission.waypoints)),
         "waypoints_reached": reached,
         "waypoints_total": len(mission.waypoints),
-        "failure": failed_reason or None,
+        "failure": loop.failure or None,
         "collisions": int(np.count_nonzero(clearance_values < 0.0)),
         "min_clearance_m": float(np.min(clearance_values)),
         "steps": len(arrays["t"]),
-        "sim_time_s": float(arrays["t"][-1]) if len(arrays["t"]) else 0.0,
+        "sim_time_s": float(arrays["t"][-1]),
         "wall_s": float(wall_s),
         "control_period_s": mission.control_period,
-        "valve_turned_deg": valve_turned_deg,
+        "valve_turned_deg": loop.valve_turned_deg,
         "level_names": list(controller.level_names),
         "obstacle_cells": {
             str(mode): int(len(data.obstacles.centers)) for mode, data in controller.modes.items()
         },
-        "waypoints": waypoint_results,
+        "waypoints": loop.waypoint_results,
         "solver_time_ms": {
             "median": float(np.median(solver_ms)),
             "p95": float(np.percentile(solver_ms, 95)),
             "max": float(np.max(solver_ms)),
         },
-        "nan_steps": int(np.count_nonzero(~np.all(np.isfinite(arrays["dq"]), axis=1))),
-        "solver_failures": int(np.count_nonzero(~arrays["solver_ok"])),
+        "nan_steps": int(np.count_nonzero(~np.all(np.isfinite(dq), axis=1))),
+        "solver_failures": int(np.count_nonzero(~np.asarray(arrays["solver_ok"]))),
         "random_noise_steps": int(np.count_nonzero(arrays["random_noise"])),
     }

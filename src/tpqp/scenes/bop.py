@@ -46,7 +46,7 @@ FRAME_HALF_WIDTH = 2.2  # post axes at x, y = +-2.2: 4.4 m x 4.4 m in plan
 FRAME_TOP_Z = -1.0  # 6 m tall: z from +5 (seabed) up to -1
 POST_SIDE = 0.2  # square post section
 BEAM_SIDE = 0.2  # square beam section
-BEAM_LEVELS_Z = (4.9, 1.95, -0.9)  # bottom (on the seabed), mid (below the panel), top
+BEAM_LEVELS_Z = (4.9, 2.25, -0.9)  # bottom (on the seabed), mid (0.5 m below the panel), top
 
 # -- stack on the axis (vertical cylinders: (diameter, z_bottom, z_top), z_bottom > z_top) ---------
 WELLHEAD_CONNECTOR = (1.0, 5.0, 4.2)
