@@ -274,7 +274,7 @@ def render(sets: dict[int, list[tuple[str, str, np.ndarray, float]]]) -> str:
     for mode, spheres in sets.items():
         lines.append(f"    {mode}: (")
         for name, frame, c, r in spheres:
-            offset = ", ".join(f"{v:.3f}" for v in c)
+            offset = ", ".join(f"{v + 0.0:.3f}" if abs(v) >= 5e-4 else "0.000" for v in c)
             lines.append(f'        SafetySphere("{name}", "{frame}", ({offset}), {r:.3f}),')
         lines.append("    ),")
     lines.append("}")

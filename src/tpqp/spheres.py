@@ -19,8 +19,12 @@ sampling bound, so that *every* point of the wrapped geometry is inside the unio
 mode's spheres for *every* arm configuration within limits. ``tests/test_spheres.py`` checks
 this by independent random sampling.
 
-Vehicle spheres of mode 1 also wrap the arm mount and link 1 over the whole joint-1 range;
-mode 2's vehicle spheres do too (the arm spheres start at link 2).
+Vehicle spheres of both modes also wrap the arm mount and link 1 over the whole joint-1 range
+(the arm spheres ride on link 2 and link 3). Fitted figures (script output): margins 9.0 mm
+(vehicle), 6.0 / 4.3 / 4.5 mm (arm); summed vehicle volume 3.590 m^3 in mode 1 and 1.749 m^3
+in mode 2 (ratio 0.487); mode-1 arm sphere r = 0.373 m on link2, mode-2 arm spheres
+r = 0.128 m (link2) and 0.165 m (link3). ``volume`` is the *summed* volume of the spheres,
+not the volume of their union.
 """
 
 from __future__ import annotations
@@ -193,21 +197,21 @@ GIRONA500_JAW_FRAME = "jaw"
 # BEGIN FITTED SPHERES
 GIRONA500_SPHERES: dict[int, tuple[SafetySphere, ...]] = {
     1: (
-        SafetySphere("vehicle_0", "base_link", (0.551, 0.000, -0.073), 0.625),
-        SafetySphere("vehicle_1", "base_link", (-0.214, -0.010, -0.079), 0.861),
-        SafetySphere("arm", "link2", (0.230, -0.000, 0.227), 0.373),
+        SafetySphere("vehicle_0", "base_link", (0.541, 0.000, -0.073), 0.624),
+        SafetySphere("vehicle_1", "base_link", (-0.231, 0.000, -0.085), 0.850),
+        SafetySphere("arm", "link2", (0.230, 0.000, 0.227), 0.373),
     ),
     2: (
-        SafetySphere("vehicle_0", "base_link", (0.295, -0.010, 0.256), 0.361),
-        SafetySphere("vehicle_1", "base_link", (-0.432, 0.313, -0.316), 0.431),
-        SafetySphere("vehicle_2", "base_link", (-0.610, 0.000, 0.361), 0.273),
-        SafetySphere("vehicle_3", "base_link", (0.326, 0.322, -0.321), 0.433),
-        SafetySphere("vehicle_4", "base_link", (-0.169, -0.012, 0.235), 0.368),
-        SafetySphere("vehicle_5", "base_link", (0.702, 0.004, 0.401), 0.216),
-        SafetySphere("vehicle_6", "base_link", (-0.604, -0.363, -0.451), 0.344),
-        SafetySphere("vehicle_7", "base_link", (0.446, -0.268, -0.276), 0.375),
-        SafetySphere("vehicle_8", "base_link", (-0.071, -0.254, -0.266), 0.383),
-        SafetySphere("arm_upper", "link2", (0.117, -0.000, 0.000), 0.128),
+        SafetySphere("vehicle_0", "base_link", (0.694, -0.003, 0.404), 0.220),
+        SafetySphere("vehicle_1", "base_link", (-0.424, -0.292, -0.363), 0.443),
+        SafetySphere("vehicle_2", "base_link", (-0.564, 0.350, -0.339), 0.290),
+        SafetySphere("vehicle_3", "base_link", (0.331, -0.318, -0.316), 0.427),
+        SafetySphere("vehicle_4", "base_link", (-0.184, 0.010, 0.239), 0.360),
+        SafetySphere("vehicle_5", "base_link", (-0.074, 0.256, -0.263), 0.378),
+        SafetySphere("vehicle_6", "base_link", (0.276, 0.007, 0.261), 0.356),
+        SafetySphere("vehicle_7", "base_link", (0.441, 0.267, -0.276), 0.376),
+        SafetySphere("vehicle_8", "base_link", (-0.614, 0.000, 0.361), 0.266),
+        SafetySphere("arm_upper", "link2", (0.117, 0.000, 0.000), 0.128),
         SafetySphere("arm_wrist", "link3", (0.071, 0.000, 0.108), 0.165),
     ),
 }
