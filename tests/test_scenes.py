@@ -187,10 +187,12 @@ def test_trap_blocks_the_straight_line_inside_the_cup() -> None:
     blocked = np.flatnonzero(gaps < 0.0)
     assert blocked.size > 0
     first_blocked = line[blocked[0]]
-    # the vehicle gets in: the first blocked point is more than 1.5 m past the mouth
-    assert first_blocked[0] > layout.mouth_center[0] + 1.5
-    low, high = layout.interior
-    assert np.all(first_blocked >= low) and np.all(first_blocked <= high)
+    # the vehicle is stopped in the mouth of the concavity, within 1.5 m of its plane, and the
+    # cells around the blocked point are concave: on both sides of the axis and above it
+    assert abs(first_blocked[0] - layout.mouth_center[0]) < 1.5
+    centers = obstacles.centers
+    near = centers[np.linalg.norm(centers - first_blocked, axis=1) < 2.5]
+    assert (near[:, 1] > 0.9).any() and (near[:, 1] < -0.9).any() and (near[:, 2] < -0.9).any()
 
 
 def test_trap_can_be_gone_around() -> None:
@@ -213,13 +215,13 @@ def test_trap_shape() -> None:
     assert not occupied(trap, inside)
     # inner faces of the (hollow, 0.1 m thick) walls
     for wall_point in (
-        [2.0, 2.151, 0.0],
-        [2.0, -2.151, 0.0],
-        [4.151, 0.0, 0.0],
-        [2.0, 0.0, -2.151],
+        [1.0, 1.451, 0.0],
+        [1.0, -1.451, 0.0],
+        [1.951, 0.0, 0.0],
+        [1.0, 0.0, -1.451],
     ):
         assert occupied(trap, np.array(wall_point))
-    assert not occupied(trap, np.array([2.0, 0.0, 2.25]))  # open underneath
+    assert not occupied(trap, np.array([1.0, 0.0, 1.55]))  # open underneath
     assert not occupied(trap, np.array([0.0, 0.0, 0.0]))  # open towards the start
 
 

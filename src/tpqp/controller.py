@@ -19,7 +19,7 @@ command; the mission loop (:mod:`tpqp.simulate`) advances time and switches mode
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
-from typing import NamedTuple
+from typing import Literal, NamedTuple
 
 import numpy as np
 import pinocchio as pin
@@ -29,7 +29,7 @@ from tpqp.levels import Level
 from tpqp.obstacles import ObstacleSet, ProximityQuery
 from tpqp.octree import OctreeMap
 from tpqp.robot import Robot, RobotState
-from tpqp.solvers import Solver, SolveResult
+from tpqp.solvers import RecursiveSolver, Solver, SolveResult
 from tpqp.spheres import SphereSet
 from tpqp.stack import CompiledStack, TaskStack
 from tpqp.tasks import (
@@ -38,6 +38,7 @@ from tpqp.tasks import (
     ObstacleAvoidance,
     Posture,
     RandomNoise,
+    Task,
     VelocityLimits,
 )
 
@@ -67,8 +68,27 @@ class ControllerSettings:
         noise_rand_min, noise_rand_max: random task speed range [m/s].
         noise_window: trap-detector window [s].
         noise_trap_distance: travel below which the robot counts as trapped [m].
+        noise_escape_distance: travel from the trap after which the robot counts as free [m].
         noise_hold: time a random direction is kept [s].
+        noise_frame: frame the random velocity is applied to (default: the tracking frame,
+            the paper's end effector).
+        suspend_pose_while_escaping: disable the pose task while the random-noise task is on.
+            Otherwise the goal attraction pulls the robot straight back into the local minimum
+            it is escaping; and in the recursion its predicted push into the walls activates
+            the obstacle rows as equalities, which also forbid moving away from them, so the
+            noise can no longer move the robot (measured on the ``trap`` mission: 0 of 6
+            seeds escape with the recursive solver when the pose stays on, 6 of 6 when it is
+            suspended; the HQP escapes in both cases).
         velocity_scale: fraction of the robot's velocity limits the controller may use [-].
+        velocity_limits: how the velocity limits are held: ``"level"`` (box rows
+            ``-v_max <= dq <= v_max`` in the top level, which the HQP treats as native
+            inequalities), ``"scale"`` (no rows; the solved ``dq`` is scaled uniformly into
+            the box, which keeps its direction and so the sign of every task velocity), or
+            ``"auto"``: ``"level"`` for the HQP, ``"scale"`` for the recursive solver. The
+            recursion activates a violated box row as an equality at the bound, so a lower
+            task that asks for more speed pins that dof at full speed and the null space
+            left to the obstacle rows may not be enough to stop (docs/solvers.md); scaling
+            is what the vehicle's own controller does with its thruster setpoints.
     """
 
     pose_gain: float = 1.0
@@ -78,15 +98,19 @@ class ControllerSettings:
     posture_gain: float = 0.3
     activation_distance: tuple[float, float] = (0.6, 0.25)
     max_pairs_per_sphere: tuple[int, int] = (4, 4)
-    obstacle_model: str = "spheres"
+    obstacle_model: Literal["spheres", "boxes"] = "spheres"
     random_noise: bool = True
     noise_seed: int = 0
     noise_rand_min: float = 0.3
     noise_rand_max: float = 0.6
-    noise_window: float = 4.0
+    noise_window: float = 3.0
     noise_trap_distance: float = 0.3
-    noise_hold: float = 3.0
+    noise_escape_distance: float = 3.5
+    noise_hold: float = 8.0
+    noise_frame: str | None = None
+    suspend_pose_while_escaping: bool = True
     velocity_scale: float = 1.0
+    velocity_limits: str = "auto"
 
     def with_seed(self, seed: int) -> ControllerSettings:
         """A copy with another random-noise seed."""
@@ -208,22 +232,26 @@ class Controller:
             for mode, data in self.modes.items()
         }
         self.noise = RandomNoise(
-            frame=frame,
+            frame=s.noise_frame or frame,
             rand_min=s.noise_rand_min,
             rand_max=s.noise_rand_max,
             seed=s.noise_seed,
             window=s.noise_window,
             trap_distance=s.noise_trap_distance,
+            escape_distance=s.noise_escape_distance,
             hold=s.noise_hold,
             name="random_noise",
         )
         nominal = robot.neutral() if q_posture is None else np.asarray(q_posture, dtype=float)
+        limits: list[Task] = [
+            JointLimits(robot, buffer=s.joint_limit_buffer, gain=s.joint_limit_gain)
+        ]
+        self.velocity_mode = _velocity_mode(s.velocity_limits, solver)
+        if self.velocity_mode == "level":
+            limits.insert(0, VelocityLimits(robot, scale=s.velocity_scale))
         self.stack = TaskStack(
             [
-                [
-                    VelocityLimits(robot, scale=s.velocity_scale),
-                    JointLimits(robot, buffer=s.joint_limit_buffer, gain=s.joint_limit_gain),
-                ],
+                limits,
                 list(self.obstacle_tasks.values()),
                 [self.noise],
                 [self.pose],
@@ -269,6 +297,8 @@ class Controller:
             return False
         enabled = self.noise.update(t, state.frame_position(self.frame), obstacle_active)
         self.stack.set_enabled(self.noise.name, enabled)
+        if self.settings.suspend_pose_while_escaping:
+            self.stack.set_enabled(self.pose.name, not enabled)
         return enabled
 
     def step(self, state: RobotState) -> StepOutput:
@@ -279,8 +309,8 @@ class Controller:
         dq = np.asarray(result.dq, dtype=float)
         if not np.all(np.isfinite(dq)):
             dq = np.zeros_like(dq)
-        # Both solvers hold the velocity limits through the top level; a uniform scaling
-        # catches what a failed solve or round-off could leave beyond them.
+        # Uniform scaling into the velocity box: the velocity-limit mode "scale", and a
+        # safety net for "level" (a failed solve or round-off).
         ratio = float(np.max(np.abs(dq) / self._velocity_limit))
         if ratio > 1.0:
             dq = dq / ratio
@@ -305,6 +335,14 @@ class Controller:
             sphere_active=sphere_active,
             random_noise=self.stack.is_enabled(self.noise.name),
         )
+
+
+def _velocity_mode(setting: str, solver: Solver) -> str:
+    if setting == "auto":
+        return "scale" if isinstance(solver, RecursiveSolver) else "level"
+    if setting not in ("level", "scale"):
+        raise TpqpError(f"velocity_limits must be 'auto', 'level' or 'scale', got {setting!r}")
+    return setting
 
 
 def _report_of(result: SolveResult, levels: list[Level], compiled: CompiledStack, index: int):

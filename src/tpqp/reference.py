@@ -2,10 +2,12 @@
 
 A leg goes from the pose the tracking frame had when the leg started to the waypoint pose.
 The reference advances along the straight line (position) and the geodesic (orientation) at
-the waypoint's speeds, with a feed-forward twist, but only while the robot keeps up: when the
-frame lags more than ``max_lag`` behind (an obstacle blocks it), the reference waits. This
-keeps the pose task's error bounded, so the commanded velocities stay within the vehicle's
-limits instead of saturating against them.
+the waypoint's speeds, with a feed-forward twist. When the frame falls more than ``max_lag``
+behind it (an obstacle blocks the way, or the random-noise task pushed the robot aside), the
+leg starts again from where the frame is, keeping the orientation reached so far: the pose
+task's error stays bounded by ``max_lag`` and always points from the robot towards the goal,
+never back to a point the robot was pushed away from. The commanded velocities thus stay
+within the vehicle's limits instead of saturating against them.
 """
 
 from __future__ import annotations
@@ -53,6 +55,9 @@ class Leg:
     progress: float = 0.0
 
     def __post_init__(self) -> None:
+        self._plan()
+
+    def _plan(self) -> None:
         self._delta_position = self.goal_position - self.start_position
         self._delta_rotation = np.asarray(pin.log3(self.goal_rotation @ self.start_rotation.T))
         length = float(np.linalg.norm(self._delta_position))
@@ -76,10 +81,14 @@ class Leg:
         return position, rotation, twist
 
     def advance(self, dt: float, frame_position: np.ndarray) -> None:
-        """Advance the reference by ``dt`` unless the frame lags behind it."""
-        position, _, _ = self.reference()
-        if float(np.linalg.norm(position - frame_position)) <= self.max_lag:
-            self.progress = min(1.0, self.progress + dt / self.duration)
+        """Advance the reference by ``dt``; restart the leg from the frame if it lags behind."""
+        position, rotation, _ = self.reference()
+        if float(np.linalg.norm(position - frame_position)) > self.max_lag:
+            self.start_position = np.array(frame_position, dtype=float)
+            self.start_rotation = rotation
+            self.progress = 0.0
+            self._plan()
+        self.progress = min(1.0, self.progress + dt / self.duration)
 
 
 def rotation_about_local_z(rotation: np.ndarray, angle: float) -> np.ndarray:

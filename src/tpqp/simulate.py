@@ -78,7 +78,7 @@ class MissionRun:
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
         (out / "summary.json").write_text(json.dumps(self.summary, indent=2) + "\n")
-        np.savez_compressed(out / "trajectory.npz", **self.arrays)
+        np.savez_compressed(out / "trajectory.npz", allow_pickle=False, **self.arrays)
         self.scene.octree.to_bt(out / "scene.bt")
         if self.mission.source is not None:
             shutil.copyfile(self.mission.source, out / "mission.yaml")

@@ -8,12 +8,17 @@ obstacles while heading for the goal gets stuck inside; going around a side wall
 Sizes follow from the mode-1 obstacle model, not from the vehicle alone: at depth 11 a cell
 is 0.96 m wide and its tolerance sphere has radius :math:`\\rho = 0.96\\sqrt3/2 = 0.83` m; a
 mode-1 vehicle safety sphere wrapping half of the 1.5 x 1 x 1 m GIRONA 500 has a radius of
-about 0.8..0.9 m. A sphere centre must then stay :math:`\\approx 1.7` m from every wall-cell
-centre. The walls lie inside the depth-11 cells centred at :math:`y = \\pm 2.4` and
-:math:`z = -2.4` (cell boundaries at multiples of 0.96 m), leaving a free corridor of
-:math:`|y| \\lesssim 0.7` m along the cup axis: the vehicle can drive in, and stops about 1.7 m
-before the back-wall cells (centred at :math:`x = 4.32`), well inside the cup. A 3 m cup would
-have no free corridor at that depth, and the vehicle would stop at the mouth instead.
+about 0.85 m, so a sphere centre must stay :math:`\\approx 1.7` m from every wall-cell centre.
+The cup is 3 m wide, 3 m tall and 2 m deep: its walls fill the depth-11 cells centred at
+:math:`y = \\pm 1.44` and :math:`z = -1.44` and the back wall the cells at :math:`x = 2.40`,
+leaving the cells inside empty, so the obstacle is concave at the mode-1 resolution too. The
+vehicle cannot enter (no free corridor between the side-wall cells) and comes to rest in the
+mouth, where the side walls and the roof surround its front: a local minimum for pure
+avoidance. Leaving it takes about 3 m of sideways or vertical travel (past a side wall, under
+the open bottom or over the roof), which is what the random-noise task has to provide; a
+deeper cup that the vehicle could drive into would need the robot to back out first, which a
+random walk does not do reliably within a mission.
+
 All numbers below are in metres, world frame.
 """
 
@@ -33,9 +38,9 @@ FloatArray = npt.NDArray[np.float64]
 CUP_AXIS_Y = 0.0  # the cup is symmetric about the plane y = 0
 CUP_AXIS_Z = 0.0  # and about z = 0 (5 m above the seabed)
 CUP_MOUTH_X = 0.0  # open side (towards the start)
-CUP_BACK_X = 4.2  # back wall plane
-CUP_HALF_WIDTH = 2.2  # side walls at y = +-2.2
-CUP_HALF_HEIGHT = 2.2  # roof at z = -2.2; walls reach down to z = +2.2 (open bottom)
+CUP_BACK_X = 2.0  # back wall plane
+CUP_HALF_WIDTH = 1.5  # side walls at y = +-1.5
+CUP_HALF_HEIGHT = 1.5  # roof at z = -1.5; walls reach down to z = +1.5 (open bottom)
 WALL_THICKNESS = 0.1
 START = (-5.0, 0.0, 0.0)
 GOAL = (9.5, 0.0, 0.0)

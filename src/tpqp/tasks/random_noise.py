@@ -21,9 +21,10 @@ enabling). The detector keeps the last ``window`` seconds of samples
   ``trap_distance`` (net, not path length: a robot oscillating in a local minimum travels a
   long path but goes nowhere);
 * while enabled, **redraws** :math:`(\\eta, r)` every ``hold`` seconds;
-* **disables** it when the robot is free: the end effector moved ``trap_distance`` away from
-  where the noise was enabled, or the obstacle task has been inactive for ``release_time``
-  seconds. The history is then cleared, so a new trap needs a full window of evidence.
+* **disables** it when the robot is free: the end effector moved ``escape_distance`` (default:
+  ``trap_distance``) away from where the noise was enabled, or the obstacle task has been
+  inactive for ``release_time`` seconds. The history is then cleared, so a new trap needs a
+  full window of evidence.
 
 All random numbers come from one ``numpy.random.Generator`` seeded with ``seed``: the same seed
 and the same inputs give the same sequence. :meth:`RandomNoise.reset` restarts the detector and
@@ -93,8 +94,11 @@ class RandomNoise(Task):
         rand_max: Largest random task error :math:`r_{max}` (m/s), default 0.6.
         seed: Seed of the random generator (default 0; same seed, same sequence).
         window: Length of the detector's history (s), default 5.
-        trap_distance: Net displacement (m) below which the robot counts as trapped and beyond
-            which (measured from where the noise started) it counts as free, default 0.3.
+        trap_distance: Net displacement (m) over the window below which the robot counts as
+            trapped, default 0.3.
+        escape_distance: Displacement (m) from where the noise started beyond which the robot
+            counts as free; default ``trap_distance``. A deep concave trap needs more than the
+            trap threshold: the robot must leave the basin of the local minimum.
         active_fraction: Fraction of the window the obstacle task must have been active,
             in (0, 1], default 0.8.
         hold: Time (s) a draw is kept before the next one, default 2.
@@ -115,6 +119,7 @@ class RandomNoise(Task):
         seed: int | None = 0,
         window: float = 5.0,
         trap_distance: float = 0.3,
+        escape_distance: float | None = None,
         active_fraction: float = 0.8,
         hold: float = 2.0,
         release_time: float = 1.0,
@@ -129,6 +134,11 @@ class RandomNoise(Task):
             raise TaskError(f"task '{name}': rand_min {rand_min} > rand_max {rand_max}")
         self._window = _positive(window, "window", name)
         self._trap_distance = _positive(trap_distance, "trap_distance", name)
+        self._escape_distance = (
+            self._trap_distance
+            if escape_distance is None
+            else _positive(escape_distance, "escape_distance", name)
+        )
         fraction = float(active_fraction)
         if not 0.0 < fraction <= 1.0:
             raise TaskError(f"task '{name}': active_fraction must be in (0, 1], got {fraction}")
@@ -165,6 +175,7 @@ class RandomNoise(Task):
             "seed": self._seed,
             "window": self._window,
             "trap_distance": self._trap_distance,
+            "escape_distance": self._escape_distance,
             "active_fraction": self._active_fraction,
             "hold": self._hold,
             "release_time": self._release_time,
@@ -291,7 +302,7 @@ class RandomNoise(Task):
             return self._enabled
 
         assert self._enabled_position is not None and self._drawn_at is not None
-        moved_away = np.linalg.norm(position - self._enabled_position) >= self._trap_distance
+        moved_away = np.linalg.norm(position - self._enabled_position) >= self._escape_distance
         obstacle_clear = (
             self._inactive_since is not None
             and time - self._inactive_since >= self._release_time - _SPAN_TOLERANCE
