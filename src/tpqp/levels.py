@@ -16,6 +16,7 @@ validation is a handful of vectorised numpy checks.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -78,7 +79,7 @@ class Level:
                     f"{label}: {bound_name} must have shape ({m},) to match A {A.shape}, "
                     f"got {bound.shape}"
                 )
-        if m:
+        if m and not self._values_valid(A, lower, upper):
             self._validate_values(label, A, lower, upper)
         equality_mask = lower == upper
         equality_mask.setflags(write=False)
@@ -86,6 +87,17 @@ class Level:
         object.__setattr__(self, "lower", lower)
         object.__setattr__(self, "upper", upper)
         object.__setattr__(self, "_equality_mask", equality_mask)
+
+    @staticmethod
+    def _values_valid(A: FloatArray, lower: FloatArray, upper: FloatArray) -> bool:
+        """Fast path of :meth:`_validate_values`: True when every check passes.
+
+        ``l <= u`` is False for NaN and for crossed bounds; ``l < inf`` and ``u > -inf`` exclude
+        ``l = +inf``, ``u = -inf`` and so also infinite equality targets.
+        """
+        return bool(
+            np.isfinite(A).all() and ((lower <= upper) & (lower < np.inf) & (upper > -np.inf)).all()
+        )
 
     @staticmethod
     def _validate_values(label: str, A: FloatArray, lower: FloatArray, upper: FloatArray) -> None:
@@ -114,6 +126,31 @@ class Level:
             raise LevelError(f"{label}: row {_first(upper == -np.inf)} has upper bound -inf")
 
     # -- constructors -------------------------------------------------------------------------
+    @classmethod
+    def _stacked(cls, parts: Sequence[Level], name: str) -> Level:
+        """Internal: the rows of already validated levels stacked in order, without re-checks.
+
+        Every check of a level is row-wise (plus the common width, which the caller checks), so
+        stacked valid levels are valid; one part is shared as is (its arrays are read-only).
+        """
+        if len(parts) == 1:
+            A, lower, upper = parts[0].A, parts[0].lower, parts[0].upper
+            equality_mask = parts[0].equality_mask
+        else:
+            A = np.concatenate([part.A for part in parts], axis=0)
+            lower = np.concatenate([part.lower for part in parts])
+            upper = np.concatenate([part.upper for part in parts])
+            equality_mask = np.concatenate([part.equality_mask for part in parts])
+            for array in (A, lower, upper, equality_mask):
+                array.setflags(write=False)
+        level = object.__new__(cls)
+        object.__setattr__(level, "A", A)
+        object.__setattr__(level, "lower", lower)
+        object.__setattr__(level, "upper", upper)
+        object.__setattr__(level, "name", name)
+        object.__setattr__(level, "_equality_mask", equality_mask)
+        return level
+
     @classmethod
     def equality(cls, A: ArrayLike, b: ArrayLike, name: str = "") -> Level:
         """Level of equality rows :math:`A \\dot q = b` (``lower = upper = b``)."""

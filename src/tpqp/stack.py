@@ -199,16 +199,9 @@ class TaskStack:
             for task_name, part in parts:
                 ranges.append(TaskRows(task_name, start, start + part.m))
                 start += part.m
-            if len(parts) == 1:
-                only = parts[0][1]
-                level = Level(only.A, only.lower, only.upper, name=level_name)
-            elif parts:
-                level = Level(
-                    np.concatenate([part.A for _, part in parts], axis=0),
-                    np.concatenate([part.lower for _, part in parts]),
-                    np.concatenate([part.upper for _, part in parts]),
-                    name=level_name,
-                )
+            if parts:
+                # the parts are validated Levels of the same width: stack them without re-checks
+                level = Level._stacked([part for _, part in parts], level_name)
             else:
                 level = Level(np.zeros((0, nv)), np.zeros(0), np.zeros(0), name=level_name)
             levels.append(level)
