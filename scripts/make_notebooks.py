@@ -191,12 +191,14 @@ ax.legend();
     (
         "md",
         r"""
-The two agree to about $10^{-9}$ on well-conditioned states. With $\lambda = 0$ the
-difference grows near singular configurations of the tool Jacobian: the undamped step is of
-size $1/\sigma_{\min}$ and the QP's accuracy ($10^{-9}$ on its optimality conditions) is
-amplified by the same factor. The same damping on both removes that: the damped recursion is
-what each QP stage computes. A failed solve (a QP backend status, reported as
-`status = "failed"`) is counted in the table and left out of the figures.
+The table gives the largest difference per case (median and worst over the cases). The figure
+plots it against the smallest singular value $\sigma_{\min}$ of the tool Jacobian: the
+undamped step grows like $1/\sigma_{\min}$ there, so that is where any difference in the two
+solvers' numerical accuracy shows first (a QP solved to an accuracy $\epsilon$ on its
+optimality conditions would be off by about $\epsilon/\sigma_{\min}$). The same damping on
+both bounds the step: the damped recursion is what each QP stage computes. A failed solve
+(`status = "failed"`, e.g. a QP backend status) is counted in the table and left out of the
+figure.
 """,
     ),
     (
@@ -495,7 +497,7 @@ display(markdown_table(
         r"""
 Where no set-based row is active the levels are equalities for both solvers and theory says
 they agree: the difference is at round-off level (the projectors are the same SVD bases),
-larger only near ill-conditioned states, as in section 1. With active rows, the two still agree
+up to the conditioning effects of section 1. With active rows, the two still agree
 whenever one row at a time binds above the equality tasks (the QP's optimum lies on the border
 where the recursion puts the activated row); the table shows how far apart they are at the
 states of this run. Real differences need several rows binding at once (sections 2-4). The
@@ -718,8 +720,14 @@ trap_cells = trap_structure().cells(11)
 trap = trap_layout()
 fig, ax = plt.subplots(figsize=(9, 5.5))
 half = trap_cells.size / 2
-for x, y in np.unique(trap_cells.centers[:, :2], axis=0):
-    ax.add_patch(plt.Rectangle((x - half, y - half), 2 * half, 2 * half, color="#D5D8DC"))
+# light: footprint of every cell (the roof covers the cup); dark: the cells at the depth z of
+# the tool's path (the walls of the U it runs into)
+path_z = float(np.median(trap_runs["random noise off"].arrays["tool_position"][:, 2]))
+at_path_depth = np.abs(trap_cells.centers[:, 2] - path_z) <= half
+for centers, color in ((trap_cells.centers, "#EAECEE"), (trap_cells.centers[at_path_depth],
+                                                         "#99A3A4")):
+    for x, y in np.unique(centers[:, :2], axis=0):
+        ax.add_patch(plt.Rectangle((x - half, y - half), 2 * half, 2 * half, color=color))
 for (label, run), color in zip(trap_runs.items(), ("#1E8449", "#C0392B")):
     tool = run.arrays["tool_position"]
     ax.plot(tool[:, 0], tool[:, 1], color=color, lw=1.5, label=label)
@@ -731,7 +739,7 @@ ax.plot(*trap.start[:2], "ko", label="start")
 ax.plot(*trap.goal[:2], "k*", ms=14, label="goal")
 ax.set_xlabel("x (north) [m]")
 ax.set_ylabel("y (east) [m]")
-ax.set_title("tool path over the depth-11 cells of the trap (projected on xy)")
+ax.set_title(f"tool path over the depth-11 cells of the trap (dark: cells at z = {path_z:.2f} m)")
 ax.set_aspect("equal")
 ax.autoscale()
 ax.legend(fontsize="small", loc="center left", bbox_to_anchor=(1.01, 0.5));
