@@ -41,6 +41,13 @@ degenerate constraint sets as infeasible). Backends that need a strictly convex 
 quadprog) get :math:`\\epsilon \\|y - y_c\\|^2` when :math:`\\lambda = 0`, with proximal-point
 re-solves (:math:`y_c` = last solution) that remove its bias.
 
+Stages without active constraints are solved in closed form (native backend, unless
+regularised): a set-based level whose rows already hold at :math:`\\dot q_{k-1}` (step 0), an
+equality level whose least-squares step keeps the held rows within their bounds, and the
+least-norm stage when the projection of :math:`\\dot q` keeps them too. A convex QP whose
+unconstrained minimiser is feasible has it as its optimum, so the cascade is unchanged; each
+such stage counts as one iteration.
+
 Backends: ``"proxsuite"`` uses ``proxsuite.proxqp.dense.QP`` objects cached per stage and shape
 and warm-started from their previous result; any other name goes through ``qpsolvers``
 (two-sided rows split into one-sided ones).
@@ -276,6 +283,9 @@ class HQPSolver(Solver):
         label = f"level {index} {level.name!r}"
         r = basis.shape[1]
         set_rows = level.inequality_mask & (np.isfinite(level.lower) | np.isfinite(level.upper))
+        step = self._unconstrained_step(index, level, set_rows, held, dq, basis)
+        if step is not None:  # closed form: counted as one iteration
+            return step, np.zeros(len(held) + int(set_rows.sum())), 1
         if not set_rows.any():
             projected = level.A[level.equality_mask] @ basis
             if not projected.size or np.linalg.norm(projected, 2) <= self.rank_tolerance:
@@ -296,6 +306,59 @@ class HQPSolver(Solver):
                 if change <= self.eps_abs:
                     break
         return x[:r], multipliers, iterations
+
+    def _unconstrained_step(
+        self,
+        index: int,
+        level: Level,
+        set_rows: NDArray[np.bool_],
+        held: _HeldRows,
+        dq: FloatArray,
+        basis: FloatArray,
+    ) -> FloatArray | None:
+        """The level's optimum without a QP when its constraints turn out to be inactive.
+
+        Native backend only. A convex QP whose unconstrained minimiser is feasible has it as
+        optimum (all multipliers 0). Two cases are tried: a level of set-based rows only whose
+        rows already lie in their sets at ``dq`` (``y = 0``, ``w = 0``: objective 0), and a
+        level of equality rows only (:math:`y = \\bar A_E^{\\dagger} e_E`, least-norm with the
+        absolute rank tolerance, or :math:`\\bar A_E^T(\\bar A_E \\bar A_E^T + \\lambda^2 I)^{-1}
+        e_E` with damping: the damped QP's optimum). Either is returned only when the held rows
+        of the stage stay within their (widened) bounds; otherwise ``None`` and the QP is solved.
+        """
+        if self.backend != NATIVE_BACKEND or (self.damping == 0.0 and self.regularization > 0.0):
+            # qpsolvers backends are kept as pure QP references; a regularised cascade (a
+            # finite number of proximal re-solves) is not the exact least-squares solution
+            return None
+        equality = level.equality_mask
+        if set_rows.any():
+            if equality.any():
+                return None
+            value = level.A[set_rows] @ dq
+            if not ((value >= level.lower[set_rows]) & (value <= level.upper[set_rows])).all():
+                return None
+            step = np.zeros(basis.shape[1])
+        else:
+            projected = level.A[equality] @ basis
+            error = level.lower[equality] - level.A[equality] @ dq
+            try:
+                U, singular, Vt = np.linalg.svd(projected, full_matrices=False)
+            except np.linalg.LinAlgError:
+                return None
+            if self.damping > 0.0:
+                gains = singular / (singular * singular + self.damping**2)
+                step = Vt.T @ (gains * (U.T @ error))
+            else:
+                rank = int(np.count_nonzero(singular > self.rank_tolerance))
+                step = Vt[:rank].T @ ((U[:, :rank].T @ error) / singular[:rank])
+            if not np.isfinite(step).all():
+                return None
+        if len(held):
+            C_held, l_held, u_held = held.stacked(index, self.margin)
+            held_value = C_held @ (dq + basis @ step)
+            if not ((held_value >= l_held) & (held_value <= u_held)).all():
+                return None
+        return step
 
     def _level_qp(
         self,
@@ -338,9 +401,16 @@ class HQPSolver(Solver):
         self, stage: int, held: _HeldRows, dq: FloatArray, basis: FloatArray
     ) -> tuple[FloatArray, int]:
         """Least-norm point ``dq + basis y`` that keeps every level at its optimum."""
-        if len(held) == 0:  # closed form: remove the component of dq in range(basis)
-            return dq - basis @ (basis.T @ dq), 0
+        # closed form: remove the component of dq in range(basis); optimal when it keeps the
+        # held rows within their bounds (always when there are none)
+        closed_form = dq - basis @ (basis.T @ dq)
+        if len(held) == 0:
+            return closed_form, 0
         C_held, l_held, u_held = held.stacked(stage, self.margin)
+        if self.backend == NATIVE_BACKEND:
+            closed_value = C_held @ closed_form
+            if ((closed_value >= l_held) & (closed_value <= u_held)).all():
+                return closed_form, 1
         held_value = C_held @ dq
         r = basis.shape[1]
         problem = _QP(
@@ -410,6 +480,13 @@ class HQPSolver(Solver):
                 qp.settings.initial_guess = proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
                 info = qp.results.info
             if info.status != proxqp.QPSolverOutput.PROXQP_SOLVED:
+                # Degenerate stages (many frozen rows) can make ProxQP report a feasible QP as
+                # primal infeasible or stall at the strict accuracy: one cold solve with 10x
+                # looser tolerances before the stage counts as failed (seen on the bop mission
+                # at the posture level, where daqp and quadprog solve the same stage).
+                qp = self._loose_proxsuite(problem, n_var, n_in)
+                info = qp.results.info
+            if info.status != proxqp.QPSolverOutput.PROXQP_SOLVED:
                 raise StageFailedError(
                     f"{label}: proxsuite status {info.status.name} after {info.iter} iterations "
                     f"(max_iter = {self.max_iter})"
@@ -417,6 +494,27 @@ class HQPSolver(Solver):
         x = np.array(qp.results.x, dtype=np.float64)
         multipliers = np.array(qp.results.z, dtype=np.float64) if n_in else np.zeros(0)
         return x, multipliers, int(info.iter)
+
+    def _loose_proxsuite(self, problem: _QP, n_var: int, n_in: int) -> Any:
+        """A fresh ProxQP solve of ``problem`` with 10x looser accuracy and duality gap."""
+        from proxsuite import proxqp
+
+        qp = proxqp.dense.QP(n_var, 0, n_in)
+        qp.settings.eps_abs = 10.0 * self.eps_abs
+        qp.settings.eps_rel = 0.0
+        qp.settings.max_iter = self.max_iter
+        qp.settings.max_iter_in = INNER_ITERATIONS
+        qp.settings.verbose = False
+        qp.settings.check_duality_gap = True
+        qp.settings.eps_duality_gap_abs = 10.0 * self.duality_gap
+        qp.settings.eps_duality_gap_rel = 0.0
+        qp.settings.initial_guess = proxqp.InitialGuess.EQUALITY_CONSTRAINED_INITIAL_GUESS
+        C = problem.C if n_in else None
+        lower = problem.lower if n_in else None
+        upper = problem.upper if n_in else None
+        qp.init(problem.H, problem.g, None, None, C, lower, upper)
+        qp.solve()
+        return qp
 
     def _solve_qpsolvers(self, problem: _QP, label: str) -> tuple[FloatArray, FloatArray, int]:
         import qpsolvers
