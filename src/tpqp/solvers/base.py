@@ -129,14 +129,13 @@ def build_result(
     reports = []
     unmet_level: int | None = None
     unmet_by = 0.0
-    for index, level in enumerate(levels):
-        residual = _safe_norm(level.violation(solution))
-        active = active_rows(level, solution, tolerance)
-        active.setflags(write=False)
-        satisfied = residual <= tolerance
-        if not satisfied and unmet_level is None:
-            unmet_level, unmet_by = index, residual
-        reports.append(LevelReport(level.name, residual, active, satisfied))
+    with np.errstate(invalid="ignore", over="ignore"):  # as in active_rows, one context per solve
+        for index, level in enumerate(levels):
+            residual, active = _residual_and_active(level, solution, tolerance)
+            satisfied = residual <= tolerance
+            if not satisfied and unmet_level is None:
+                unmet_level, unmet_by = index, residual
+            reports.append(LevelReport(level.name, residual, active, satisfied))
     return SolveResult(
         dq=solution,
         levels=tuple(reports),
@@ -148,6 +147,24 @@ def build_result(
         solver=solver,
         message=failure,
     )
+
+
+def _residual_and_active(level: Level, dq: FloatArray, tolerance: float) -> tuple[float, BoolArray]:
+    """``(||violation||, active rows)`` of ``level`` at ``dq`` from one product ``A dq``.
+
+    Same numbers as ``_safe_norm(level.violation(dq))`` and :func:`active_rows` (``dq`` has
+    the level's width, checked by the solvers); the caller silences inf - inf warnings.
+    """
+    value = level.A @ dq
+    lower, upper = level.lower, level.upper
+    violation = np.minimum(value - lower, 0.0) + np.maximum(value - upper, 0.0)
+    largest = float(np.abs(violation).max(initial=0.0))
+    # below 1e150 the squares cannot overflow; above, the scaled norm
+    residual = float(np.sqrt(violation @ violation)) if largest < 1e150 else _safe_norm(violation)
+    near = (np.abs(value - lower) <= tolerance) | (np.abs(value - upper) <= tolerance)
+    active = ((value < lower) | (value > upper) | near) & ~level.equality_mask
+    active.setflags(write=False)
+    return residual, active
 
 
 class Solver(ABC):
