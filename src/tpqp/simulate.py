@@ -30,7 +30,9 @@ from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
+import coal
 import numpy as np
+import pinocchio as pin
 import yaml
 
 from tpqp.controller import (
@@ -55,6 +57,10 @@ from tpqp.scenes import Scene, load_scene
 from tpqp.solvers import Solver, make_solver
 
 ProgressCallback = Callable[[float, int, int], None]
+
+TRAP_LAG = 0.1
+"""The trap detector counts a step only when the frame lags its reference by more than this
+fraction of the leg's ``max_lag``: the obstacles hold the robot back."""
 
 
 @lru_cache(maxsize=1)
@@ -87,24 +93,31 @@ class MissionRun:
         return out
 
 
+WAYPOINT_PROBE_RADIUS = 0.1
+"""[m] A waypoint is rejected when a ball of this radius around it meets an occupied cell:
+maps are surface maps (hollow solids), so a point inside a post is free in the map itself."""
+
+
 def check_against_scene(mission: Mission, scene: Scene, robot: Robot) -> None:
     """Reject, before a run, what the mission file alone cannot show to be wrong.
 
     Raises:
-        MissionError: a waypoint inside an obstacle (outside the intended-contact regions of
-            the valves that the mission turns), an unknown valve, or a start configuration in
-            collision.
+        MissionError: a waypoint inside or against an obstacle (outside the intended-contact
+            regions of the valves that the mission turns), an unknown valve, or a start
+            configuration in collision.
     """
     contact = intended_contact(mission, scene)
+    probe = coal.Sphere(WAYPOINT_PROBE_RADIUS)
     for index, waypoint in enumerate(mission.waypoints):
-        inside = scene.octree.is_occupied(waypoint.position)
-        in_contact = any(
-            np.linalg.norm(waypoint.position - center) <= radius for center, radius in contact
-        )
-        if inside and not in_contact:
+        placement = pin.SE3(np.eye(3), np.asarray(waypoint.position, dtype=float))
+        distance = clearance(
+            scene.octree, [("waypoint", probe, placement)], exclude=contact
+        ).distance
+        if distance < 0.0:
             raise MissionError(
                 f"waypoints[{index}] ({waypoint.name}): position {waypoint.position.tolist()} "
-                f"lies inside an obstacle of scene '{mission.scene}'"
+                f"lies inside an obstacle of scene '{mission.scene}' (or within "
+                f"{WAYPOINT_PROBE_RADIUS} m of one)"
             )
     start_state = robot.state(mission.start)
     start_clearance = clearance(scene.octree, start_state.collision_placements()).distance
@@ -234,10 +247,13 @@ class _MissionLoop:
                 position_error, angle_error = pose_error(
                     state, frame, leg.goal_position, goal_quaternion
                 )
-                # The trap detector only listens while the robot is meant to travel: holding
-                # still on purpose (turning a valve, sitting on a reached goal) is no trap.
-                travelling = not now.turning and position_error > waypoint.position_tolerance
-                self.controller.update_random_noise(t, state, obstacle_active and travelling)
+                # The trap detector only listens while the robot is held back: its frame lags
+                # the reference (which restarts from the robot when the lag exceeds max_lag).
+                # Holding still or creeping on purpose (turning a valve, a slow final approach,
+                # sitting on a reached goal) is no trap.
+                lag = float(np.linalg.norm(ref_position - state.frame_position(frame)))
+                blocked = not now.turning and lag > TRAP_LAG * leg.max_lag
+                self.controller.update_random_noise(t, state, obstacle_active and blocked)
                 out = self.controller.step(state)
                 self._record(t, state, out, index, ref_position, position_error, angle_error)
                 obstacle_active = out.obstacle_rows > 0

@@ -1,0 +1,199 @@
+"""Whole missions, both solvers: what the mission issue says must hold.
+
+* ``bop``: every waypoint reached within its tolerances, the valve turned by 90 degrees, zero
+  collisions of the true URDF geometry with the full 0.03 m map at every step, no NaN, modes
+  switched where the mission says, the same file and seed giving the same trajectory.
+* ``trap``: the random-noise task gets the robot to the goal for at least 18 of 20 seeds; without
+  it the robot stays trapped in front of the cup.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import math
+import subprocess
+import sys
+from functools import cache
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from tpqp.errors import MissionError, SceneError, SolverError
+from tpqp.mission import load_mission, mission_from_dict
+from tpqp.scenes import load_scene
+from tpqp.simulate import MissionRun, simulate
+
+SOLVERS = ("recursive", "hqp")
+
+
+@cache
+def bop_run(solver: str) -> MissionRun:
+    return simulate("bop", solver=solver, seed=0)
+
+
+@pytest.mark.parametrize("solver", SOLVERS)
+def test_bop_reaches_every_waypoint_without_collision(solver: str) -> None:
+    run = bop_run(solver)
+    summary, arrays = run.summary, run.arrays
+    mission = load_mission("bop")
+    assert summary["all_reached"], summary["failure"]
+    assert summary["waypoints_reached"] == summary["waypoints_total"] == len(mission.waypoints)
+    assert summary["collisions"] == 0
+    assert summary["min_clearance_m"] > 0.0
+    assert np.all(arrays["clearance"] > 0.0)
+    assert summary["nan_steps"] == 0 and np.all(np.isfinite(arrays["q"]))
+    assert summary["solver_failures"] == 0
+    assert summary["valve_turned_deg"] == pytest.approx(90.0, abs=1.0)
+    for result, waypoint in zip(summary["waypoints"], mission.waypoints, strict=True):
+        assert result["reached"]
+        assert result["final_position_error_m"] <= waypoint.position_tolerance
+        assert math.radians(result["final_angle_error_deg"]) <= waypoint.angle_tolerance
+
+
+@pytest.mark.parametrize("solver", SOLVERS)
+def test_bop_modes_follow_the_waypoint_kinds(solver: str) -> None:
+    run = bop_run(solver)
+    mission = load_mission("bop")
+    modes = np.array([w.mode for w in mission.waypoints])
+    np.testing.assert_array_equal(run.arrays["mode"], modes[run.arrays["waypoint"]])
+    assert set(np.unique(run.arrays["mode"])) == {1, 2}
+    # obstacle rows only ever come from the active mode's spheres
+    assert not run.arrays["sphere_active_2"][run.arrays["mode"] == 1].any()
+    assert not run.arrays["sphere_active_1"][run.arrays["mode"] == 2].any()
+    # cell counts per mode are what the scene gives (about 200 at depth 11)
+    scene = load_scene("bop")
+    cells_1 = scene.octree.cells(11)
+    assert run.summary["obstacle_cells"]["1"] == len(cells_1.centers)
+    assert 150 <= len(cells_1.centers) <= 250
+    center = mission.intervention_center
+    cells_2 = scene.octree.cells(14, center=center, radius=mission.intervention_radius)
+    handle_center, handle_radius = scene.handle_region("valve2")
+    outside = np.linalg.norm(cells_2.centers - handle_center, axis=1) > handle_radius
+    assert run.summary["obstacle_cells"]["2"] == int(outside.sum())
+    assert 0 < int(outside.sum()) < len(cells_2.centers)  # the handle's cells are excluded
+
+
+def test_bop_is_deterministic_and_solvers_agree_on_the_outcome() -> None:
+    first = bop_run("recursive")
+    again = simulate("bop", solver="recursive", seed=0)
+    np.testing.assert_array_equal(first.arrays["q"], again.arrays["q"])
+    np.testing.assert_array_equal(first.arrays["t"], again.arrays["t"])
+    assert bop_run("hqp").summary["waypoints_reached"] == first.summary["waypoints_reached"]
+
+
+def trap_outcomes(solver: str, random_noise: bool, seeds: range) -> list[dict]:
+    return [
+        simulate("trap", solver=solver, seed=seed, random_noise=random_noise).summary
+        for seed in seeds
+    ]
+
+
+@pytest.mark.parametrize("solver", SOLVERS)
+def test_trap_random_noise_escapes(solver: str) -> None:
+    outcomes = trap_outcomes(solver, True, range(20))
+    reached = [s["seed"] for s in outcomes if s["all_reached"] and s["collisions"] == 0]
+    assert len(reached) >= 18, f"reached for seeds {reached}"
+    assert all(s["random_noise_steps"] > 0 for s in outcomes)
+    assert all(s["collisions"] == 0 for s in outcomes)
+
+
+@pytest.mark.parametrize("solver", SOLVERS)
+def test_trap_without_random_noise_stays_trapped(solver: str) -> None:
+    run = simulate("trap", solver=solver, seed=0, random_noise=False)
+    assert not run.summary["all_reached"]
+    assert "timed out" in run.summary["failure"]
+    assert run.summary["random_noise_steps"] == 0
+    assert run.summary["collisions"] == 0
+    # it ends where it got stuck: in front of the cup's mouth, on the straight line
+    tool = run.arrays["tool_position"]
+    layout = load_scene("trap").layout
+    assert np.linalg.norm(tool[-1] - layout.mouth_center) < 2.5
+    assert np.ptp(tool[-300:], axis=0).max() < 0.3  # no progress over the last 30 s
+
+
+# -- rejected before the run ----------------------------------------------------------------------
+def _bop_dict() -> dict:
+    path = load_mission("bop").source
+    assert path is not None
+    return yaml.safe_load(Path(path).read_text())
+
+
+def test_waypoint_inside_an_obstacle_is_rejected() -> None:
+    data = _bop_dict()
+    data["waypoints"][0]["position"] = [2.2, 2.2, 1.0]  # inside a frame post
+    with pytest.raises(MissionError, match=r"waypoints\[0\].*inside an obstacle"):
+        simulate(mission_from_dict(data))
+
+
+def test_start_in_collision_is_rejected() -> None:
+    data = _bop_dict()
+    data["start"][:3] = [2.2, 2.2, 1.0]
+    with pytest.raises(MissionError, match="start: the robot is in collision"):
+        simulate(mission_from_dict(data))
+
+
+def test_unknown_scene_valve_and_solver_are_rejected() -> None:
+    data = copy.deepcopy(_bop_dict())
+    data["scene"] = "atlantis"
+    with pytest.raises(SceneError, match="atlantis"):
+        simulate(mission_from_dict(data))
+    data = copy.deepcopy(_bop_dict())
+    data["waypoints"][10]["action"]["turn_valve"]["valve"] = "valve9"
+    with pytest.raises(MissionError, match="valve9"):
+        simulate(mission_from_dict(data))
+    with pytest.raises(SolverError, match="simplex"):
+        simulate("trap", solver="simplex")
+
+
+# -- command line ---------------------------------------------------------------------------
+def test_cli_run_writes_the_run_folder(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    command = [sys.executable, "-m", "tpqp", "run", "trap", "--solver", "hqp", "--seed", "1"]
+    done = subprocess.run(
+        [*command, "--out", str(out), "--quiet"], capture_output=True, text=True, timeout=300
+    )
+    assert done.returncode == 0, done.stderr
+    assert "all reached" in done.stdout
+    summary = json.loads((out / "summary.json").read_text())
+    for key in (
+        "all_reached",
+        "waypoints_reached",
+        "waypoints_total",
+        "collisions",
+        "min_clearance_m",
+        "steps",
+        "sim_time_s",
+        "wall_s",
+        "solver",
+        "seed",
+    ):
+        assert key in summary
+    assert summary["seed"] == 1 and summary["solver"].startswith("hqp")
+    with np.load(out / "trajectory.npz", allow_pickle=False) as trajectory:
+        assert trajectory["t"].shape == (summary["steps"],)
+        assert trajectory["q"].shape == (summary["steps"], 8)
+    from tpqp.octree import OctreeMap
+
+    scene = OctreeMap.from_bt(out / "scene.bt")
+    assert scene.num_occupied_leaves == load_scene("trap").octree.num_occupied_leaves
+    assert (out / "replay.html").stat().st_size > 100_000
+    assert (out / "report.png").stat().st_size > 10_000
+
+
+def test_cli_reports_bad_input_clearly(tmp_path: Path) -> None:
+    bad = tmp_path / "bad.yaml"
+    data = _bop_dict()
+    data["waypoints"][1]["quaternion"] = [0.0, 0.0, 0.5, 0.5]
+    bad.write_text(yaml.safe_dump(data))
+    done = subprocess.run(
+        [sys.executable, "-m", "tpqp", "run", str(bad), "--out", str(tmp_path / "o")],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert done.returncode == 2
+    assert "waypoints[1].quaternion" in done.stderr
+    assert "Traceback" not in done.stderr
