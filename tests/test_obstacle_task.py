@@ -261,15 +261,6 @@ def test_rows_with_the_real_query(robot: Robot, spheres: SphereSet, kind: str, s
     [
         ("recursive", False),
         ("hqp", False),
-        pytest.param(
-            "recursive",
-            True,
-            marks=pytest.mark.xfail(
-                reason="recursive solver: a lower level saturating the velocity limits "
-                "(clamped at the top level) overrides the obstacle rows",
-                strict=False,
-            ),
-        ),
         ("hqp", True),
     ],
 )
@@ -295,3 +286,39 @@ def test_solver_step_from_penetration_increases_sigma(
     after = avoid.compute_value(state.integrate(result.dq, 0.1))
     assert before.size == 3
     assert np.all(after > before)
+
+
+def test_recursive_velocity_box_on_top_gives_up_the_obstacle_rows(
+    robot: Robot, spheres: SphereSet
+) -> None:
+    """The pinned difference behind the controller's velocity-limit mode "scale".
+
+    With the velocity box as the top level and a position task pulling the wrist further into
+    its obstacle, the recursion activates the box rows that the *pull* would exceed as
+    equalities at full speed; the obstacle rows below then lack the null space to push out and
+    one distance shrinks. The HQP keeps every distance growing (test above), and so does the
+    recursion when the same command is scaled into the box instead (no box rows).
+    """
+    from tpqp.solvers import RecursiveSolver
+    from tpqp.stack import TaskStack
+    from tpqp.tasks.end_effector import EndEffectorPosition
+    from tpqp.tasks.velocity_limits import VelocityLimits
+
+    state = robot.state(robot.random_configuration(np.random.default_rng(31)))
+    obstacles = obstacles_near(state, spheres, [-0.05, -0.04, -0.03], 3)
+    query = BruteForceSphereQuery(obstacles, np.full(3, RHO), activation=0.2, max_per_sphere=1)
+    avoid = ObstacleAvoidance(spheres, query, gain=2.0)
+    pull = EndEffectorPosition("end_effector", obstacles[2], gain=1.0)
+    boxed = RecursiveSolver().solve(
+        TaskStack([[VelocityLimits(robot)], [avoid], [pull]]).levels(state)
+    )
+    rows = avoid.compile(state)  # the penetrating pairs: lower bound > 0 (push out)
+    assert rows.m == 3 and np.all(rows.lower > 0.0)
+    assert np.any(rows.A @ boxed.dq < 0.0)  # the box-clamped step drives one pair further in
+
+    scaled = RecursiveSolver().solve(TaskStack([[avoid], [pull]]).levels(state)).dq
+    ratio = max(1.0, float(np.max(np.abs(scaled) / robot.velocity_limit)))
+    assert ratio > 1.0  # the pull does ask for more than the limits
+    # scaling keeps the direction: every pair still moves out, within the velocity box
+    assert np.all(rows.A @ (scaled / ratio) > 0.0)
+    assert np.all(np.abs(scaled / ratio) <= robot.velocity_limit + 1e-12)
