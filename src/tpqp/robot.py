@@ -591,12 +591,25 @@ class RobotState:
         With :math:`r_k = R_{F_k} o_k` and the frame Jacobian :math:`[J_v; J_\\omega]`,
         :math:`J_{c_k} = J_v - [r_k]_\\times J_\\omega` (one Pinocchio call per distinct frame).
         """
-        ids = [self._robot.frame_id(f) for f in spheres.unique_frames]
-        jacobians = np.array([self._frame_jacobian_by_id(i) for i in ids])[spheres.frame_index]
-        rotations, _ = self._sphere_frames(spheres)
-        arms = np.einsum("kij,kj->ki", rotations, spheres.offsets)
-        angular_part = np.cross(arms[:, :, None], jacobians[:, 3:, :], axisa=1, axisb=1, axisc=1)
-        return jacobians[:, :3, :] - angular_part
+        robot = self._robot
+        model, data = robot.model, self._data
+        ids = [robot.frame_id(f) for f in spheres.unique_frames]
+        frame_jacobians = np.empty((len(ids), 6, robot.nv))
+        frame_rotations = np.empty((len(ids), 3, 3))
+        for slot, frame_id in enumerate(ids):
+            frame_jacobians[slot] = pin.getFrameJacobian(model, data, frame_id, _LWA)
+            frame_rotations[slot] = data.oMf[frame_id].rotation
+        index = spheres.frame_index
+        jacobians = frame_jacobians[index]
+        arms = np.einsum("kij,kj->ki", frame_rotations[index], spheres.offsets)
+        # r x J_omega, column by column: (r_y w_z - r_z w_y, r_z w_x - r_x w_z, r_x w_y - r_y w_x)
+        r = arms[:, :, None]
+        w = jacobians[:, 3:, :]
+        result = jacobians[:, :3, :]
+        result[:, 0] -= r[:, 1] * w[:, 2] - r[:, 2] * w[:, 1]
+        result[:, 1] -= r[:, 2] * w[:, 0] - r[:, 0] * w[:, 2]
+        result[:, 2] -= r[:, 0] * w[:, 1] - r[:, 1] * w[:, 0]
+        return result
 
     # -- collision geometry -----------------------------------------------------------------------
     def collision_placements(self) -> list[tuple[str, coal.CollisionGeometry, pin.SE3]]:
