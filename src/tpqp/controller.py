@@ -12,6 +12,13 @@ The hierarchy (highest priority first; :data:`DEFAULT_LEVELS`):
 3. ``pose``: the 6-D pose of the tracking frame (the tool).
 4. ``posture``: the arm posture (lowest priority: uses what redundancy is left).
 
+Intended contact: in mode 2 the jaw beyond ``end_effector`` is outside the safety spheres (so
+the tool can reach the handle), and the depth-14 cells whose centre lies in the valve's
+``handle_region`` (a ball around the handle, ``BopLayout.handle_region``) are removed from the
+mode-2 obstacles of a mission that turns that valve. The same ball is left out of the true
+clearance that judges the run (``tpqp.simulate``): touching the handle is the job, not a
+collision. Everything else (the panel face, the beams) stays an obstacle.
+
 The controller owns no time: :meth:`Controller.step` maps a state and a reference pose to a
 command; the mission loop (:mod:`tpqp.simulate`) advances time and switches modes.
 """
