@@ -17,7 +17,9 @@ the tool can reach the handle), and the depth-14 cells whose centre lies in the 
 ``handle_region`` (a ball around the handle, ``BopLayout.handle_region``) are removed from the
 mode-2 obstacles of a mission that turns that valve. The same ball is left out of the true
 clearance that judges the run (``tpqp.simulate``): touching the handle is the job, not a
-collision. Everything else (the panel face, the beams) stays an obstacle.
+collision. The ball (radius about 0.15 m around the middle of the stem) also takes in the
+patch of panel face around the stem base, about 0.13 m across; the rest of the panel, the other
+valves and the beams stay obstacles.
 
 The controller owns no time: :meth:`Controller.step` maps a state and a reference pose to a
 command; the mission loop (:mod:`tpqp.simulate`) advances time and switches modes.
