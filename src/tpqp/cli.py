@@ -153,6 +153,13 @@ def _cmd_info(args: argparse.Namespace) -> int:
         },
     }
     print(json.dumps(info, indent=2))
+    if args.html:
+        from tpqp.viz import robot_scene_html
+
+        path = Path(args.html)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(robot_scene_html(robot, spheres_modes=(1, 2)))
+        print(f"robot with both sphere sets written to {path}")
     return 0
 
 
@@ -183,6 +190,7 @@ def build_parser() -> argparse.ArgumentParser:
     replay.set_defaults(func=_cmd_replay)
 
     info = commands.add_parser("info", help="print the robot's joints, frames, limits, spheres")
+    info.add_argument("--html", help="also write a MeshCat HTML page of the robot and spheres")
     info.set_defaults(func=_cmd_info)
     return parser
 
