@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import importlib
 import json
 import math
 import os
@@ -32,7 +33,6 @@ from typing import Any
 
 import numpy as np
 
-import tpqp.simulate as simulate_module
 from tpqp.controller import Controller
 from tpqp.levels import Level
 from tpqp.obstacles import clearance
@@ -42,6 +42,9 @@ from tpqp.scenes.bop import bop_structure
 from tpqp.solvers import HQPSolver, RecursiveSolver, Solver
 from tpqp.tasks import EndEffectorPose, JointLimits, Posture, VehicleYaw
 from tpqp.tasks.vehicle import VehicleDepth
+
+# the module, not the function tpqp.simulate that the package exports under the same name
+simulate_module = importlib.import_module("tpqp.simulate")
 
 PACKAGES = ("numpy", "pin", "coal", "proxsuite", "qpsolvers", "pin-pink", "scipy")
 OBSTACLE_ROWS = (0, 10, 50, 200)
