@@ -387,12 +387,11 @@ class HQPSolver(Solver):
         g = np.concatenate((-(A_eq.T @ error_eq) - weight * center, np.zeros(m_in)))
         C_held, l_held, u_held = held.stacked(index, self.margin)
         held_value = C_held @ dq
-        C = np.block(
-            [
-                [C_held @ basis, np.zeros((C_held.shape[0], m_in))],
-                [level.A[set_rows] @ basis, np.eye(m_in)],
-            ]
-        )
+        n_held = C_held.shape[0]
+        C = np.zeros((n_held + m_in, r + m_in))
+        C[:n_held, :r] = C_held @ basis
+        C[n_held:, :r] = level.A[set_rows] @ basis
+        C[n_held:, r:] = np.eye(m_in)
         lower = np.concatenate((l_held - held_value, level.lower[set_rows] - value[set_rows]))
         upper = np.concatenate((u_held - held_value, level.upper[set_rows] - value[set_rows]))
         return _QP(H, g, C, lower, upper)
