@@ -225,6 +225,7 @@ class _MissionLoop:
         self.waypoint_results: list[dict[str, Any]] = []
         self.valve_turned_deg: float | None = None
         self.failure = ""
+        self.sphere_counts = [(mode, len(robot.safety_spheres(mode).radii)) for mode in (1, 2)]
 
     def run(self) -> None:
         mission, frame = self.mission, self.mission.frame
@@ -327,10 +328,7 @@ class _MissionLoop:
                 continue
             residual[level_index] = report.residual
             active[level_index] = int(np.count_nonzero(report.active))
-        sphere_active = {
-            mode: np.zeros(len(self.robot.safety_spheres(mode).radii), dtype=bool)
-            for mode in (1, 2)
-        }
+        sphere_active = {mode: np.zeros(count, dtype=bool) for mode, count in self.sphere_counts}
         sphere_active[controller.mode] = out.sphere_active
         true_clearance = clearance(
             self.scene.octree, state.collision_placements(), exclude=self.contact
