@@ -240,7 +240,9 @@ class HQPSolver(Solver):
                 )
                 fixed = level.A[level.equality_mask]
                 if basis.shape[1]:
-                    y, multipliers, used = self._solve_level(index, level, held, dq, basis)
+                    y, multipliers, used, closed_basis = self._solve_level(
+                        index, level, held, dq, basis
+                    )
                     iterations += used
                     dq = dq + basis @ y
                     if multipliers.size:
@@ -255,7 +257,9 @@ class HQPSolver(Solver):
                         own[np.flatnonzero(set_rows)[own_binding]] = True
                         set_rows = set_rows & ~own
                         fixed = np.vstack((fixed, frozen_held, level.A[own]))
-                    if fixed.shape[0]:
+                    if closed_basis is not None:  # closed-form equality stage: same SVD
+                        basis = closed_basis
+                    elif fixed.shape[0]:
                         basis = null_space_update(fixed, basis, self.rank_tolerance)
                 reached = level.A[set_rows] @ dq
                 held.keep(
@@ -278,20 +282,21 @@ class HQPSolver(Solver):
 
     def _solve_level(
         self, index: int, level: Level, held: _HeldRows, dq: FloatArray, basis: FloatArray
-    ) -> tuple[FloatArray, FloatArray, int]:
-        """Step ``y`` (null-space coordinates), constraint multipliers and iterations."""
+    ) -> tuple[FloatArray, FloatArray, int, FloatArray | None]:
+        """Step ``y`` (null-space coordinates), constraint multipliers, iterations and, for a
+        closed-form equality stage, the next null-space basis (else None)."""
         label = f"level {index} {level.name!r}"
         r = basis.shape[1]
         set_rows = level.inequality_mask & (np.isfinite(level.lower) | np.isfinite(level.upper))
-        step = self._unconstrained_step(index, level, set_rows, held, dq, basis)
-        if step is not None:  # closed form: counted as one iteration
-            return step, np.zeros(len(held) + int(set_rows.sum())), 1
+        closed = self._unconstrained_step(index, level, set_rows, held, dq, basis)
+        if closed is not None:  # closed form: counted as one iteration
+            return closed[0], np.zeros(len(held) + int(set_rows.sum())), 1, closed[1]
         if not set_rows.any():
             projected = level.A[level.equality_mask] @ basis
             if not projected.size or np.linalg.norm(projected, 2) <= self.rank_tolerance:
                 # the level lies in the span of the rows above: it cannot move dq (a zero QP
                 # would be ill-posed for some backends)
-                return np.zeros(r), np.zeros(len(held)), 0
+                return np.zeros(r), np.zeros(len(held)), 0, None
         weight = self.damping**2 if self.damping > 0.0 else self.regularization
         problem = self._level_qp(index, level, set_rows, held, dq, basis, weight, np.zeros(r))
         x, multipliers, iterations = self._solve_qp(("level", index), problem, label)
@@ -305,7 +310,7 @@ class HQPSolver(Solver):
                 x = refined
                 if change <= self.eps_abs:
                     break
-        return x[:r], multipliers, iterations
+        return x[:r], multipliers, iterations, None
 
     def _unconstrained_step(
         self,
@@ -315,7 +320,7 @@ class HQPSolver(Solver):
         held: _HeldRows,
         dq: FloatArray,
         basis: FloatArray,
-    ) -> FloatArray | None:
+    ) -> tuple[FloatArray, FloatArray | None] | None:
         """The level's optimum without a QP when its constraints turn out to be inactive.
 
         Native backend only. A convex QP whose unconstrained minimiser is feasible has it as
@@ -325,6 +330,10 @@ class HQPSolver(Solver):
         absolute rank tolerance, or :math:`\\bar A_E^T(\\bar A_E \\bar A_E^T + \\lambda^2 I)^{-1}
         e_E` with damping: the damped QP's optimum). Either is returned only when the held rows
         of the stage stay within their (widened) bounds; otherwise ``None`` and the QP is solved.
+
+        Returns:
+            ``(y, next_basis)``: for an equality level ``next_basis`` is the null-space basis of
+            its rows from the same SVD (what :func:`null_space_update` computes), else None.
         """
         if self.backend != NATIVE_BACKEND or (self.damping == 0.0 and self.regularization > 0.0):
             # qpsolvers backends are kept as pure QP references; a regularised cascade (a
@@ -338,19 +347,22 @@ class HQPSolver(Solver):
             if not ((value >= level.lower[set_rows]) & (value <= level.upper[set_rows])).all():
                 return None
             step = np.zeros(basis.shape[1])
+            next_basis = None
         else:
             projected = level.A[equality] @ basis
             error = level.lower[equality] - level.A[equality] @ dq
             try:
-                U, singular, Vt = np.linalg.svd(projected, full_matrices=False)
+                U, singular, Vt = np.linalg.svd(projected, full_matrices=True)
             except np.linalg.LinAlgError:
                 return None
+            k = singular.size
+            rank = int(np.count_nonzero(singular > self.rank_tolerance))
             if self.damping > 0.0:
                 gains = singular / (singular * singular + self.damping**2)
-                step = Vt.T @ (gains * (U.T @ error))
+                step = Vt[:k].T @ (gains * (U[:, :k].T @ error))
             else:
-                rank = int(np.count_nonzero(singular > self.rank_tolerance))
                 step = Vt[:rank].T @ ((U[:, :rank].T @ error) / singular[:rank])
+            next_basis = basis @ Vt[rank:].T
             if not np.isfinite(step).all():
                 return None
         if len(held):
@@ -358,7 +370,7 @@ class HQPSolver(Solver):
             held_value = C_held @ (dq + basis @ step)
             if not ((held_value >= l_held) & (held_value <= u_held)).all():
                 return None
-        return step
+        return step, next_basis
 
     def _level_qp(
         self,
