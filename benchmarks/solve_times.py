@@ -526,7 +526,12 @@ def octree_figures(budget: Budget, robot: Robot, controller: Controller) -> dict
 
 def ratios(results: dict[str, Any]) -> dict[str, float]:
     """tpqp / Pink median ratios."""
-    pink = results["pink"]["solve_ik"]["median_us"]
+    # the baseline is the faster of Pink's two medians (solve_ik alone can come out slower than
+    # Configuration + solve_ik on a loaded machine): conservative for the ratios of tpqp
+    pink = min(
+        results["pink"]["solve_ik"]["median_us"],
+        results["pink"]["configuration_and_solve_ik"]["median_us"],
+    )
     out: dict[str, float] = {}
     for key, value in results["solve_default_stack"].items():
         out[f"solve_{key}"] = value["median_us"] / pink
@@ -615,7 +620,7 @@ def format_table(results: dict[str, Any]) -> str:
             continue
         walk(section, node)
     lines.append("")
-    lines.append("ratios tpqp / Pink solve_ik (medians)")
+    lines.append("ratios tpqp / Pink solve_ik (medians; Pink: the faster of its two figures)")
     for key, value in results["ratios"].items():
         lines.append(f"  {key:56s} {value:8.2f}")
     lines.append("")
