@@ -373,6 +373,16 @@ def run_benchmarks(budget: Budget) -> dict[str, Any]:
         entry["levels_median"] = float(np.median([len(ls) for ls in prep.levels]))
         solve_times[f"{name}_mode{mode}"] = entry
     results["compile"] = compile_times
+    # what the compile and step figures spend on setting the tick up (mode, reference, enables)
+    results["apply_tick"] = {
+        name: time_calls(
+            lambda tick, c=run.controller: apply_tick(c, tick),
+            run.ticks[:: budget.state_stride],
+            reps,
+            warm,
+        )
+        for name, run in runs.items()
+    }
     results["solve_default_stack"] = solve_times
 
     # whole control step (+ clearance), per solver and mode
