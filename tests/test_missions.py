@@ -197,3 +197,14 @@ def test_cli_reports_bad_input_clearly(tmp_path: Path) -> None:
     assert done.returncode == 2
     assert "waypoints[1].quaternion" in done.stderr
     assert "Traceback" not in done.stderr
+
+
+def test_bop_corner_shows_where_the_solvers_differ() -> None:
+    """A leg aimed at a convex corner of the frame: the HQP's native inequalities slide around
+    it; the recursion's activated rows hold the robot against the corner cells. Both stay safe.
+    """
+    hqp = simulate("bop_corner", solver="hqp", seed=0).summary
+    recursive = simulate("bop_corner", solver="recursive", seed=0).summary
+    assert hqp["all_reached"] and hqp["collisions"] == 0
+    assert recursive["collisions"] == 0 and recursive["nan_steps"] == 0
+    assert recursive["waypoints_reached"] <= hqp["waypoints_reached"]
