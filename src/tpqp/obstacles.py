@@ -385,6 +385,11 @@ class ProximityQuery:
         center_distance = center_distance.reshape(num_spheres, count)
         index = index.reshape(num_spheres, count)
         valid = center_distance <= search_radii[:, None]
+        if not valid.any():
+            # no obstacle centre within any search radius: no pair, and no unsure sphere
+            # (unsure needs a valid last neighbour)
+            empty = np.zeros(0, dtype=np.intp)
+            return empty, empty.copy()
         index = np.where(valid, index, 0)
         offset = centers[:, None, :] - self._obstacles.centers[index]
         distance = self._pair_distance(offset, radii[:, None])
