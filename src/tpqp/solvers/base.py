@@ -156,13 +156,23 @@ def _residual_and_active(level: Level, dq: FloatArray, tolerance: float) -> tupl
     the level's width, checked by the solvers); the caller silences inf - inf warnings.
     """
     value = level.A @ dq
-    lower, upper = level.lower, level.upper
-    violation = np.minimum(value - lower, 0.0) + np.maximum(value - upper, 0.0)
-    largest = float(np.abs(violation).max(initial=0.0))
-    # below 1e150 the squares cannot overflow; above, the scaled norm
-    residual = float(np.sqrt(violation @ violation)) if largest < 1e150 else _safe_norm(violation)
-    near = (np.abs(value - lower) <= tolerance) | (np.abs(value - upper) <= tolerance)
-    active = ((value < lower) | (value > upper) | near) & ~level.equality_mask
+    below = value - level.lower
+    above = value - level.upper
+    violation = np.minimum(below, 0.0) + np.maximum(above, 0.0)
+    squares = float(violation @ violation)
+    if squares < 1e300:
+        # every |v_r| < 1e150: the plain norm, as the scaled one is only needed above
+        residual = float(np.sqrt(squares))
+    else:
+        largest = float(np.abs(violation).max(initial=0.0))
+        residual = float(np.sqrt(squares)) if largest < 1e150 else _safe_norm(violation)
+    equality = level.equality_mask
+    if equality.all():
+        active = np.zeros(value.shape, dtype=bool)
+    else:
+        # a row is violated exactly when its violation is non-zero (a - b < 0 iff a < b)
+        near = (np.abs(below) <= tolerance) | (np.abs(above) <= tolerance)
+        active = ((violation != 0.0) | near) & ~equality
     active.setflags(write=False)
     return residual, active
 
