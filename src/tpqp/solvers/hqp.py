@@ -67,7 +67,7 @@ from numpy.typing import NDArray
 from tpqp.errors import UnknownBackendError
 from tpqp.levels import FloatArray, Level, check_levels
 from tpqp.solvers.base import Solver, SolveResult, build_result
-from tpqp.solvers.linalg import null_space_update
+from tpqp.solvers.linalg import full_svd, null_space_update
 from tpqp.solvers.recursive import SolverSettingsError, check_nonnegative
 
 __all__ = ["HQPSolver"]
@@ -352,7 +352,7 @@ class HQPSolver(Solver):
             projected = level.A[equality] @ basis
             error = level.lower[equality] - level.A[equality] @ dq
             try:
-                U, singular, Vt = np.linalg.svd(projected, full_matrices=True)
+                U, singular, Vt = full_svd(projected)
             except np.linalg.LinAlgError:
                 return None
             k = singular.size

@@ -16,10 +16,27 @@ below the rank tolerance). The projectors are exact; only the step may be damped
 from __future__ import annotations
 
 import numpy as np
+from scipy.linalg import lapack
 
 from tpqp.levels import FloatArray
 
-__all__ = ["null_space_update", "prioritized_step"]
+__all__ = ["full_svd", "null_space_update", "prioritized_step"]
+
+
+def full_svd(matrix: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """``(U, s, Vt)`` of ``matrix`` with square ``U`` and ``Vt`` (``full_matrices=True``).
+
+    The same LAPACK routine as :func:`numpy.linalg.svd` (``dgesdd``) called directly, which
+    saves numpy's per-call overhead on the small matrices of a control step; an empty matrix
+    or a LAPACK error (e.g. NaN entries) goes through :func:`numpy.linalg.svd`, which raises
+    :class:`numpy.linalg.LinAlgError` as before.
+    """
+    if matrix.size:
+        U, s, Vt, info = lapack.dgesdd(matrix, compute_uv=1, full_matrices=1)
+        if info == 0:
+            return U, s, Vt
+    U, s, Vt = np.linalg.svd(matrix, full_matrices=True)
+    return U, s, Vt
 
 
 def prioritized_step(
@@ -51,7 +68,7 @@ def prioritized_step(
     if r == 0 or J.shape[0] == 0:
         return np.zeros(n), null_basis
     projected = J @ null_basis
-    U, s, Vt = np.linalg.svd(projected, full_matrices=True)
+    U, s, Vt = full_svd(projected)
     rank = int(np.count_nonzero(s > rank_tolerance))
     k = s.size
     if damping > 0.0:
@@ -70,6 +87,6 @@ def null_space_update(J: FloatArray, null_basis: FloatArray, rank_tolerance: flo
     """
     if null_basis.shape[1] == 0 or J.shape[0] == 0:
         return null_basis
-    _, s, Vt = np.linalg.svd(J @ null_basis, full_matrices=True)
+    _, s, Vt = full_svd(J @ null_basis)
     rank = int(np.count_nonzero(s > rank_tolerance))
     return null_basis @ Vt[rank:].T
