@@ -21,6 +21,7 @@ Jacobian by damped least squares :math:`\\bar J^T(\\bar J \\bar J^T + \\lambda^2
 
 from __future__ import annotations
 
+import itertools
 import time
 from collections.abc import Sequence
 
@@ -29,7 +30,7 @@ import numpy as np
 from tpqp.errors import SolverError
 from tpqp.levels import FloatArray, Level, check_levels
 from tpqp.solvers.base import Solver, SolveResult, build_result
-from tpqp.solvers.linalg import prioritized_step
+from tpqp.solvers.linalg import full_svd, prioritized_step
 
 __all__ = ["RecursiveSolver", "SolverSettingsError"]
 
@@ -45,6 +46,25 @@ def check_nonnegative(name: str, value: float, *, strict: bool = False) -> float
         relation = "> 0" if strict else ">= 0"
         raise SolverSettingsError(f"{name} must be finite and {relation}, got {value!r}")
     return number
+
+
+def _identity_step(
+    J: FloatArray, error: FloatArray, *, damping: float, rank_tolerance: float
+) -> tuple[FloatArray, FloatArray]:
+    """:func:`prioritized_step` with the identity as null-space basis, without its products.
+
+    With :math:`Z = I` the projected Jacobian is ``J`` itself, the step is the coordinates and
+    the next basis is :math:`V_0` (the same numbers: products with the identity are exact).
+    """
+    U, s, Vt = full_svd(J)
+    rank = int(np.count_nonzero(s > rank_tolerance))
+    if damping > 0.0:
+        k = s.size
+        gains = s / (s * s + damping * damping)
+        coordinates = Vt[:k].T @ (gains * (U[:, :k].T @ error))
+    else:
+        coordinates = Vt[:rank].T @ ((U[:, :rank].T @ error) / s[:rank])
+    return coordinates, Vt[rank:].T
 
 
 class RecursiveSolver(Solver):
@@ -90,8 +110,10 @@ class RecursiveSolver(Solver):
         started = time.perf_counter()
         n = check_levels(levels)
         level_list = list(levels)
-        offsets = np.concatenate(([0], np.cumsum([level.m for level in level_list])))
-        A_all = np.vstack([level.A for level in level_list])
+        bounds = list(itertools.accumulate((level.m for level in level_list), initial=0))
+        offsets = np.array(bounds)
+        slices = [slice(bounds[i], bounds[i + 1]) for i in range(len(level_list))]
+        A_all = np.concatenate([level.A for level in level_list], axis=0)
         lower_all = np.concatenate([level.lower for level in level_list])
         upper_all = np.concatenate([level.upper for level in level_list])
         equality_all = lower_all == upper_all
@@ -101,20 +123,33 @@ class RecursiveSolver(Solver):
         max_passes = self.max_passes or int(inequality_all.sum()) + 1
 
         count = len(level_list)
+        # null-space basis after each level; None stands for the identity (nothing active yet),
+        # so that the products with it are skipped (exact: they would reproduce their operand)
         dq_after: list[FloatArray] = [np.zeros(n)] * count
-        basis_after: list[FloatArray] = [np.eye(n)] * count
+        basis_after: list[FloatArray | None] = [None] * count
         dq = np.zeros(n)
         start, passes, failure = 0, 0, ""
         try:
             while True:
                 dq = np.zeros(n) if start == 0 else dq_after[start - 1]
-                basis = np.eye(n) if start == 0 else basis_after[start - 1]
+                basis = None if start == 0 else basis_after[start - 1]
                 for index in range(start, count):
-                    rows = slice(offsets[index], offsets[index + 1])
+                    rows = slices[index]
                     selected = active[rows]
-                    if selected.any():
+                    if selected.all():
+                        J = A_all[rows]
+                        error = target[rows] - J @ dq
+                    elif selected.any():
                         J = A_all[rows][selected]
                         error = target[rows][selected] - J @ dq
+                    else:
+                        dq_after[index], basis_after[index] = dq, basis
+                        continue
+                    if basis is None:
+                        delta, basis = _identity_step(
+                            J, error, damping=self.damping, rank_tolerance=self.rank_tolerance
+                        )
+                    else:
                         delta, basis = prioritized_step(
                             J,
                             error,
@@ -122,14 +157,16 @@ class RecursiveSolver(Solver):
                             damping=self.damping,
                             rank_tolerance=self.rank_tolerance,
                         )
-                        dq = dq + delta
+                    dq = dq + delta
                     dq_after[index], basis_after[index] = dq, basis
                 passes += 1
                 if not np.isfinite(dq).all():
                     failure = f"non-finite velocity in pass {passes}"
                     break
-                value = A_all @ dq
                 candidates = inequality_all & ~active
+                if not candidates.any():
+                    break
+                value = A_all @ dq
                 below = candidates & (value < lower_all - self.activation_tolerance)
                 above = candidates & (value > upper_all + self.activation_tolerance)
                 violated = below | above
