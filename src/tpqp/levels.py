@@ -152,6 +152,42 @@ class Level:
         return level
 
     @classmethod
+    def _from_finite_rows(
+        cls, A: FloatArray, lower: FloatArray, upper: FloatArray, name: str
+    ) -> Level:
+        """Internal: a level from rows whose matrix the caller has checked.
+
+        ``A`` must be a 2-D float64 array with only finite entries and ``lower``/``upper``
+        float64 arrays of shape ``(m,)``. The bounds get the one vectorised check of
+        :meth:`_values_valid`; bounds that fail it go through the validating constructor, which
+        raises the usual :class:`LevelError`. Read-only arrays owning their data are shared,
+        others are copied and frozen, as the constructor does.
+        """
+        m = A.shape[0]
+        if (
+            A.ndim != 2
+            or lower.shape != (m,)
+            or upper.shape != (m,)
+            or not bool(((lower <= upper) & (lower < np.inf) & (upper > -np.inf)).all())
+        ):
+            return cls(A, lower, upper, name)
+        arrays = []
+        for array in (A, lower, upper):
+            if array.flags.writeable or not array.flags.owndata or array.dtype != np.float64:
+                array = np.array(array, dtype=np.float64, copy=True)
+                array.setflags(write=False)
+            arrays.append(array)
+        equality_mask = lower == upper
+        equality_mask.setflags(write=False)
+        level = object.__new__(cls)
+        object.__setattr__(level, "A", arrays[0])
+        object.__setattr__(level, "lower", arrays[1])
+        object.__setattr__(level, "upper", arrays[2])
+        object.__setattr__(level, "name", name)
+        object.__setattr__(level, "_equality_mask", equality_mask)
+        return level
+
+    @classmethod
     def equality(cls, A: ArrayLike, b: ArrayLike, name: str = "") -> Level:
         """Level of equality rows :math:`A \\dot q = b` (``lower = upper = b``)."""
         target = np.asarray(b, dtype=np.float64)

@@ -113,6 +113,7 @@ class TaskStack:
             task.name: index for index, group in enumerate(level_tasks) for task in group
         }
         self._enabled = dict.fromkeys(tasks, True)
+        self._empty_levels: dict[tuple[str, int], Level] = {}
         for name in disabled:
             self.disable(name)
 
@@ -203,10 +204,19 @@ class TaskStack:
                 # the parts are validated Levels of the same width: stack them without re-checks
                 level = Level._stacked([part for _, part in parts], level_name)
             else:
-                level = Level(np.zeros((0, nv)), np.zeros(0), np.zeros(0), name=level_name)
+                level = self._empty_level(level_name, nv)
             levels.append(level)
             rows.append(tuple(ranges))
         return CompiledStack(tuple(levels), self._level_names, tuple(rows))
+
+    def _empty_level(self, level_name: str, nv: int) -> Level:
+        """The (immutable, so shared) zero-row level of ``level_name`` with ``nv`` columns."""
+        key = (level_name, nv)
+        level = self._empty_levels.get(key)
+        if level is None:
+            level = Level(np.zeros((0, nv)), np.zeros(0), np.zeros(0), name=level_name)
+            self._empty_levels[key] = level
+        return level
 
     def levels(self, state: StateLike) -> list[Level]:
         """The non-empty levels at ``state``, in priority order (each named after its level)."""

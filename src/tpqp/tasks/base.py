@@ -213,7 +213,8 @@ class Task(ABC):
             target_velocity = target_velocity + check_finite(
                 np.asarray(feedforward, dtype=float), self._name, "feed-forward velocity"
             )
-        return Level.equality(jacobian, target_velocity, name=self._name)
+        # the Jacobian is checked finite above; the level checks only the (shared) bounds
+        return Level._from_finite_rows(jacobian, target_velocity, target_velocity, self._name)
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}(name={self._name!r}, gain={self._gain:g})"
@@ -252,9 +253,10 @@ def velocity_damper_level(
     active = (value - value_min <= buffer) | (value_max - value <= buffer)
     rows = np.flatnonzero(active)
     kept_value = value[rows]
-    lower = gain * (value_min[rows] - kept_value)
-    upper = gain * (value_max[rows] - kept_value)
-    return Level(jacobian[rows], lower, upper, name=name)
+    lower = np.asarray(gain * (value_min[rows] - kept_value), dtype=np.float64)
+    upper = np.asarray(gain * (value_max[rows] - kept_value), dtype=np.float64)
+    # the Jacobian is checked finite above; the level checks only the bounds
+    return Level._from_finite_rows(np.asarray(jacobian[rows], dtype=np.float64), lower, upper, name)
 
 
 class SetBasedTask(Task):

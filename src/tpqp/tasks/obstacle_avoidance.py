@@ -193,7 +193,13 @@ class ObstacleAvoidance(SetBasedTask):
         value, border = self._value_and_border(pairs)
         jacobian = check_finite(self.jacobian_from_pairs(state, pairs), self._name, "Jacobian")
         upper = np.full(value.shape, np.inf)
-        level = Level(jacobian, self._gain * (border - value), upper, name=self._name)
+        # the Jacobian is checked finite above; the level checks only the bounds
+        level = Level._from_finite_rows(
+            np.asarray(jacobian, dtype=np.float64),
+            np.asarray(self._gain * (border - value), dtype=np.float64),
+            upper,
+            self._name,
+        )
         return level, ObstacleRows(pairs, value, border)
 
     def compile(self, state: StateLike) -> Level:
