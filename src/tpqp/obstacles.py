@@ -326,9 +326,9 @@ class ProximityQuery:
                 f"sphere centres must be (s, 3) and radii (s,), got {centers.shape} and "
                 f"{radii.shape}"
             )
-        if not (np.all(np.isfinite(centers)) and np.all(np.isfinite(radii))):
+        if not (np.isfinite(centers).all() and np.isfinite(radii).all()):
             raise ObstacleError("sphere centres or radii contain NaN or inf")
-        if np.any(radii <= 0.0):
+        if (radii <= 0.0).any():
             raise ObstacleError(f"sphere radii must be > 0, got {radii}")
         if self._tree is None or centers.shape[0] == 0:
             return _empty_proximity()

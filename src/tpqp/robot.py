@@ -574,11 +574,12 @@ class RobotState:
     # -- spheres ----------------------------------------------------------------------------------
     def _sphere_frames(self, spheres: SphereSet) -> tuple[np.ndarray, np.ndarray]:
         """Rotations (k, 3, 3) and origins (k, 3) of the frame each sphere rides on."""
-        ids = [self._robot.frame_id(f) for f in spheres.unique_frames]
-        rotations = np.array([self._data.oMf[i].rotation for i in ids])
-        origins = np.array([self._data.oMf[i].translation for i in ids])
-        index = spheres.frame_index
-        return rotations[index], origins[index]
+        frame_id = self._robot.frame_id
+        placements = self._data.oMf
+        # one binding call per frame: the homogeneous matrices [R p; 0 1]
+        homogeneous = np.array([placements[frame_id(f)].homogeneous for f in spheres.unique_frames])
+        frames = homogeneous[spheres.frame_index]
+        return frames[:, :3, :3], frames[:, :3, 3]
 
     def sphere_centers(self, spheres: SphereSet) -> np.ndarray:
         """(k, 3) world centres :math:`c_k = p_{F_k} + R_{F_k} o_k` of the spheres."""
