@@ -67,7 +67,7 @@ from numpy.typing import NDArray
 from tpqp.errors import UnknownBackendError
 from tpqp.levels import FloatArray, Level, check_levels
 from tpqp.solvers.base import Solver, SolveResult, build_result
-from tpqp.solvers.linalg import full_svd, null_space_update
+from tpqp.solvers.linalg import full_svd, null_space_update, spectral_norm
 from tpqp.solvers.recursive import SolverSettingsError, check_nonnegative
 
 __all__ = ["HQPSolver"]
@@ -293,7 +293,7 @@ class HQPSolver(Solver):
             return closed[0], np.zeros(len(held) + int(set_rows.sum())), 1, closed[1]
         if not set_rows.any():
             projected = level.A[level.equality_mask] @ basis
-            if not projected.size or np.linalg.norm(projected, 2) <= self.rank_tolerance:
+            if not projected.size or spectral_norm(projected) <= self.rank_tolerance:
                 # the level lies in the span of the rows above: it cannot move dq (a zero QP
                 # would be ill-posed for some backends)
                 return np.zeros(r), np.zeros(len(held)), 0, None

@@ -20,7 +20,7 @@ from scipy.linalg import lapack
 
 from tpqp.levels import FloatArray
 
-__all__ = ["full_svd", "null_space_update", "prioritized_step"]
+__all__ = ["full_svd", "null_space_update", "prioritized_step", "spectral_norm"]
 
 
 def full_svd(matrix: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -37,6 +37,20 @@ def full_svd(matrix: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
             return U, s, Vt
     U, s, Vt = np.linalg.svd(matrix, full_matrices=True)
     return U, s, Vt
+
+
+def spectral_norm(matrix: FloatArray) -> float:
+    """Largest singular value of ``matrix`` (``numpy.linalg.norm(matrix, 2)``), 0 when empty.
+
+    The singular values come from LAPACK ``dgesdd`` without vectors, as in numpy, called
+    directly; a LAPACK error goes through :func:`numpy.linalg.norm`.
+    """
+    if matrix.size == 0:
+        return 0.0
+    _, s, _, info = lapack.dgesdd(matrix, compute_uv=0)
+    if info == 0:
+        return float(s.max())
+    return float(np.linalg.norm(matrix, 2))
 
 
 def prioritized_step(
