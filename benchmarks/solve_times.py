@@ -582,6 +582,20 @@ def targets(results: dict[str, Any]) -> list[dict[str, Any]]:
                 "met": worst <= limit,
             }
         )
+    # The control step proper, per solver: what the controller runs each tick (the state of
+    # the measured q, then compile + solve); the true clearance is the mission's judge, logged
+    # for evaluation, and is reported above with the step.
+    for name in ("recursive", "hqp"):
+        for mode, limit in TARGET_STEP_US.items():
+            value = results["control_step"][f"{name}_mode{mode}"]["state_and_step"]["median_us"]
+            rows.append(
+                {
+                    "target": f"control step (state + step), {name}, mode {mode} <= {limit:g} us",
+                    "value": value,
+                    "limit": limit,
+                    "met": value <= limit,
+                }
+            )
     worst_wall = max(v["median_s"] for v in results["mission_wall"].values())
     rows.append(
         {

@@ -83,7 +83,7 @@ def test_step_parts_and_targets(figures: dict) -> None:
     for part in ("step", "clearance", "step_and_clearance", "state_and_step"):
         assert step[part]["p95_us"] >= step[part]["median_us"]
     assert {row["met"] for row in figures["targets"]} <= {True, False}
-    assert len(figures["targets"]) == 5
+    assert len(figures["targets"]) == 9
 
 
 def test_machine_and_versions(figures: dict) -> None:
