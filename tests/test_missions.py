@@ -208,3 +208,14 @@ def test_bop_corner_shows_where_the_solvers_differ() -> None:
     assert hqp["all_reached"] and hqp["collisions"] == 0
     assert recursive["collisions"] == 0 and recursive["nan_steps"] == 0
     assert recursive["waypoints_reached"] <= hqp["waypoints_reached"]
+
+
+def test_bop_with_exact_cell_boxes() -> None:
+    """The exact-cell obstacle model (signed sphere-box distances) also completes the mission."""
+    from dataclasses import replace
+
+    from tpqp.controller import ControllerSettings
+
+    settings = replace(ControllerSettings(), obstacle_model="boxes")
+    summary = simulate("bop", solver="hqp", seed=0, settings=settings).summary
+    assert summary["all_reached"] and summary["collisions"] == 0

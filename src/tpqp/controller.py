@@ -27,7 +27,7 @@ command; the mission loop (:mod:`tpqp.simulate`) advances time and switches mode
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from typing import Literal, NamedTuple
 
 import numpy as np
@@ -120,10 +120,6 @@ class ControllerSettings:
     suspend_pose_while_escaping: bool = True
     velocity_scale: float = 1.0
     velocity_limits: str = "auto"
-
-    def with_seed(self, seed: int) -> ControllerSettings:
-        """A copy with another random-noise seed."""
-        return replace(self, noise_seed=int(seed))
 
 
 class ModeObstacles(NamedTuple):
