@@ -135,3 +135,26 @@ def test_file_errors(tmp_path: Path) -> None:
     assert load_mission(good).name == "t"
     with pytest.raises(MissionError, match=r"bad_q.yaml: waypoints\[0\].quaternion"):
         load_mission(bad_q)
+
+
+@pytest.mark.parametrize("name", ["bop", "bop_corner", "trap"])
+def test_mission_round_trips_through_a_document(name: str, tmp_path: Path) -> None:
+    from tpqp.mission import mission_to_dict
+
+    mission = load_mission(name)
+    path = tmp_path / "again.yaml"
+    path.write_text(yaml.safe_dump(mission_to_dict(mission)))
+    again = load_mission(path)
+    assert again.scene == mission.scene and again.frame == mission.frame
+    np.testing.assert_array_equal(again.start, mission.start)
+    assert len(again.waypoints) == len(mission.waypoints)
+    for a, b in zip(again.waypoints, mission.waypoints, strict=True):
+        assert (a.name, a.kind, a.action) == (b.name, b.kind, b.action)
+        np.testing.assert_allclose(a.position, b.position)
+        np.testing.assert_allclose(a.quaternion, b.quaternion)
+        assert a.angle_tolerance == pytest.approx(b.angle_tolerance)
+        assert (a.position_tolerance, a.timeout, a.speed) == (
+            b.position_tolerance,
+            b.timeout,
+            b.speed,
+        )

@@ -317,6 +317,41 @@ def mission_from_dict(data: Any, source: Path | None = None, nq: int = 8) -> Mis
         raise
 
 
+def mission_to_dict(mission: Mission) -> dict[str, Any]:
+    """The mission as a document that :func:`mission_from_dict` reads back to an equal mission."""
+    waypoints = []
+    for waypoint in mission.waypoints:
+        entry: dict[str, Any] = {
+            "name": waypoint.name,
+            "kind": waypoint.kind,
+            "position": [float(v) for v in waypoint.position],
+            "quaternion": [float(v) for v in waypoint.quaternion],
+            "position_tolerance": waypoint.position_tolerance,
+            "angle_tolerance_deg": math.degrees(waypoint.angle_tolerance),
+            "timeout": waypoint.timeout,
+            "speed": waypoint.speed,
+            "angular_speed": waypoint.angular_speed,
+        }
+        if waypoint.action is not None:
+            entry["action"] = {
+                "turn_valve": {
+                    "angle_deg": math.degrees(waypoint.action.angle),
+                    "valve": waypoint.action.valve,
+                    "angular_speed": waypoint.action.angular_speed,
+                }
+            }
+        waypoints.append(entry)
+    return {
+        "name": mission.name,
+        "scene": mission.scene,
+        "control_period": mission.control_period,
+        "frame": mission.frame,
+        "intervention_radius": mission.intervention_radius,
+        "start": [float(v) for v in mission.start],
+        "waypoints": waypoints,
+    }
+
+
 def bundled_missions() -> dict[str, Path]:
     """Names and paths of the missions that ship with tpqp."""
     return {path.stem: path for path in sorted(missions_dir().glob("*.yaml"))}

@@ -43,7 +43,7 @@ from tpqp.controller import (
     pose_error,
 )
 from tpqp.errors import MissionError, SceneError
-from tpqp.mission import Mission, Waypoint, load_mission
+from tpqp.mission import Mission, Waypoint, load_mission, mission_to_dict
 from tpqp.obstacles import clearance
 from tpqp.reference import (
     Leg,
@@ -89,7 +89,8 @@ class MissionRun:
         if self.mission.source is not None:
             shutil.copyfile(self.mission.source, out / "mission.yaml")
         else:
-            (out / "mission.yaml").write_text(yaml.safe_dump({"name": self.mission.name}))
+            document = mission_to_dict(self.mission)
+            (out / "mission.yaml").write_text(yaml.safe_dump(document, sort_keys=False))
         return out
 
 
