@@ -37,6 +37,7 @@ from tpqp.errors import TpqpError
 from tpqp.levels import Level
 from tpqp.obstacles import ObstacleSet, ProximityQuery
 from tpqp.octree import OctreeMap
+from tpqp.quaternions import quaternion_to_rotation
 from tpqp.robot import Robot, RobotState
 from tpqp.solvers import RecursiveSolver, Solver, SolveResult
 from tpqp.spheres import SphereSet
@@ -365,10 +366,12 @@ def _rows_of(compiled: CompiledStack, index: int, task_name: str) -> tuple[int, 
     return 0, 0
 
 
-def pose_error(state: RobotState, frame: str, position: np.ndarray, quaternion: np.ndarray):
+def pose_error(
+    state: RobotState, frame: str, position: np.ndarray, quaternion: np.ndarray
+) -> tuple[float, float]:
     """Position error [m] and orientation error [rad] of ``frame`` to a target pose."""
     placement = state.frame_placement(frame)
-    target = pin.Quaternion(np.asarray(quaternion, dtype=float)).toRotationMatrix()
+    target = quaternion_to_rotation(quaternion)
     position_error = float(np.linalg.norm(np.asarray(position) - placement.translation))
     angle_error = float(np.linalg.norm(pin.log3(target @ placement.rotation.T)))
     return position_error, angle_error

@@ -20,6 +20,7 @@ The rotation matrix of a unit quaternion :math:`(x, y, z, w)` is
 from __future__ import annotations
 
 import numpy as np
+import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
 from tpqp.errors import QuaternionError, TaskError
@@ -63,7 +64,7 @@ def as_unit_quaternion(
 
 
 def quaternion_to_rotation(quaternion: ArrayLike) -> NDArray[np.float64]:
-    """Rotation matrix of a unit quaternion ``(x, y, z, w)`` (validated first).
+    """Rotation matrix of a unit quaternion ``(x, y, z, w)`` (validated first; Pinocchio/Eigen).
 
     Args:
         quaternion: Four numbers, scalar last, of unit norm.
@@ -72,20 +73,11 @@ def quaternion_to_rotation(quaternion: ArrayLike) -> NDArray[np.float64]:
         ``(3, 3)`` rotation matrix.
     """
     x, y, z, w = as_unit_quaternion(quaternion)
-    return np.array(
-        [
-            [1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - z * w), 2.0 * (x * z + y * w)],
-            [2.0 * (x * y + z * w), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - x * w)],
-            [2.0 * (x * z - y * w), 2.0 * (y * z + x * w), 1.0 - 2.0 * (x * x + y * y)],
-        ]
-    )
+    return np.array(pin.Quaternion(w, x, y, z).toRotationMatrix())
 
 
 def rotation_to_quaternion(rotation: ArrayLike) -> NDArray[np.float64]:
-    """Unit quaternion ``(x, y, z, w)`` with ``w >= 0`` of a rotation matrix.
-
-    Uses Shepperd's method: the largest of the four squared components is computed from the
-    trace and the others from off-diagonal sums, which keeps the result accurate near 180°.
+    """Unit quaternion ``(x, y, z, w)`` with ``w >= 0`` of a rotation matrix (Pinocchio/Eigen).
 
     Args:
         rotation: ``(3, 3)`` rotation matrix.
@@ -96,28 +88,7 @@ def rotation_to_quaternion(rotation: ArrayLike) -> NDArray[np.float64]:
     R = np.asarray(rotation, dtype=float)
     if R.shape != (3, 3) or not np.all(np.isfinite(R)):
         raise TaskError(f"rotation matrix: expected a finite 3x3 array, got shape {R.shape}")
-    diagonal_and_trace = np.array([R[0, 0], R[1, 1], R[2, 2], np.trace(R)])
-    largest = int(np.argmax(diagonal_and_trace))
-    if largest == 3:
-        w = 0.5 * np.sqrt(1.0 + diagonal_and_trace[3])
-        x = (R[2, 1] - R[1, 2]) / (4.0 * w)
-        y = (R[0, 2] - R[2, 0]) / (4.0 * w)
-        z = (R[1, 0] - R[0, 1]) / (4.0 * w)
-    elif largest == 0:
-        x = 0.5 * np.sqrt(1.0 + R[0, 0] - R[1, 1] - R[2, 2])
-        y = (R[0, 1] + R[1, 0]) / (4.0 * x)
-        z = (R[0, 2] + R[2, 0]) / (4.0 * x)
-        w = (R[2, 1] - R[1, 2]) / (4.0 * x)
-    elif largest == 1:
-        y = 0.5 * np.sqrt(1.0 - R[0, 0] + R[1, 1] - R[2, 2])
-        x = (R[0, 1] + R[1, 0]) / (4.0 * y)
-        z = (R[1, 2] + R[2, 1]) / (4.0 * y)
-        w = (R[0, 2] - R[2, 0]) / (4.0 * y)
-    else:
-        z = 0.5 * np.sqrt(1.0 - R[0, 0] - R[1, 1] + R[2, 2])
-        x = (R[0, 2] + R[2, 0]) / (4.0 * z)
-        y = (R[1, 2] + R[2, 1]) / (4.0 * z)
-        w = (R[1, 0] - R[0, 1]) / (4.0 * z)
-    quaternion = np.array([x, y, z, w])
+    eigen = pin.Quaternion(R)
+    quaternion = np.array([eigen.x, eigen.y, eigen.z, eigen.w])
     quaternion /= np.linalg.norm(quaternion)
     return -quaternion if quaternion[3] < 0.0 else quaternion

@@ -19,19 +19,6 @@ import numpy as np
 import pinocchio as pin
 
 
-def quaternion_to_rotation(quaternion: np.ndarray) -> np.ndarray:
-    """Rotation matrix of a unit quaternion given as (x, y, z, w)."""
-    x, y, z, w = (float(v) for v in quaternion)
-    return np.asarray(pin.Quaternion(w, x, y, z).normalized().toRotationMatrix())
-
-
-def rotation_to_quaternion(rotation: np.ndarray) -> np.ndarray:
-    """Unit quaternion (x, y, z, w) of a rotation matrix."""
-    quaternion = pin.Quaternion(np.asarray(rotation, dtype=float))
-    quaternion.normalize()
-    return np.array([quaternion.x, quaternion.y, quaternion.z, quaternion.w])
-
-
 @dataclass
 class Leg:
     """One leg of a mission: from a start pose to a goal pose.

@@ -45,12 +45,11 @@ from tpqp.controller import (
 from tpqp.errors import MissionError, SceneError
 from tpqp.mission import Mission, Waypoint, load_mission, mission_to_dict
 from tpqp.obstacles import clearance
+from tpqp.quaternions import quaternion_to_rotation, rotation_to_quaternion
 from tpqp.reference import (
     Leg,
     angle_about_local_z,
-    quaternion_to_rotation,
     rotation_about_local_z,
-    rotation_to_quaternion,
 )
 from tpqp.robot import Robot, RobotState
 from tpqp.scenes import Scene, load_scene
