@@ -28,7 +28,7 @@ Pair = tuple[np.ndarray, np.ndarray]
 _SOLVERS: dict[tuple[str, float], Solver] = {}
 
 
-def solver(kind: str, damping: float) -> Solver:
+def solver(kind: str, damping: float = 0.0) -> Solver:
     """Solvers shared by the tests of this module (the HQP caches its QP objects)."""
     key = (kind, damping)
     if key not in _SOLVERS:

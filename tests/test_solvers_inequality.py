@@ -12,25 +12,13 @@ import itertools
 
 import numpy as np
 import pytest
+from test_solvers_equality import solver
 
 from tpqp.levels import Level
-from tpqp.solvers import HQPSolver, RecursiveSolver, Solver
 
 INF = np.inf
 N_DOF = 8
 FEASIBILITY = 1e-6
-
-_SOLVERS: dict[tuple[str, float], Solver] = {}
-
-
-def solver(kind: str, damping: float = 0.0) -> Solver:
-    key = (kind, damping)
-    if key not in _SOLVERS:
-        if kind == "recursive":
-            _SOLVERS[key] = RecursiveSolver(damping=damping)
-        else:
-            _SOLVERS[key] = HQPSolver(backend=kind, damping=damping)
-    return _SOLVERS[key]
 
 
 def residual_vector(levels: list[Level], dq: np.ndarray) -> np.ndarray:

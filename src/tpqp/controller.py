@@ -37,7 +37,6 @@ from tpqp.errors import TpqpError
 from tpqp.levels import Level
 from tpqp.obstacles import ObstacleSet, ProximityQuery
 from tpqp.octree import OctreeMap
-from tpqp.quaternions import quaternion_to_rotation
 from tpqp.robot import Robot, RobotState
 from tpqp.solvers import RecursiveSolver, Solver, SolveResult
 from tpqp.spheres import SphereSet
@@ -367,11 +366,17 @@ def _rows_of(compiled: CompiledStack, index: int, task_name: str) -> tuple[int, 
 
 
 def pose_error(
-    state: RobotState, frame: str, position: np.ndarray, quaternion: np.ndarray
+    state: RobotState, frame: str, position: np.ndarray, rotation: np.ndarray
 ) -> tuple[float, float]:
-    """Position error [m] and orientation error [rad] of ``frame`` to a target pose."""
+    """Position error [m] and orientation error [rad] of ``frame`` to a target pose.
+
+    Args:
+        state: the robot state.
+        frame: the frame compared.
+        position: target position (3,) in the world.
+        rotation: target rotation (3, 3) in the world.
+    """
     placement = state.frame_placement(frame)
-    target = quaternion_to_rotation(quaternion)
     position_error = float(np.linalg.norm(np.asarray(position) - placement.translation))
-    angle_error = float(np.linalg.norm(pin.log3(target @ placement.rotation.T)))
+    angle_error = float(np.linalg.norm(pin.log3(rotation @ placement.rotation.T)))
     return position_error, angle_error

@@ -239,20 +239,20 @@ class _MissionLoop:
             while True:
                 t = step * dt
                 leg = now.leg
-                leg.advance(dt, state.frame_position(frame))
+                frame_position = state.frame_position(frame)
+                leg.advance(dt, frame_position)
                 ref_position, ref_rotation, twist = leg.reference()
                 self.controller.set_reference(
                     ref_position, rotation_to_quaternion(ref_rotation), twist
                 )
-                goal_quaternion = rotation_to_quaternion(leg.goal_rotation)
                 position_error, angle_error = pose_error(
-                    state, frame, leg.goal_position, goal_quaternion
+                    state, frame, leg.goal_position, leg.goal_rotation
                 )
                 # The trap detector only listens while the robot is held back: its frame lags
                 # the reference (which restarts from the robot when the lag exceeds max_lag).
                 # Holding still or creeping on purpose (turning a valve, a slow final approach,
                 # sitting on a reached goal) is no trap.
-                lag = float(np.linalg.norm(ref_position - state.frame_position(frame)))
+                lag = float(np.linalg.norm(ref_position - frame_position))
                 blocked = not now.turning and lag > TRAP_LAG * leg.max_lag
                 self.controller.update_random_noise(t, state, obstacle_active and blocked)
                 out = self.controller.step(state)
@@ -286,9 +286,7 @@ class _MissionLoop:
         if now.turn_start_rotation is not None and not self.failure:
             angle, _ = angle_about_local_z(now.turn_start_rotation, state.frame_rotation(frame))
             self.valve_turned_deg = math.degrees(angle)
-        position_error, angle_error = pose_error(
-            state, frame, leg.goal_position, rotation_to_quaternion(leg.goal_rotation)
-        )
+        position_error, angle_error = pose_error(state, frame, leg.goal_position, leg.goal_rotation)
         self.waypoint_results.append(
             {
                 "name": waypoint.name,
