@@ -182,6 +182,31 @@ def test_state_is_immutable(girona: Robot) -> None:
     assert state.frame_position("tool")[0] != 9.0
 
 
+def test_states_reusing_pinocchio_data_stay_independent(girona: Robot) -> None:
+    """States reuse the pin.Data of collected states: a live state never changes, and a state
+    built on reused data equals one built on fresh data."""
+    rng = np.random.default_rng(3)
+    configurations = [rng.uniform(-0.5, 0.5, size=8) for _ in range(12)]
+    expected = []
+    for q in configurations:
+        data = girona.model.createData()
+        pin.forwardKinematics(girona.model, data, q)
+        pin.updateFramePlacements(girona.model, data)
+        jacobian = pin.computeFrameJacobian(
+            girona.model, data, q, girona.frame_id("tool"), pin.LOCAL_WORLD_ALIGNED
+        )
+        expected.append((data.oMf[girona.frame_id("tool")].translation.copy(), jacobian))
+    kept = girona.state(configurations[0])
+    for index, q in enumerate(configurations):
+        state = girona.state(q)  # the previous loop state is collected here: its data reused
+        np.testing.assert_allclose(state.frame_position("tool"), expected[index][0], atol=1e-12)
+        np.testing.assert_allclose(state.frame_jacobian("tool"), expected[index][1], atol=1e-12)
+        moved = state.integrate(np.ones(8), 0.1)
+        del moved
+        np.testing.assert_allclose(kept.frame_position("tool"), expected[0][0], atol=1e-12)
+    assert 0 < len(girona._data_pool) <= 8
+
+
 @pytest.mark.parametrize(
     ("q", "message"),
     [

@@ -19,6 +19,8 @@ The rotation matrix of a unit quaternion :math:`(x, y, z, w)` is
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
@@ -52,9 +54,9 @@ def as_unit_quaternion(
         raise TaskError(f"{what}: cannot read {quaternion!r} as 4 numbers ({exc})") from exc
     if values.shape != (4,):
         raise TaskError(f"{what}: expected 4 numbers (x, y, z, w), got {values.size}")
-    if not np.all(np.isfinite(values)):
+    norm = math.sqrt(float(values @ values))
+    if not math.isfinite(norm):  # a NaN or inf entry makes the norm NaN or inf
         raise TaskError(f"{what}: NaN or inf entry in {values.tolist()}")
-    norm = float(np.linalg.norm(values))
     if abs(norm - 1.0) > tolerance:
         raise QuaternionError(
             f"{what}: quaternion (x, y, z, w) = {values.tolist()} has norm {norm:.9g}, "
@@ -72,8 +74,13 @@ def quaternion_to_rotation(quaternion: ArrayLike) -> NDArray[np.float64]:
     Returns:
         ``(3, 3)`` rotation matrix.
     """
-    x, y, z, w = as_unit_quaternion(quaternion)
-    return np.array(pin.Quaternion(w, x, y, z).toRotationMatrix())
+    return unit_quaternion_to_rotation(as_unit_quaternion(quaternion))
+
+
+def unit_quaternion_to_rotation(quaternion: NDArray[np.float64]) -> NDArray[np.float64]:
+    """:func:`quaternion_to_rotation` of a ``(4,)`` float array already validated as unit
+    (by :func:`as_unit_quaternion`): no second check on the control step's path."""
+    return np.asarray(pin.Quaternion(quaternion).toRotationMatrix())
 
 
 def rotation_to_quaternion(rotation: ArrayLike) -> NDArray[np.float64]:

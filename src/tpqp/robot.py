@@ -23,7 +23,7 @@ import importlib.util
 import math
 import sys
 import xml.etree.ElementTree as ET
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal
@@ -56,6 +56,8 @@ GIRONA500_BASE_VELOCITY = np.array([0.5, 0.25, 0.4, 0.3])
 FREE_BASE_VELOCITY = np.array([0.5, 0.25, 0.4, 0.3, 0.3, 0.3])
 #: Joint velocity [rad/s or m/s] used when a URDF joint has no positive finite ``velocity``.
 DEFAULT_JOINT_VELOCITY = 1.0
+#: Most ``pin.Data`` objects a robot keeps for reuse by new states.
+DATA_POOL_SIZE = 8
 
 _PLANAR4_DOF_NAMES = ("base_x", "base_y", "base_z", "base_yaw")
 _FREE_DOF_NAMES = ("base_x", "base_y", "base_z", "base_rx", "base_ry", "base_rz")
@@ -204,18 +206,29 @@ def _build_models(
     return model, collision, visual
 
 
-def _as_vector(values: Any, size: int, what: str) -> np.ndarray:
-    """Float copy of ``values`` checked to be a finite vector of ``size`` entries."""
+def _as_vector(values: Any, size: int, what: str | Callable[[], str]) -> np.ndarray:
+    """Float copy of ``values`` checked to be a finite vector of ``size`` entries.
+
+    ``what`` names the vector in errors; a callable is only called when there is an error.
+    """
     try:
         vector = np.array(values, dtype=float)
     except (TypeError, ValueError) as exc:
-        raise ConfigurationError(f"{what} is not a numeric vector: {exc}") from exc
+        raise ConfigurationError(f"{_label(what)} is not a numeric vector: {exc}") from exc
     if vector.ndim != 1 or vector.size != size:
-        raise ConfigurationError(f"{what} must have shape ({size},), got {vector.shape}")
-    bad = np.flatnonzero(~np.isfinite(vector))
-    if bad.size:
-        raise ConfigurationError(f"{what} has non-finite entries at indices {bad.tolist()}")
+        raise ConfigurationError(f"{_label(what)} must have shape ({size},), got {vector.shape}")
+    if not math.isfinite(vector.sum()):  # NaN or inf anywhere makes the sum non-finite
+        bad = np.flatnonzero(~np.isfinite(vector))
+        if bad.size:
+            raise ConfigurationError(
+                f"{_label(what)} has non-finite entries at indices {bad.tolist()}"
+            )
+        # finite entries whose sum overflows: nothing wrong with the vector
     return vector
+
+
+def _label(what: str | Callable[[], str]) -> str:
+    return what if isinstance(what, str) else what()
 
 
 class Robot:
@@ -249,6 +262,8 @@ class Robot:
         for frame_id, frame in enumerate(model.frames):
             self._frame_ids.setdefault(frame.name, frame_id)
         self._sphere_cache: dict[int, SphereSet] = {}
+        # pin.Data of states that no longer exist, reused by new states (see RobotState)
+        self._data_pool: list[pin.Data] = []
 
         lower = np.array(model.lowerPositionLimit, dtype=float)
         upper = np.array(model.upperPositionLimit, dtype=float)
@@ -497,9 +512,11 @@ class Robot:
 class RobotState:
     """Immutable kinematic state of a :class:`Robot` at one configuration.
 
-    On construction it runs, once, on its own ``pin.Data``: ``forwardKinematics``,
-    ``computeJointJacobians`` and ``updateFramePlacements``. Collision placements are computed
-    lazily, once, on a ``GeometryData`` owned by the state.
+    On construction it runs, once, on its own ``pin.Data``: ``computeJointJacobians`` (which
+    includes the forward kinematics) and ``updateFramePlacements``. Collision placements are
+    computed lazily, once, on a ``GeometryData`` owned by the state. The ``pin.Data`` of a state
+    that has been garbage-collected goes back to its robot and is reused by a later state (no
+    accessor hands out a reference into it), which saves building one per control step.
 
     Args:
         robot: The robot.
@@ -516,21 +533,33 @@ class RobotState:
     _geometry_data: pin.GeometryData | None
 
     def __init__(self, robot: Robot, q: Sequence[float] | np.ndarray) -> None:
-        configuration = _as_vector(q, robot.nq, f"configuration q of robot '{robot.name}'")
+        configuration = _as_vector(q, robot.nq, lambda: f"configuration q of robot '{robot.name}'")
         model = robot.model
         if not pin.isNormalized(model, configuration, 1e-6):
             raise ConfigurationError(
                 f"configuration q of robot '{robot.name}' has a non-unit quaternion"
             )
         configuration.flags.writeable = False
-        data = model.createData()
-        pin.forwardKinematics(model, data, configuration)
-        pin.computeJointJacobians(model, data, configuration)
+        # a pin.Data left by a state that no longer exists, else a new one (creating one
+        # costs about 16 us, reusing it nothing; every quantity read below is recomputed)
+        pool = robot._data_pool
+        data = pool.pop() if pool else model.createData()
+        pin.computeJointJacobians(model, data, configuration)  # forward kinematics included
         pin.updateFramePlacements(model, data)
         object.__setattr__(self, "_robot", robot)
         object.__setattr__(self, "_q", configuration)
         object.__setattr__(self, "_data", data)
         object.__setattr__(self, "_geometry_data", None)
+
+    def __del__(self) -> None:
+        # The state is gone and nothing else refers to its pin.Data (every accessor returns
+        # copies): hand it back to the robot for the next state.
+        try:
+            pool = self._robot._data_pool
+            if len(pool) < DATA_POOL_SIZE:
+                pool.append(self._data)
+        except AttributeError:  # construction failed before the fields were set
+            pass
 
     def __setattr__(self, name: str, value: object) -> None:
         raise AttributeError(f"RobotState is immutable (cannot set {name!r})")

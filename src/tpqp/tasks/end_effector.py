@@ -28,7 +28,7 @@ import pinocchio as pin
 from numpy.typing import ArrayLike
 
 from tpqp.errors import TaskError
-from tpqp.quaternions import as_unit_quaternion, quaternion_to_rotation
+from tpqp.quaternions import as_unit_quaternion, unit_quaternion_to_rotation
 from tpqp.tasks.base import FloatArray, StateLike, Task, check_finite
 
 _POSITION_ROWS = slice(0, 3)
@@ -143,7 +143,7 @@ class EndEffectorPose(Task):
             self._target_position = new_position
         if new_quaternion is not None:
             self._target_quaternion = new_quaternion
-            self._target_rotation = quaternion_to_rotation(new_quaternion)
+            self._target_rotation = unit_quaternion_to_rotation(new_quaternion)
         self._target_twist = new_twist
 
     def _full_error(self, state: StateLike) -> FloatArray:
