@@ -16,6 +16,7 @@ validation is a handful of vectorised numpy checks.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -153,7 +154,12 @@ class Level:
 
     @classmethod
     def _from_finite_rows(
-        cls, A: FloatArray, lower: FloatArray, upper: FloatArray, name: str
+        cls,
+        A: FloatArray,
+        lower: FloatArray,
+        upper: FloatArray,
+        name: str,
+        fresh: bool = False,
     ) -> Level:
         """Internal: a level from rows whose matrix the caller has checked.
 
@@ -161,28 +167,42 @@ class Level:
         float64 arrays of shape ``(m,)``. The bounds get the one vectorised check of
         :meth:`_values_valid`; bounds that fail it go through the validating constructor, which
         raises the usual :class:`LevelError`. Read-only arrays owning their data are shared,
-        others are copied and frozen, as the constructor does.
+        others are copied and frozen, as the constructor does; with ``fresh`` the caller
+        guarantees that nobody else holds ``lower`` and ``upper`` (temporaries of the
+        compile), which are then frozen without a copy. ``lower is upper`` (an equality task's
+        target) is checked as one finite vector.
         """
         m = A.shape[0]
-        if (
-            A.ndim != 2
-            or lower.shape != (m,)
-            or upper.shape != (m,)
-            or not bool(((lower <= upper) & (lower < np.inf) & (upper > -np.inf)).all())
-        ):
+        if A.ndim != 2 or lower.shape != (m,) or upper.shape != (m,):
             return cls(A, lower, upper, name)
-        arrays = []
-        for array in (A, lower, upper):
-            if array.flags.writeable or not array.flags.owndata or array.dtype != np.float64:
+        if lower is upper:
+            # equality rows: valid exactly when every target is finite (NaN or inf make the
+            # sum of squares non-finite; an overflowing sum takes the exact check)
+            if not (math.isfinite(lower @ lower) or np.isfinite(lower).all()):
+                return cls(A, lower, upper, name)
+        elif not bool(((lower <= upper) & (lower < np.inf) & (upper > -np.inf)).all()):
+            return cls(A, lower, upper, name)
+        if A.flags.writeable or not A.flags.owndata or A.dtype != np.float64:
+            A = np.array(A, dtype=np.float64, copy=True)
+            A.setflags(write=False)
+        bounds = []
+        for array in (lower, upper) if lower is not upper else (lower,):
+            if fresh and array.dtype == np.float64 and array.flags.owndata:
+                array.setflags(write=False)
+            elif array.flags.writeable or not array.flags.owndata or array.dtype != np.float64:
                 array = np.array(array, dtype=np.float64, copy=True)
                 array.setflags(write=False)
-            arrays.append(array)
-        equality_mask = lower == upper
+            bounds.append(array)
+        if len(bounds) == 1:
+            bounds.append(bounds[0])
+            equality_mask = np.ones(m, dtype=bool)
+        else:
+            equality_mask = bounds[0] == bounds[1]
         equality_mask.setflags(write=False)
         level = object.__new__(cls)
-        object.__setattr__(level, "A", arrays[0])
-        object.__setattr__(level, "lower", arrays[1])
-        object.__setattr__(level, "upper", arrays[2])
+        object.__setattr__(level, "A", A)
+        object.__setattr__(level, "lower", bounds[0])
+        object.__setattr__(level, "upper", bounds[1])
         object.__setattr__(level, "name", name)
         object.__setattr__(level, "_equality_mask", equality_mask)
         return level

@@ -326,10 +326,17 @@ class ProximityQuery:
                 f"sphere centres must be (s, 3) and radii (s,), got {centers.shape} and "
                 f"{radii.shape}"
             )
-        if not (np.isfinite(centers).all() and np.isfinite(radii).all()):
-            raise ObstacleError("sphere centres or radii contain NaN or inf")
-        if (radii <= 0.0).any():
-            raise ObstacleError(f"sphere radii must be > 0, got {radii}")
+        flat = centers.reshape(-1)
+        # fast path: NaN or inf make a sum of squares non-finite (an overflow takes the checks)
+        if not (
+            math.isfinite(flat @ flat)
+            and math.isfinite(radii @ radii)
+            and radii.min(initial=1.0) > 0.0
+        ):
+            if not (np.isfinite(centers).all() and np.isfinite(radii).all()):
+                raise ObstacleError("sphere centres or radii contain NaN or inf")
+            if (radii <= 0.0).any():
+                raise ObstacleError(f"sphere radii must be > 0, got {radii}")
         if self._tree is None or centers.shape[0] == 0:
             return _empty_proximity()
         sphere_index, obstacle_index = self._nearest_pairs(centers, radii)
@@ -390,12 +397,19 @@ class ProximityQuery:
             # (unsure needs a valid last neighbour)
             empty = np.zeros(0, dtype=np.intp)
             return empty, empty.copy()
+        kept = min(self._max_per_sphere, count)
+        if self._obstacles.kind == "spheres":
+            # equal obstacle radii: the signed distance is the centre distance minus a constant
+            # per sphere, so the neighbours come ranked already (ties in tree order, as the
+            # stable sort below would keep them); keep those within the activation distance
+            ranked = center_distance[:, :kept] - (self._obstacles.radius + radii[:, None])
+            rows, columns = np.nonzero(valid[:, :kept] & (ranked <= self._activation))
+            return rows.astype(np.intp), index[rows, columns].astype(np.intp)
         index = np.where(valid, index, 0)
         offset = centers[:, None, :] - self._obstacles.centers[index]
         distance = self._pair_distance(offset, radii[:, None])
         distance[~valid] = np.inf
-        kept = min(self._max_per_sphere, count)
-        if self._obstacles.kind == "spheres" or count == len(self._obstacles):
+        if count == len(self._obstacles):
             unsure = np.zeros(num_spheres, dtype=bool)
         else:
             cutoff = np.minimum(
@@ -405,7 +419,7 @@ class ProximityQuery:
             unsure = valid[:, -1] & (beyond <= cutoff)
         distance[distance > self._activation] = np.inf
         best = np.argsort(distance, axis=1, kind="stable")[:, :kept]
-        best_distance = np.take_along_axis(distance, best, axis=1)
+        best_distance = distance[np.arange(num_spheres)[:, None], best]
         best_distance[unsure] = np.inf
         rows, columns = np.nonzero(np.isfinite(best_distance))
         sphere_index = rows.astype(np.intp)

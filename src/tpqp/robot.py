@@ -56,6 +56,11 @@ GIRONA500_BASE_VELOCITY = np.array([0.5, 0.25, 0.4, 0.3])
 FREE_BASE_VELOCITY = np.array([0.5, 0.25, 0.4, 0.3, 0.3, 0.3])
 #: Joint velocity [rad/s or m/s] used when a URDF joint has no positive finite ``velocity``.
 DEFAULT_JOINT_VELOCITY = 1.0
+# _CROSS_MATRIX[j, 3 i + k] = eps_ijk: r @ _CROSS_MATRIX is [r]_x (row-major 3x3), r x w = [r]_x w
+_LEVI_CIVITA = np.zeros((3, 3, 3))
+for _i, _j, _k in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
+    _LEVI_CIVITA[_i, _j, _k], _LEVI_CIVITA[_i, _k, _j] = 1.0, -1.0
+_CROSS_MATRIX = _LEVI_CIVITA.transpose(1, 0, 2).reshape(3, 9)
 #: Most ``pin.Data`` objects a robot keeps for reuse by new states.
 DATA_POOL_SIZE = 8
 
@@ -624,22 +629,14 @@ class RobotState:
         robot = self._robot
         model, data = robot.model, self._data
         ids = [robot.frame_id(f) for f in spheres.unique_frames]
-        frame_jacobians = np.empty((len(ids), 6, robot.nv))
-        frame_rotations = np.empty((len(ids), 3, 3))
-        for slot, frame_id in enumerate(ids):
-            frame_jacobians[slot] = pin.getFrameJacobian(model, data, frame_id, _LWA)
-            frame_rotations[slot] = data.oMf[frame_id].rotation
+        frame_jacobians = np.array([pin.getFrameJacobian(model, data, i, _LWA) for i in ids])
+        frame_rotations = np.array([data.oMf[i].rotation for i in ids])
         index = spheres.frame_index
         jacobians = frame_jacobians[index]
         arms = np.einsum("kij,kj->ki", frame_rotations[index], spheres.offsets)
-        # r x J_omega, column by column: (r_y w_z - r_z w_y, r_z w_x - r_x w_z, r_x w_y - r_y w_x)
-        r = arms[:, :, None]
-        w = jacobians[:, 3:, :]
-        result = jacobians[:, :3, :]
-        result[:, 0] -= r[:, 1] * w[:, 2] - r[:, 2] * w[:, 1]
-        result[:, 1] -= r[:, 2] * w[:, 0] - r[:, 0] * w[:, 2]
-        result[:, 2] -= r[:, 0] * w[:, 1] - r[:, 1] * w[:, 0]
-        return result
+        # [r]_x per sphere, (k, 3, 3), from one product: ([r]_x)_ik = eps_ijk r_j
+        cross = (arms @ _CROSS_MATRIX).reshape(-1, 3, 3)
+        return jacobians[:, :3, :] - cross @ jacobians[:, 3:, :]
 
     # -- collision geometry -----------------------------------------------------------------------
     def collision_placements(self) -> list[tuple[str, coal.CollisionGeometry, pin.SE3]]:

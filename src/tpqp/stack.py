@@ -114,6 +114,9 @@ class TaskStack:
         }
         self._enabled = dict.fromkeys(tasks, True)
         self._empty_levels: dict[tuple[str, int], Level] = {}
+        self._task_rows_cache: dict[tuple[str, int, int], TaskRows] = {}
+        # per level, its enabled tasks; rebuilt by the next compile after an enable/disable
+        self._plan: tuple[tuple[str, tuple[Task, ...]], ...] | None = None
         for name in disabled:
             self.disable(name)
 
@@ -163,7 +166,10 @@ class TaskStack:
             TaskError: Unknown task name.
         """
         self._check_name(task_name)
-        self._enabled[task_name] = bool(enabled)
+        enabled = bool(enabled)
+        if self._enabled[task_name] != enabled:
+            self._enabled[task_name] = enabled
+            self._plan = None
 
     def is_enabled(self, task_name: str) -> bool:
         """Whether ``task_name`` is currently enabled."""
@@ -185,29 +191,47 @@ class TaskStack:
             TaskError: A task produced NaN/inf rows (the message names it) or a wrong width.
         """
         nv = state.robot.nv
+        plan = self._plan
+        if plan is None:
+            plan = self._plan = tuple(
+                (level_name, tuple(task for task in group if self._enabled[task.name]))
+                for level_name, group in zip(self._level_names, self._level_tasks, strict=True)
+            )
         levels: list[Level] = []
         rows: list[tuple[TaskRows, ...]] = []
-        for level_name, group in zip(self._level_names, self._level_tasks, strict=True):
-            parts = [(task.name, task.compile(state)) for task in group if self._enabled[task.name]]
-            for task_name, part in parts:
-                if part.n != nv:
-                    raise TaskError(
-                        f"task '{task_name}' in level {level_name!r} compiled {part.n} columns, "
-                        f"the robot has nv = {nv}"
-                    )
+        for level_name, group in plan:
+            if not group:
+                levels.append(self._empty_level(level_name, nv))
+                rows.append(())
+                continue
+            parts = [task.compile(state) for task in group]
             ranges: list[TaskRows] = []
             start = 0
-            for task_name, part in parts:
-                ranges.append(TaskRows(task_name, start, start + part.m))
-                start += part.m
-            if parts:
-                # the parts are validated Levels of the same width: stack them without re-checks
-                level = Level._stacked([part for _, part in parts], level_name)
+            for task, part in zip(group, parts, strict=True):
+                if part.A.shape[1] != nv:
+                    raise TaskError(
+                        f"task '{task.name}' in level {level_name!r} compiled {part.n} columns, "
+                        f"the robot has nv = {nv}"
+                    )
+                stop = start + part.A.shape[0]
+                ranges.append(self._task_rows(task.name, start, stop))
+                start = stop
+            if len(parts) == 1 and parts[0].name == level_name:
+                level = parts[0]  # a task named after its level: its level as it is
             else:
-                level = self._empty_level(level_name, nv)
+                # the parts are validated Levels of the same width: stack them without re-checks
+                level = Level._stacked(parts, level_name)
             levels.append(level)
             rows.append(tuple(ranges))
         return CompiledStack(tuple(levels), self._level_names, tuple(rows))
+
+    def _task_rows(self, task_name: str, start: int, stop: int) -> TaskRows:
+        """``TaskRows(task_name, start, stop)``, shared between compiles (it is immutable)."""
+        key = (task_name, start, stop)
+        task_rows = self._task_rows_cache.get(key)
+        if task_rows is None:
+            task_rows = self._task_rows_cache[key] = TaskRows(task_name, start, stop)
+        return task_rows
 
     def _empty_level(self, level_name: str, nv: int) -> Level:
         """The (immutable, so shared) zero-row level of ``level_name`` with ``nv`` columns."""

@@ -127,6 +127,9 @@ def check_finite(values: FloatArray, task_name: str, what: str) -> FloatArray:
     Raises:
         TaskError: Naming the task, the quantity (``what``) and the first offending row.
     """
+    flat = values.reshape(-1)
+    if flat.dtype == np.float64 and math.isfinite(flat @ flat):
+        return values  # a NaN or inf makes the sum of squares non-finite (overflow: exact check)
     finite = np.isfinite(values)
     if not finite.all():
         bad = np.argwhere(~finite)[0]
@@ -213,8 +216,11 @@ class Task(ABC):
             target_velocity = target_velocity + check_finite(
                 np.asarray(feedforward, dtype=float), self._name, "feed-forward velocity"
             )
-        # the Jacobian is checked finite above; the level checks only the (shared) bounds
-        return Level._from_finite_rows(jacobian, target_velocity, target_velocity, self._name)
+        # the Jacobian is checked finite above; the level checks only the (shared) bounds,
+        # a temporary of this call
+        return Level._from_finite_rows(
+            jacobian, target_velocity, target_velocity, self._name, fresh=True
+        )
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}(name={self._name!r}, gain={self._gain:g})"
@@ -251,12 +257,28 @@ def velocity_damper_level(
     check_finite(value, name, "task value")
     check_jacobian(jacobian, value.shape[0], jacobian.shape[1], name)
     active = (value - value_min <= buffer) | (value_max - value <= buffer)
-    rows = np.flatnonzero(active)
+    if not active.any():
+        return _empty_level(name, jacobian.shape[1])
+    rows = active.nonzero()[0]
     kept_value = value[rows]
     lower = np.asarray(gain * (value_min[rows] - kept_value), dtype=np.float64)
     upper = np.asarray(gain * (value_max[rows] - kept_value), dtype=np.float64)
-    # the Jacobian is checked finite above; the level checks only the bounds
-    return Level._from_finite_rows(np.asarray(jacobian[rows], dtype=np.float64), lower, upper, name)
+    # the Jacobian is checked finite above; the level checks only the bounds (temporaries)
+    return Level._from_finite_rows(
+        np.asarray(jacobian[rows], dtype=np.float64), lower, upper, name, fresh=True
+    )
+
+
+_EMPTY_LEVELS: dict[tuple[str, int], Level] = {}
+
+
+def _empty_level(name: str, nv: int) -> Level:
+    """The zero-row level named ``name`` (immutable, so built once per name and width)."""
+    level = _EMPTY_LEVELS.get((name, nv))
+    if level is None:
+        level = Level(np.zeros((0, nv)), np.zeros(0), np.zeros(0), name=name)
+        _EMPTY_LEVELS[(name, nv)] = level
+    return level
 
 
 class SetBasedTask(Task):
