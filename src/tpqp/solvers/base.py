@@ -109,6 +109,7 @@ def build_result(
     started: float,
     iterations: int,
     failure: str = "",
+    stacked: tuple[FloatArray, FloatArray, FloatArray, BoolArray, list[int]] | None = None,
 ) -> SolveResult:
     """Assemble a :class:`SolveResult` for ``dq`` (reports, unmet level, timing).
 
@@ -120,18 +121,40 @@ def build_result(
         started: ``time.perf_counter()`` at the start of the solve.
         iterations: QP iterations or recursion passes.
         failure: Failure message; non-empty means status ``"failed"``.
+        stacked: The rows of every level stacked, if the solver has them already:
+            ``(A, lower, upper, equality_mask, bounds)`` with level ``i`` in rows
+            ``bounds[i]:bounds[i + 1]``; otherwise they are stacked here.
     """
     solution = np.asarray(dq, dtype=np.float64).copy()
     if not np.isfinite(solution).all():
         failure = (failure + "; " if failure else "") + "non-finite dq replaced by zeros"
         solution = np.zeros_like(solution)
     solution.setflags(write=False)
+    level_list = list(levels)
+    if stacked is None:
+        stacked = stack_levels(level_list, solution.size)
+    A, lower, upper, equality, bounds = stacked
     reports = []
     unmet_level: int | None = None
     unmet_by = 0.0
-    with np.errstate(invalid="ignore", over="ignore"):  # as in active_rows, one context per solve
-        for index, level in enumerate(levels):
-            residual, active = _residual_and_active(level, solution, tolerance)
+    with np.errstate(invalid="ignore", over="ignore"):  # inf - inf never happens: A dq is finite
+        # every level at once: one product, one violation vector, one activity mask
+        value = A @ solution
+        below = value - lower
+        above = value - upper
+        violation = np.minimum(below, 0.0) + np.maximum(above, 0.0)
+        squares = violation * violation
+        near = (np.abs(below) <= tolerance) | (np.abs(above) <= tolerance)
+        active_all = ((violation != 0.0) | near) & ~equality
+        for index, level in enumerate(level_list):
+            start, stop = bounds[index], bounds[index + 1]
+            total = float(squares[start:stop].sum())
+            if total < 1e300:
+                residual = float(np.sqrt(total))
+            else:  # |v_r| near or above 1e150: the scaled norm
+                residual = _safe_norm(violation[start:stop])
+            active = active_all[start:stop]
+            active.setflags(write=False)
             satisfied = residual <= tolerance
             if not satisfied and unmet_level is None:
                 unmet_level, unmet_by = index, residual
@@ -149,32 +172,21 @@ def build_result(
     )
 
 
-def _residual_and_active(level: Level, dq: FloatArray, tolerance: float) -> tuple[float, BoolArray]:
-    """``(||violation||, active rows)`` of ``level`` at ``dq`` from one product ``A dq``.
-
-    Same numbers as ``_safe_norm(level.violation(dq))`` and :func:`active_rows` (``dq`` has
-    the level's width, checked by the solvers); the caller silences inf - inf warnings.
-    """
-    value = level.A @ dq
-    below = value - level.lower
-    above = value - level.upper
-    violation = np.minimum(below, 0.0) + np.maximum(above, 0.0)
-    squares = float(violation @ violation)
-    if squares < 1e300:
-        # every |v_r| < 1e150: the plain norm, as the scaled one is only needed above
-        residual = float(np.sqrt(squares))
-    else:
-        largest = float(np.abs(violation).max(initial=0.0))
-        residual = float(np.sqrt(squares)) if largest < 1e150 else _safe_norm(violation)
-    equality = level.equality_mask
-    if equality.all():
-        active = np.zeros(value.shape, dtype=bool)
-    else:
-        # a row is violated exactly when its violation is non-zero (a - b < 0 iff a < b)
-        near = (np.abs(below) <= tolerance) | (np.abs(above) <= tolerance)
-        active = ((violation != 0.0) | near) & ~equality
-    active.setflags(write=False)
-    return residual, active
+def stack_levels(
+    levels: Sequence[Level], n: int
+) -> tuple[FloatArray, FloatArray, FloatArray, BoolArray, list[int]]:
+    """Rows of ``levels`` (``n`` columns) stacked: ``(A, lower, upper, equality_mask, bounds)``,
+    level ``i`` in rows ``bounds[i]:bounds[i + 1]``."""
+    if not levels:
+        return np.zeros((0, n)), np.zeros(0), np.zeros(0), np.zeros(0, dtype=bool), [0]
+    bounds = [0]
+    for level in levels:
+        bounds.append(bounds[-1] + level.A.shape[0])
+    A = np.concatenate([level.A for level in levels], axis=0)
+    lower = np.concatenate([level.lower for level in levels])
+    upper = np.concatenate([level.upper for level in levels])
+    equality = np.concatenate([level.equality_mask for level in levels])
+    return A, lower, upper, equality, bounds
 
 
 class Solver(ABC):

@@ -110,7 +110,7 @@ class RecursiveSolver(Solver):
         started = time.perf_counter()
         n = check_levels(levels)
         level_list = list(levels)
-        bounds = list(itertools.accumulate((level.m for level in level_list), initial=0))
+        bounds = list(itertools.accumulate([level.A.shape[0] for level in level_list], initial=0))
         offsets = np.array(bounds)
         slices = [slice(bounds[i], bounds[i + 1]) for i in range(len(level_list))]
         A_all = np.concatenate([level.A for level in level_list], axis=0)
@@ -134,6 +134,11 @@ class RecursiveSolver(Solver):
                 dq = np.zeros(n) if start == 0 else dq_after[start - 1]
                 basis = None if start == 0 else basis_after[start - 1]
                 for index in range(start, count):
+                    if basis is not None and basis.shape[1] == 0:
+                        # null space exhausted: no lower level can move dq in this pass
+                        dq_after[index:] = [dq] * (count - index)
+                        basis_after[index:] = [basis] * (count - index)
+                        break
                     rows = slices[index]
                     selected = active[rows]
                     if selected.all():
@@ -196,4 +201,5 @@ class RecursiveSolver(Solver):
             started=started,
             iterations=passes,
             failure=failure,
+            stacked=(A_all, lower_all, upper_all, equality_all, bounds),
         )
