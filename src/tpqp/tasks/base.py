@@ -234,6 +234,8 @@ def velocity_damper_level(
     buffer: FloatArray | float,
     gain: float,
     name: str,
+    *,
+    checked: bool = False,
 ) -> Level:
     """Velocity-damper rows of the scalar set-based values within ``buffer`` of a border.
 
@@ -250,12 +252,14 @@ def velocity_damper_level(
         buffer: Activation buffer(s) :math:`b \\ge 0`, scalar or ``(m,)``.
         gain: Damper gain :math:`K` (1/s).
         name: Name of the task (the level's name).
+        checked: The caller has checked ``value`` and ``jacobian`` (finite, matching shapes).
 
     Returns:
         A level with the kept rows (possibly zero rows).
     """
-    check_finite(value, name, "task value")
-    check_jacobian(jacobian, value.shape[0], jacobian.shape[1], name)
+    if not checked:
+        check_finite(value, name, "task value")
+        check_jacobian(jacobian, value.shape[0], jacobian.shape[1], name)
     active = (value - value_min <= buffer) | (value_max - value <= buffer)
     if not active.any():
         return _empty_level(name, jacobian.shape[1])
@@ -323,7 +327,9 @@ class SetBasedTask(Task):
 
     def compile(self, state: StateLike) -> Level:
         """Velocity-damper rows of the values within ``buffer`` of a border."""
-        value = np.asarray(self.compute_value(state), dtype=float)
+        value = check_finite(
+            np.asarray(self.compute_value(state), dtype=float), self._name, "task value"
+        )
         value_min, value_max = self.valid_set(state)
         jacobian = check_jacobian(
             np.asarray(self.compute_jacobian(state), dtype=float),
@@ -332,7 +338,14 @@ class SetBasedTask(Task):
             self._name,
         )
         return velocity_damper_level(
-            value, jacobian, value_min, value_max, self._buffer, self._gain, self._name
+            value,
+            jacobian,
+            value_min,
+            value_max,
+            self._buffer,
+            self._gain,
+            self._name,
+            checked=True,
         )
 
 
