@@ -22,6 +22,7 @@ Jacobian by damped least squares :math:`\\bar J^T(\\bar J \\bar J^T + \\lambda^2
 from __future__ import annotations
 
 import itertools
+import math
 import time
 from collections.abc import Sequence
 
@@ -118,6 +119,8 @@ class RecursiveSolver(Solver):
         upper_all = np.concatenate([level.upper for level in level_list])
         equality_all = lower_all == upper_all
         inequality_all = ~equality_all
+        # levels of equality rows only are always fully active: no per-pass row selection
+        mixed = [bool(inequality_all[rows].any()) for rows in slices]
         active = equality_all.copy()
         target = np.where(equality_all, lower_all, 0.0)
         max_passes = self.max_passes or int(inequality_all.sum()) + 1
@@ -140,8 +143,8 @@ class RecursiveSolver(Solver):
                         basis_after[index:] = [basis] * (count - index)
                         break
                     rows = slices[index]
-                    selected = active[rows]
-                    if selected.all():
+                    selected = active[rows] if mixed[index] else None
+                    if selected is None or selected.all():
                         J = A_all[rows]
                         error = target[rows] - J @ dq
                     elif selected.any():
@@ -165,7 +168,7 @@ class RecursiveSolver(Solver):
                     dq = dq + delta
                     dq_after[index], basis_after[index] = dq, basis
                 passes += 1
-                if not np.isfinite(dq).all():
+                if not math.isfinite(dq @ dq) and not np.isfinite(dq).all():
                     failure = f"non-finite velocity in pass {passes}"
                     break
                 candidates = inequality_all & ~active
