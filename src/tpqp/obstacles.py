@@ -576,9 +576,24 @@ class ClearanceQuery:
             raise ObstacleError(f"clearance max_distance must be >= 0, got {max_distance}")
         balls = _exclusion_balls(exclude)
         best = _NearestCell(max_distance)
+        placed = []
         for name, geometry, placement in placements:
             rotation, translation = _rotation_translation(placement)
-            self._measure(name, geometry, rotation, translation, best, balls)
+            local_center, bounding_radius = _bounding_sphere(geometry)
+            world_center = rotation @ local_center + translation
+            placed.append((name, geometry, rotation, translation, world_center, bounding_radius))
+        if placed and max_distance <= _LARGE_SEARCH:
+            # one broad-phase call for every geometry at the largest search radius; the
+            # per-geometry pruning below only tightens it
+            centers = np.array([entry[4] for entry in placed])
+            radii = np.array([entry[5] for entry in placed]) + (max_distance + self._half_diagonal)
+            found = self._tree.query_ball_point(centers, radii)
+            for entry, candidates in zip(placed, found, strict=True):
+                if candidates:
+                    self._measure(*entry, best, balls, np.asarray(candidates, dtype=np.intp))
+        else:
+            for entry in placed:
+                self._measure(*entry, best, balls)
         if best.name is None or best.distance > max_distance:
             nan = np.full(3, np.nan)
             return Clearance(float(max_distance), None, nan, nan.copy(), nan.copy(), False)
@@ -593,20 +608,28 @@ class ClearanceQuery:
         geometry: coal.CollisionGeometry,
         rotation: FloatArray,
         translation: FloatArray,
+        world_center: FloatArray,
+        bounding_radius: float,
         best: _NearestCell,
         balls: tuple[FloatArray, FloatArray],
+        candidates: IntArray | None = None,
     ) -> None:
-        """Lower ``best`` with the exact distance of one geometry if it is smaller."""
-        local_center, bounding_radius = _bounding_sphere(geometry)
-        world_center = rotation @ local_center + translation
-        if best.bound > _LARGE_SEARCH:  # tighten a loose cap with the nearest few cells first
-            _, nearest = self._tree.query(world_center, k=min(16, len(self._centers)))
-            nearest_centers = self._centers[np.atleast_1d(nearest)]
-            upper = _point_signed_distance(geometry, (nearest_centers - translation) @ rotation)
-            if upper is not None:
-                best.bound = min(best.bound, float(upper.min()))
-        search = bounding_radius + best.bound + self._half_diagonal
-        candidates = np.asarray(self._tree.query_ball_point(world_center, search), dtype=np.intp)
+        """Lower ``best`` with the exact distance of one geometry if it is smaller.
+
+        ``candidates``: the cells the broad phase found within ``bounding_radius +
+        best.bound + half diagonal`` of ``world_center`` (else they are queried here).
+        """
+        if candidates is None:
+            if best.bound > _LARGE_SEARCH:  # tighten a loose cap with the nearest cells first
+                _, nearest = self._tree.query(world_center, k=min(16, len(self._centers)))
+                nearest_centers = self._centers[np.atleast_1d(nearest)]
+                upper = _point_signed_distance(geometry, (nearest_centers - translation) @ rotation)
+                if upper is not None:
+                    best.bound = min(best.bound, float(upper.min()))
+            search = bounding_radius + best.bound + self._half_diagonal
+            candidates = np.asarray(
+                self._tree.query_ball_point(world_center, search), dtype=np.intp
+            )
         if candidates.size == 0:
             return
         cell_centers = self._centers[candidates]

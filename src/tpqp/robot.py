@@ -267,6 +267,7 @@ class Robot:
         for frame_id, frame in enumerate(model.frames):
             self._frame_ids.setdefault(frame.name, frame_id)
         self._sphere_cache: dict[int, SphereSet] = {}
+        self._collision_objects: tuple[tuple[str, coal.CollisionGeometry], ...] | None = None
         # pin.Data of states that no longer exist, reused by new states (see RobotState)
         self._data_pool: list[pin.Data] = []
 
@@ -364,6 +365,15 @@ class Robot:
     def collision_model(self) -> pin.GeometryModel:
         """Collision geometry (URDF ``<collision>`` elements)."""
         return self._collision_model
+
+    @property
+    def collision_objects(self) -> tuple[tuple[str, coal.CollisionGeometry], ...]:
+        """``(name, geometry)`` of every collision object, in collision-model order."""
+        if self._collision_objects is None:
+            self._collision_objects = tuple(
+                (obj.name, obj.geometry) for obj in self._collision_model.geometryObjects
+            )
+        return self._collision_objects
 
     @property
     def visual_model(self) -> pin.GeometryModel:
@@ -649,9 +659,10 @@ class RobotState:
                 robot.model, self._data, robot.collision_model, geometry_data
             )
             object.__setattr__(self, "_geometry_data", geometry_data)
+        placements = geometry_data.oMg
         return [
-            (obj.name, obj.geometry, pin.SE3(geometry_data.oMg[i]))
-            for i, obj in enumerate(robot.collision_model.geometryObjects)
+            (name, geometry, pin.SE3(placements[i]))
+            for i, (name, geometry) in enumerate(robot.collision_objects)
         ]
 
     # -- motion -----------------------------------------------------------------------------------
