@@ -503,16 +503,20 @@ def _point_signed_distance(
     return None
 
 
+_ORIGIN = np.zeros(3)
+_ORIGIN.setflags(write=False)
+
+
 def _bounding_sphere(geometry: coal.CollisionGeometry) -> tuple[FloatArray, float]:
     """Centre (geometry frame) and radius of a sphere enclosing the geometry."""
     if isinstance(geometry, coal.Sphere):
-        return np.zeros(3), float(geometry.radius)
+        return _ORIGIN, float(geometry.radius)
     if isinstance(geometry, coal.Box):
-        return np.zeros(3), float(np.linalg.norm(geometry.halfSide))
+        return _ORIGIN, math.hypot(*geometry.halfSide.tolist())
     if isinstance(geometry, coal.Cylinder):
-        return np.zeros(3), math.hypot(geometry.radius, geometry.halfLength)
+        return _ORIGIN, math.hypot(geometry.radius, geometry.halfLength)
     if isinstance(geometry, coal.Capsule):
-        return np.zeros(3), float(geometry.radius + geometry.halfLength)
+        return _ORIGIN, float(geometry.radius + geometry.halfLength)
     geometry.computeLocalAABB()
     return np.asarray(geometry.aabb_center, dtype=np.float64), float(geometry.aabb_radius)
 
