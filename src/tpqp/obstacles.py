@@ -587,14 +587,20 @@ class ClearanceQuery:
             world_center = rotation @ local_center + translation
             placed.append((name, geometry, rotation, translation, world_center, bounding_radius))
         if placed and max_distance <= _LARGE_SEARCH:
-            # one broad-phase call for every geometry at the largest search radius; the
-            # per-geometry pruning below only tightens it
+            # One nearest-cell call for every geometry gives each a lower bound (nearest cell
+            # centre minus bounding radius and cell half diagonal); geometries are measured
+            # from the most threatened on, so the best distance found early shrinks the
+            # search balls of the others, and those whose bound exceeds it are skipped.
             centers = np.array([entry[4] for entry in placed])
-            radii = np.array([entry[5] for entry in placed]) + (max_distance + self._half_diagonal)
-            found = self._tree.query_ball_point(centers, radii)
-            for entry, candidates in zip(placed, found, strict=True):
-                if candidates:
-                    self._measure(*entry, best, balls, np.asarray(candidates, dtype=np.intp))
+            radii = np.array([entry[5] for entry in placed])
+            reach = float(radii.max()) + max_distance + self._half_diagonal
+            # beyond ``reach`` no cell matters: the tree stops there (inf = none)
+            nearest, _ = self._tree.query(centers, k=1, distance_upper_bound=reach)
+            lower = np.asarray(nearest) - radii - self._half_diagonal
+            for index in np.argsort(lower, kind="stable").tolist():
+                if lower[index] > best.bound:
+                    break
+                self._measure(*placed[index], best, balls)
         else:
             for entry in placed:
                 self._measure(*entry, best, balls)
