@@ -580,6 +580,7 @@ class ClearanceQuery:
             raise ObstacleError(f"clearance max_distance must be >= 0, got {max_distance}")
         balls = _exclusion_balls(exclude)
         best = _NearestCell(max_distance)
+        placed: list[tuple[str, coal.CollisionGeometry, FloatArray, FloatArray, FloatArray, float]]
         placed = []
         for name, geometry, placement in placements:
             rotation, translation = _rotation_translation(placement)
