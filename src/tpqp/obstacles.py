@@ -598,13 +598,15 @@ class ClearanceQuery:
             # beyond ``reach`` no cell matters: the tree stops there (inf = none)
             nearest, _ = self._tree.query(centers, k=1, distance_upper_bound=reach)
             lower = np.asarray(nearest) - radii - self._half_diagonal
-            for index in np.argsort(lower, kind="stable").tolist():
+            order: list[int] = np.argsort(lower, kind="stable").tolist()
+            for index in order:
                 if lower[index] > best.bound:
                     break
-                self._measure(*placed[index], best, balls)
+                name, geometry, rotation, translation, center, radius = placed[index]
+                self._measure(name, geometry, rotation, translation, center, radius, best, balls)
         else:
-            for entry in placed:
-                self._measure(*entry, best, balls)
+            for name, geometry, rotation, translation, center, radius in placed:
+                self._measure(name, geometry, rotation, translation, center, radius, best, balls)
         if best.name is None or best.distance > max_distance:
             nan = np.full(3, np.nan)
             return Clearance(float(max_distance), None, nan, nan.copy(), nan.copy(), False)
@@ -623,24 +625,16 @@ class ClearanceQuery:
         bounding_radius: float,
         best: _NearestCell,
         balls: tuple[FloatArray, FloatArray],
-        candidates: IntArray | None = None,
     ) -> None:
-        """Lower ``best`` with the exact distance of one geometry if it is smaller.
-
-        ``candidates``: the cells the broad phase found within ``bounding_radius +
-        best.bound + half diagonal`` of ``world_center`` (else they are queried here).
-        """
-        if candidates is None:
-            if best.bound > _LARGE_SEARCH:  # tighten a loose cap with the nearest cells first
-                _, nearest = self._tree.query(world_center, k=min(16, len(self._centers)))
-                nearest_centers = self._centers[np.atleast_1d(nearest)]
-                upper = _point_signed_distance(geometry, (nearest_centers - translation) @ rotation)
-                if upper is not None:
-                    best.bound = min(best.bound, float(upper.min()))
-            search = bounding_radius + best.bound + self._half_diagonal
-            candidates = np.asarray(
-                self._tree.query_ball_point(world_center, search), dtype=np.intp
-            )
+        """Lower ``best`` with the exact distance of one geometry if it is smaller."""
+        if best.bound > _LARGE_SEARCH:  # tighten a loose cap with the nearest few cells first
+            _, nearest = self._tree.query(world_center, k=min(16, len(self._centers)))
+            nearest_centers = self._centers[np.atleast_1d(nearest)]
+            upper = _point_signed_distance(geometry, (nearest_centers - translation) @ rotation)
+            if upper is not None:
+                best.bound = min(best.bound, float(upper.min()))
+        search = bounding_radius + best.bound + self._half_diagonal
+        candidates = np.asarray(self._tree.query_ball_point(world_center, search), dtype=np.intp)
         if candidates.size == 0:
             return
         cell_centers = self._centers[candidates]
