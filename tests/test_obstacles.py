@@ -402,6 +402,17 @@ def test_clearance_matches_brute_force_small_map(small_map: OctreeMap, seed: int
     assert np.all(np.abs(result.point_on_map - result.cell_center) <= 0.02 + 1e-9)
 
 
+@pytest.mark.parametrize("seed", range(8))
+def test_clearance_with_a_cap_matches_brute_force(small_map: OctreeMap, seed: int) -> None:
+    """A cap <= 1 m takes the path that orders geometries by their nearest-cell bound."""
+    rng = np.random.default_rng(100 + seed)
+    placements = random_placements(rng, 1.0, np.zeros(3))
+    expected = brute_force_clearance(small_map, placements)
+    result = clearance(small_map, placements, max_distance=0.5)
+    assert result.distance == pytest.approx(min(expected, 0.5), abs=1e-9)
+    assert result.in_range == (expected <= 0.5)
+
+
 def test_clearance_penetration_is_negative(small_map: OctreeMap) -> None:
     cell = small_map.full_resolution_centers[100]
     placements = [("ball", coal.Sphere(0.05), pin.SE3(np.eye(3), cell + 0.005))]
