@@ -80,6 +80,20 @@ SEMIDEFINITE_BACKENDS = frozenset(
 DEFAULT_REGULARIZATION = 1e-6
 DEFAULT_MARGIN = 1e-9
 INNER_ITERATIONS = 50  # ProxQP inner iterations per outer one (bounds the solve time)
+# closed-form (KKT-certified) stages
+MAX_GUESSES = 4  # active-set guesses tried per stage before the QP is solved
+GUESS_MEMORY = 256  # remembered active sets (one per stage key)
+CONDITION_LIMIT = 1e6  # active rows whose singular values spread more than this: solve the QP
+PRIMAL_CHECK = 0.1  # rows may exceed their (widened) bounds by PRIMAL_CHECK * eps_abs
+DUAL_CHECK = 0.1  # multipliers may have the wrong sign by DUAL_CHECK * eps_abs (reduced gradient)
+_EMPTY = np.zeros(0)
+_EMPTY.setflags(write=False)
+_EMPTY_ROWS = np.zeros((0, 64))
+_EMPTY_ROWS.setflags(write=False)
+_NO_INDEX = np.zeros(0, dtype=np.intp)
+_NO_FLAGS = np.zeros(0, dtype=bool)
+_NO_SIGNS = np.zeros(0, dtype=np.int8)
+_UNDECIDED = np.zeros((0, 0))  # marker: the next null-space basis needs its own SVD
 
 
 class StageFailedError(Exception):
@@ -97,40 +111,161 @@ class _QP:
     upper: FloatArray
 
 
-class _HeldRows:
-    """Inequality rows of the levels solved so far, with their relaxed bounds."""
+class _LevelRows:
+    """One level split once into its equality rows and its set-based rows (finite bounds)."""
 
-    def __init__(self, n: int) -> None:
-        self.rows = np.zeros((0, n))
-        self.lower = np.zeros(0)
-        self.upper = np.zeros(0)
-        self.stage = np.zeros(0, dtype=np.int_)
+    __slots__ = ("name", "A_eq", "b_eq", "A_set", "l_set", "u_set")
+
+    def __init__(self, level: Level) -> None:
+        self.name = level.name
+        equality = level.equality_mask
+        if equality.all():
+            self.A_eq, self.b_eq = level.A, level.lower
+            self.A_set, self.l_set, self.u_set = level.A[:0], _EMPTY, _EMPTY
+            return
+        set_rows = ~equality & (np.isfinite(level.lower) | np.isfinite(level.upper))
+        if equality.any():
+            self.A_eq, self.b_eq = level.A[equality], level.lower[equality]
+        else:
+            self.A_eq, self.b_eq = level.A[:0], _EMPTY
+        if set_rows.all():
+            self.A_set, self.l_set, self.u_set = level.A, level.lower, level.upper
+        else:
+            self.A_set = level.A[set_rows]
+            self.l_set, self.u_set = level.lower[set_rows], level.upper[set_rows]
+
+
+@dataclass
+class _Stage:
+    """Outcome of one stage: step ``y``, rows to fix below (None: none), iterations, and the
+    next null-space basis when the closed form has it from its own SVDs (else None)."""
+
+    y: FloatArray
+    held_binding: NDArray[np.bool_] | None
+    own_binding: NDArray[np.bool_] | None
+    iterations: int
+    next_basis: FloatArray | None
+
+
+@dataclass
+class _Certified:
+    """One stage in null-space coordinates ``y``, for the closed-form (KKT-certified) solve:
+
+    ``min 0.5 ||E y - e||^2 + 0.5 sum_i dist(s_i + S_i y, [l_i, u_i])^2 + 0.5 lambda^2 ||y||^2``
+    subject to ``l_H <= h + H y <= u_H``: ``E``, ``e`` the level's equality rows and errors,
+    ``S``, ``s`` its set-based rows and their values at ``dq`` (the distance terms are their
+    eliminated slacks), ``H``, ``h`` the held rows (widened bounds).
+    """
+
+    eq_rows: FloatArray
+    eq_target: FloatArray
+    set_rows: FloatArray
+    set_value: FloatArray
+    set_lower: FloatArray
+    set_upper: FloatArray
+    held_rows: FloatArray
+    held_value: FloatArray
+    held_lower: FloatArray
+    held_upper: FloatArray
+    tries: int = 0
+    _norm: float = -1.0
+
+    def norm_bound(self) -> float:
+        """Upper bound of the spectral norm of every least-squares matrix of the guesses."""
+        if self._norm < 0.0:
+            self._norm = float(
+                np.sqrt(np.sum(self.eq_rows * self.eq_rows) + np.sum(self.set_rows * self.set_rows))
+            )
+        return self._norm
+
+
+_Guess = tuple[NDArray[np.int8], NDArray[np.int8]]  # sides of the own set rows and held rows
+
+
+def _initial_guess(problem: _Certified) -> _Guess:
+    """Held rows free; own set rows violated at ``dq`` pulled to the violated bound."""
+    sign_S = np.zeros(problem.set_value.size, dtype=np.int8)
+    if sign_S.size:
+        sign_S[problem.set_value < problem.set_lower] = -1
+        sign_S[problem.set_value > problem.set_upper] = 1
+    return sign_S, np.zeros(problem.held_value.size, dtype=np.int8)
+
+
+def _feasible_sides(guess: _Guess, problem: _Certified) -> _Guess:
+    """A remembered guess with the rows whose side is an infinite bound left free."""
+    sides = []
+    for sign, lower, upper in (
+        (guess[0], problem.set_lower, problem.set_upper),
+        (guess[1], problem.held_lower, problem.held_upper),
+    ):
+        infinite = ((sign < 0) & np.isneginf(lower)) | ((sign > 0) & np.isposinf(upper))
+        if infinite.any():
+            sign = sign.copy()
+            sign[infinite] = 0
+        sides.append(sign)
+    return sides[0], sides[1]
+
+
+class _HeldRows:
+    """Inequality rows of the levels solved so far, with their relaxed bounds.
+
+    Storage is allocated once per solve (``capacity`` rows) and filled in place; released rows
+    are compacted out, so the first ``count`` rows are the held ones, in the order kept.
+    """
+
+    def __init__(self, n: int, capacity: int) -> None:
+        self._rows = np.empty((capacity, n))
+        self._lower = np.empty(capacity)
+        self._upper = np.empty(capacity)
+        self._stage = np.empty(capacity)
+        self.count = 0
 
     def __len__(self) -> int:
-        return int(self.rows.shape[0])
+        return self.count
+
+    @property
+    def rows(self) -> FloatArray:
+        return self._rows[: self.count]
 
     def keep(
         self, A: FloatArray, lower: FloatArray, upper: FloatArray, reached: FloatArray, stage: int
     ) -> None:
         """Hold rows ``lower <= A dq <= upper`` solved at ``stage`` with ``reached = A dq*``."""
-        if A.shape[0]:
-            self.rows = np.vstack((self.rows, A))
-            self.lower = np.concatenate((self.lower, np.minimum(lower, reached)))
-            self.upper = np.concatenate((self.upper, np.maximum(upper, reached)))
-            self.stage = np.concatenate((self.stage, np.full(A.shape[0], stage)))
+        m = A.shape[0]
+        if m:
+            start, stop = self.count, self.count + m
+            self._rows[start:stop] = A
+            np.minimum(lower, reached, out=self._lower[start:stop])
+            np.maximum(upper, reached, out=self._upper[start:stop])
+            self._stage[start:stop] = stage
+            self.count = stop
 
     def release(self, mask: NDArray[np.bool_]) -> FloatArray:
         """Drop the rows in ``mask`` (they become fixed equalities); return them."""
-        released = self.rows[mask]
-        keep = ~mask
-        self.rows, self.lower = self.rows[keep], self.lower[keep]
-        self.upper, self.stage = self.upper[keep], self.stage[keep]
+        count = self.count
+        released = self._rows[:count][mask]
+        keep = np.flatnonzero(~mask)
+        kept = keep.size
+        if kept < count:
+            self._rows[:kept] = self._rows[keep]
+            self._lower[:kept] = self._lower[keep]
+            self._upper[:kept] = self._upper[keep]
+            self._stage[:kept] = self._stage[keep]
+            self.count = kept
         return released
 
     def stacked(self, stage: int, margin: float) -> tuple[FloatArray, FloatArray, FloatArray]:
         """``(C, l, u)`` over ``dq`` for ``stage``, widened by ``margin * (stage - j)``."""
-        widening = margin * (stage - self.stage)
-        return self.rows, self.lower - widening, self.upper + widening
+        count = self.count
+        widening = margin * (stage - self._stage[:count])
+        return self._rows[:count], self._lower[:count] - widening, self._upper[:count] + widening
+
+
+def _stage_label(label: tuple[object, ...]) -> str:
+    """``("level", index, name)`` -> ``"level 2 'pose'"``; ``("least-norm",)`` -> its name."""
+    if label[0] == "level":
+        return f"level {label[1]} {label[2]!r}"
+    return "least-norm stage"
 
 
 def _available_backends() -> list[str]:
@@ -193,6 +328,7 @@ class HQPSolver(Solver):
         margin: float = DEFAULT_MARGIN,
         duality_gap: float = 1e-7,
         freeze_tolerance: float = 1e-7,
+        closed_form: bool = True,
     ) -> None:
         available = _available_backends()
         if backend not in available:
@@ -215,7 +351,20 @@ class HQPSolver(Solver):
         self.margin = check_nonnegative("margin", margin)
         self.duality_gap = check_nonnegative("duality_gap", duality_gap, strict=True)
         self.freeze_tolerance = check_nonnegative("freeze_tolerance", freeze_tolerance, strict=True)
+        self.closed_form = bool(closed_form)
+        # qpsolvers backends are kept as pure QP references; a regularised cascade (a finite
+        # number of proximal re-solves) is not the exact least-squares solution
+        self._shortcuts = (
+            self.closed_form
+            and backend == NATIVE_BACKEND
+            and not (self.damping == 0.0 and self.regularization > 0.0)
+        )
+        self.stage_counts = {"closed_form": 0, "active_set": 0, "qp": 0}
+        self._weight = self.damping * self.damping
+        self._tol_primal = PRIMAL_CHECK * self.eps_abs
+        self._tol_dual = DUAL_CHECK * self.eps_abs
         self._cache: OrderedDict[tuple[object, ...], Any] = OrderedDict()
+        self._guesses: dict[tuple[object, ...], _Guess] = {}
 
     @property
     def name(self) -> str:
@@ -227,7 +376,7 @@ class HQPSolver(Solver):
         started = time.perf_counter()
         n = check_levels(levels)
         level_list = list(levels)
-        held = _HeldRows(n)
+        held = _HeldRows(n, sum(level.m for level in level_list))
         dq = np.zeros(n)
         basis = np.eye(n)
         iterations, failure = 0, ""
@@ -235,36 +384,30 @@ class HQPSolver(Solver):
             for index, level in enumerate(level_list):
                 if level.m == 0:
                     continue
-                set_rows = level.inequality_mask & (
-                    np.isfinite(level.lower) | np.isfinite(level.upper)
-                )
-                fixed = level.A[level.equality_mask]
+                rows = _LevelRows(level)
+                A_set, l_set, u_set = rows.A_set, rows.l_set, rows.u_set
                 if basis.shape[1]:
-                    y, multipliers, used, closed_basis = self._solve_level(
-                        index, level, held, dq, basis
-                    )
-                    iterations += used
-                    dq = dq + basis @ y
-                    if multipliers.size:
-                        # rows with a non-zero multiplier are active in every optimum of this
-                        # stage (complementarity): fix them like equalities from now on (with
-                        # damping this is a choice, as in the recursion: lower levels may not
-                        # move a binding row back inside its set; it removes degenerate stages)
-                        binding = np.abs(multipliers) > self.freeze_tolerance
-                        frozen_held = held.release(binding[: len(held)])
-                        own_binding = binding[binding.size - int(set_rows.sum()) :]
-                        own = np.zeros(level.m, dtype=bool)
-                        own[np.flatnonzero(set_rows)[own_binding]] = True
-                        set_rows = set_rows & ~own
-                        fixed = np.vstack((fixed, frozen_held, level.A[own]))
-                    if closed_basis is not None:  # closed-form equality stage: same SVD
-                        basis = closed_basis
-                    elif fixed.shape[0]:
-                        basis = null_space_update(fixed, basis, self.rank_tolerance)
-                reached = level.A[set_rows] @ dq
-                held.keep(
-                    level.A[set_rows], level.lower[set_rows], level.upper[set_rows], reached, index
-                )
+                    stage = self._solve_level(index, rows, held, dq, basis)
+                    iterations += stage.iterations
+                    dq = dq + basis @ stage.y
+                    # rows with a non-zero multiplier are active in every optimum of this stage
+                    # (complementarity): fix them like equalities from now on (with damping
+                    # this is a choice, as in the recursion: lower levels may not move a binding
+                    # row back inside its set; it removes degenerate stages)
+                    fixed = [rows.A_eq] if rows.A_eq.shape[0] else []
+                    if stage.held_binding is not None and stage.held_binding.any():
+                        fixed.append(held.release(stage.held_binding))
+                    if stage.own_binding is not None and stage.own_binding.any():
+                        fixed.append(A_set[stage.own_binding])
+                        free = ~stage.own_binding
+                        A_set, l_set, u_set = A_set[free], l_set[free], u_set[free]
+                    if stage.next_basis is not None:  # from the closed form's own SVDs
+                        basis = stage.next_basis
+                    elif fixed:
+                        stacked = fixed[0] if len(fixed) == 1 else np.vstack(fixed)
+                        basis = null_space_update(stacked, basis, self.rank_tolerance)
+                if A_set.shape[0]:
+                    held.keep(A_set, l_set, u_set, A_set @ dq, index)
             if self.damping == 0.0 and basis.shape[1]:
                 dq, used = self._least_norm(len(level_list), held, dq, basis)
                 iterations += used
@@ -281,158 +424,386 @@ class HQPSolver(Solver):
         )
 
     def _solve_level(
-        self, index: int, level: Level, held: _HeldRows, dq: FloatArray, basis: FloatArray
-    ) -> tuple[FloatArray, FloatArray, int, FloatArray | None]:
-        """Step ``y`` (null-space coordinates), constraint multipliers, iterations and, for a
-        closed-form equality stage, the next null-space basis (else None)."""
-        label = f"level {index} {level.name!r}"
+        self, index: int, rows: _LevelRows, held: _HeldRows, dq: FloatArray, basis: FloatArray
+    ) -> _Stage:
+        """Optimum of one stage: closed form when certified, else the QP."""
         r = basis.shape[1]
-        set_rows = level.inequality_mask & (np.isfinite(level.lower) | np.isfinite(level.upper))
-        closed = self._unconstrained_step(index, level, set_rows, held, dq, basis)
-        if closed is not None:  # closed form: counted as one iteration
-            return closed[0], np.zeros(len(held) + int(set_rows.sum())), 1, closed[1]
-        if not set_rows.any():
-            projected = level.A[level.equality_mask] @ basis
+        tries = 0
+        if self._shortcuts:
+            stage, tries = self._closed_form_level(index, rows, held, dq, basis)
+            if stage is not None:
+                return stage
+        if not rows.A_set.shape[0]:
+            projected = rows.A_eq @ basis
             if not projected.size or spectral_norm(projected) <= self.rank_tolerance:
                 # the level lies in the span of the rows above: it cannot move dq (a zero QP
                 # would be ill-posed for some backends)
-                return np.zeros(r), np.zeros(len(held)), 0, None
+                return _Stage(np.zeros(r), None, None, tries, None)
+        self.stage_counts["qp"] += 1
+        label = ("level", index, rows.name)
         weight = self.damping**2 if self.damping > 0.0 else self.regularization
-        problem = self._level_qp(index, level, set_rows, held, dq, basis, weight, np.zeros(r))
+        problem = self._level_qp(index, rows, held, dq, basis, weight, None)
         x, multipliers, iterations = self._solve_qp(("level", index), problem, label)
         if self.damping == 0.0 and weight > 0.0:
             # proximal-point re-solves centred on the last y remove the regularisation bias
             for _ in range(self.proximal_steps):
-                problem = self._level_qp(index, level, set_rows, held, dq, basis, weight, x[:r])
+                problem = self._level_qp(index, rows, held, dq, basis, weight, x[:r])
                 refined, multipliers, used = self._solve_qp(("level", index), problem, label)
                 iterations += used
                 change = float(np.abs(refined - x).max(initial=0.0))
                 x = refined
                 if change <= self.eps_abs:
                     break
-        return x[:r], multipliers, iterations, None
+        n_held = len(held)
+        if self._shortcuts:
+            # the QP's active set is the next solve's first guess for this stage
+            sign_H = np.zeros(n_held, dtype=np.int8)
+            sign_H[multipliers[:n_held] > self.eps_abs] = 1
+            sign_H[multipliers[:n_held] < -self.eps_abs] = -1
+            slack = x[r:]  # w > 0: the row is pulled up to its lower bound
+            sign_S = np.zeros(slack.size, dtype=np.int8)
+            sign_S[slack > self.eps_abs] = -1
+            sign_S[slack < -self.eps_abs] = 1
+            key = ("level", index, rows.A_eq.shape[0], rows.A_set.shape[0], n_held, r)
+            self._remember(key, (sign_S, sign_H))
+        binding = np.abs(multipliers) > self.freeze_tolerance
+        return _Stage(x[:r], binding[:n_held], binding[n_held:], tries + iterations, None)
 
-    def _unconstrained_step(
-        self,
-        index: int,
-        level: Level,
-        set_rows: NDArray[np.bool_],
-        held: _HeldRows,
-        dq: FloatArray,
-        basis: FloatArray,
-    ) -> tuple[FloatArray, FloatArray | None] | None:
-        """The level's optimum without a QP when its constraints turn out to be inactive.
+    def _closed_form_level(
+        self, index: int, rows: _LevelRows, held: _HeldRows, dq: FloatArray, basis: FloatArray
+    ) -> tuple[_Stage | None, int]:
+        """The stage's optimum without a QP, when a closed-form KKT point is certified.
 
-        Native backend only. A convex QP whose unconstrained minimiser is feasible has it as
-        optimum (all multipliers 0). Two cases are tried: a level of set-based rows only whose
-        rows already lie in their sets at ``dq`` (``y = 0``, ``w = 0``: objective 0), and a
-        level of equality rows only (:math:`y = \\bar A_E^{\\dagger} e_E`, least-norm with the
-        absolute rank tolerance, or :math:`\\bar A_E^T(\\bar A_E \\bar A_E^T + \\lambda^2 I)^{-1}
-        e_E` with damping: the damped QP's optimum). Either is returned only when the held rows
-        of the stage stay within their (widened) bounds; otherwise ``None`` and the QP is solved.
-
-        Returns:
-            ``(y, next_basis)``: for an equality level ``next_basis`` is the null-space basis of
-            its rows from the same SVD (what :func:`null_space_update` computes), else None.
+        Returns ``(stage, tries)``: ``stage`` is None when nothing was certified (the QP is
+        solved), ``tries`` the number of linear solves spent.
         """
-        if self.backend != NATIVE_BACKEND or (self.damping == 0.0 and self.regularization > 0.0):
-            # qpsolvers backends are kept as pure QP references; a regularised cascade (a
-            # finite number of proximal re-solves) is not the exact least-squares solution
-            return None
-        equality = level.equality_mask
-        if set_rows.any():
-            if equality.any():
-                return None
-            value = level.A[set_rows] @ dq
-            if not ((value >= level.lower[set_rows]) & (value <= level.upper[set_rows])).all():
-                return None
-            step = np.zeros(basis.shape[1])
-            next_basis = None
+        r = basis.shape[1]
+        A_set = rows.A_set
+        n_set, n_eq = A_set.shape[0], rows.A_eq.shape[0]
+        set_value = A_set @ dq if n_set else _EMPTY
+        if (
+            n_set
+            and not n_eq
+            and bool(((set_value >= rows.l_set) & (set_value <= rows.u_set)).all())
+        ):
+            # a set-based level whose rows hold at dq: y = 0 has objective 0 and keeps every
+            # held row where it is (within its bounds)
+            self.stage_counts["closed_form"] += 1
+            return _Stage(np.zeros(r), None, None, 1, None), 0
+        n_held = held.count
+        if n_held:
+            C_held, held_lower, held_upper = held.stacked(index, self.margin)
+            held_rows, held_value = C_held @ basis, C_held @ dq
         else:
-            projected = level.A[equality] @ basis
-            error = level.lower[equality] - level.A[equality] @ dq
+            held_rows, held_value = _EMPTY_ROWS[:, :r], _EMPTY
+            held_lower = held_upper = _EMPTY
+        eq_rows = rows.A_eq @ basis
+        eq_target = rows.b_eq - rows.A_eq @ dq
+        key = ("level", index, n_eq, n_set, n_held, r)
+        remembered = self._guesses.get(key)
+        start: _Guess | None = None
+        tries = 0
+        if not n_set and (remembered is None or not remembered[1].any()):
+            # least squares of the equality rows: the optimum when the held rows allow it
+            tries = 1
             try:
-                U, singular, Vt = full_svd(projected)
+                U, singular, Vt = full_svd(eq_rows)
             except np.linalg.LinAlgError:
-                return None
+                return None, tries
             k = singular.size
             rank = int(np.count_nonzero(singular > self.rank_tolerance))
             if self.damping > 0.0:
-                gains = singular / (singular * singular + self.damping**2)
-                step = Vt[:k].T @ (gains * (U[:, :k].T @ error))
+                gains = singular / (singular * singular + self._weight)
+                step = Vt[:k].T @ (gains * (U[:, :k].T @ eq_target))
             else:
-                step = Vt[:rank].T @ ((U[:, :rank].T @ error) / singular[:rank])
-            next_basis = basis @ Vt[rank:].T
+                step = Vt[:rank].T @ ((U[:, :rank].T @ eq_target) / singular[:rank])
             if not np.isfinite(step).all():
+                return None, tries
+            if n_held:
+                value = held_value + held_rows @ step
+                below, above = held_lower - value, value - held_upper
+                tol = self._tol_primal
+                if max(float(below.max()), float(above.max())) > tol:
+                    sign_H = np.zeros(n_held, dtype=np.int8)
+                    sign_H[below > tol] = -1
+                    sign_H[above > tol] = 1
+                    start = (_NO_SIGNS, sign_H)
+            if start is None:
+                self.stage_counts["closed_form"] += 1
+                return _Stage(step, None, None, tries, basis @ Vt[rank:].T), 0
+        problem = _Certified(
+            eq_rows=eq_rows,
+            eq_target=eq_target,
+            set_rows=A_set @ basis if n_set else _EMPTY_ROWS[:, :r],
+            set_value=set_value,
+            set_lower=rows.l_set,
+            set_upper=rows.u_set,
+            held_rows=held_rows,
+            held_value=held_value,
+            held_lower=held_lower,
+            held_upper=held_upper,
+            tries=tries,
+        )
+        found = self._certify(key, problem, basis, start, remembered)
+        return found, problem.tries
+
+    def _certify(
+        self,
+        key: tuple[object, ...],
+        problem: _Certified,
+        basis: FloatArray,
+        start: _Guess | None,
+        remembered: _Guess | None,
+    ) -> _Stage | None:
+        """KKT-certified active-set guesses for one stage (see :class:`_Certified`).
+
+        The first guess is the active set this stage had in the previous solve (when the
+        shapes match), else ``start``, else the unconstrained one (held rows free, own set rows
+        violated at ``dq`` pulled to their bounds). Each next guess keeps the active rows whose
+        multipliers have the right sign and adds the rows the last point violates (own rows are
+        re-classified by their value), at most ``MAX_GUESSES`` solves in all. A guess whose
+        active rows are too many, rank-deficient or ill-conditioned is dropped. Returns None
+        when nothing was certified.
+        """
+        spare: _Guess | None = None
+        if remembered is not None:
+            guess = _feasible_sides(remembered, problem)
+            spare = start if start is not None else _initial_guess(problem)
+        else:
+            guess = start if start is not None else _initial_guess(problem)
+        while problem.tries < MAX_GUESSES:
+            outcome = self._try_guess(problem, guess)
+            if isinstance(outcome, _Stage):
+                self._remember(key, guess)
+                self.stage_counts["closed_form"] += 1
+                if outcome.next_basis is not None:
+                    outcome.next_basis = basis @ outcome.next_basis
+                return outcome
+            if outcome is None:
+                if spare is None:
+                    break
+                guess, spare = spare, None
+                continue
+            guess = outcome
+        self._remember(key, guess)  # where the guesses were heading: the next solve's start
+        return None
+
+    def _remember(self, key: tuple[object, ...], guess: _Guess) -> None:
+        if len(self._guesses) >= GUESS_MEMORY:
+            self._guesses.clear()
+        self._guesses[key] = guess
+
+    def _try_guess(self, p: _Certified, guess: _Guess) -> _Stage | _Guess | None:
+        """Solve one active-set guess in closed form and check the KKT conditions.
+
+        Returns the stage (``next_basis`` in null-space coordinates, or None) when certified,
+        else the next guess, or None when the guess cannot be solved reliably or leads nowhere.
+        """
+        p.tries += 1
+        sign_S, sign_H = guess
+        weight, tol, tol_dual = self._weight, self._tol_primal, self._tol_dual
+        r = p.eq_rows.shape[1]
+        M, t = p.eq_rows, p.eq_target
+        pulled = np.flatnonzero(sign_S) if sign_S.size else _NO_INDEX
+        if pulled.size:
+            pulled_up = sign_S[pulled] > 0
+            bounds = np.where(pulled_up, p.set_upper[pulled], p.set_lower[pulled])
+            M = np.vstack((M, p.set_rows[pulled]))
+            t = np.concatenate((t, bounds - p.set_value[pulled]))
+        active = np.flatnonzero(sign_H) if sign_H.size else _NO_INDEX
+        k = active.size
+        if k > r:
+            return None
+        if k:
+            N = p.held_rows[active]
+            on_upper = sign_H[active] > 0
+            d = np.where(on_upper, p.held_upper[active], p.held_lower[active])
+            d = d - p.held_value[active]
+            try:
+                U_N, s_N, Vt_N = full_svd(N)
+            except np.linalg.LinAlgError:
                 return None
-        if len(held):
-            C_held, l_held, u_held = held.stacked(index, self.margin)
-            held_value = C_held @ (dq + basis @ step)
-            if not ((held_value >= l_held) & (held_value <= u_held)).all():
+            if not s_N[-1] > max(self.rank_tolerance, s_N[0] / CONDITION_LIMIT):
                 return None
-        return step, next_basis
+            free = Vt_N[k:].T  # directions that keep the active rows on their bounds
+            particular = Vt_N[:k].T @ ((U_N.T @ d) / s_N)
+            reduced, target = M @ free, t - M @ particular
+        else:
+            reduced, target = M, t
+        columns = reduced.shape[1]
+        inner: FloatArray | None = None  # null space of the reduced rows (None: all of it)
+        if reduced.shape[0] and columns:
+            try:
+                U_R, s_R, Vt_R = full_svd(reduced)
+            except np.linalg.LinAlgError:
+                return None
+            q = s_R.size
+            rank = int(np.count_nonzero(s_R > self.rank_tolerance))
+            if weight > 0.0:
+                u = Vt_R[:q].T @ ((s_R / (s_R * s_R + weight)) * (U_R[:, :q].T @ target))
+            else:
+                u = Vt_R[:rank].T @ ((U_R[:, :rank].T @ target) / s_R[:rank])
+            inner = Vt_R[rank:].T
+            if (
+                k
+                and rank
+                and s_R[rank - 1] <= 2.0 * self.rank_tolerance * (1.0 + p.norm_bound() / s_N[-1])
+            ):
+                # a kept singular value near the cut: the SVD of the stacked rows decides
+                inner = _UNDECIDED
+        else:
+            u = np.zeros(columns)
+        y = particular + free @ u if k else u
+        if not np.isfinite(y).all():
+            return None
+        # stationarity: the reduced gradient vanishes; the active rows' multipliers from it
+        stationary = True
+        multipliers = _EMPTY
+        if k or pulled.size:
+            gradient = M.T @ (M @ y - t) + weight * y
+            if k:
+                if columns:
+                    stationary = float(np.abs(free.T @ gradient).max()) <= tol_dual
+                multipliers = -(U_N @ ((Vt_N[:k] @ gradient) / s_N))
+            else:
+                stationary = float(np.abs(gradient).max()) <= tol_dual
+        # primal feasibility of the held rows, multiplier signs, own rows on their pieces
+        feasible = True
+        if sign_H.size:
+            value_H = p.held_value + p.held_rows @ y
+            below_H, above_H = p.held_lower - value_H, value_H - p.held_upper
+            feasible = max(float(below_H.max()), float(above_H.max())) <= tol
+        wrong_sign = _NO_FLAGS
+        if k:
+            wrong_sign = np.where(on_upper, multipliers < -tol_dual, multipliers > tol_dual)
+        bad_S = _NO_FLAGS
+        if sign_S.size:
+            value_S = p.set_value + p.set_rows @ y
+            from_lower, from_upper = value_S - p.set_lower, value_S - p.set_upper
+            bad_S = np.where(
+                sign_S == 0,
+                (from_lower < -tol) | (from_upper > tol),
+                np.where(sign_S < 0, from_lower > tol, from_upper < -tol),
+            )
+        if stationary and feasible and not wrong_sign.any() and not bad_S.any():
+            held_binding = own_binding = None
+            all_fixed = True
+            if k:
+                frozen = np.abs(multipliers) > self.freeze_tolerance
+                held_binding = np.zeros(sign_H.size, dtype=bool)
+                held_binding[active] = frozen
+                all_fixed = bool(frozen.all())
+            if pulled.size:
+                pulled_violation = np.where(pulled_up, from_upper[pulled], from_lower[pulled])
+                frozen = np.abs(pulled_violation) > self.freeze_tolerance
+                own_binding = np.zeros(sign_S.size, dtype=bool)
+                own_binding[pulled] = frozen
+                all_fixed = all_fixed and bool(frozen.all())
+            next_coordinates = None
+            if all_fixed and inner is not _UNDECIDED:
+                # the rows fixed for the stages below are exactly those of this solve: their
+                # null space is free @ null(reduced), from the SVDs above
+                if inner is None:
+                    next_coordinates = free if k else None
+                else:
+                    next_coordinates = free @ inner if k else inner
+            if k:
+                self.stage_counts["active_set"] += 1
+            return _Stage(y, held_binding, own_binding, p.tries, next_coordinates)
+        next_H = sign_H.copy()
+        if k:
+            next_H[active[wrong_sign]] = 0
+        if sign_H.size:
+            next_H[below_H > tol] = -1
+            next_H[above_H > tol] = 1
+        next_S = sign_S
+        if bad_S.any():
+            next_S = sign_S.copy()
+            next_S[bad_S] = np.where(
+                from_lower[bad_S] < 0.0, -1, np.where(from_upper[bad_S] > 0.0, 1, 0)
+            )
+        if np.array_equal(next_H, sign_H) and next_S is sign_S:
+            return None
+        return (next_S, next_H)
 
     def _level_qp(
         self,
         index: int,
-        level: Level,
-        set_rows: NDArray[np.bool_],
+        rows: _LevelRows,
         held: _HeldRows,
         dq: FloatArray,
         basis: FloatArray,
         weight: float,
-        center: FloatArray,
+        center: FloatArray | None,
     ) -> _QP:
         """QP of one level over ``x = (y, w_I)``, ``dq_k = dq + basis y``.
 
         Constraint rows: the held rows first, then the level's own set-based rows.
         """
         r = basis.shape[1]
-        equality = level.equality_mask
-        m_in = int(set_rows.sum())
-        value = level.A @ dq
-        A_eq = level.A[equality] @ basis
-        error_eq = level.lower[equality] - value[equality]
+        A_eq, A_set = rows.A_eq, rows.A_set
+        m_in = A_set.shape[0]
+        projected = A_eq @ basis
+        error_eq = rows.b_eq - A_eq @ dq
+        value_set = A_set @ dq
         H = np.zeros((r + m_in, r + m_in))
-        H[:r, :r] = A_eq.T @ A_eq + weight * np.eye(r)
+        H[:r, :r] = projected.T @ projected
+        H[:r, :r] += weight * np.eye(r)
         H[r:, r:] = np.eye(m_in)
-        g = np.concatenate((-(A_eq.T @ error_eq) - weight * center, np.zeros(m_in)))
+        g = np.zeros(r + m_in)
+        g[:r] = -(projected.T @ error_eq)
+        if center is not None:
+            g[:r] -= weight * center
         C_held, l_held, u_held = held.stacked(index, self.margin)
         held_value = C_held @ dq
         n_held = C_held.shape[0]
         C = np.zeros((n_held + m_in, r + m_in))
         C[:n_held, :r] = C_held @ basis
-        C[n_held:, :r] = level.A[set_rows] @ basis
+        C[n_held:, :r] = A_set @ basis
         C[n_held:, r:] = np.eye(m_in)
-        lower = np.concatenate((l_held - held_value, level.lower[set_rows] - value[set_rows]))
-        upper = np.concatenate((u_held - held_value, level.upper[set_rows] - value[set_rows]))
+        lower = np.concatenate((l_held - held_value, rows.l_set - value_set))
+        upper = np.concatenate((u_held - held_value, rows.u_set - value_set))
         return _QP(H, g, C, lower, upper)
 
     def _least_norm(
         self, stage: int, held: _HeldRows, dq: FloatArray, basis: FloatArray
     ) -> tuple[FloatArray, int]:
         """Least-norm point ``dq + basis y`` that keeps every level at its optimum."""
-        # closed form: remove the component of dq in range(basis); optimal when it keeps the
-        # held rows within their bounds (always when there are none)
-        closed_form = dq - basis @ (basis.T @ dq)
-        if len(held) == 0:
-            return closed_form, 0
-        C_held, l_held, u_held = held.stacked(stage, self.margin)
-        if self.backend == NATIVE_BACKEND:
-            closed_value = C_held @ closed_form
-            if ((closed_value >= l_held) & (closed_value <= u_held)).all():
-                return closed_form, 1
-        held_value = C_held @ dq
         r = basis.shape[1]
-        problem = _QP(
-            np.eye(r), basis.T @ dq, C_held @ basis, l_held - held_value, u_held - held_value
-        )
-        y, _, used = self._solve_qp(("least-norm",), problem, "least-norm stage")
-        return dq + basis @ y, used
+        coordinates = basis.T @ dq
+        if len(held) == 0:
+            # closed form: remove the component of dq in range(basis)
+            return dq - basis @ coordinates, 0
+        C_held, l_held, u_held = held.stacked(stage, self.margin)
+        tries = 0
+        if self._shortcuts:
+            # min ||y + Z^T dq||^2 under the held rows: least squares with E = I
+            problem = _Certified(
+                eq_rows=np.eye(r),
+                eq_target=-coordinates,
+                set_rows=_EMPTY_ROWS[:, :r],
+                set_value=_EMPTY,
+                set_lower=_EMPTY,
+                set_upper=_EMPTY,
+                held_rows=C_held @ basis,
+                held_value=C_held @ dq,
+                held_lower=l_held,
+                held_upper=u_held,
+            )
+            key = ("least-norm", len(held), r)
+            found = self._certify(key, problem, basis, None, self._guesses.get(key))
+            if found is not None:
+                return dq + basis @ found.y, problem.tries
+            tries = problem.tries
+        self.stage_counts["qp"] += 1
+        held_value = C_held @ dq
+        qp = _QP(np.eye(r), coordinates, C_held @ basis, l_held - held_value, u_held - held_value)
+        y, _, used = self._solve_qp(("least-norm",), qp, ("least-norm",))
+        return dq + basis @ y, tries + used
 
     # -- backends -------------------------------------------------------------------------------
     def _solve_qp(
-        self, stage: tuple[object, ...], problem: _QP, label: str
+        self, stage: tuple[object, ...], problem: _QP, label: tuple[object, ...]
     ) -> tuple[FloatArray, FloatArray, int]:
         """Solve one QP: ``(x, multipliers of the C rows, iterations)``.
 
@@ -444,11 +815,13 @@ class HQPSolver(Solver):
         else:
             x, multipliers, used = self._solve_qpsolvers(problem, label)
         if not (np.isfinite(x).all() and np.isfinite(multipliers).all()):
-            raise StageFailedError(f"{label}: {self.backend} returned a non-finite solution")
+            raise StageFailedError(
+                f"{_stage_label(label)}: {self.backend} returned a non-finite solution"
+            )
         return x, multipliers, used
 
     def _solve_proxsuite(
-        self, stage: tuple[object, ...], problem: _QP, label: str
+        self, stage: tuple[object, ...], problem: _QP, label: tuple[object, ...]
     ) -> tuple[FloatArray, FloatArray, int]:
         from proxsuite import proxqp
 
@@ -499,8 +872,8 @@ class HQPSolver(Solver):
                 info = qp.results.info
             if info.status != proxqp.QPSolverOutput.PROXQP_SOLVED:
                 raise StageFailedError(
-                    f"{label}: proxsuite status {info.status.name} after {info.iter} iterations "
-                    f"(max_iter = {self.max_iter})"
+                    f"{_stage_label(label)}: proxsuite status {info.status.name} after "
+                    f"{info.iter} iterations (max_iter = {self.max_iter})"
                 )
         x = np.array(qp.results.x, dtype=np.float64)
         multipliers = np.array(qp.results.z, dtype=np.float64) if n_in else np.zeros(0)
@@ -527,7 +900,9 @@ class HQPSolver(Solver):
         qp.solve()
         return qp
 
-    def _solve_qpsolvers(self, problem: _QP, label: str) -> tuple[FloatArray, FloatArray, int]:
+    def _solve_qpsolvers(
+        self, problem: _QP, label: tuple[object, ...]
+    ) -> tuple[FloatArray, FloatArray, int]:
         import qpsolvers
 
         upper_rows = np.isfinite(problem.upper)
@@ -544,10 +919,10 @@ class HQPSolver(Solver):
             solution = qpsolvers.solve_problem(qp, solver=self.backend, **self._backend_settings())
         except Exception as error:  # backends raise their own types (ValueError, ...)
             raise StageFailedError(
-                f"{label}: {self.backend} raised {type(error).__name__}: {error}"
+                f"{_stage_label(label)}: {self.backend} raised {type(error).__name__}: {error}"
             ) from None
         if not solution.found or solution.x is None:
-            raise StageFailedError(f"{label}: {self.backend} found no solution")
+            raise StageFailedError(f"{_stage_label(label)}: {self.backend} found no solution")
         multipliers = np.zeros(problem.C.shape[0])
         if solution.z is not None and np.size(solution.z) == G.shape[0]:
             z = np.asarray(solution.z, dtype=np.float64)
