@@ -82,6 +82,7 @@ DEFAULT_MARGIN = 1e-9
 INNER_ITERATIONS = 50  # ProxQP inner iterations per outer one (bounds the solve time)
 # closed-form (KKT-certified) stages
 MAX_GUESSES = 4  # active-set guesses tried per stage before the QP is solved
+MAX_FEASIBLE = 6  # guesses for a point inside every row (set-based level, no damping)
 GUESS_MEMORY = 256  # remembered active sets (one per stage key)
 CONDITION_LIMIT = 1e6  # active rows whose singular values spread more than this: solve the QP
 PRIMAL_CHECK = 0.1  # rows may exceed their (widened) bounds by PRIMAL_CHECK * eps_abs
@@ -191,19 +192,17 @@ def _initial_guess(problem: _Certified) -> _Guess:
     return sign_S, np.zeros(problem.held_value.size, dtype=np.int8)
 
 
-def _feasible_sides(guess: _Guess, problem: _Certified) -> _Guess:
-    """A remembered guess with the rows whose side is an infinite bound left free."""
-    sides = []
-    for sign, lower, upper in (
-        (guess[0], problem.set_lower, problem.set_upper),
-        (guess[1], problem.held_lower, problem.held_upper),
-    ):
-        infinite = ((sign < 0) & np.isneginf(lower)) | ((sign > 0) & np.isposinf(upper))
-        if infinite.any():
-            sign = sign.copy()
-            sign[infinite] = 0
-        sides.append(sign)
-    return sides[0], sides[1]
+def _feasible_sides(
+    sign: NDArray[np.int8], lower: FloatArray, upper: FloatArray
+) -> NDArray[np.int8]:
+    """Remembered sides with the rows whose side is an infinite bound (or gone) left free."""
+    if sign.size != lower.size:
+        return np.zeros(lower.size, dtype=np.int8)
+    infinite = ((sign < 0) & np.isneginf(lower)) | ((sign > 0) & np.isposinf(upper))
+    if infinite.any():
+        sign = sign.copy()
+        sign[infinite] = 0
+    return sign
 
 
 class _HeldRows:
@@ -361,6 +360,7 @@ class HQPSolver(Solver):
         )
         self.stage_counts = {"closed_form": 0, "active_set": 0, "qp": 0}
         self._weight = self.damping * self.damping
+        self._last_tries = 0
         self._tol_primal = PRIMAL_CHECK * self.eps_abs
         self._tol_dual = DUAL_CHECK * self.eps_abs
         self._cache: OrderedDict[tuple[object, ...], Any] = OrderedDict()
@@ -497,6 +497,24 @@ class HQPSolver(Solver):
         else:
             held_rows, held_value = _EMPTY_ROWS[:, :r], _EMPTY
             held_lower = held_upper = _EMPTY
+        set_rows = A_set @ basis if n_set else _EMPTY_ROWS[:, :r]
+        if not n_eq and self.damping == 0.0:
+            # set-based level, some rows violated at dq: objective 0 (the optimum) at any point
+            # inside every row, held and own; look for one as the least-norm point of
+            # that polytope (active-set guesses, own rows as hard constraints)
+            stage = self._feasible_point(
+                ("feasible", index, n_set, n_held, r),
+                np.vstack((held_rows, set_rows)),
+                np.concatenate((held_value, set_value)),
+                np.concatenate((held_lower, rows.l_set)),
+                np.concatenate((held_upper, rows.u_set)),
+                n_held,
+            )
+            if stage is not None:
+                return stage, 0
+            stage_tries = self._last_tries
+        else:
+            stage_tries = 0
         eq_rows = rows.A_eq @ basis
         eq_target = rows.b_eq - rows.A_eq @ dq
         key = ("level", index, n_eq, n_set, n_held, r)
@@ -534,7 +552,7 @@ class HQPSolver(Solver):
         problem = _Certified(
             eq_rows=eq_rows,
             eq_target=eq_target,
-            set_rows=A_set @ basis if n_set else _EMPTY_ROWS[:, :r],
+            set_rows=set_rows,
             set_value=set_value,
             set_lower=rows.l_set,
             set_upper=rows.u_set,
@@ -545,7 +563,9 @@ class HQPSolver(Solver):
             tries=tries,
         )
         found = self._certify(key, problem, basis, start, remembered)
-        return found, problem.tries
+        if found is not None:
+            found.iterations += stage_tries
+        return found, problem.tries + stage_tries
 
     def _certify(
         self,
@@ -567,10 +587,14 @@ class HQPSolver(Solver):
         """
         spare: _Guess | None = None
         if remembered is not None:
-            guess = _feasible_sides(remembered, problem)
+            guess = (
+                _feasible_sides(remembered[0], problem.set_lower, problem.set_upper),
+                _feasible_sides(remembered[1], problem.held_lower, problem.held_upper),
+            )
             spare = start if start is not None else _initial_guess(problem)
         else:
             guess = start if start is not None else _initial_guess(problem)
+        cautious: _Guess | None = None
         while problem.tries < MAX_GUESSES:
             outcome = self._try_guess(problem, guess)
             if isinstance(outcome, _Stage):
@@ -580,24 +604,113 @@ class HQPSolver(Solver):
                     outcome.next_basis = basis @ outcome.next_basis
                 return outcome
             if outcome is None:
-                if spare is None:
+                if cautious is not None:
+                    guess, cautious = cautious, None
+                elif spare is not None:
+                    guess, spare = spare, None
+                else:
                     break
-                guess, spare = spare, None
                 continue
-            guess = outcome
+            guess, cautious = outcome
         self._remember(key, guess)  # where the guesses were heading: the next solve's start
         return None
+
+    def _feasible_point(
+        self,
+        key: tuple[object, ...],
+        rows: FloatArray,
+        value: FloatArray,
+        lower: FloatArray,
+        upper: FloatArray,
+        n_held: int,
+    ) -> _Stage | None:
+        """A step ``y`` with ``lower <= value + rows y <= upper`` (every row), or None.
+
+        Active-set guesses on ``min ||y||^2`` over that polytope, starting from the rows
+        violated at ``y = 0`` on their violated bound (or the sides remembered from the last
+        solve). Each guess is the least-norm solution of its rows on their bounds (truncated
+        SVD: rank-deficient guesses are fine as long as they are consistent); the first one
+        inside every row is returned, as such a point is optimal. Rows whose multiplier has the
+        wrong sign leave, violated rows enter. ``self._last_tries`` counts the solves.
+        """
+        r = rows.shape[1]
+        tol, tol_dual = self._tol_primal, self._tol_dual
+        remembered = self._guesses.get(key)
+        if remembered is not None:
+            sign = _feasible_sides(remembered[1], lower, upper)
+        else:
+            sign = np.zeros(value.size, dtype=np.int8)
+            own = slice(n_held, None)
+            sign[own][value[own] < lower[own]] = -1
+            sign[own][value[own] > upper[own]] = 1
+        tries = 0
+        cautious = False
+        found: _Stage | None = None
+        while tries < MAX_FEASIBLE:
+            tries += 1
+            active = np.flatnonzero(sign)
+            if active.size:
+                N = rows[active]
+                on_upper = sign[active] > 0
+                d = np.where(on_upper, upper[active], lower[active]) - value[active]
+                try:
+                    U, s, Vt = full_svd(N)
+                except np.linalg.LinAlgError:
+                    break
+                rank = int(np.count_nonzero(s > max(self.rank_tolerance, s[0] / CONDITION_LIMIT)))
+                y = Vt[:rank].T @ ((U[:, :rank].T @ d) / s[:rank])
+                if not np.isfinite(y).all():
+                    break
+                if float(np.abs(N @ y - d).max()) > tol:
+                    # the guessed rows cannot all be on their bounds: grow the guess from its
+                    # most violated row instead, one row at a time
+                    if cautious:
+                        break
+                    cautious = True
+                    worst = int(active[np.argmax(np.abs(d))])
+                    sign = np.where(np.arange(sign.size) == worst, sign, 0).astype(np.int8)
+                    continue
+                multipliers = -(U[:, :rank] @ ((Vt[:rank] @ y) / s[:rank]))
+            else:
+                y = np.zeros(r)
+            reached = value + rows @ y
+            below, above = lower - reached, reached - upper
+            if max(float(below.max()), float(above.max())) <= tol:
+                found = _Stage(y, None, None, tries, None)
+                self._remember(key, (_NO_SIGNS, sign))
+                self.stage_counts["closed_form"] += 1
+                if active.size:
+                    self.stage_counts["active_set"] += 1
+                break
+            following = sign.copy()
+            if active.size:
+                wrong = np.where(on_upper, multipliers < -tol_dual, multipliers > tol_dual)
+                following[active[wrong]] = 0
+            if cautious:
+                entering = int(np.argmax(np.maximum(below, above)))
+                following[entering] = -1 if below[entering] > above[entering] else 1
+            else:
+                following[below > tol] = -1
+                following[above > tol] = 1
+            if np.array_equal(following, sign):
+                break
+            sign = following
+        self._last_tries = tries
+        return found
 
     def _remember(self, key: tuple[object, ...], guess: _Guess) -> None:
         if len(self._guesses) >= GUESS_MEMORY:
             self._guesses.clear()
         self._guesses[key] = guess
 
-    def _try_guess(self, p: _Certified, guess: _Guess) -> _Stage | _Guess | None:
+    def _try_guess(
+        self, p: _Certified, guess: _Guess
+    ) -> _Stage | tuple[_Guess, _Guess | None] | None:
         """Solve one active-set guess in closed form and check the KKT conditions.
 
         Returns the stage (``next_basis`` in null-space coordinates, or None) when certified,
-        else the next guess, or None when the guess cannot be solved reliably or leads nowhere.
+        else the next guess and a cautious alternative (only the most violated row added), or
+        None when the guess cannot be solved reliably or leads nowhere.
         """
         p.tries += 1
         sign_S, sign_H = guess
@@ -713,7 +826,16 @@ class HQPSolver(Solver):
         next_H = sign_H.copy()
         if k:
             next_H[active[wrong_sign]] = 0
+        cautious: _Guess | None = None
         if sign_H.size:
+            violated = np.maximum(below_H, above_H)
+            entering = np.flatnonzero(violated > tol)
+            if entering.size > 1:
+                # in case adding every violated row overshoots: only the worst one
+                worst = int(entering[np.argmax(violated[entering])])
+                cautious_H = next_H.copy()
+                cautious_H[worst] = -1 if below_H[worst] > tol else 1
+                cautious = (sign_S, cautious_H)
             next_H[below_H > tol] = -1
             next_H[above_H > tol] = 1
         next_S = sign_S
@@ -724,7 +846,7 @@ class HQPSolver(Solver):
             )
         if np.array_equal(next_H, sign_H) and next_S is sign_S:
             return None
-        return (next_S, next_H)
+        return (next_S, next_H), cautious
 
     def _level_qp(
         self,
