@@ -975,7 +975,7 @@ class HQPSolver(Solver):
                 self._cache.popitem(last=False)
         else:
             self._cache.move_to_end(key)
-            qp.update(problem.H, problem.g, None, None, C, lower, upper, update_preconditioner=True)
+            qp.update(problem.H, problem.g, None, None, C, lower, upper, update_preconditioner=False)
             qp.solve()
         info = qp.results.info
         if info.status != proxqp.QPSolverOutput.PROXQP_SOLVED:
