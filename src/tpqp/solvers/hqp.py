@@ -41,16 +41,31 @@ degenerate constraint sets as infeasible). Backends that need a strictly convex 
 quadprog) get :math:`\\epsilon \\|y - y_c\\|^2` when :math:`\\lambda = 0`, with proximal-point
 re-solves (:math:`y_c` = last solution) that remove its bias.
 
-Stages without active constraints are solved in closed form (native backend, unless
-regularised): a set-based level whose rows already hold at :math:`\\dot q_{k-1}` (step 0), an
-equality level whose least-squares step keeps the held rows within their bounds, and the
-least-norm stage when the projection of :math:`\\dot q` keeps them too. A convex QP whose
-unconstrained minimiser is feasible has it as its optimum, so the cascade is unchanged; each
-such stage counts as one iteration.
+Closed-form stages (native backend, ``closed_form=True``, not with a regularised cascade): before
+a stage's QP is built, up to a few active-set guesses are solved in closed form and the first
+one that is a certified KKT point of the stage QP is taken. A guess puts some held rows on one
+of their bounds and pulls some of the level's set rows to a bound (their slack terms become
+least-squares rows); the equality-constrained least squares is solved by SVD in null-space
+coordinates (absolute rank tolerance for the objective; active rows must be well conditioned).
+It is accepted only if every held row is within its widened bounds, every pulled row is on the
+violated side of its bound and every other own row inside its set (to ``0.1 * eps_abs``), the
+reduced gradient vanishes and every active row's multiplier has the sign of its bound: a KKT
+point of a convex QP is its optimum, so the cascade is unchanged. Rows whose multiplier (or
+slack) exceeds ``freeze_tolerance`` are frozen as after a QP. The guesses: the unconstrained
+step (held rows free, own rows violated at :math:`\\dot q_{k-1}` pulled; for an equality level
+the plain least-squares step), or the active set the same stage had in the previous solve
+(remembered per stage and shape, also from a QP's multipliers); then the active rows with the
+right sign plus the rows the last point violates (or only the worst of them). Without damping, a
+set-based level whose rows do not all hold at :math:`\\dot q_{k-1}` first looks for any point
+inside every row, held and own (least-norm guesses on those rows, rank-deficient ones allowed,
+grown row by row when inconsistent): its objective 0 is then the optimum, all multipliers 0.
+A set-based level whose rows hold at :math:`\\dot q_{k-1}` takes ``y = 0``. The least-norm
+stage uses the same guesses. A stage counts one iteration per guess; ``stage_counts`` tallies
+stages certified in closed form, those with rows on a bound, and QP stages.
 
 Backends: ``"proxsuite"`` uses ``proxsuite.proxqp.dense.QP`` objects cached per stage and shape
-and warm-started from their previous result; any other name goes through ``qpsolvers``
-(two-sided rows split into one-sided ones).
+and warm-started from their previous result (preconditioner kept from the first solve); any
+other name goes through ``qpsolvers`` (two-sided rows split into one-sided ones).
 """
 
 from __future__ import annotations
@@ -307,6 +322,14 @@ class HQPSolver(Solver):
             is fixed as an equality (eliminated like equality rows) for the stages below. With
             ``damping == 0`` this is exact (such a row is active in every optimum of the stage);
             with damping it keeps binding rows on their border, as the recursion does.
+        closed_form: Solve a stage without a QP when an active-set guess gives a certified KKT
+            point (see module docstring); the answer is the QP's (to the solver tolerances).
+            False solves every stage with ProxQP (a pure QP cascade, e.g. as a reference).
+            Only the native backend takes shortcuts; qpsolvers backends are pure references.
+
+    Attributes:
+        stage_counts: Counts since construction: ``"closed_form"`` (stages certified without a
+            QP), ``"active_set"`` (of those, with held rows on a bound), ``"qp"`` (QP stages).
 
     Raises:
         UnknownBackendError: ``backend`` is neither proxsuite nor an installed qpsolvers backend.
@@ -975,7 +998,9 @@ class HQPSolver(Solver):
                 self._cache.popitem(last=False)
         else:
             self._cache.move_to_end(key)
-            qp.update(problem.H, problem.g, None, None, C, lower, upper, update_preconditioner=False)
+            qp.update(
+                problem.H, problem.g, None, None, C, lower, upper, update_preconditioner=False
+            )
             qp.solve()
         info = qp.results.info
         if info.status != proxqp.QPSolverOutput.PROXQP_SOLVED:
