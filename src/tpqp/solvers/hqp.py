@@ -1003,6 +1003,7 @@ class HQPSolver(Solver):
             )
             qp.solve()
         info = qp.results.info
+        used = int(info.iter)  # summed over the attempts below
         if info.status != proxqp.QPSolverOutput.PROXQP_SOLVED:
             if warm:
                 # a stale warm start can stall ProxQP: retry once from scratch before failing
@@ -1010,6 +1011,7 @@ class HQPSolver(Solver):
                 qp.solve()
                 qp.settings.initial_guess = proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
                 info = qp.results.info
+                used += int(info.iter)
             if info.status != proxqp.QPSolverOutput.PROXQP_SOLVED:
                 # Degenerate stages (many frozen rows) can make ProxQP report a feasible QP as
                 # primal infeasible or stall at the strict accuracy: one cold solve with 10x
@@ -1017,14 +1019,15 @@ class HQPSolver(Solver):
                 # at the posture level, where daqp and quadprog solve the same stage).
                 qp = self._loose_proxsuite(problem, n_var, n_in)
                 info = qp.results.info
+                used += int(info.iter)
             if info.status != proxqp.QPSolverOutput.PROXQP_SOLVED:
                 raise StageFailedError(
                     f"{_stage_label(label)}: proxsuite status {info.status.name} after "
-                    f"{info.iter} iterations (max_iter = {self.max_iter})"
+                    f"{used} iterations over its attempts (max_iter = {self.max_iter} each)"
                 )
         x = np.array(qp.results.x, dtype=np.float64)
         multipliers = np.array(qp.results.z, dtype=np.float64) if n_in else np.zeros(0)
-        return x, multipliers, int(info.iter)
+        return x, multipliers, used
 
     def _loose_proxsuite(self, problem: _QP, n_var: int, n_in: int) -> Any:
         """A fresh ProxQP solve of ``problem`` with 10x looser accuracy and duality gap."""
