@@ -180,6 +180,32 @@ def test_pose_compile_bounds_and_feedforward(robot: Robot) -> None:
     np.testing.assert_allclose(task.compile(state).lower, 1.5 * task.compute_error(state))
 
 
+@pytest.mark.parametrize("kind", [EndEffectorPose, EndEffectorPosition, EndEffectorOrientation])
+@pytest.mark.parametrize("with_twist", [False, True])
+def test_frame_task_compile_equals_the_generic_compile(
+    robot: Robot, kind: type, with_twist: bool
+) -> None:
+    """The frame tasks' own compile (each quantity once) gives Task.compile's rows exactly."""
+    state = random_state(robot, 11)
+    task = kind("tool", gain=0.7)
+    placement = state.frame_placement("tool")
+    position = placement.translation + 0.2
+    quaternion = rotation_to_quaternion(placement.rotation @ ROTATION_Z)
+    if kind is not EndEffectorOrientation:
+        task.set_target(position=position)
+    if kind is not EndEffectorPosition:
+        task.set_target(quaternion=quaternion)
+    if with_twist:
+        task.set_target(twist=[0.1, -0.2, 0.05, 0.01, 0.02, -0.03])
+    own, generic = task.compile(state), Task.compile(task, state)
+    for name in ("A", "lower", "upper"):
+        np.testing.assert_array_equal(getattr(own, name), getattr(generic, name))
+    assert own.name == generic.name and own.is_equality
+
+
+ROTATION_Z = pin.rpy.rpyToMatrix(0.1, -0.2, 0.3)
+
+
 def test_pose_target_validation() -> None:
     with pytest.raises(QuaternionError, match="ee_pose"):
         EndEffectorPose("end_effector", [0, 0, 0], [0.0, 0.0, 0.5, 0.5])
