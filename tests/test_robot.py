@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 from pathlib import Path
 
 import numpy as np
@@ -205,6 +206,8 @@ def test_states_reusing_pinocchio_data_stay_independent(girona: Robot) -> None:
         del moved
         np.testing.assert_allclose(kept.frame_position("tool"), expected[0][0], atol=1e-12)
     assert 0 < len(girona._data_pool) <= 8
+    # copies of an immutable state are the state itself: no second owner of its pin.Data
+    assert copy.copy(kept) is kept and copy.deepcopy(kept) is kept
 
 
 @pytest.mark.parametrize(

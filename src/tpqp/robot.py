@@ -579,6 +579,12 @@ class RobotState:
     def __setattr__(self, name: str, value: object) -> None:
         raise AttributeError(f"RobotState is immutable (cannot set {name!r})")
 
+    def __copy__(self) -> RobotState:
+        return self  # immutable: a copy is the state itself (and never shares its pin.Data)
+
+    def __deepcopy__(self, memo: dict[int, object]) -> RobotState:
+        return self
+
     @property
     def robot(self) -> Robot:
         """The robot this state belongs to."""
