@@ -278,14 +278,16 @@ def check_levels(levels: object) -> int:
         raise LevelError(f"levels must be a sequence of Level, got {type(levels)}") from error
     if not entries:
         raise LevelError("no levels given: the size n of dq is unknown")
+    n = -1
     for index, level in enumerate(entries):
         if not isinstance(level, Level):
             raise LevelError(f"level {index} is a {type(level).__name__}, not a Level")
-    n = entries[0].n
-    for index, level in enumerate(entries):
-        if level.n != n:
+        width = level.A.shape[1]
+        if n < 0:
+            n = width
+        elif width != n:
             raise LevelError(
-                f"level {index} ({level.name!r}) has n = {level.n} columns, "
+                f"level {index} ({level.name!r}) has n = {width} columns, "
                 f"but level 0 ({entries[0].name!r}) has n = {n}"
             )
     return n

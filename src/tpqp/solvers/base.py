@@ -7,6 +7,7 @@ first) to a velocity :math:`\\dot q` and a report per level. Both solvers return
 
 from __future__ import annotations
 
+import math
 import time
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
@@ -146,13 +147,16 @@ def build_result(
         squares = violation * violation
         near = (np.abs(below) <= tolerance) | (np.abs(above) <= tolerance)
         active_all = ((violation != 0.0) | near) & ~equality
+        starts = bounds[:-1]
+        if level_list and all(bounds[i] < bounds[i + 1] for i in range(len(level_list))):
+            totals = np.add.reduceat(squares, starts).tolist()  # one sum per level
+        else:  # reduceat cannot express an empty level
+            totals = [float(squares[bounds[i] : bounds[i + 1]].sum()) for i in range(len(starts))]
         for index, level in enumerate(level_list):
             start, stop = bounds[index], bounds[index + 1]
-            total = float(squares[start:stop].sum())
-            if total < 1e300:
-                residual = float(np.sqrt(total))
-            else:  # |v_r| near or above 1e150: the scaled norm
-                residual = _safe_norm(violation[start:stop])
+            total = totals[index]
+            # |v_r| near or above 1e150: the scaled norm
+            residual = math.sqrt(total) if total < 1e300 else _safe_norm(violation[start:stop])
             active = active_all[start:stop]
             active.setflags(write=False)
             satisfied = residual <= tolerance

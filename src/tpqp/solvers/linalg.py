@@ -20,7 +20,7 @@ from scipy.linalg import lapack
 
 from tpqp.levels import FloatArray
 
-__all__ = ["full_svd", "null_space_update", "prioritized_step", "spectral_norm"]
+__all__ = ["full_svd", "null_space_update", "numerical_rank", "prioritized_step", "spectral_norm"]
 
 
 def full_svd(matrix: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -37,6 +37,16 @@ def full_svd(matrix: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
             return U, s, Vt
     U, s, Vt = np.linalg.svd(matrix, full_matrices=True)
     return U, s, Vt
+
+
+def numerical_rank(singular_values: FloatArray, tolerance: float) -> int:
+    """Number of singular values above ``tolerance`` (absolute); they come sorted descending
+    from LAPACK, so the count stops at the first one at or below it (usually the last)."""
+    rank = singular_values.size
+    values = singular_values.tolist()
+    while rank and values[rank - 1] <= tolerance:
+        rank -= 1
+    return rank
 
 
 def spectral_norm(matrix: FloatArray) -> float:
@@ -83,7 +93,7 @@ def prioritized_step(
         return np.zeros(n), null_basis
     projected = J @ null_basis
     U, s, Vt = full_svd(projected)
-    rank = int(np.count_nonzero(s > rank_tolerance))
+    rank = numerical_rank(s, rank_tolerance)
     k = s.size
     if damping > 0.0:
         gains = s / (s * s + damping * damping)
@@ -102,5 +112,5 @@ def null_space_update(J: FloatArray, null_basis: FloatArray, rank_tolerance: flo
     if null_basis.shape[1] == 0 or J.shape[0] == 0:
         return null_basis
     _, s, Vt = full_svd(J @ null_basis)
-    rank = int(np.count_nonzero(s > rank_tolerance))
+    rank = numerical_rank(s, rank_tolerance)
     return null_basis @ Vt[rank:].T

@@ -31,7 +31,7 @@ import numpy as np
 from tpqp.errors import SolverError
 from tpqp.levels import FloatArray, Level, check_levels
 from tpqp.solvers.base import Solver, SolveResult, build_result
-from tpqp.solvers.linalg import full_svd, prioritized_step
+from tpqp.solvers.linalg import full_svd, numerical_rank, prioritized_step
 
 __all__ = ["RecursiveSolver", "SolverSettingsError"]
 
@@ -58,7 +58,7 @@ def _identity_step(
     the next basis is :math:`V_0` (the same numbers: products with the identity are exact).
     """
     U, s, Vt = full_svd(J)
-    rank = int(np.count_nonzero(s > rank_tolerance))
+    rank = numerical_rank(s, rank_tolerance)
     if damping > 0.0:
         k = s.size
         gains = s / (s * s + damping * damping)
@@ -120,7 +120,10 @@ class RecursiveSolver(Solver):
         equality_all = lower_all == upper_all
         inequality_all = ~equality_all
         # levels of equality rows only are always fully active: no per-pass row selection
-        mixed = [bool(inequality_all[rows].any()) for rows in slices]
+        if all(bounds[i] < bounds[i + 1] for i in range(len(level_list))):
+            mixed = np.logical_or.reduceat(inequality_all, bounds[:-1]).tolist()
+        else:  # reduceat cannot express an empty level
+            mixed = [bool(inequality_all[rows].any()) for rows in slices]
         active = equality_all.copy()
         target = np.where(equality_all, lower_all, 0.0)
         max_passes = self.max_passes or int(inequality_all.sum()) + 1
