@@ -126,8 +126,8 @@ def build_result(
             ``(A, lower, upper, equality_mask, bounds)`` with level ``i`` in rows
             ``bounds[i]:bounds[i + 1]``; otherwise they are stacked here.
     """
-    solution = np.asarray(dq, dtype=np.float64).copy()
-    if not np.isfinite(solution).all():
+    solution = np.array(dq, dtype=np.float64)
+    if not math.isfinite(solution @ solution) and not np.isfinite(solution).all():
         failure = (failure + "; " if failure else "") + "non-finite dq replaced by zeros"
         solution = np.zeros_like(solution)
     solution.setflags(write=False)

@@ -21,6 +21,7 @@ Jacobian by damped least squares :math:`\\bar J^T(\\bar J \\bar J^T + \\lambda^2
 
 from __future__ import annotations
 
+import bisect
 import itertools
 import math
 import time
@@ -112,21 +113,24 @@ class RecursiveSolver(Solver):
         n = check_levels(levels)
         level_list = list(levels)
         bounds = list(itertools.accumulate([level.A.shape[0] for level in level_list], initial=0))
-        offsets = np.array(bounds)
         slices = [slice(bounds[i], bounds[i + 1]) for i in range(len(level_list))]
         A_all = np.concatenate([level.A for level in level_list], axis=0)
         lower_all = np.concatenate([level.lower for level in level_list])
         upper_all = np.concatenate([level.upper for level in level_list])
         equality_all = lower_all == upper_all
         inequality_all = ~equality_all
+        any_inequality = bool(inequality_all.any())
         # levels of equality rows only are always fully active: no per-pass row selection
-        if all(bounds[i] < bounds[i + 1] for i in range(len(level_list))):
+        if not any_inequality:
+            mixed = [False] * len(level_list)
+        elif all(bounds[i] < bounds[i + 1] for i in range(len(level_list))):
             mixed = np.logical_or.reduceat(inequality_all, bounds[:-1]).tolist()
         else:  # reduceat cannot express an empty level
             mixed = [bool(inequality_all[rows].any()) for rows in slices]
         active = equality_all.copy()
         target = np.where(equality_all, lower_all, 0.0)
-        max_passes = self.max_passes or int(inequality_all.sum()) + 1
+        # activation is monotone: m_inequality + 1 passes always suffice
+        max_passes = self.max_passes or (int(inequality_all.sum()) + 1 if any_inequality else 1)
 
         count = len(level_list)
         # null-space basis after each level; None stands for the identity (nothing active yet),
@@ -174,6 +178,8 @@ class RecursiveSolver(Solver):
                 if not math.isfinite(dq @ dq) and not np.isfinite(dq).all():
                     failure = f"non-finite velocity in pass {passes}"
                     break
+                if not any_inequality:
+                    break
                 candidates = inequality_all & ~active
                 if not candidates.any():
                     break
@@ -193,7 +199,7 @@ class RecursiveSolver(Solver):
                 target[below] = lower_all[below]
                 target[above] = upper_all[above]
                 first_row = int(np.flatnonzero(violated)[0])
-                start = int(np.searchsorted(offsets, first_row, side="right")) - 1
+                start = bisect.bisect_right(bounds, first_row) - 1
         except np.linalg.LinAlgError as error:
             failure = f"SVD failed in pass {passes + 1}: {error}"
         if failure and not np.isfinite(dq).all():
