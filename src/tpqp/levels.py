@@ -16,7 +16,6 @@ validation is a handful of vectorised numpy checks.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -24,6 +23,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from tpqp.errors import LevelError
+from tpqp.finite import all_finite
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -176,9 +176,8 @@ class Level:
         if A.ndim != 2 or lower.shape != (m,) or upper.shape != (m,):
             return cls(A, lower, upper, name)
         if lower is upper:
-            # equality rows: valid exactly when every target is finite (NaN or inf make the
-            # sum of squares non-finite; an overflowing sum takes the exact check)
-            if not (math.isfinite(lower @ lower) or np.isfinite(lower).all()):
+            # equality rows: valid exactly when every target is finite
+            if not all_finite(lower):
                 return cls(A, lower, upper, name)
         elif not bool(((lower <= upper) & (lower < np.inf) & (upper > -np.inf)).all()):
             return cls(A, lower, upper, name)

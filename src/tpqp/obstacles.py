@@ -37,6 +37,7 @@ import pinocchio as pin
 from scipy.spatial import cKDTree
 
 from tpqp.errors import OctreeError, TpqpError
+from tpqp.finite import all_finite
 from tpqp.octree import Cells, OctreeMap
 
 FloatArray = npt.NDArray[np.float64]
@@ -326,13 +327,7 @@ class ProximityQuery:
                 f"sphere centres must be (s, 3) and radii (s,), got {centers.shape} and "
                 f"{radii.shape}"
             )
-        flat = centers.reshape(-1)
-        # fast path: NaN or inf make a sum of squares non-finite (an overflow takes the checks)
-        if not (
-            math.isfinite(flat @ flat)
-            and math.isfinite(radii @ radii)
-            and radii.min(initial=1.0) > 0.0
-        ):
+        if not (all_finite(centers) and all_finite(radii) and radii.min(initial=1.0) > 0.0):
             if not (np.isfinite(centers).all() and np.isfinite(radii).all()):
                 raise ObstacleError("sphere centres or radii contain NaN or inf")
             if (radii <= 0.0).any():

@@ -32,6 +32,7 @@ import numpy as np
 import pinocchio as pin
 
 from tpqp.errors import ConfigurationError, ModelFileError, SphereModeError, UnknownFrameError
+from tpqp.finite import all_finite
 
 if TYPE_CHECKING:
     import coal
@@ -222,13 +223,9 @@ def _as_vector(values: Any, size: int, what: str | Callable[[], str]) -> np.ndar
         raise ConfigurationError(f"{_label(what)} is not a numeric vector: {exc}") from exc
     if vector.ndim != 1 or vector.size != size:
         raise ConfigurationError(f"{_label(what)} must have shape ({size},), got {vector.shape}")
-    if not math.isfinite(vector.sum()):  # NaN or inf anywhere makes the sum non-finite
+    if not all_finite(vector):
         bad = np.flatnonzero(~np.isfinite(vector))
-        if bad.size:
-            raise ConfigurationError(
-                f"{_label(what)} has non-finite entries at indices {bad.tolist()}"
-            )
-        # finite entries whose sum overflows: nothing wrong with the vector
+        raise ConfigurationError(f"{_label(what)} has non-finite entries at indices {bad.tolist()}")
     return vector
 
 

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from tpqp.finite import all_finite
 from tpqp.levels import BoolArray, FloatArray, Level
 
 __all__ = ["LevelReport", "SolveResult", "Solver", "build_result"]
@@ -127,7 +128,7 @@ def build_result(
             ``bounds[i]:bounds[i + 1]``; otherwise they are stacked here.
     """
     solution = np.array(dq, dtype=np.float64)
-    if not math.isfinite(solution @ solution) and not np.isfinite(solution).all():
+    if not all_finite(solution):
         failure = (failure + "; " if failure else "") + "non-finite dq replaced by zeros"
         solution = np.zeros_like(solution)
     solution.setflags(write=False)

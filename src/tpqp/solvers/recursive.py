@@ -23,13 +23,13 @@ from __future__ import annotations
 
 import bisect
 import itertools
-import math
 import time
 from collections.abc import Sequence
 
 import numpy as np
 
 from tpqp.errors import SolverError
+from tpqp.finite import all_finite
 from tpqp.levels import FloatArray, Level, check_levels
 from tpqp.solvers.base import Solver, SolveResult, build_result
 from tpqp.solvers.linalg import full_svd, numerical_rank, prioritized_step
@@ -175,7 +175,7 @@ class RecursiveSolver(Solver):
                     dq = dq + delta
                     dq_after[index], basis_after[index] = dq, basis
                 passes += 1
-                if not math.isfinite(dq @ dq) and not np.isfinite(dq).all():
+                if not all_finite(dq):
                     failure = f"non-finite velocity in pass {passes}"
                     break
                 if not any_inequality:

@@ -38,6 +38,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from tpqp.errors import TaskError
+from tpqp.finite import all_finite
 from tpqp.levels import Level
 
 if TYPE_CHECKING:
@@ -127,9 +128,8 @@ def check_finite(values: FloatArray, task_name: str, what: str) -> FloatArray:
     Raises:
         TaskError: Naming the task, the quantity (``what``) and the first offending row.
     """
-    flat = values.reshape(-1)
-    if flat.dtype == np.float64 and math.isfinite(flat @ flat):
-        return values  # a NaN or inf makes the sum of squares non-finite (overflow: exact check)
+    if values.dtype == np.float64 and all_finite(values):
+        return values
     finite = np.isfinite(values)
     if not finite.all():
         bad = np.argwhere(~finite)[0]

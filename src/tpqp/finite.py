@@ -1,0 +1,21 @@
+"""One finiteness test for the arrays of the control step.
+
+``np.isfinite(x).all()`` makes a boolean temporary and a reduction (two numpy calls, a few
+microseconds each on small arrays); the control step checks dozens of small arrays per tick.
+A NaN or an infinity anywhere makes the sum of squares ``x . x`` NaN or infinite, so a finite
+sum of squares proves every entry finite in one BLAS call; an infinite one is either a bad entry
+or an overflow of large finite entries, which the exact test then tells apart.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+
+
+def all_finite(values: NDArray[np.floating]) -> bool:
+    """Whether every entry of the float array ``values`` (any shape) is finite."""
+    flat = values.reshape(-1)
+    return math.isfinite(flat @ flat) or bool(np.isfinite(flat).all())
