@@ -182,10 +182,8 @@ def test_pose_compile_bounds_and_feedforward(robot: Robot) -> None:
 
 @pytest.mark.parametrize("kind", [EndEffectorPose, EndEffectorPosition, EndEffectorOrientation])
 @pytest.mark.parametrize("with_twist", [False, True])
-def test_frame_task_compile_equals_the_generic_compile(
-    robot: Robot, kind: type, with_twist: bool
-) -> None:
-    """The frame tasks' own compile (each quantity once) gives Task.compile's rows exactly."""
+def test_frame_task_rows_match_their_definition(robot: Robot, kind: type, with_twist: bool) -> None:
+    """Compiled rows of the frame tasks: A = J[rows], lower = upper = K e + twist[rows]."""
     state = random_state(robot, 11)
     task = kind("tool", gain=0.7)
     placement = state.frame_placement("tool")
@@ -195,12 +193,16 @@ def test_frame_task_compile_equals_the_generic_compile(
         task.set_target(position=position)
     if kind is not EndEffectorPosition:
         task.set_target(quaternion=quaternion)
+    twist = np.array([0.1, -0.2, 0.05, 0.01, 0.02, -0.03])
     if with_twist:
-        task.set_target(twist=[0.1, -0.2, 0.05, 0.01, 0.02, -0.03])
-    own, generic = task.compile(state), Task.compile(task, state)
-    for name in ("A", "lower", "upper"):
-        np.testing.assert_array_equal(getattr(own, name), getattr(generic, name))
-    assert own.name == generic.name and own.is_equality
+        task.set_target(twist=twist)
+    rows = {EndEffectorPose: slice(0, 6), EndEffectorPosition: slice(0, 3)}.get(kind, slice(3, 6))
+    level = task.compile(state)
+    expected = 0.7 * task.compute_error(state) + (twist[rows] if with_twist else 0.0)
+    np.testing.assert_array_equal(level.A, state.frame_jacobian("tool")[rows])
+    np.testing.assert_allclose(level.lower, expected, rtol=0, atol=1e-15)
+    np.testing.assert_array_equal(level.upper, level.lower)
+    assert level.name == task.name and level.is_equality
 
 
 ROTATION_Z = pin.rpy.rpyToMatrix(0.1, -0.2, 0.3)

@@ -201,21 +201,23 @@ class Task(ABC):
         Raises:
             TaskError: NaN/inf in the error, Jacobian or feed-forward, or inconsistent shapes.
         """
-        error = check_finite(
-            np.asarray(self.compute_error(state), dtype=float), self._name, "error"
-        )
-        jacobian = check_jacobian(
-            np.asarray(self.compute_jacobian(state), dtype=float),
-            error.shape[0],
-            state.robot.nv,
-            self._name,
-        )
-        target_velocity = self._gain * error
+        error = np.asarray(self.compute_error(state), dtype=float)
+        jacobian = np.asarray(self.compute_jacobian(state), dtype=float)
         feedforward = self.compute_feedforward(state)
+        target_velocity = self._gain * error
         if feedforward is not None:
-            target_velocity = target_velocity + check_finite(
-                np.asarray(feedforward, dtype=float), self._name, "feed-forward velocity"
-            )
+            feedforward = np.asarray(feedforward, dtype=float)
+            target_velocity = target_velocity + feedforward
+        if not (
+            jacobian.shape == (error.shape[0], state.robot.nv)
+            and all_finite(target_velocity)
+            and all_finite(jacobian)
+        ):
+            # name what is wrong (a target that only overflowed is the level's to report)
+            check_finite(error, self._name, "error")
+            check_jacobian(jacobian, error.shape[0], state.robot.nv, self._name)
+            if feedforward is not None:
+                check_finite(feedforward, self._name, "feed-forward velocity")
         # the Jacobian is checked finite above; the level checks only the (shared) bounds,
         # a temporary of this call
         return Level._from_finite_rows(

@@ -23,16 +23,13 @@ targets: :math:`J\\dot q = K\\tilde\\sigma + [v^*; \\omega^*]`.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike
 
 from tpqp.errors import TaskError
-from tpqp.levels import Level
 from tpqp.quaternions import as_unit_quaternion, unit_quaternion_to_rotation
-from tpqp.tasks.base import FloatArray, StateLike, Task, check_finite
+from tpqp.tasks.base import FloatArray, StateLike, Task
 
 _POSITION_ROWS = slice(0, 3)
 _ORIENTATION_ROWS = slice(3, 6)
@@ -158,7 +155,7 @@ class EndEffectorPose(Task):
 
     def compute_error(self, state: StateLike) -> FloatArray:
         """:math:`[p^* - p;\\; \\log_3(R^* R^T)]` restricted to this task's rows."""
-        return check_finite(self._full_error(state)[self._rows], self._name, "error")
+        return self._full_error(state)[self._rows]  # Task.compile checks it
 
     def compute_jacobian(self, state: StateLike) -> FloatArray:
         """Rows of the ``LOCAL_WORLD_ALIGNED`` frame Jacobian ``(m, nv)``."""
@@ -169,22 +166,6 @@ class EndEffectorPose(Task):
         if self._target_twist is None:
             return None
         return self._target_twist[self._rows]
-
-    def compile(self, state: StateLike) -> Level:
-        """The rows of :meth:`Task.compile`, each quantity computed once (this runs every
-        control step); anything non-finite goes through :meth:`Task.compile`, which names it."""
-        target = self._gain * self._full_error(state)[self._rows]
-        if self._target_twist is not None:
-            target += self._target_twist[self._rows]
-        jacobian = np.asarray(state.frame_jacobian(self._frame), dtype=np.float64)[self._rows]
-        flat = jacobian.reshape(-1)
-        if (
-            jacobian.shape != (target.shape[0], state.robot.nv)
-            or not math.isfinite(target @ target)
-            or not math.isfinite(flat @ flat)
-        ):
-            return super().compile(state)
-        return Level._from_finite_rows(jacobian, target, target, self._name, fresh=True)
 
 
 class EndEffectorPosition(EndEffectorPose):
