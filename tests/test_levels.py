@@ -72,6 +72,10 @@ def test_empty_level() -> None:
     assert (level.m, level.n) == (0, 5)
     assert level.is_equality
     assert level.violation(np.ones(5)).shape == (0,)
+    shared = Level.empty(5, "empty")
+    assert (shared.m, shared.n, shared.name) == (0, 5, "empty")
+    assert Level.empty(5, "empty") is shared  # immutable: built once, shared
+    assert Level.empty(6, "empty") is not shared and Level.empty(5, "other").name == "other"
 
 
 @pytest.mark.parametrize(

@@ -207,6 +207,16 @@ class Level:
         return level
 
     @classmethod
+    def empty(cls, n: int, name: str = "") -> Level:
+        """The level with no rows and ``n`` columns (immutable, so one per ``(n, name)`` is
+        built and shared: tasks and stacks return it every step a level has no rows)."""
+        key = (n, name)
+        level = _EMPTY_LEVELS.get(key)
+        if level is None:
+            level = _EMPTY_LEVELS[key] = cls(np.zeros((0, n)), np.zeros(0), np.zeros(0), name)
+        return level
+
+    @classmethod
     def equality(cls, A: ArrayLike, b: ArrayLike, name: str = "") -> Level:
         """Level of equality rows :math:`A \\dot q = b` (``lower = upper = b``)."""
         target = np.asarray(b, dtype=np.float64)
@@ -262,6 +272,9 @@ class Level:
     def __repr__(self) -> str:
         kinds = f"{int(self._equality_mask.sum())} eq, {int((~self._equality_mask).sum())} ineq"
         return f"Level(name={self.name!r}, m={self.m}, n={self.n}, {kinds})"
+
+
+_EMPTY_LEVELS: dict[tuple[int, str], Level] = {}
 
 
 def check_levels(levels: object) -> int:

@@ -29,8 +29,6 @@ from collections.abc import Iterable, Mapping, Sequence
 from types import MappingProxyType
 from typing import NamedTuple
 
-import numpy as np
-
 from tpqp.errors import TaskError
 from tpqp.levels import Level
 from tpqp.tasks.base import StateLike, Task
@@ -113,7 +111,6 @@ class TaskStack:
             task.name: index for index, group in enumerate(level_tasks) for task in group
         }
         self._enabled = dict.fromkeys(tasks, True)
-        self._empty_levels: dict[tuple[str, int], Level] = {}
         self._task_rows_cache: dict[tuple[str, int, int], TaskRows] = {}
         # per level, its enabled tasks; rebuilt by the next compile after an enable/disable
         self._plan: tuple[tuple[str, tuple[Task, ...]], ...] | None = None
@@ -201,7 +198,7 @@ class TaskStack:
         rows: list[tuple[TaskRows, ...]] = []
         for level_name, group in plan:
             if not group:
-                levels.append(self._empty_level(level_name, nv))
+                levels.append(Level.empty(nv, level_name))
                 rows.append(())
                 continue
             parts = [task.compile(state) for task in group]
@@ -232,15 +229,6 @@ class TaskStack:
         if task_rows is None:
             task_rows = self._task_rows_cache[key] = TaskRows(task_name, start, stop)
         return task_rows
-
-    def _empty_level(self, level_name: str, nv: int) -> Level:
-        """The (immutable, so shared) zero-row level of ``level_name`` with ``nv`` columns."""
-        key = (level_name, nv)
-        level = self._empty_levels.get(key)
-        if level is None:
-            level = Level(np.zeros((0, nv)), np.zeros(0), np.zeros(0), name=level_name)
-            self._empty_levels[key] = level
-        return level
 
     def levels(self, state: StateLike) -> list[Level]:
         """The non-empty levels at ``state``, in priority order (each named after its level)."""

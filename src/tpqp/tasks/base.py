@@ -264,7 +264,7 @@ def velocity_damper_level(
         check_jacobian(jacobian, value.shape[0], jacobian.shape[1], name)
     active = (value - value_min <= buffer) | (value_max - value <= buffer)
     if not active.any():
-        return _empty_level(name, jacobian.shape[1])
+        return Level.empty(jacobian.shape[1], name)
     rows = active.nonzero()[0]
     kept_value = value[rows]
     lower = np.asarray(gain * (value_min[rows] - kept_value), dtype=np.float64)
@@ -273,18 +273,6 @@ def velocity_damper_level(
     return Level._from_finite_rows(
         np.asarray(jacobian[rows], dtype=np.float64), lower, upper, name, fresh=True
     )
-
-
-_EMPTY_LEVELS: dict[tuple[str, int], Level] = {}
-
-
-def _empty_level(name: str, nv: int) -> Level:
-    """The zero-row level named ``name`` (immutable, so built once per name and width)."""
-    level = _EMPTY_LEVELS.get((name, nv))
-    if level is None:
-        level = Level(np.zeros((0, nv)), np.zeros(0), np.zeros(0), name=name)
-        _EMPTY_LEVELS[(name, nv)] = level
-    return level
 
 
 class SetBasedTask(Task):

@@ -126,7 +126,6 @@ class ObstacleAvoidance(SetBasedTask):
         self._query = query
         self._measure = measure
         self._last_rows: ObstacleRows | None = None
-        self._empty_levels: dict[int, Level] = {}
 
     @property
     def spheres(self) -> SphereSetLike:
@@ -193,7 +192,7 @@ class ObstacleAvoidance(SetBasedTask):
     def _rows(self, state: StateLike, pairs: ProximityLike) -> tuple[Level, ObstacleRows]:
         value, border = self._value_and_border(pairs)
         if value.size == 0:
-            return self._empty_level(state.robot.nv), ObstacleRows(pairs, value, border)
+            return Level.empty(state.robot.nv, self._name), ObstacleRows(pairs, value, border)
         jacobian = check_finite(self.jacobian_from_pairs(state, pairs), self._name, "Jacobian")
         upper = np.full(value.shape, np.inf)
         # the Jacobian is checked finite above; the level checks only the bounds
@@ -204,14 +203,6 @@ class ObstacleAvoidance(SetBasedTask):
             self._name,
         )
         return level, ObstacleRows(pairs, value, border)
-
-    def _empty_level(self, nv: int) -> Level:
-        """The zero-row level of this task (immutable, so built once per ``nv`` and shared)."""
-        level = self._empty_levels.get(nv)
-        if level is None:
-            level = Level(np.zeros((0, nv)), np.zeros(0), np.zeros(0), name=self._name)
-            self._empty_levels[nv] = level
-        return level
 
     def compile(self, state: StateLike) -> Level:
         """Query the pairs, record them in :attr:`last_rows` and compile their rows."""
