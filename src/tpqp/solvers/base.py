@@ -12,8 +12,10 @@ import time
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from tpqp.finite import all_finite
 from tpqp.levels import BoolArray, FloatArray, Level
@@ -148,11 +150,7 @@ def build_result(
         squares = violation * violation
         near = (np.abs(below) <= tolerance) | (np.abs(above) <= tolerance)
         active_all = ((violation != 0.0) | near) & ~equality
-        starts = bounds[:-1]
-        if level_list and all(bounds[i] < bounds[i + 1] for i in range(len(level_list))):
-            totals = np.add.reduceat(squares, starts).tolist()  # one sum per level
-        else:  # reduceat cannot express an empty level
-            totals = [float(squares[bounds[i] : bounds[i + 1]].sum()) for i in range(len(starts))]
+        totals = per_level(np.add, squares, bounds)  # one sum of squares per level
         for index, level in enumerate(level_list):
             start, stop = bounds[index], bounds[index + 1]
             total = totals[index]
@@ -175,6 +173,18 @@ def build_result(
         solver=solver,
         message=failure,
     )
+
+
+def per_level(ufunc: np.ufunc, values: NDArray[Any], bounds: list[int]) -> list[Any]:
+    """``ufunc.reduce`` of each level's rows ``values[bounds[i]:bounds[i + 1]]``, as a list.
+
+    One ``reduceat`` call when no level is empty (it cannot express an empty segment), else one
+    reduction per level (an empty level gets the ufunc's identity).
+    """
+    count = len(bounds) - 1
+    if count and all(bounds[i] < bounds[i + 1] for i in range(count)):
+        return list(ufunc.reduceat(values, bounds[:-1]).tolist())
+    return [ufunc.reduce(values[bounds[i] : bounds[i + 1]]).item() for i in range(count)]
 
 
 def stack_levels(

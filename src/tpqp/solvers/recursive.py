@@ -22,7 +22,6 @@ Jacobian by damped least squares :math:`\\bar J^T(\\bar J \\bar J^T + \\lambda^2
 from __future__ import annotations
 
 import bisect
-import itertools
 import time
 from collections.abc import Sequence
 
@@ -31,7 +30,7 @@ import numpy as np
 from tpqp.errors import SolverError
 from tpqp.finite import all_finite
 from tpqp.levels import FloatArray, Level, check_levels
-from tpqp.solvers.base import Solver, SolveResult, build_result
+from tpqp.solvers.base import Solver, SolveResult, build_result, per_level, stack_levels
 from tpqp.solvers.linalg import full_svd, numerical_rank, prioritized_step
 
 __all__ = ["RecursiveSolver", "SolverSettingsError"]
@@ -112,21 +111,16 @@ class RecursiveSolver(Solver):
         started = time.perf_counter()
         n = check_levels(levels)
         level_list = list(levels)
-        bounds = list(itertools.accumulate([level.A.shape[0] for level in level_list], initial=0))
+        stacked = stack_levels(level_list, n)
+        A_all, lower_all, upper_all, equality_all, bounds = stacked
         slices = [slice(bounds[i], bounds[i + 1]) for i in range(len(level_list))]
-        A_all = np.concatenate([level.A for level in level_list], axis=0)
-        lower_all = np.concatenate([level.lower for level in level_list])
-        upper_all = np.concatenate([level.upper for level in level_list])
-        equality_all = lower_all == upper_all
         inequality_all = ~equality_all
         any_inequality = bool(inequality_all.any())
         # levels of equality rows only are always fully active: no per-pass row selection
-        if not any_inequality:
+        if any_inequality:
+            mixed = [bool(flag) for flag in per_level(np.logical_or, inequality_all, bounds)]
+        else:
             mixed = [False] * len(level_list)
-        elif all(bounds[i] < bounds[i + 1] for i in range(len(level_list))):
-            mixed = np.logical_or.reduceat(inequality_all, bounds[:-1]).tolist()
-        else:  # reduceat cannot express an empty level
-            mixed = [bool(inequality_all[rows].any()) for rows in slices]
         active = equality_all.copy()
         target = np.where(equality_all, lower_all, 0.0)
         # activation is monotone: m_inequality + 1 passes always suffice
@@ -213,5 +207,5 @@ class RecursiveSolver(Solver):
             started=started,
             iterations=passes,
             failure=failure,
-            stacked=(A_all, lower_all, upper_all, equality_all, bounds),
+            stacked=stacked,
         )
