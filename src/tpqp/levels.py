@@ -38,6 +38,15 @@ def _frozen_copy(values: ArrayLike) -> FloatArray:
     return array
 
 
+def _read_only(array: FloatArray, fresh: bool) -> FloatArray:
+    """``array`` itself when it is a read-only float64 array owning its data, or ``fresh`` (a
+    temporary nobody else holds: frozen in place); otherwise a read-only copy."""
+    if array.dtype == np.float64 and array.flags.owndata and (fresh or not array.flags.writeable):
+        array.setflags(write=False)
+        return array
+    return _frozen_copy(array)
+
+
 def _first(mask: BoolArray) -> int:
     """Index of the first True entry (row index for 1-D masks, row of the entry for 2-D)."""
     flat = int(np.flatnonzero(mask)[0])
@@ -181,27 +190,18 @@ class Level:
                 return cls(A, lower, upper, name)
         elif not bool(((lower <= upper) & (lower < np.inf) & (upper > -np.inf)).all()):
             return cls(A, lower, upper, name)
-        if A.flags.writeable or not A.flags.owndata or A.dtype != np.float64:
-            A = np.array(A, dtype=np.float64, copy=True)
-            A.setflags(write=False)
-        bounds = []
-        for array in (lower, upper) if lower is not upper else (lower,):
-            if fresh and array.dtype == np.float64 and array.flags.owndata:
-                array.setflags(write=False)
-            elif array.flags.writeable or not array.flags.owndata or array.dtype != np.float64:
-                array = np.array(array, dtype=np.float64, copy=True)
-                array.setflags(write=False)
-            bounds.append(array)
-        if len(bounds) == 1:
-            bounds.append(bounds[0])
+        A = _read_only(A, fresh=False)
+        if lower is upper:
+            lower = upper = _read_only(lower, fresh)
             equality_mask = np.ones(m, dtype=bool)
         else:
-            equality_mask = bounds[0] == bounds[1]
+            lower, upper = _read_only(lower, fresh), _read_only(upper, fresh)
+            equality_mask = lower == upper
         equality_mask.setflags(write=False)
         level = object.__new__(cls)
         object.__setattr__(level, "A", A)
-        object.__setattr__(level, "lower", bounds[0])
-        object.__setattr__(level, "upper", bounds[1])
+        object.__setattr__(level, "lower", lower)
+        object.__setattr__(level, "upper", upper)
         object.__setattr__(level, "name", name)
         object.__setattr__(level, "_equality_mask", equality_mask)
         return level
