@@ -104,8 +104,6 @@ PRIMAL_CHECK = 0.1  # rows may exceed their (widened) bounds by PRIMAL_CHECK * e
 DUAL_CHECK = 0.1  # multipliers may have the wrong sign by DUAL_CHECK * eps_abs (reduced gradient)
 _EMPTY = np.zeros(0)
 _EMPTY.setflags(write=False)
-_EMPTY_ROWS = np.zeros((0, 64))
-_EMPTY_ROWS.setflags(write=False)
 _NO_INDEX = np.zeros(0, dtype=np.intp)
 _NO_FLAGS = np.zeros(0, dtype=bool)
 _NO_SIGNS = np.zeros(0, dtype=np.int8)
@@ -518,9 +516,9 @@ class HQPSolver(Solver):
             C_held, held_lower, held_upper = held.stacked(index, self.margin)
             held_rows, held_value = C_held @ basis, C_held @ dq
         else:
-            held_rows, held_value = _EMPTY_ROWS[:, :r], _EMPTY
+            held_rows, held_value = np.zeros((0, r)), _EMPTY
             held_lower = held_upper = _EMPTY
-        set_rows = A_set @ basis if n_set else _EMPTY_ROWS[:, :r]
+        set_rows = A_set @ basis if n_set else np.zeros((0, r))
         if not n_eq and self.damping == 0.0:
             # set-based level, some rows violated at dq: objective 0 (the optimum) at any point
             # inside every row, held and own; look for one as the least-norm point of
@@ -926,7 +924,7 @@ class HQPSolver(Solver):
             problem = _Certified(
                 eq_rows=np.eye(r),
                 eq_target=-coordinates,
-                set_rows=_EMPTY_ROWS[:, :r],
+                set_rows=np.zeros((0, r)),
                 set_value=_EMPTY,
                 set_lower=_EMPTY,
                 set_upper=_EMPTY,
