@@ -33,6 +33,7 @@ from typing import Literal, NamedTuple
 import numpy as np
 import pinocchio as pin
 
+from tpqp.activity import KIND_JOINT_LIMIT, KIND_OBSTACLE, row_keys
 from tpqp.errors import TpqpError
 from tpqp.levels import Level
 from tpqp.obstacles import ObstacleSet, ProximityQuery
@@ -142,6 +143,8 @@ class StepOutput(NamedTuple):
         sphere_active: per sphere of the active mode, whether it has an obstacle row that is
             active (binding or activated) in the solution.
         random_noise: whether the random-noise task was in the hierarchy.
+        active_rows: identity keys (:func:`tpqp.activity.row_keys`) of the set-based rows
+            (obstacle and joint-limit rows) active in the solution, sorted, ``int64``.
     """
 
     dq: np.ndarray
@@ -150,6 +153,7 @@ class StepOutput(NamedTuple):
     obstacle_rows: int
     sphere_active: np.ndarray
     random_noise: bool
+    active_rows: np.ndarray = np.zeros(0, dtype=np.int64)
 
 
 def mode_obstacles(
@@ -311,14 +315,7 @@ class Controller:
         compiled = self.stack.compile(state)
         levels: list[Level] = [level for level in compiled.levels if level.m > 0]
         result = self.solver.solve(levels)
-        dq = np.asarray(result.dq, dtype=float)
-        if not np.all(np.isfinite(dq)):
-            dq = np.zeros_like(dq)
-        # Uniform scaling into the velocity box: the velocity-limit mode "scale", and a
-        # safety net for "level" (a failed solve or round-off).
-        ratio = float(np.max(np.abs(dq) / self._velocity_limit))
-        if ratio > 1.0:
-            dq = dq / ratio
+        dq = self.limit_velocity(result.dq)
         task = self.obstacle_tasks[self._mode]
         rows = task.last_rows
         n_spheres = len(self.modes[self._mode].spheres.radii)
@@ -339,7 +336,64 @@ class Controller:
             obstacle_rows=obstacle_rows,
             sphere_active=sphere_active,
             random_noise=self.stack.is_enabled(self.noise.name),
+            active_rows=self.active_row_keys(compiled, result),
         )
+
+    def limit_velocity(self, dq: np.ndarray) -> np.ndarray:
+        """The command applied for a solver's ``dq``: zeros if it is not finite, then scaled
+        uniformly into the velocity box (the velocity-limit mode ``"scale"``, and a safety net
+        for ``"level"``: a failed solve or round-off). The same handling is given to the other
+        solver of a ``--compare`` run, so that the two commands compare like with like."""
+        command = np.asarray(dq, dtype=float)
+        if not np.all(np.isfinite(command)):
+            command = np.zeros_like(command)
+        ratio = float(np.max(np.abs(command) / self._velocity_limit))
+        if ratio > 1.0:
+            command = command / ratio
+        return command
+
+    def active_row_keys(self, compiled: CompiledStack, result: SolveResult) -> np.ndarray:
+        """Identity keys of the set-based rows active in ``result`` (sorted ``int64``).
+
+        Obstacle rows are keyed by (mode, sphere, cell), joint-limit rows by (dof, side), the
+        side being the bound the row's velocity ``A dq`` is nearer to (:mod:`tpqp.activity`).
+        """
+        levels = [level for level in compiled.levels if level.m > 0]
+        dq = np.asarray(result.dq, dtype=float)
+        parts: list[np.ndarray] = []
+        for index, level in enumerate(compiled.levels):
+            report = _report_of(result, levels, compiled, index)
+            if report is None:
+                continue
+            active = np.asarray(report.active, dtype=bool)
+            for task_rows in compiled.rows[index]:
+                start, stop = task_rows.start, task_rows.stop
+                if stop <= start or not active[start:stop].any():
+                    continue
+                task = self.stack.tasks[task_rows.task]
+                on = active[start:stop]
+                if isinstance(task, ObstacleAvoidance) and task.last_rows is not None:
+                    pairs = task.last_rows.pairs
+                    mode = next(m for m, t in self.obstacle_tasks.items() if t is task)
+                    parts.append(
+                        row_keys(
+                            KIND_OBSTACLE,
+                            mode,
+                            np.asarray(pairs.sphere_index)[on],
+                            np.asarray(pairs.obstacle_index)[on],
+                        )
+                    )
+                elif isinstance(task, JointLimits):
+                    # the rows are selectors e_i (JointLimits): the dof is the column of the 1
+                    rows = slice(start, stop)
+                    value = level.A[rows] @ dq
+                    with np.errstate(invalid="ignore"):
+                        upper = np.abs(value - level.upper[rows]) < np.abs(value - level.lower[rows])
+                    dof = np.argmax(level.A[rows] != 0.0, axis=1)
+                    parts.append(row_keys(KIND_JOINT_LIMIT, 0, dof[on], upper[on].astype(int)))
+        if not parts:
+            return np.zeros(0, dtype=np.int64)
+        return np.unique(np.concatenate(parts))
 
 
 def _velocity_mode(setting: str, solver: Solver) -> str:

@@ -17,13 +17,14 @@ import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.colors import ListedColormap
 from matplotlib.figure import Figure
 
+from tpqp.activity import KIND_NAMES, active_counts, decode_keys, toggles
 from tpqp.errors import TpqpError
 
 #: Arrays of ``trajectory.npz`` documented in docs/run_format.md (``dq_other`` is optional).
@@ -47,7 +48,7 @@ TRAJECTORY_ARRAYS = (
     "random_noise",
     "solver_time",
 )
-OPTIONAL_ARRAYS = ("dq_other",)
+OPTIONAL_ARRAYS = ("dq_other", "active_row_keys")
 RESIDUAL_FLOOR = 1e-12  # [task units] residuals below this are drawn at this value (log axes)
 ERROR_FLOOR = 1e-4  # [m] and [deg]: waypoint errors below this are drawn at this value
 MODE_COLORS = {1: "#2E86C1", 2: "#E67E22"}
@@ -282,6 +283,52 @@ def plot_activation(run: RunRecord | str | Path, ax: Axes | None = None) -> Figu
     return figure
 
 
+def plot_toggles(run: RunRecord | str | Path, ax: Axes | None = None) -> Figure:
+    """Chatter of the set-based rows: cumulative activation toggles per row kind (solid, left
+    axis; the slope is the toggle rate) and active rows per kind (thin, right axis)."""
+    run = _as_run(run)
+    figure, ax = _target(ax)
+    if not run.has("active_row_keys"):
+        ax.set_title("set-based row activation toggles")
+        _missing(ax, ["active_row_keys"])
+        return figure
+    keys = np.asarray(run.arrays["active_row_keys"]).reshape(run.steps, -1)
+    span = float(run.t[-1] - run.t[0]) if run.steps > 1 else 0.0
+    total = int(toggles(keys).sum())
+    rate = total / span if span > 0 else 0.0
+    kinds = decode_keys(keys).kind
+    counts_axis = ax.twinx()
+    parts = []
+    for number, (kind, name) in enumerate(sorted(KIND_NAMES.items())):
+        color = f"C{number}"
+        switched = toggles(keys, kind)
+        if not np.any(kinds == kind) and not switched.any():
+            continue
+        kind_rate = float(switched.sum()) / span if span > 0 else 0.0
+        parts.append(f"{name} {kind_rate:.2f}/s")
+        ax.step(run.t, np.cumsum(switched), where="post", lw=1.2, color=color,
+                label=f"{name}: toggles (cumulative)")  # fmt: skip
+        count = np.count_nonzero(kinds == kind, axis=1)
+        counts_axis.step(run.t, count, where="post", lw=0.6, alpha=0.6, color=color,
+                         label=f"{name}: active rows")  # fmt: skip
+    ax.set_title(
+        f"set-based row activation toggles: {rate:.2f} /s"
+        + (f" ({', '.join(parts)})" if parts else "")
+        + f", {total} in all"
+    )
+    ax.set_ylabel("toggles (cumulative)")
+    counts_axis.set_ylabel("active rows")
+    top = int(active_counts(keys).max(initial=0))
+    counts_axis.set_ylim(0, max(1, top) * 2.2)  # keep the counts in the lower half
+    if parts:
+        handles, labels = ax.get_legend_handles_labels()
+        more, more_labels = counts_axis.get_legend_handles_labels()
+        ax.legend(handles + more, labels + more_labels, fontsize="x-small", loc="upper left",
+                  ncol=2)  # fmt: skip
+    ax.grid(True, alpha=0.3)
+    return figure
+
+
 def plot_sphere_activity(run: RunRecord | str | Path, ax: Axes | None = None) -> Figure:
     """Raster of the safety spheres with an active avoidance row (grey: mode not in use)."""
     run = _as_run(run)
@@ -451,6 +498,9 @@ def summary_lines(run: RunRecord) -> list[str]:
                 *(float(timing.get(k, float("nan"))) for k in ("median", "p95", "max"))
             )
         )
+    toggle_rate = summary.get("activation_toggles_per_s")
+    if isinstance(toggle_rate, (int, float)):
+        lines.append(f"activation toggles: {float(toggle_rate):.2f} /s")
     for key in ("nan_steps", "solver_failures", "random_noise_steps"):
         if key in summary:
             lines.append(f"{key.replace('_', ' ')}: {summary[key]}")
@@ -478,65 +528,152 @@ def plot_summary_text(run: RunRecord | str | Path, ax: Axes | None = None) -> Fi
 def report_figure(run: RunRecord | str | Path) -> Figure:
     """The full report: five time panels sharing the time axis, solver time and summary."""
     run = _as_run(run)
-    figure = Figure(figsize=(16.0, 15.0), layout="constrained")
+    figure = Figure(figsize=(16.0, 17.5), layout="constrained")
     title = f"tpqp run: {run.summary.get('mission', run.directory.name)}"
     figure.suptitle(title, fontsize="large")
-    grid = figure.add_gridspec(5, 2, width_ratios=(3.2, 1.0), height_ratios=(1, 1, 0.9, 1, 1))
+    grid = figure.add_gridspec(
+        6, 2, width_ratios=(3.2, 1.0), height_ratios=(1, 1, 0.9, 0.9, 1, 1)
+    )
     first = figure.add_subplot(grid[0, 0])
-    time_axes = [first] + [figure.add_subplot(grid[row, 0], sharex=first) for row in range(1, 5)]
+    time_axes = [first] + [figure.add_subplot(grid[row, 0], sharex=first) for row in range(1, 6)]
     plot_residuals(run, time_axes[0])
     plot_activation(run, time_axes[1])
-    plot_sphere_activity(run, time_axes[2])
-    plot_clearance(run, time_axes[3])
-    plot_timeline(run, time_axes[4])
+    plot_toggles(run, time_axes[2])
+    plot_sphere_activity(run, time_axes[3])
+    plot_clearance(run, time_axes[4])
+    plot_timeline(run, time_axes[5])
     for ax in time_axes[:-1]:
         ax.tick_params(labelbottom=False)
-    for ax in (time_axes[0], time_axes[1], time_axes[3]):
+    for ax in (time_axes[0], time_axes[1], time_axes[2], time_axes[4]):
         _shade_modes(ax, run)
     plot_solver_time(run, figure.add_subplot(grid[0:2, 1]))
-    plot_summary_text(run, figure.add_subplot(grid[2:5, 1]))
+    plot_summary_text(run, figure.add_subplot(grid[2:6, 1]))
     return figure
 
 
+COMPARE_THRESHOLD = 1e-6  # [m/s or rad/s] a step differs when a dof differs by more than this
+
+
+class SolverDifference(NamedTuple):
+    """How far the other solver's command is from the run's (``dq`` vs ``dq_other``).
+
+    Attributes:
+        units: the unit of each dof's velocity (``"m/s"`` or ``"rad/s"``).
+        per_unit_max: largest ``|dq_i - dq_other_i|`` over steps and dofs, per unit.
+        steps: number of steps compared.
+        share_above: share of steps where some dof differs by more than ``threshold``.
+        threshold: the threshold [m/s or rad/s].
+    """
+
+    units: tuple[str, ...]
+    per_unit_max: dict[str, float]
+    steps: int
+    share_above: float
+    threshold: float
+
+
+def dof_units(run: RunRecord, nv: int) -> tuple[str, ...]:
+    """The velocity unit of each dof: ``summary.json``'s ``dof_units`` or, for runs written
+    before it, the GIRONA 500 layout (x, y, z in m/s, the yaw and the arm in rad/s)."""
+    units = run.summary.get("dof_units")
+    if isinstance(units, list) and len(units) == nv:
+        return tuple(str(unit) for unit in units)
+    if nv == len(DOF_NAMES):
+        return ("m/s",) * 3 + ("rad/s",) * (nv - 3)
+    return ("dq units",) * nv
+
+
+def _dof_labels(run: RunRecord, nv: int) -> list[str]:
+    names = run.summary.get("dof_names")
+    if isinstance(names, list) and len(names) == nv:
+        return [str(name) for name in names]
+    return [DOF_NAMES[i] if i < len(DOF_NAMES) else f"v{i}" for i in range(nv)]
+
+
+def solver_difference(
+    run: RunRecord | str | Path, threshold: float = COMPARE_THRESHOLD
+) -> SolverDifference:
+    """The difference between ``dq`` and ``dq_other`` of a ``--compare`` run, per unit.
+
+    Raises:
+        RunFileError: the run has no ``dq_other``, or ``dq`` and ``dq_other`` differ in shape.
+    """
+    run = _as_run(run)
+    dq = np.asarray(run.array("dq"), dtype=float)
+    other = np.asarray(run.array("dq_other"), dtype=float)
+    if dq.shape != other.shape or dq.ndim != 2:
+        raise RunFileError(
+            f"{run.directory}: dq {dq.shape} and dq_other {other.shape} do not match"
+        )
+    difference = np.abs(dq - other)
+    units = dof_units(run, dq.shape[1])
+    per_unit = {
+        unit: float(difference[:, [u == unit for u in units]].max(initial=0.0))
+        for unit in dict.fromkeys(units)
+    }
+    above = np.any(difference > threshold, axis=1)
+    share = float(np.mean(above)) if len(above) else 0.0
+    return SolverDifference(units, per_unit, len(dq), share, threshold)
+
+
+def compare_verdict(run: RunRecord | str | Path, threshold: float = COMPARE_THRESHOLD) -> str:
+    """One line: the largest difference per unit and the share of steps above ``threshold``."""
+    run = _as_run(run)
+    found = solver_difference(run, threshold)
+    largest = ", ".join(f"{value:.1e} {unit}" for unit, value in found.per_unit_max.items())
+    return (
+        f"{run.summary.get('solver', 'solver')} vs "
+        f"{run.summary.get('compare_solver', 'the other solver')} on "
+        f"{run.summary.get('mission', run.directory.name)}: largest |dq - dq_other| "
+        f"{largest}; {100.0 * found.share_above:.1f}% of {found.steps} steps differ by more "
+        f"than {threshold:g}"
+    )
+
+
 def plot_compare(run: RunRecord | str | Path) -> Figure:
-    """Difference between the two solvers' steps: ``||dq - dq_other||`` and per-DOF RMS.
+    """Difference between the two solvers' commands, with m/s and rad/s on separate axes:
+    per step the largest ``|dq_i - dq_other_i|`` among the dofs of each unit, and the RMS
+    difference of every dof. Both commands had the same velocity handling (the controller's
+    ``limit_velocity``), so the difference is that of the solvers.
 
     Raises:
         RunFileError: the run has no ``dq_other`` (it was not made with ``--compare``).
     """
     run = _as_run(run)
+    found = solver_difference(run)
     dq = np.asarray(run.array("dq"), dtype=float)
-    other = np.asarray(run.array("dq_other"), dtype=float)
-    difference = dq - other
-    norm = np.linalg.norm(difference, axis=1)
-    scale = np.maximum(np.linalg.norm(dq, axis=1), 1e-12)
-    figure = Figure(figsize=(14.0, 8.0), layout="constrained")
-    figure.suptitle(
-        f"solver comparison: {run.summary.get('solver', 'solver')} vs "
-        f"{run.summary.get('compare_solver', 'the other solver')} "
-        f"({run.summary.get('mission', run.directory.name)})"
-    )
-    grid = figure.add_gridspec(2, 2, width_ratios=(3.0, 1.0))
-    ax_norm = figure.add_subplot(grid[0, 0])
-    ax_rel = figure.add_subplot(grid[1, 0], sharex=ax_norm)
-    ax_dof = figure.add_subplot(grid[:, 1])
-    ax_norm.semilogy(run.t, np.maximum(norm, 1e-16), lw=1.0, color="#1F618D")
-    ax_norm.set_ylabel("||dq - dq_other||")
-    ax_norm.set_title("per-step difference of the commanded velocity")
-    ax_rel.semilogy(run.t, np.maximum(norm / scale, 1e-16), lw=1.0, color="#7D3C98")
-    ax_rel.set_ylabel("relative to ||dq||")
-    ax_rel.set_xlabel("time [s]")
-    for ax in (ax_norm, ax_rel):
+    difference = np.abs(dq - np.asarray(run.array("dq_other"), dtype=float))
+    labels = _dof_labels(run, dq.shape[1])
+    units = list(dict.fromkeys(found.units))
+    figure = Figure(figsize=(14.0, 3.6 * len(units) + 1.0), layout="constrained")
+    figure.suptitle(compare_verdict(run), fontsize="medium")
+    grid = figure.add_gridspec(len(units), 2, width_ratios=(3.0, 1.0))
+    first: Axes | None = None
+    for row, unit in enumerate(units):
+        columns = [i for i, u in enumerate(found.units) if u == unit]
+        ax = figure.add_subplot(grid[row, 0], sharex=first)
+        first = first or ax
+        largest = difference[:, columns].max(axis=1)
+        ax.semilogy(run.t, np.maximum(largest, 1e-16), lw=1.0, color="#1F618D")
+        ax.axhline(found.threshold, color="#C0392B", lw=0.8, ls="--",
+                   label=f"{found.threshold:g} {unit}")  # fmt: skip
+        ax.set_ylabel(f"max |dq - dq_other| [{unit}]")
+        ax.set_title(
+            f"{', '.join(labels[i] for i in columns)}: largest {found.per_unit_max[unit]:.2e} "
+            f"{unit}"
+        )
         ax.margins(x=0.0)
         _shade_modes(ax, run, alpha=0.1)
         ax.grid(True, alpha=0.3)
-    rms = np.sqrt(np.mean(difference**2, axis=0))
-    labels = [DOF_NAMES[i] if i < len(DOF_NAMES) else f"v{i}" for i in range(len(rms))]
-    ax_dof.barh(range(len(rms)), rms, color="#5D6D7E")
-    ax_dof.set_yticks(range(len(rms)), labels)
-    ax_dof.invert_yaxis()
-    ax_dof.set_xlabel("RMS difference per DOF")
-    ax_dof.set_title(f"max {norm.max():.2e}, median {np.median(norm):.2e}")
+        ax.legend(fontsize="x-small", loc="upper right")
+        if row == len(units) - 1:
+            ax.set_xlabel("time [s]")
+        bars = figure.add_subplot(grid[row, 1])
+        rms = np.sqrt(np.mean(difference[:, columns] ** 2, axis=0))
+        bars.barh(range(len(columns)), rms, color="#5D6D7E")
+        bars.set_yticks(range(len(columns)), [labels[i] for i in columns])
+        bars.invert_yaxis()
+        bars.set_xlabel(f"RMS difference [{unit}]")
     return figure
 
 

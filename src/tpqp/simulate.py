@@ -35,6 +35,7 @@ import numpy as np
 import pinocchio as pin
 import yaml
 
+from tpqp.activity import pad_keys, toggles_per_s
 from tpqp.controller import (
     Controller,
     ControllerSettings,
@@ -226,6 +227,7 @@ class _MissionLoop:
         self.valve_turned_deg: float | None = None
         self.failure = ""
         self.sphere_counts = [(mode, len(robot.safety_spheres(mode).radii)) for mode in (1, 2)]
+        self.active_rows: list[np.ndarray] = []  # per step, keys of the active set-based rows
 
     def run(self) -> None:
         mission, frame = self.mission, self.mission.frame
@@ -352,8 +354,10 @@ class _MissionLoop:
             solver_time=out.result.solve_time,
             solver_ok=out.result.success,
         )
+        self.active_rows.append(out.active_rows)
         if self.other is not None:
-            shadow = self.other.solve(out.compiled.nonempty()).dq
+            # the same levels, and the same velocity handling as the run's own command
+            shadow = controller.limit_velocity(self.other.solve(out.compiled.nonempty()).dq)
             self.log.add(dq_other=np.asarray(shadow, dtype=float).reshape(self.robot.nv))
 
 
@@ -398,10 +402,25 @@ def simulate(
     loop.run()
     arrays = loop.log.arrays()
     arrays["level_names"] = np.array(controller.level_names)
+    arrays["active_row_keys"] = pad_keys(loop.active_rows)
     summary = _summary(loop, solver_obj, seed, random_noise, time.perf_counter() - wall_start)
+    summary["activation_toggles_per_s"] = toggles_per_s(arrays["active_row_keys"], arrays["t"])
+    summary["velocity_limits"] = controller.velocity_mode
+    summary["dof_names"] = list(robot.dof_names)
+    summary["dof_units"] = dof_units(robot)
     if other is not None:
         summary["compare_solver"] = other.name
     return MissionRun(mission, scene, summary, arrays, controller.level_names)
+
+
+def dof_units(robot: Robot) -> list[str]:
+    """Unit of each velocity dof: ``"m/s"`` when it rotates no joint frame (a translation, as
+    the vehicle's x, y, z), ``"rad/s"`` otherwise (the yaw and the arm joints)."""
+    model = robot.model
+    data = model.createData()
+    jacobians = pin.computeJointJacobians(model, data, pin.neutral(model))
+    rotates = np.abs(jacobians[3:]).max(axis=0) > 0.0
+    return ["rad/s" if flag else "m/s" for flag in rotates]
 
 
 def _phases(state: RobotState, frame: str, waypoint: Waypoint) -> list[Leg]:
