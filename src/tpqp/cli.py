@@ -1,4 +1,5 @@
-"""Command line: ``tpqp run``, ``tpqp replay``, ``tpqp info`` (also ``python -m tpqp``)."""
+"""Command line: ``tpqp run``, ``tpqp replay``, ``tpqp compare``, ``tpqp info`` (also
+``python -m tpqp``)."""
 
 from __future__ import annotations
 
@@ -55,6 +56,7 @@ def _summary_table(summary: dict) -> str:
         ("wall time [s]", f"{summary['wall_s']:.2f}"),
         ("solver time median [ms]", f"{summary['solver_time_ms']['median']:.3f}"),
         ("random-noise steps", summary["random_noise_steps"]),
+        ("activation toggles [1/s]", _fmt(summary.get("activation_toggles_per_s"))),
         ("obstacle cells (mode: n)", summary["obstacle_cells"]),
     ]
     if summary.get("failure"):
@@ -99,6 +101,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
         write_report(out)
     print(_summary_table(run.summary))
+    if compare is not None:
+        from tpqp.report import compare_verdict, load_run
+
+        print(compare_verdict(load_run(out)))
     print(f"written to {out}/")
     return 0 if run.summary["all_reached"] and run.summary["collisions"] == 0 else 1
 
@@ -108,6 +114,15 @@ def _cmd_replay(args: argparse.Namespace) -> int:
 
     path = write_replay(Path(args.run_dir))
     print(f"replay written to {path}")
+    return 0
+
+
+def _cmd_compare(args: argparse.Namespace) -> int:
+    from tpqp.compare import write_compare
+
+    path, table = write_compare(args.run_a, args.run_b, args.out)
+    print(table)
+    print(f"comparison written to {path}")
     return 0
 
 
@@ -188,6 +203,14 @@ def build_parser() -> argparse.ArgumentParser:
     replay = commands.add_parser("replay", help="rebuild replay.html from a saved run")
     replay.add_argument("run_dir")
     replay.set_defaults(func=_cmd_replay)
+
+    compare = commands.add_parser("compare", help="two saved runs side by side")
+    compare.add_argument("run_a", metavar="DIR_A", help="first run folder")
+    compare.add_argument("run_b", metavar="DIR_B", help="second run folder")
+    compare.add_argument(
+        "--out", metavar="FILE.png", help="image (default: compare_<A>_vs_<B>.png here)"
+    )
+    compare.set_defaults(func=_cmd_compare)
 
     info = commands.add_parser("info", help="print the robot's joints, frames, limits, spheres")
     info.add_argument("--html", help="also write a MeshCat HTML page of the robot and spheres")

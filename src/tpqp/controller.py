@@ -33,7 +33,7 @@ from typing import Literal, NamedTuple
 import numpy as np
 import pinocchio as pin
 
-from tpqp.activity import KIND_JOINT_LIMIT, KIND_OBSTACLE, row_keys
+from tpqp.activity import KIND_JOINT_LIMIT, KIND_OBSTACLE, decode_keys, row_keys
 from tpqp.errors import TpqpError
 from tpqp.levels import Level
 from tpqp.obstacles import ObstacleSet, ProximityQuery
@@ -99,6 +99,11 @@ class ControllerSettings:
             task that asks for more speed pins that dof at full speed and the null space
             left to the obstacle rows may not be enough to stop (docs/solvers.md); scaling
             is what the vehicle's own controller does with its thruster setpoints.
+        activation_hysteresis: hysteresis band on the activation of the obstacle rows [m]
+            (0: none): a (sphere, cell) row active in the previous solution gets its border
+            moved out by this much (:class:`~tpqp.tasks.ObstacleAvoidance` ``hysteresis``), so
+            it is released only when the solution moves clearly away. Against chatter: the
+            activation toggles per second of ``summary.json`` (docs/solvers.md).
     """
 
     pose_gain: float = 1.0
@@ -121,6 +126,7 @@ class ControllerSettings:
     suspend_pose_while_escaping: bool = True
     velocity_scale: float = 1.0
     velocity_limits: str = "auto"
+    activation_hysteresis: float = 0.0
 
 
 class ModeObstacles(NamedTuple):
@@ -237,6 +243,7 @@ class Controller:
                 gain=s.obstacle_gain,
                 measure="center" if s.obstacle_model == "spheres" else "signed",
                 name=f"obstacles_mode{mode}",
+                hysteresis=s.activation_hysteresis,
             )
             for mode, data in self.modes.items()
         }
@@ -289,6 +296,8 @@ class Controller:
             raise TpqpError(f"mode {mode} has no obstacle task; known: {sorted(self.modes)}")
         for other, task in self.obstacle_tasks.items():
             self.stack.set_enabled(task.name, other == mode)
+            if other != mode:
+                task.hold(np.zeros(0, np.intp), np.zeros(0, np.intp))
         self._mode = mode
 
     def set_reference(
@@ -316,7 +325,12 @@ class Controller:
         levels: list[Level] = [level for level in compiled.levels if level.m > 0]
         result = self.solver.solve(levels)
         dq = self.limit_velocity(result.dq)
+        active_keys = self.active_row_keys(compiled, result)
         task = self.obstacle_tasks[self._mode]
+        if task.hysteresis > 0.0:
+            identity = decode_keys(active_keys)
+            mine = (identity.kind == KIND_OBSTACLE) & (identity.group == self._mode)
+            task.hold(identity.a[mine], identity.b[mine])
         rows = task.last_rows
         n_spheres = len(self.modes[self._mode].spheres.radii)
         sphere_active = np.zeros(n_spheres, dtype=bool)
@@ -336,7 +350,7 @@ class Controller:
             obstacle_rows=obstacle_rows,
             sphere_active=sphere_active,
             random_noise=self.stack.is_enabled(self.noise.name),
-            active_rows=self.active_row_keys(compiled, result),
+            active_rows=active_keys,
         )
 
     def limit_velocity(self, dq: np.ndarray) -> np.ndarray:

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import json
 import math
+import zipfile
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -133,7 +134,7 @@ def load_run(run_dir: str | Path) -> RunRecord:
     try:
         with np.load(trajectory_path, allow_pickle=False) as archive:
             arrays = {name: np.asarray(archive[name]) for name in archive.files}
-    except (OSError, ValueError) as exc:
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
         raise RunFileError(f"{trajectory_path}: cannot be read: {exc}") from None
     if "t" not in arrays:
         raise RunFileError(f"{trajectory_path}: no time array 't'")

@@ -103,6 +103,12 @@ class ObstacleAvoidance(SetBasedTask):
         measure: ``"center"`` (paper, tolerance spheres: :math:`\\sigma` = center distance,
             border :math:`\\rho + \\varrho`) or ``"signed"`` (signed distance, border 0).
         name: Task name (e.g. ``"obstacles_mode1"``).
+        hysteresis: Activation hysteresis band :math:`h` (m, >= 0; 0 = none). The rows of the
+            pairs given to :meth:`hold` (those active in the previous solution) use the border
+            :math:`b + h`, i.e. :math:`K(b + h - \\sigma) \\le J\\dot q`: a row that was
+            active is released only once the solution moves away faster than :math:`K h`
+            above the damper rate that activated it (a Schmitt trigger on the activation),
+            which stops a row from switching on and off from one step to the next.
 
     Raises:
         TaskError: Bad gain or unknown ``measure``; at compile time NaN/inf in the pairs.
@@ -115,10 +121,16 @@ class ObstacleAvoidance(SetBasedTask):
         gain: float = 1.0,
         measure: Literal["center", "signed"] = "center",
         name: str = "obstacle_avoidance",
+        hysteresis: float = 0.0,
     ) -> None:
         super().__init__(name, gain, 0.0)
         if measure not in ("center", "signed"):
             raise TaskError(f"task '{name}': measure must be 'center' or 'signed', got {measure!r}")
+        band = float(hysteresis)
+        if not np.isfinite(band) or band < 0.0:
+            raise TaskError(f"task '{name}': hysteresis must be finite and >= 0, got {hysteresis!r}")
+        self._hysteresis = band
+        self._held = np.zeros(0, dtype=np.int64)
         radii = np.array(spheres.radii, dtype=float).reshape(-1)
         radii.setflags(write=False)
         self._spheres = spheres
@@ -149,6 +161,17 @@ class ObstacleAvoidance(SetBasedTask):
         This is a record for logging; it is replaced, never mutated, by each compile.
         """
         return self._last_rows
+
+    @property
+    def hysteresis(self) -> float:
+        """Activation hysteresis band :math:`h` (m)."""
+        return self._hysteresis
+
+    def hold(self, sphere_index: np.ndarray, obstacle_index: np.ndarray) -> None:
+        """The (sphere, obstacle) pairs whose rows were active: the next compiles give them the
+        border ``b + hysteresis`` (no effect with ``hysteresis == 0``). Replaces the previous
+        set; empty arrays release every pair."""
+        self._held = np.unique(_pair_keys(sphere_index, obstacle_index))
 
     # -- the pairs ---------------------------------------------------------------------------
     def pairs(self, state: StateLike) -> ProximityLike:
@@ -195,10 +218,14 @@ class ObstacleAvoidance(SetBasedTask):
             return Level.empty(state.robot.nv, self._name), ObstacleRows(pairs, value, border)
         jacobian = check_finite(self.jacobian_from_pairs(state, pairs), self._name, "Jacobian")
         upper = np.full(value.shape, np.inf)
+        damper_border = border
+        if self._hysteresis > 0.0 and self._held.size:
+            held = np.isin(_pair_keys(pairs.sphere_index, pairs.obstacle_index), self._held)
+            damper_border = border + self._hysteresis * held
         # the Jacobian is checked finite above; the level checks only the bounds
         level = Level._from_finite_rows(
             np.asarray(jacobian, dtype=np.float64),
-            np.asarray(self._gain * (border - value), dtype=np.float64),
+            np.asarray(self._gain * (damper_border - value), dtype=np.float64),
             upper,
             self._name,
         )
@@ -223,3 +250,10 @@ class ObstacleAvoidance(SetBasedTask):
     def compute_jacobian(self, state: StateLike) -> FloatArray:
         """Rows of the current pairs ``(p, nv)``."""
         return self.jacobian_from_pairs(state, self.pairs(state))
+
+
+def _pair_keys(sphere_index: np.ndarray, obstacle_index: np.ndarray) -> np.ndarray:
+    """One ``int64`` per (sphere, obstacle) pair."""
+    spheres = np.asarray(sphere_index, dtype=np.int64).reshape(-1)
+    obstacles = np.asarray(obstacle_index, dtype=np.int64).reshape(-1)
+    return (spheres << 32) | obstacles
