@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 from matplotlib.figure import Figure
 
+from tpqp.activity import KIND_JOINT_LIMIT, KIND_OBSTACLE, row_keys
 from tpqp.report import (
     TRAJECTORY_ARRAYS,
     RunFileError,
@@ -25,6 +26,7 @@ from tpqp.report import (
     plot_solver_time,
     plot_sphere_activity,
     plot_timeline,
+    plot_toggles,
     report_figure,
     write_report,
 )
@@ -113,6 +115,12 @@ def synthetic_arrays(steps: int = 300, dt: float = 0.1, compare: bool = True) ->
         "random_noise": (s > 0.8) & (s < 0.9),
         "solver_time": 1e-3 * (1.0 + rng.gamma(2.0, 0.5, steps)),
     }
+    # one obstacle row (mode 1, sphere 0, cell 7) active over steps 40..79 and a joint-limit
+    # row (dof 5, upper side) over 100..139: 4 toggles
+    keys = np.full((steps, 2), -1, dtype=np.int64)
+    keys[at(40) : at(80), 0] = row_keys(KIND_OBSTACLE, 1, 0, 7)[0]
+    keys[at(100) : at(140), 1] = row_keys(KIND_JOINT_LIMIT, 0, 5, 1)[0]
+    arrays["active_row_keys"] = keys
     if compare:
         arrays["dq_other"] = dq + 1e-7 * rng.normal(size=dq.shape)
     return arrays
@@ -248,8 +256,16 @@ def test_write_report_without_dq_other(run_dir_no_compare: Path) -> None:
 def test_report_figure_panels(run_dir: Path) -> None:
     figure = report_figure(run_dir)
     titles = [ax.get_title() for ax in figure.axes]
-    assert len(figure.axes) == 7  # five time panels, solver time, summary text
-    for expected in ("task residual", "set-based rows", "safety spheres", "clearance", "waypoints"):
+    # six time panels (the toggles one with a twin axis), solver time, summary text
+    assert len(figure.axes) == 9
+    for expected in (
+        "task residual",
+        "set-based rows",
+        "activation toggles",
+        "safety spheres",
+        "clearance",
+        "waypoints",
+    ):
         assert any(expected in title for title in titles), (expected, titles)
     residual_axis = figure.axes[0]
     assert residual_axis.get_yscale() == "log"
@@ -285,7 +301,14 @@ def test_sphere_raster_codes(run_dir: Path) -> None:
 
 @pytest.mark.parametrize(
     "plot",
-    [plot_residuals, plot_activation, plot_sphere_activity, plot_clearance, plot_timeline],
+    [
+        plot_residuals,
+        plot_activation,
+        plot_toggles,
+        plot_sphere_activity,
+        plot_clearance,
+        plot_timeline,
+    ],
 )
 def test_panels_survive_missing_arrays(tmp_path: Path, plot) -> None:
     np.savez(tmp_path / "trajectory.npz", t=np.arange(10.0))
@@ -319,7 +342,19 @@ def test_compare_needs_dq_other(run_dir_no_compare: Path) -> None:
 def test_compare_difference_matches(run_dir: Path) -> None:
     run = load_run(run_dir)
     figure = plot_compare(run)
-    assert len(figure.axes) == 3
-    drawn = figure.axes[0].get_lines()[0].get_ydata()
-    expected = np.linalg.norm(run.arrays["dq"] - run.arrays["dq_other"], axis=1)
-    np.testing.assert_allclose(drawn, expected, rtol=1e-12)
+    assert len(figure.axes) == 4  # m/s and rad/s: a time panel and a bar chart each
+    difference = np.abs(run.arrays["dq"] - run.arrays["dq_other"])
+    for ax, columns, unit in ((figure.axes[0], slice(0, 3), "m/s"), (figure.axes[2], slice(3, 8), "rad/s")):
+        np.testing.assert_allclose(
+            ax.get_lines()[0].get_ydata(), difference[:, columns].max(axis=1), rtol=1e-12
+        )
+        assert unit in ax.get_ylabel()
+
+
+def test_toggles_panel_counts_the_synthetic_switches(run_dir: Path) -> None:
+    run = load_run(run_dir)
+    ax = plot_toggles(run).axes[0]
+    span = float(run.t[-1] - run.t[0])
+    assert f"{4 / span:.2f} /s" in ax.get_title() and "4 in all" in ax.get_title()
+    cumulative = [line.get_ydata()[-1] for line in ax.get_lines()]
+    assert sorted(cumulative) == [2, 2]  # one obstacle row and one joint-limit row, on and off

@@ -5,7 +5,8 @@ are required here: the table needs the summaries) and drawn in one figure:
 
 * the paths of the tracking frame from the top (x-y) and from the side (x-z), over the
   occupied cells of the scene (``scene.bt`` of each run, projected at depth
-  :data:`SCENE_DEPTH`; two different maps are both drawn), with the waypoints;
+  :data:`SCENE_DEPTH`; two different maps are both drawn, a run without one is drawn
+  without its cells), with the waypoints;
 * the arrival time at each waypoint (``summary.json`` ``reached_at_s``);
 * the true clearance over time;
 * the active set-based rows over time, with the activation toggles per second;
@@ -305,13 +306,11 @@ def compare_figure(run_a: RunRecord, run_b: RunRecord) -> Figure:
     cells: list[np.ndarray] = []
     scenes: list[str] = []
     for run in runs:
-        scene = str(run.summary.get("scene", run.directory))
-        if scene in scenes:
+        centers = _scene_cells(run)  # each run's map is read: a broken one is an error
+        if centers is None or any(np.array_equal(centers, known) for known in cells):
             continue
-        centers = _scene_cells(run)
-        if centers is not None:
-            scenes.append(scene)
-            cells.append(centers)
+        scenes.append(str(run.summary.get("scene", run.directory.name)))
+        cells.append(centers)
     figure = Figure(figsize=(18.0, 21.0), layout="constrained")
     figure.suptitle(f"{_label(0, run_a)}   vs   {_label(1, run_b)}", fontsize="large")
     grid = figure.add_gridspec(4, 2, height_ratios=(1.5, 1.0, 1.0, 1.2))
