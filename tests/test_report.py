@@ -344,7 +344,10 @@ def test_compare_difference_matches(run_dir: Path) -> None:
     figure = plot_compare(run)
     assert len(figure.axes) == 4  # m/s and rad/s: a time panel and a bar chart each
     difference = np.abs(run.arrays["dq"] - run.arrays["dq_other"])
-    for ax, columns, unit in ((figure.axes[0], slice(0, 3), "m/s"), (figure.axes[2], slice(3, 8), "rad/s")):
+    for ax, columns, unit in (
+        (figure.axes[0], slice(0, 3), "m/s"),
+        (figure.axes[2], slice(3, 8), "rad/s"),
+    ):
         np.testing.assert_allclose(
             ax.get_lines()[0].get_ydata(), difference[:, columns].max(axis=1), rtol=1e-12
         )

@@ -60,7 +60,10 @@ def row_keys(kind: int, group: ArrayLike, a: ArrayLike, b: ArrayLike) -> IntArra
     """
     fields = [np.asarray(value, dtype=np.int64) for value in (kind, group, a, b)]
     for name, value, bits in zip(
-        ("kind", "group", "a", "b"), fields, (_KIND_BITS, _GROUP_BITS, _A_BITS, _B_BITS), strict=True
+        ("kind", "group", "a", "b"),
+        fields,
+        (_KIND_BITS, _GROUP_BITS, _A_BITS, _B_BITS),
+        strict=True,
     ):
         if value.size and (value.min() < 0 or value.max() >= (1 << bits)):
             raise TpqpError(f"row identity field {name} out of range [0, {1 << bits}): {value}")

@@ -82,11 +82,19 @@ def _cmd_run(args: argparse.Namespace) -> int:
     compare = None
     if args.compare:
         compare = "hqp" if args.solver == "recursive" else "recursive"
+    settings = None
+    if args.activation_hysteresis is not None:
+        from dataclasses import replace
+
+        from tpqp.controller import ControllerSettings
+
+        settings = replace(ControllerSettings(), activation_hysteresis=args.activation_hysteresis)
     run = simulate(
         args.mission,
         solver=args.solver,
         seed=args.seed,
         random_noise=not args.no_random_noise,
+        settings=settings,
         compare=compare,
         progress=bar,
     )
@@ -194,6 +202,13 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--out", required=True, help="output folder")
     run.add_argument(
         "--compare", action="store_true", help="also solve with the other solver at every state"
+    )
+    run.add_argument(
+        "--activation-hysteresis",
+        type=float,
+        metavar="M",
+        help="hysteresis band on the activation of the obstacle rows [m] "
+        "(default: ControllerSettings.activation_hysteresis)",
     )
     run.add_argument("--no-replay", action="store_true", help="skip replay.html")
     run.add_argument("--no-report", action="store_true", help="skip report.png")

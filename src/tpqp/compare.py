@@ -55,7 +55,9 @@ def load_compared_run(run_dir: str | Path) -> RunRecord:
     if not directory.is_dir():
         raise RunFileError(f"{directory}: no such run folder")
     if not (directory / "summary.json").is_file():
-        raise RunFileError(f"{directory / 'summary.json'}: missing (is '{directory}' a run folder?)")
+        raise RunFileError(
+            f"{directory / 'summary.json'}: missing (is '{directory}' a run folder?)"
+        )
     return load_run(directory)
 
 
@@ -236,6 +238,14 @@ def _plot_series(ax: Axes, runs: Sequence[RunRecord], name: str, title: str, yla
     ax.grid(True, alpha=0.3)
 
 
+def _clearance(run: RunRecord) -> np.ndarray:
+    return np.asarray(run.arrays["clearance"], dtype=float)
+
+
+def _active_rows(run: RunRecord) -> np.ndarray:
+    return active_counts(run.arrays["active_row_keys"])
+
+
 def _clearance_note(run: RunRecord) -> str:
     clearance = np.asarray(run.arrays["clearance"], dtype=float)
     return f"min {np.nanmin(clearance):.3f} m, {int(np.count_nonzero(clearance < 0))} collisions"
@@ -282,7 +292,7 @@ def _plot_solve_times(ax: Axes, runs: Sequence[RunRecord]) -> None:
         return
     low, high = float(every.min()), float(every.max())
     bins = np.geomspace(low, high * 1.0001, 50) if high > low else np.array([low * 0.9, low * 1.1])
-    for index, (run, values) in enumerate(zip(runs, samples, strict=True)):
+    for index, values in enumerate(samples):
         if values.size == 0:
             continue
         median = float(np.median(values))
@@ -321,12 +331,12 @@ def compare_figure(run_a: RunRecord, run_b: RunRecord) -> Figure:
                 f"tool path from the side, over the cells of {scene_names}")  # fmt: skip
     clearance_ax = figure.add_subplot(grid[1, 0])
     _plot_series(clearance_ax, runs, "clearance", "true clearance", "clearance [m]",
-                 lambda run: np.asarray(run.arrays["clearance"], float), _clearance_note)  # fmt: skip
+                 _clearance, _clearance_note)  # fmt: skip
     clearance_ax.axhline(0.0, color="k", lw=0.8)
     _plot_arrivals(figure.add_subplot(grid[1, 1]), runs)
     _plot_series(figure.add_subplot(grid[2, 0]), runs, "active_row_keys",
                  "active set-based rows (obstacle and joint-limit)", "active rows",
-                 lambda run: active_counts(run.arrays["active_row_keys"]), _toggles_note)  # fmt: skip
+                 _active_rows, _toggles_note)  # fmt: skip
     _plot_noise(figure.add_subplot(grid[2, 1]), runs)
     _plot_solve_times(figure.add_subplot(grid[3, 0]), runs)
     table_ax = figure.add_subplot(grid[3, 1])

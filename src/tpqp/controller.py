@@ -402,7 +402,9 @@ class Controller:
                     rows = slice(start, stop)
                     value = level.A[rows] @ dq
                     with np.errstate(invalid="ignore"):
-                        upper = np.abs(value - level.upper[rows]) < np.abs(value - level.lower[rows])
+                        upper = np.abs(value - level.upper[rows]) < np.abs(
+                            value - level.lower[rows]
+                        )
                     dof = np.argmax(level.A[rows] != 0.0, axis=1)
                     parts.append(row_keys(KIND_JOINT_LIMIT, 0, dof[on], upper[on].astype(int)))
         if not parts:

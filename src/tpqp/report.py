@@ -532,9 +532,7 @@ def report_figure(run: RunRecord | str | Path) -> Figure:
     figure = Figure(figsize=(16.0, 17.5), layout="constrained")
     title = f"tpqp run: {run.summary.get('mission', run.directory.name)}"
     figure.suptitle(title, fontsize="large")
-    grid = figure.add_gridspec(
-        6, 2, width_ratios=(3.2, 1.0), height_ratios=(1, 1, 0.9, 0.9, 1, 1)
-    )
+    grid = figure.add_gridspec(6, 2, width_ratios=(3.2, 1.0), height_ratios=(1, 1, 0.9, 0.9, 1, 1))
     first = figure.add_subplot(grid[0, 0])
     time_axes = [first] + [figure.add_subplot(grid[row, 0], sharex=first) for row in range(1, 6)]
     plot_residuals(run, time_axes[0])

@@ -128,7 +128,9 @@ class ObstacleAvoidance(SetBasedTask):
             raise TaskError(f"task '{name}': measure must be 'center' or 'signed', got {measure!r}")
         band = float(hysteresis)
         if not np.isfinite(band) or band < 0.0:
-            raise TaskError(f"task '{name}': hysteresis must be finite and >= 0, got {hysteresis!r}")
+            raise TaskError(
+                f"task '{name}': hysteresis must be finite and >= 0, got {hysteresis!r}"
+            )
         self._hysteresis = band
         self._held = np.zeros(0, dtype=np.int64)
         radii = np.array(spheres.radii, dtype=float).reshape(-1)
