@@ -237,3 +237,12 @@ def test_compare_command_rejects_bad_runs(
     error = capsys.readouterr().err
     assert error.startswith("tpqp: error:") and str(bad) in error
     assert not out.exists()
+
+
+def test_run_rejects_a_negative_hysteresis_band(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "run"
+    assert main(["run", "trap", "--activation-hysteresis", "-0.1", "--out", str(out)]) == 2
+    assert "hysteresis must be finite and >= 0" in capsys.readouterr().err
+    assert not out.exists()

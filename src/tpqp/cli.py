@@ -201,7 +201,10 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--no-random-noise", action="store_true", help="disable the escape task")
     run.add_argument("--out", required=True, help="output folder")
     run.add_argument(
-        "--compare", action="store_true", help="also solve with the other solver at every state"
+        "--compare",
+        action="store_true",
+        help="also solve with the other solver at every state (same velocity handling); "
+        "writes compare.png and prints a verdict",
     )
     run.add_argument(
         "--activation-hysteresis",

@@ -409,7 +409,7 @@ class Controller:
                     parts.append(row_keys(KIND_JOINT_LIMIT, 0, dof[on], upper[on].astype(int)))
         if not parts:
             return np.zeros(0, dtype=np.int64)
-        return np.unique(np.concatenate(parts))
+        return np.unique(np.concatenate(parts))  # sorted, each row once
 
 
 def _velocity_mode(setting: str, solver: Solver) -> str:
