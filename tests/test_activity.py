@@ -34,7 +34,7 @@ from tpqp.compare import summary_table
 from tpqp.errors import TaskError, TpqpError
 from tpqp.report import compare_verdict, load_run, solver_difference
 from tpqp.robot import Robot
-from tpqp.simulate import default_robot
+from tpqp.simulate import default_robot, simulate
 from tpqp.spheres import SafetySphere, SphereSet
 from tpqp.tasks import ObstacleAvoidance
 
@@ -246,3 +246,14 @@ def test_run_rejects_a_negative_hysteresis_band(
     assert main(["run", "trap", "--activation-hysteresis", "-0.1", "--out", str(out)]) == 2
     assert "hysteresis must be finite and >= 0" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_on_bop_the_recursion_and_the_hqp_give_the_same_command() -> None:
+    """With the same velocity handling, the two commands on ``bop`` agree to round-off (about
+    3e-9) at every step; an unscaled HQP command against the recursion's scaled one would show
+    the scaling, not the solvers."""
+    run = simulate("bop", solver="recursive", compare="hqp")
+    difference = np.abs(run.arrays["dq"] - run.arrays["dq_other"])
+    assert run.summary["all_reached"]
+    assert difference.max() < 1e-7
+    assert not np.any(difference > 1e-6)
