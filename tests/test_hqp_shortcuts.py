@@ -120,16 +120,34 @@ def test_binding_box_is_solved_in_closed_form(seed: int) -> None:
 
 
 @pytest.mark.parametrize("seed", [1, 2, 7])
-def test_qp_active_set_is_the_next_solves_first_guess(seed: int) -> None:
-    """Stages whose guesses run out go to ProxQP; its active set certifies the same stage next
-    time (what a control loop sees: slowly changing stacks)."""
+def test_a_second_solve_repeats_the_first_bit_for_bit(seed: int) -> None:
+    """Nothing is remembered between solves: the same stages are taken the same way and give
+    the same bits (what a control loop needs for reproducible runs)."""
     levels = box_and_task(seed)
     solver = HQPSolver()
     first = solver.solve(levels)
-    assert solver.stage_counts["qp"] == 1  # 4-8 binding rows: not found from scratch
+    counts = dict(solver.stage_counts)
+    solver.solve(binding_stack(seed))  # something else in between
+    between = dict(solver.stage_counts)
     second = solver.solve(levels)
-    assert solver.stage_counts["qp"] == 1 and solver.stage_counts["active_set"] == 1
-    assert_same(second.dq, first.dq, "remembered")
+    for key, value in solver.stage_counts.items():
+        assert value - between[key] == counts[key], key
+    assert second.dq.tobytes() == first.dq.tobytes()
+    assert second.iterations == first.iterations
+
+
+def test_qp_answers_are_polished_in_closed_form() -> None:
+    """A stage the guesses cannot certify goes to ProxQP; its active set is then certified in
+    closed form, so the answer does not carry ProxQP's last bits."""
+    polished = 0
+    for seed in range(40):
+        levels = binding_stack(2000 + seed)
+        solver = HQPSolver()
+        result = solver.solve(levels)
+        assert result.success, result.message
+        polished += solver.stage_counts["polished"]
+        assert solver.stage_counts["polished"] <= solver.stage_counts["qp"]
+    assert polished > 0
 
 
 def test_violated_feasible_set_level_is_solved_in_closed_form() -> None:

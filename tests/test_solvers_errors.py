@@ -103,7 +103,8 @@ def test_bad_settings(factory: object, fragment: str) -> None:
 @pytest.mark.filterwarnings("ignore")  # osqp and qpsolvers warn about the cap and sparsity
 @pytest.mark.parametrize("backend", ["proxsuite", "proxqp", "osqp"])
 def test_iteration_cap_gives_failed_status_not_nan(backend: str) -> None:
-    solver = HQPSolver(backend=backend, max_iter=1)
+    # closed_form=False: the native backend would solve this stack without any QP
+    solver = HQPSolver(backend=backend, max_iter=1, closed_form=False)
     result = solver.solve(hierarchy())
     assert result.status == "failed" and not result.success
     assert "level 0 'box'" in result.message or "level 1 'ee'" in result.message

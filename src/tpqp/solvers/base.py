@@ -24,6 +24,8 @@ __all__ = ["LevelReport", "SolveResult", "Solver", "build_result"]
 
 STATUS_OPTIMAL = "optimal"
 STATUS_FAILED = "failed"
+STATUS_BUDGET_EXHAUSTED = "budget_exhausted"
+STATUSES = (STATUS_OPTIMAL, STATUS_FAILED, STATUS_BUDGET_EXHAUSTED)
 
 
 @dataclass(frozen=True, eq=False)
@@ -54,15 +56,21 @@ class SolveResult:
         dq: Velocity, shape ``(n,)``; never NaN (zeros or the last good partial solution when
             the solve failed).
         levels: One :class:`LevelReport` per level, in priority order.
-        status: ``"optimal"`` or ``"failed"`` (numerical failure: QP backend error, iteration
-            cap hit). A level that conflicts with a higher one is a normal outcome: the status
-            stays ``"optimal"`` and ``unmet_level`` tells which level gave way.
+        status: ``"optimal"``; ``"failed"`` (nothing could be computed for some stage: every
+            QP backend and fallback broke down, or a per-QP iteration cap was hit; ``dq`` is the
+            solution of the levels above it); or ``"budget_exhausted"`` (the solver's iteration
+            budget per solve ran out; ``dq`` is the best point found, optimal for the levels
+            solved before). A level that conflicts with a higher one is a normal outcome: the
+            status stays ``"optimal"`` and ``unmet_level`` tells which level gave way.
         unmet_level: Index of the first level whose residual exceeds the tolerance, or None.
         unmet_by: Residual of that level (0.0 when every level is met).
         iterations: QP iterations summed over the cascade (HQP) or recursion passes (recursive).
         solve_time: Wall time of the solve in seconds.
         solver: Name of the solver that produced the result.
-        message: Why the solve failed (empty when it did not).
+        message: Why the solve failed or stopped early (empty when it did not).
+        fallbacks: What the solver did to recover from numerical breakdowns, one entry per
+            stage that needed it (e.g. the stage, the status of the backend that broke down and
+            the fallback that solved it); empty on the normal path.
     """
 
     dq: FloatArray
@@ -74,6 +82,7 @@ class SolveResult:
     solve_time: float
     solver: str
     message: str = ""
+    fallbacks: tuple[str, ...] = ()
 
     @property
     def residuals(self) -> FloatArray:
@@ -114,6 +123,8 @@ def build_result(
     iterations: int,
     failure: str = "",
     stacked: tuple[FloatArray, FloatArray, FloatArray, BoolArray, list[int]] | None = None,
+    status: str = "",
+    fallbacks: Sequence[str] = (),
 ) -> SolveResult:
     """Assemble a :class:`SolveResult` for ``dq`` (reports, unmet level, timing).
 
@@ -128,11 +139,17 @@ def build_result(
         stacked: The rows of every level stacked, if the solver has them already:
             ``(A, lower, upper, equality_mask, bounds)`` with level ``i`` in rows
             ``bounds[i]:bounds[i + 1]``; otherwise they are stacked here.
+        status: Status other than ``"optimal"``/``"failed"`` (e.g. ``"budget_exhausted"``, with
+            ``failure`` as its message); empty: decided by ``failure``.
+        fallbacks: Recoveries from numerical breakdowns (see :class:`SolveResult`).
     """
     solution = np.array(dq, dtype=np.float64)
     if not all_finite(solution):
         failure = (failure + "; " if failure else "") + "non-finite dq replaced by zeros"
         solution = np.zeros_like(solution)
+        status = STATUS_FAILED
+    if not status:
+        status = STATUS_FAILED if failure else STATUS_OPTIMAL
     solution.setflags(write=False)
     level_list = list(levels)
     if stacked is None:
@@ -165,13 +182,14 @@ def build_result(
     return SolveResult(
         dq=solution,
         levels=tuple(reports),
-        status=STATUS_FAILED if failure else STATUS_OPTIMAL,
+        status=status,
         unmet_level=unmet_level,
         unmet_by=unmet_by,
         iterations=int(iterations),
         solve_time=time.perf_counter() - started,
         solver=solver,
         message=failure,
+        fallbacks=tuple(fallbacks),
     )
 
 

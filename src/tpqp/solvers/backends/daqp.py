@@ -1,0 +1,47 @@
+"""DAQP backend, called directly: a dual active-set method, deterministic to the bit.
+
+DAQP needs a positive definite Hessian; a semi-definite one is handled by its own proximal-point
+iterations (``eps_prox``), which converge to an exact minimiser.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from tpqp.solvers.backends import QPOutcome, QPProblem, QPSettings
+
+__all__ = ["solve"]
+
+EXIT_OPTIMAL = (1, 2)  # optimal, optimal with a soft constraint (never used here)
+
+
+def solve(problem: QPProblem, settings: QPSettings) -> QPOutcome:
+    """Solve ``problem`` with DAQP (proximal regularisation ``settings.regularization``)."""
+    import daqp
+
+    n_var, n_in = problem.H.shape[0], problem.C.shape[0]
+    lower = np.ascontiguousarray(problem.lower, dtype=np.float64)
+    upper = np.ascontiguousarray(problem.upper, dtype=np.float64)
+    # DAQP wants finite bounds: +-1e30 is its "no bound"
+    lower = np.where(np.isfinite(lower), lower, -1e30)
+    upper = np.where(np.isfinite(upper), upper, 1e30)
+    try:
+        x, _, exitflag, info = daqp.solve(
+            np.ascontiguousarray(problem.H, dtype=np.float64),
+            np.ascontiguousarray(problem.g, dtype=np.float64),
+            np.ascontiguousarray(problem.C, dtype=np.float64).reshape(n_in, n_var),
+            upper,
+            lower,
+            np.zeros(n_in, dtype=np.int32),
+            eps_prox=settings.regularization,
+            iter_limit=max(1, settings.max_iter),
+            primal_tol=settings.eps_abs,
+        )
+    except Exception as error:  # the extension raises its own types on bad input
+        return QPOutcome(np.zeros(n_var), np.zeros(n_in), 0, False, type(error).__name__)
+    found = int(exitflag) in EXIT_OPTIMAL
+    z = np.asarray(info.get("lam", np.zeros(n_in)), dtype=np.float64)
+    if z.size != n_in:
+        z = np.zeros(n_in)
+    iterations = int(info.get("iterations", 1))
+    return QPOutcome(np.asarray(x, dtype=np.float64), z, iterations, found, f"exitflag {exitflag}")

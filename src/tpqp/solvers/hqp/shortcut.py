@@ -1,0 +1,529 @@
+"""Closed-form stages: active-set guesses solved by SVD and certified as KKT points.
+
+Before a stage's QP is built, a few active-set guesses are solved in closed form and the first
+one that is a certified KKT point of the stage QP is taken. A guess puts some held rows on one
+of their bounds and pulls some of the level's set rows to a bound (their slack terms become
+least-squares rows); the equality-constrained least squares is solved by SVD in null-space
+coordinates (absolute rank tolerance for the objective; active rows must be well conditioned).
+It is accepted only if every held row is within its widened bounds, every pulled row is on the
+violated side of its bound and every other own row inside its set (to ``0.1 * eps_abs``), the
+reduced gradient vanishes and every active row's multiplier has the sign of its bound: a KKT
+point of a convex QP is its optimum, so the cascade is unchanged. Rows whose multiplier (or
+slack) exceeds ``freeze_tolerance`` are frozen as after a QP.
+
+The guesses depend on the stage alone, never on earlier solves: the unconstrained step (held
+rows free, own rows violated at :math:`\\dot q_{k-1}` pulled; for an equality level the plain
+least-squares step), or the active set a QP backend reported for this stage (the *polish* of a
+backend's answer: the certified point is a function of the active set only, so the answer does
+not carry the backend's last bits); then the active rows with the right sign plus the rows the
+last point violates (or only the worst of them). Without damping, a set-based level whose rows
+do not all hold at :math:`\\dot q_{k-1}` first looks for any point inside every row, held and
+own (least-norm guesses on those rows, rank-deficient ones allowed, grown row by row when
+inconsistent): its objective 0 is then the optimum. A set-based level whose rows hold at
+:math:`\\dot q_{k-1}` takes ``y = 0``. A stage counts one iteration per guess.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from tpqp.levels import FloatArray
+from tpqp.solvers.hqp.stage import HeldRows, LevelRows
+from tpqp.solvers.linalg import full_svd
+
+__all__ = ["Certified", "ClosedForm", "Stage", "guess_from_qp"]
+
+MAX_GUESSES = 4  # active-set guesses tried per stage before the QP is solved
+MAX_FEASIBLE = 6  # guesses for a point inside every row (set-based level, no damping)
+CONDITION_LIMIT = 1e6  # active rows whose singular values spread more than this: solve the QP
+PRIMAL_CHECK = 0.1  # rows may exceed their (widened) bounds by PRIMAL_CHECK * eps_abs
+DUAL_CHECK = 0.1  # multipliers may have the wrong sign by DUAL_CHECK * eps_abs (reduced gradient)
+_EMPTY = np.zeros(0)
+_EMPTY.setflags(write=False)
+_NO_INDEX = np.zeros(0, dtype=np.intp)
+_NO_FLAGS = np.zeros(0, dtype=bool)
+_NO_SIGNS = np.zeros(0, dtype=np.int8)
+_UNDECIDED = np.zeros((0, 0))  # marker: the next null-space basis needs its own SVD
+
+@dataclass
+class Stage:
+    """Outcome of one stage: step ``y``, rows to fix below (None: none), iterations, and the
+    next null-space basis when the closed form has it from its own SVDs (else None)."""
+
+    y: FloatArray
+    held_binding: NDArray[np.bool_] | None
+    own_binding: NDArray[np.bool_] | None
+    iterations: int
+    next_basis: FloatArray | None
+
+
+@dataclass
+class Certified:
+    """One stage in null-space coordinates ``y``, for the closed-form (KKT-certified) solve:
+
+    ``min 0.5 ||E y - e||^2 + 0.5 sum_i dist(s_i + S_i y, [l_i, u_i])^2 + 0.5 lambda^2 ||y||^2``
+    subject to ``l_H <= h + H y <= u_H``: ``E``, ``e`` the level's equality rows and errors,
+    ``S``, ``s`` its set-based rows and their values at ``dq`` (the distance terms are their
+    eliminated slacks), ``H``, ``h`` the held rows (widened bounds).
+    """
+
+    eq_rows: FloatArray
+    eq_target: FloatArray
+    set_rows: FloatArray
+    set_value: FloatArray
+    set_lower: FloatArray
+    set_upper: FloatArray
+    held_rows: FloatArray
+    held_value: FloatArray
+    held_lower: FloatArray
+    held_upper: FloatArray
+    tries: int = 0
+    _norm: float = -1.0
+
+    def norm_bound(self) -> float:
+        """Upper bound of the spectral norm of every least-squares matrix of the guesses."""
+        if self._norm < 0.0:
+            self._norm = float(
+                np.sqrt(np.sum(self.eq_rows * self.eq_rows) + np.sum(self.set_rows * self.set_rows))
+            )
+        return self._norm
+
+
+Guess = tuple[NDArray[np.int8], NDArray[np.int8]]  # sides of the own set rows and held rows
+
+
+def initial_guess(problem: Certified) -> Guess:
+    """Held rows free; own set rows violated at ``dq`` pulled to the violated bound."""
+    sign_S = np.zeros(problem.set_value.size, dtype=np.int8)
+    if sign_S.size:
+        sign_S[problem.set_value < problem.set_lower] = -1
+        sign_S[problem.set_value > problem.set_upper] = 1
+    return sign_S, np.zeros(problem.held_value.size, dtype=np.int8)
+
+
+class ClosedForm:
+    """Closed-form (KKT-certified) stage solves of one :class:`~tpqp.solvers.HQPSolver`.
+
+    Args:
+        damping: :math:`\\lambda \\ge 0` of the cascade.
+        rank_tolerance: Absolute singular-value cut-off.
+        eps_abs: Accuracy of the certificates (primal and dual checks at ``0.1 * eps_abs``).
+        freeze_tolerance: Multiplier (or slack) above which a row is fixed for the stages below.
+        margin: Widening per stage of the held bounds.
+        stage_counts: Counters shared with the solver (``"closed_form"``, ``"active_set"``).
+    """
+
+    def __init__(
+        self,
+        *,
+        damping: float,
+        rank_tolerance: float,
+        eps_abs: float,
+        freeze_tolerance: float,
+        margin: float,
+        stage_counts: dict[str, int],
+    ) -> None:
+        self.damping = damping
+        self.rank_tolerance = rank_tolerance
+        self.freeze_tolerance = freeze_tolerance
+        self.margin = margin
+        self.stage_counts = stage_counts
+        self._weight = damping * damping
+        self._tol_primal = PRIMAL_CHECK * eps_abs
+        self._tol_dual = DUAL_CHECK * eps_abs
+        self._last_tries = 0
+
+    def problem(
+        self, index: int, rows: LevelRows, held: HeldRows, dq: FloatArray, basis: FloatArray
+    ) -> Certified:
+        """The stage of level ``index`` in null-space coordinates (see :class:`Certified`)."""
+        r = basis.shape[1]
+        A_set = rows.A_set
+        n_set = A_set.shape[0]
+        if held.count:
+            C_held, held_lower, held_upper = held.stacked(index, self.margin)
+            held_rows, held_value = C_held @ basis, C_held @ dq
+        else:
+            held_rows, held_value = np.zeros((0, r)), _EMPTY
+            held_lower = held_upper = _EMPTY
+        return Certified(
+            eq_rows=rows.A_eq @ basis,
+            eq_target=rows.b_eq - rows.A_eq @ dq,
+            set_rows=A_set @ basis if n_set else np.zeros((0, r)),
+            set_value=A_set @ dq if n_set else _EMPTY,
+            set_lower=rows.l_set,
+            set_upper=rows.u_set,
+            held_rows=held_rows,
+            held_value=held_value,
+            held_lower=held_lower,
+            held_upper=held_upper,
+        )
+
+    def least_norm_problem(
+        self, stage: int, held: HeldRows, dq: FloatArray, basis: FloatArray
+    ) -> Certified:
+        """``min ||y + Z^T dq||^2`` under the held rows: least squares with ``E = I``."""
+        r = basis.shape[1]
+        C_held, l_held, u_held = held.stacked(stage, self.margin)
+        return Certified(
+            eq_rows=np.eye(r),
+            eq_target=-(basis.T @ dq),
+            set_rows=np.zeros((0, r)),
+            set_value=_EMPTY,
+            set_lower=_EMPTY,
+            set_upper=_EMPTY,
+            held_rows=C_held @ basis,
+            held_value=C_held @ dq,
+            held_lower=l_held,
+            held_upper=u_held,
+        )
+
+    def level(
+        self, index: int, rows: LevelRows, held: HeldRows, dq: FloatArray, basis: FloatArray
+    ) -> tuple[Stage | None, int]:
+        """The stage's optimum without a QP, when a closed-form KKT point is certified.
+
+        Returns ``(stage, tries)``: ``stage`` is None when nothing was certified (the QP is
+        solved), ``tries`` the number of linear solves spent.
+        """
+        r = basis.shape[1]
+        A_set = rows.A_set
+        n_set, n_eq = A_set.shape[0], rows.A_eq.shape[0]
+        set_value = A_set @ dq if n_set else _EMPTY
+        if (
+            n_set
+            and not n_eq
+            and bool(((set_value >= rows.l_set) & (set_value <= rows.u_set)).all())
+        ):
+            # a set-based level whose rows hold at dq: y = 0 has objective 0 and keeps every
+            # held row where it is (within its bounds)
+            self.stage_counts["closed_form"] += 1
+            return Stage(np.zeros(r), None, None, 1, None), 1
+        problem = self.problem(index, rows, held, dq, basis)
+        n_held = held.count
+        stage_tries = 0
+        if not n_eq and self.damping == 0.0:
+            # set-based level, some rows violated at dq: objective 0 (the optimum) at any point
+            # inside every row, held and own; look for one as the least-norm point of
+            # that polytope (active-set guesses, own rows as hard constraints)
+            stage = self._feasible_point(
+                np.vstack((problem.held_rows, problem.set_rows)),
+                np.concatenate((problem.held_value, set_value)),
+                np.concatenate((problem.held_lower, rows.l_set)),
+                np.concatenate((problem.held_upper, rows.u_set)),
+                n_held,
+            )
+            stage_tries = self._last_tries
+            if stage is not None:
+                return stage, stage_tries
+        start: Guess | None = None
+        if not n_set:
+            # least squares of the equality rows: the optimum when the held rows allow it
+            problem.tries = 1
+            try:
+                U, singular, Vt = full_svd(problem.eq_rows)
+            except np.linalg.LinAlgError:
+                return None, 1 + stage_tries
+            k = singular.size
+            rank = int(np.count_nonzero(singular > self.rank_tolerance))
+            target = problem.eq_target
+            if self.damping > 0.0:
+                gains = singular / (singular * singular + self._weight)
+                step = Vt[:k].T @ (gains * (U[:, :k].T @ target))
+            else:
+                step = Vt[:rank].T @ ((U[:, :rank].T @ target) / singular[:rank])
+            if not np.isfinite(step).all():
+                return None, 1 + stage_tries
+            if n_held:
+                value = problem.held_value + problem.held_rows @ step
+                below, above = problem.held_lower - value, value - problem.held_upper
+                tol = self._tol_primal
+                if max(float(below.max()), float(above.max())) > tol:
+                    sign_H = np.zeros(n_held, dtype=np.int8)
+                    sign_H[below > tol] = -1
+                    sign_H[above > tol] = 1
+                    start = (_NO_SIGNS, sign_H)
+            if start is None:
+                self.stage_counts["closed_form"] += 1
+                return Stage(step, None, None, 1, basis @ Vt[rank:].T), 1 + stage_tries
+        found = self.certify(problem, basis, start)
+        if found is not None:
+            found.iterations += stage_tries
+        return found, problem.tries + stage_tries
+
+    def certify(
+        self, problem: Certified, basis: FloatArray, start: Guess | None
+    ) -> Stage | None:
+        """KKT-certified active-set guesses for one stage (see :class:`Certified`).
+
+        The first guess is ``start`` (e.g. a backend's active set), else the unconstrained one
+        (held rows free, own set rows violated at ``dq`` pulled to their bounds). Each next
+        guess keeps the active rows whose multipliers have the right sign and adds the rows the
+        last point violates (own rows are re-classified by their value), at most
+        ``MAX_GUESSES`` solves in all (counted in ``problem.tries``). A guess whose active rows
+        are too many, rank-deficient or ill-conditioned is dropped; after a ``start`` that
+        leads nowhere the unconstrained guess is tried. Returns None when nothing was
+        certified.
+        """
+        spare: Guess | None = initial_guess(problem) if start is not None else None
+        guess = start if start is not None else initial_guess(problem)
+        cautious: Guess | None = None
+        limit = problem.tries + MAX_GUESSES
+        while problem.tries < limit:
+            outcome = self._try_guess(problem, guess)
+            if isinstance(outcome, Stage):
+                self.stage_counts["closed_form"] += 1
+                if outcome.next_basis is not None:
+                    outcome.next_basis = basis @ outcome.next_basis
+                return outcome
+            if outcome is None:
+                if cautious is not None:
+                    guess, cautious = cautious, None
+                elif spare is not None:
+                    guess, spare = spare, None
+                else:
+                    break
+                continue
+            guess, cautious = outcome
+        return None
+
+
+    def _feasible_point(
+        self,
+        rows: FloatArray,
+        value: FloatArray,
+        lower: FloatArray,
+        upper: FloatArray,
+        n_held: int,
+    ) -> Stage | None:
+        """A step ``y`` with ``lower <= value + rows y <= upper`` (every row), or None.
+
+        Active-set guesses on ``min ||y||^2`` over that polytope, starting from the rows
+        violated at ``y = 0`` on their violated bound. Each guess is the least-norm solution of its rows on their bounds (truncated
+        SVD: rank-deficient guesses are fine as long as they are consistent); the first one
+        inside every row is returned, as such a point is optimal. Rows whose multiplier has the
+        wrong sign leave, violated rows enter. ``self._last_tries`` counts the solves.
+        """
+        r = rows.shape[1]
+        tol, tol_dual = self._tol_primal, self._tol_dual
+        sign = np.zeros(value.size, dtype=np.int8)
+        own = slice(n_held, None)
+        sign[own][value[own] < lower[own]] = -1
+        sign[own][value[own] > upper[own]] = 1
+        tries = 0
+        cautious = False
+        found: Stage | None = None
+        while tries < MAX_FEASIBLE:
+            tries += 1
+            active = np.flatnonzero(sign)
+            if active.size:
+                N = rows[active]
+                on_upper = sign[active] > 0
+                d = np.where(on_upper, upper[active], lower[active]) - value[active]
+                try:
+                    U, s, Vt = full_svd(N)
+                except np.linalg.LinAlgError:
+                    break
+                rank = int(np.count_nonzero(s > max(self.rank_tolerance, s[0] / CONDITION_LIMIT)))
+                y = Vt[:rank].T @ ((U[:, :rank].T @ d) / s[:rank])
+                if not np.isfinite(y).all():
+                    break
+                if float(np.abs(N @ y - d).max()) > tol:
+                    # the guessed rows cannot all be on their bounds: grow the guess from its
+                    # most violated row instead, one row at a time
+                    if cautious:
+                        break
+                    cautious = True
+                    worst = int(active[np.argmax(np.abs(d))])
+                    sign = np.where(np.arange(sign.size) == worst, sign, 0).astype(np.int8)
+                    continue
+                multipliers = -(U[:, :rank] @ ((Vt[:rank] @ y) / s[:rank]))
+            else:
+                y = np.zeros(r)
+            reached = value + rows @ y
+            below, above = lower - reached, reached - upper
+            if max(float(below.max()), float(above.max())) <= tol:
+                found = Stage(y, None, None, tries, None)
+                self.stage_counts["closed_form"] += 1
+                if active.size:
+                    self.stage_counts["active_set"] += 1
+                break
+            following = sign.copy()
+            if active.size:
+                wrong = np.where(on_upper, multipliers < -tol_dual, multipliers > tol_dual)
+                following[active[wrong]] = 0
+            if cautious:
+                entering = int(np.argmax(np.maximum(below, above)))
+                following[entering] = -1 if below[entering] > above[entering] else 1
+            else:
+                following[below > tol] = -1
+                following[above > tol] = 1
+            if np.array_equal(following, sign):
+                break
+            sign = following
+        self._last_tries = tries
+        return found
+
+    def _try_guess(
+        self, p: Certified, guess: Guess
+    ) -> Stage | tuple[Guess, Guess | None] | None:
+        """Solve one active-set guess in closed form and check the KKT conditions.
+
+        Returns the stage (``next_basis`` in null-space coordinates, or None) when certified,
+        else the next guess and a cautious alternative (only the most violated row added), or
+        None when the guess cannot be solved reliably or leads nowhere.
+        """
+        p.tries += 1
+        sign_S, sign_H = guess
+        weight, tol, tol_dual = self._weight, self._tol_primal, self._tol_dual
+        r = p.eq_rows.shape[1]
+        M, t = p.eq_rows, p.eq_target
+        pulled = np.flatnonzero(sign_S) if sign_S.size else _NO_INDEX
+        if pulled.size:
+            pulled_up = sign_S[pulled] > 0
+            bounds = np.where(pulled_up, p.set_upper[pulled], p.set_lower[pulled])
+            M = np.vstack((M, p.set_rows[pulled]))
+            t = np.concatenate((t, bounds - p.set_value[pulled]))
+        active = np.flatnonzero(sign_H) if sign_H.size else _NO_INDEX
+        k = active.size
+        if k > r:
+            return None
+        if k:
+            N = p.held_rows[active]
+            on_upper = sign_H[active] > 0
+            d = np.where(on_upper, p.held_upper[active], p.held_lower[active])
+            d = d - p.held_value[active]
+            try:
+                U_N, s_N, Vt_N = full_svd(N)
+            except np.linalg.LinAlgError:
+                return None
+            if not s_N[-1] > max(self.rank_tolerance, s_N[0] / CONDITION_LIMIT):
+                return None
+            free = Vt_N[k:].T  # directions that keep the active rows on their bounds
+            particular = Vt_N[:k].T @ ((U_N.T @ d) / s_N)
+            reduced, target = M @ free, t - M @ particular
+        else:
+            reduced, target = M, t
+        columns = reduced.shape[1]
+        inner: FloatArray | None = None  # null space of the reduced rows (None: all of it)
+        if reduced.shape[0] and columns:
+            try:
+                U_R, s_R, Vt_R = full_svd(reduced)
+            except np.linalg.LinAlgError:
+                return None
+            q = s_R.size
+            rank = int(np.count_nonzero(s_R > self.rank_tolerance))
+            if weight > 0.0:
+                u = Vt_R[:q].T @ ((s_R / (s_R * s_R + weight)) * (U_R[:, :q].T @ target))
+            else:
+                u = Vt_R[:rank].T @ ((U_R[:, :rank].T @ target) / s_R[:rank])
+            inner = Vt_R[rank:].T
+            if (
+                k
+                and rank
+                and s_R[rank - 1] <= 2.0 * self.rank_tolerance * (1.0 + p.norm_bound() / s_N[-1])
+            ):
+                # a kept singular value near the cut: the SVD of the stacked rows decides
+                inner = _UNDECIDED
+        else:
+            u = np.zeros(columns)
+        y = particular + free @ u if k else u
+        if not np.isfinite(y).all():
+            return None
+        # stationarity: the reduced gradient vanishes; the active rows' multipliers from it
+        stationary = True
+        multipliers = _EMPTY
+        if k or pulled.size:
+            gradient = M.T @ (M @ y - t) + weight * y
+            if k:
+                if columns:
+                    stationary = float(np.abs(free.T @ gradient).max()) <= tol_dual
+                multipliers = -(U_N @ ((Vt_N[:k] @ gradient) / s_N))
+            else:
+                stationary = float(np.abs(gradient).max()) <= tol_dual
+        # primal feasibility of the held rows, multiplier signs, own rows on their pieces
+        feasible = True
+        if sign_H.size:
+            value_H = p.held_value + p.held_rows @ y
+            below_H, above_H = p.held_lower - value_H, value_H - p.held_upper
+            feasible = max(float(below_H.max()), float(above_H.max())) <= tol
+        wrong_sign = _NO_FLAGS
+        if k:
+            wrong_sign = np.where(on_upper, multipliers < -tol_dual, multipliers > tol_dual)
+        bad_S = _NO_FLAGS
+        if sign_S.size:
+            value_S = p.set_value + p.set_rows @ y
+            from_lower, from_upper = value_S - p.set_lower, value_S - p.set_upper
+            bad_S = np.where(
+                sign_S == 0,
+                (from_lower < -tol) | (from_upper > tol),
+                np.where(sign_S < 0, from_lower > tol, from_upper < -tol),
+            )
+        if stationary and feasible and not wrong_sign.any() and not bad_S.any():
+            held_binding = own_binding = None
+            all_fixed = True
+            if k:
+                frozen = np.abs(multipliers) > self.freeze_tolerance
+                held_binding = np.zeros(sign_H.size, dtype=bool)
+                held_binding[active] = frozen
+                all_fixed = bool(frozen.all())
+            if pulled.size:
+                pulled_violation = np.where(pulled_up, from_upper[pulled], from_lower[pulled])
+                frozen = np.abs(pulled_violation) > self.freeze_tolerance
+                own_binding = np.zeros(sign_S.size, dtype=bool)
+                own_binding[pulled] = frozen
+                all_fixed = all_fixed and bool(frozen.all())
+            next_coordinates = None
+            if all_fixed and inner is not _UNDECIDED:
+                # the rows fixed for the stages below are exactly those of this solve: their
+                # null space is free @ null(reduced), from the SVDs above
+                if inner is None:
+                    next_coordinates = free if k else None
+                else:
+                    next_coordinates = free @ inner if k else inner
+            if k:
+                self.stage_counts["active_set"] += 1
+            return Stage(y, held_binding, own_binding, p.tries, next_coordinates)
+        next_H = sign_H.copy()
+        if k:
+            next_H[active[wrong_sign]] = 0
+        cautious: Guess | None = None
+        if sign_H.size:
+            violated = np.maximum(below_H, above_H)
+            entering = np.flatnonzero(violated > tol)
+            if entering.size > 1:
+                # in case adding every violated row overshoots: only the worst one
+                worst = int(entering[np.argmax(violated[entering])])
+                cautious_H = next_H.copy()
+                cautious_H[worst] = -1 if below_H[worst] > tol else 1
+                cautious = (sign_S, cautious_H)
+            next_H[below_H > tol] = -1
+            next_H[above_H > tol] = 1
+        next_S = sign_S
+        if bad_S.any():
+            next_S = sign_S.copy()
+            next_S[bad_S] = np.where(
+                from_lower[bad_S] < 0.0, -1, np.where(from_upper[bad_S] > 0.0, 1, 0)
+            )
+        if np.array_equal(next_H, sign_H) and next_S is sign_S:
+            return None
+        return (next_S, next_H), cautious
+
+
+def guess_from_qp(
+    x: FloatArray, z: FloatArray, r: int, n_held: int, threshold: float
+) -> Guess:
+    """Active set of a backend's answer: held rows by the sign of their multiplier, own rows by
+    the sign of their slack ``w = x[r:]`` (``w > 0``: pulled up to the lower bound)."""
+    sign_H = np.zeros(n_held, dtype=np.int8)
+    sign_H[z[:n_held] > threshold] = 1
+    sign_H[z[:n_held] < -threshold] = -1
+    slack = x[r:]
+    sign_S = np.zeros(slack.size, dtype=np.int8)
+    sign_S[slack > threshold] = -1
+    sign_S[slack < -threshold] = 1
+    return sign_S, sign_H
+

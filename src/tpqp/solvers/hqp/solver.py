@@ -1,0 +1,475 @@
+"""The stage cascade of :class:`HQPSolver`: one stage per level, then the least-norm stage.
+
+Each stage is solved by the first of these that gives an answer:
+
+1. the closed form (:mod:`~tpqp.solvers.hqp.shortcut`), native backend only;
+2. the stage QP (:mod:`~tpqp.solvers.hqp.stage`) with the chosen backend, cold-started; for the
+   native backend its answer is then *polished*: its active set is certified in closed form,
+   which makes the answer a function of the stage alone (ProxQP's last bits depend on memory
+   layout);
+3. native backend only, on a breakdown (no solution, non-finite numbers, a held row left): the
+   same QP with 10x looser ProxQP tolerances, then DAQP (:mod:`~tpqp.solvers.backends.daqp`).
+
+Every stage is feasible by construction (held bounds contain the current point, own rows have
+slacks), so a breakdown is numerical; each recovery is reported in
+:attr:`~tpqp.solvers.base.SolveResult.fallbacks`. All stages and retries of one ``solve()``
+share one iteration budget; when it runs out the cascade stops at the last completed stage
+(optimal for the levels above) with status ``"budget_exhausted"``. Nothing is remembered
+between solves except allocated ProxQP objects, which are re-initialised every time.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+
+import numpy as np
+
+from tpqp.errors import UnknownBackendError
+from tpqp.levels import FloatArray, Level, check_levels
+from tpqp.solvers.backends import (
+    FALLBACK_BACKEND,
+    NATIVE_BACKEND,
+    QPOutcome,
+    QPProblem,
+    QPSettings,
+    available_backends,
+)
+from tpqp.solvers.backends import daqp as daqp_backend
+from tpqp.solvers.backends import qpsolvers_ as qpsolvers_backend
+from tpqp.solvers.backends.proxqp import ProxQPBackend
+from tpqp.solvers.base import STATUS_BUDGET_EXHAUSTED, Solver, SolveResult, build_result
+from tpqp.solvers.hqp.shortcut import ClosedForm, Stage, guess_from_qp
+from tpqp.solvers.hqp.stage import HeldRows, LevelRows, least_norm_qp, level_qp
+from tpqp.solvers.linalg import null_space_update, spectral_norm
+from tpqp.solvers.recursive import SolverSettingsError, check_nonnegative
+
+__all__ = ["HQPSolver"]
+
+# qpsolvers backends that accept a positive semi-definite Hessian; the others get regularised.
+SEMIDEFINITE_BACKENDS = frozenset(
+    {"proxsuite", "proxqp", "osqp", "clarabel", "piqp", "scs", "ecos", "cvxopt", "qpalm", "highs"}
+)
+DEFAULT_REGULARIZATION = 1e-6
+DEFAULT_MARGIN = 1e-9
+DEFAULT_BUDGET = 400  # iterations per solve (closed-form guesses count one each)
+ACCEPT = 1e-6  # a stage may leave a held row by ACCEPT * (1 + |dq|) before it is a breakdown
+POLISH_THRESHOLD = 1e-7  # multipliers / slacks above this are on a bound in a backend's answer
+
+
+class StageFailedError(Exception):
+    """Internal: nothing could be computed for one stage (never escapes the solver)."""
+
+
+class BudgetExhaustedError(Exception):
+    """Internal: the iteration budget of the solve ran out (never escapes the solver)."""
+
+
+class _Budget:
+    """Iterations left for one ``solve()``."""
+
+    __slots__ = ("left", "used")
+
+    def __init__(self, total: int) -> None:
+        self.left = total
+        self.used = 0
+
+    def spend(self, count: int) -> None:
+        self.used += count
+        self.left = max(0, self.left - count)
+
+
+def _stage_label(index: int | None, name: str = "") -> str:
+    return "least-norm stage" if index is None else f"level {index} {name!r}"
+
+
+class HQPSolver(Solver):
+    """Lexicographic cascade of QPs (see :mod:`tpqp.solvers.hqp`).
+
+    Args:
+        backend: ``"proxsuite"`` (native dense ProxQP, with closed-form stages, polishing and a
+            DAQP fallback) or the name of an installed ``qpsolvers`` backend (``"daqp"``,
+            ``"quadprog"``, ``"osqp"``, ``"proxqp"``...), used as a pure QP reference.
+        damping: :math:`\\lambda \\ge 0`, weight of :math:`\\|\\dot q - \\dot q_{k-1}\\|` per level.
+        eps_abs: Absolute accuracy asked of the backend (where it has such a setting).
+        max_iter: Iteration cap of every single QP (where the backend has one); hitting it on
+            every attempt of a stage gives status ``"failed"``.
+        rank_tolerance: Absolute singular-value cut-off of the null-space bases of fixed rows.
+        regularization: :math:`\\epsilon` added on ``dq`` when :math:`\\lambda = 0` for qpsolvers
+            backends that need a strictly convex Hessian; None picks 0 for semi-definite-capable
+            backends and ``1e-6`` for the others (daqp, quadprog...). Its bias is removed by up
+            to ``proximal_steps`` proximal-point re-solves centred on the last ``dq``.
+        tolerance: Residual below which a level counts as met (reports).
+        cache_size: Kept for compatibility (ProxQP objects are kept one per shape).
+        proximal_steps: Cap on proximal-point re-solves per level (regularised backends only).
+        margin: Widening per stage of the relaxed inequality bounds that hold higher levels (a
+            feasible higher set may then be left by at most ``L * margin``): keeps every stage
+            strictly feasible for active-set backends.
+        duality_gap: Absolute duality-gap tolerance of ProxQP (proxsuite and proxqp backends).
+        freeze_tolerance: A set-based row whose multiplier exceeds this at the optimum of a stage
+            is fixed as an equality (eliminated like equality rows) for the stages below. With
+            ``damping == 0`` this is exact (such a row is active in every optimum of the stage);
+            with damping it keeps binding rows on their border, as the recursion does.
+        closed_form: Solve a stage without a QP when an active-set guess gives a certified KKT
+            point, and polish QP answers the same way (native backend only). False solves every
+            stage with ProxQP (a pure QP cascade, e.g. as a reference).
+        iteration_budget: Iterations allowed per ``solve()`` over all stages, QP attempts and
+            fallbacks (a closed-form guess counts one). Bounds the solve time; when it runs out
+            the status is ``"budget_exhausted"``.
+
+    Attributes:
+        stage_counts: Counts since construction: ``"closed_form"`` (stages certified without a
+            QP), ``"active_set"`` (of those, with rows on a bound), ``"qp"`` (QP stages),
+            ``"polished"`` (QP answers certified in closed form), ``"fallback"`` (stages solved
+            by a fallback).
+
+    Raises:
+        UnknownBackendError: ``backend`` is neither proxsuite nor an installed qpsolvers backend.
+        SolverSettingsError: a setting out of range.
+    """
+
+    def __init__(
+        self,
+        backend: str = NATIVE_BACKEND,
+        damping: float = 0.0,
+        eps_abs: float = 1e-9,
+        max_iter: int = 1000,
+        rank_tolerance: float = 1e-9,
+        regularization: float | None = None,
+        tolerance: float = 1e-6,
+        cache_size: int = 64,
+        proximal_steps: int = 10,
+        margin: float = DEFAULT_MARGIN,
+        duality_gap: float = 1e-7,
+        freeze_tolerance: float = 1e-7,
+        closed_form: bool = True,
+        iteration_budget: int = DEFAULT_BUDGET,
+    ) -> None:
+        available = available_backends()
+        if backend not in available:
+            raise UnknownBackendError(
+                f"unknown or uninstalled QP backend {backend!r}; available: {', '.join(available)}"
+            )
+        self.backend = backend
+        self.damping = check_nonnegative("damping", damping)
+        self.eps_abs = check_nonnegative("eps_abs", eps_abs, strict=True)
+        self.rank_tolerance = check_nonnegative("rank_tolerance", rank_tolerance, strict=True)
+        self.tolerance = check_nonnegative("tolerance", tolerance)
+        if int(max_iter) != max_iter or max_iter < 1:
+            raise SolverSettingsError(f"max_iter must be an integer >= 1, got {max_iter!r}")
+        self.max_iter = int(max_iter)
+        if int(iteration_budget) != iteration_budget or iteration_budget < 1:
+            raise SolverSettingsError(
+                f"iteration_budget must be an integer >= 1, got {iteration_budget!r}"
+            )
+        self.iteration_budget = int(iteration_budget)
+        if regularization is None:
+            regularization = 0.0 if backend in SEMIDEFINITE_BACKENDS else DEFAULT_REGULARIZATION
+        self.regularization = check_nonnegative("regularization", regularization)
+        self.cache_size = max(1, int(cache_size))
+        self.proximal_steps = max(0, int(proximal_steps))
+        self.margin = check_nonnegative("margin", margin)
+        self.duality_gap = check_nonnegative("duality_gap", duality_gap, strict=True)
+        self.freeze_tolerance = check_nonnegative("freeze_tolerance", freeze_tolerance, strict=True)
+        self.closed_form = bool(closed_form)
+        native = backend == NATIVE_BACKEND
+        # qpsolvers backends are kept as pure QP references; a regularised cascade (a finite
+        # number of proximal re-solves) is not the exact least-squares solution
+        self._shortcuts = (
+            self.closed_form and native and not (self.damping == 0.0 and self.regularization > 0.0)
+        )
+        self._fallbacks_enabled = native
+        self.stage_counts = {"closed_form": 0, "active_set": 0, "qp": 0, "polished": 0}
+        self.stage_counts["fallback"] = 0
+        self._weight = self.damping * self.damping
+        self._closed = ClosedForm(
+            damping=self.damping,
+            rank_tolerance=self.rank_tolerance,
+            eps_abs=self.eps_abs,
+            freeze_tolerance=self.freeze_tolerance,
+            margin=self.margin,
+            stage_counts=self.stage_counts,
+        )
+        self._proxqp = ProxQPBackend()
+
+    @property
+    def name(self) -> str:
+        return f"hqp[{self.backend}]"
+
+    # -- cascade --------------------------------------------------------------------------------
+    def solve(self, levels: Sequence[Level]) -> SolveResult:
+        """Solve the hierarchy by the QP cascade (see :mod:`tpqp.solvers.hqp`)."""
+        started = time.perf_counter()
+        n = check_levels(levels)
+        level_list = list(levels)
+        held = HeldRows(n, sum(level.m for level in level_list))
+        dq = np.zeros(n)
+        basis = np.eye(n)
+        budget = _Budget(self.iteration_budget)
+        notes: list[str] = []
+        failure, status = "", ""
+        try:
+            for index, level in enumerate(level_list):
+                if level.m == 0:
+                    continue
+                rows = LevelRows(level)
+                A_set, l_set, u_set = rows.A_set, rows.l_set, rows.u_set
+                if basis.shape[1]:
+                    stage = self._solve_level(index, rows, held, dq, basis, budget, notes)
+                    dq = dq + basis @ stage.y
+                    held.include(dq)
+                    # rows with a non-zero multiplier are active in every optimum of this stage
+                    # (complementarity): fix them like equalities from now on (with damping
+                    # this is a choice, as in the recursion: lower levels may not move a binding
+                    # row back inside its set; it removes degenerate stages)
+                    fixed = [rows.A_eq] if rows.A_eq.shape[0] else []
+                    if stage.held_binding is not None and stage.held_binding.any():
+                        fixed.append(held.release(stage.held_binding))
+                    if stage.own_binding is not None and stage.own_binding.any():
+                        fixed.append(A_set[stage.own_binding])
+                        free = ~stage.own_binding
+                        A_set, l_set, u_set = A_set[free], l_set[free], u_set[free]
+                    if stage.next_basis is not None:  # from the closed form's own SVDs
+                        basis = stage.next_basis
+                    elif fixed:
+                        stacked = fixed[0] if len(fixed) == 1 else np.vstack(fixed)
+                        basis = null_space_update(stacked, basis, self.rank_tolerance)
+                if A_set.shape[0]:
+                    held.keep(A_set, l_set, u_set, A_set @ dq, index)
+            if self.damping == 0.0 and basis.shape[1]:
+                dq = self._least_norm(len(level_list), held, dq, basis, budget, notes)
+        except StageFailedError as error:
+            failure = str(error)
+        except BudgetExhaustedError as error:
+            failure, status = str(error), STATUS_BUDGET_EXHAUSTED
+        return build_result(
+            level_list,
+            dq,
+            solver=self.name,
+            tolerance=self.tolerance,
+            started=started,
+            iterations=budget.used,
+            failure=failure,
+            status=status,
+            fallbacks=notes,
+        )
+
+    def _solve_level(
+        self,
+        index: int,
+        rows: LevelRows,
+        held: HeldRows,
+        dq: FloatArray,
+        basis: FloatArray,
+        budget: _Budget,
+        notes: list[str],
+    ) -> Stage:
+        """Optimum of one stage: closed form when certified, else the QP chain."""
+        r = basis.shape[1]
+        label = _stage_label(index, rows.name)
+        self._check_budget(budget, label)
+        if self._shortcuts:
+            stage, tries = self._closed.level(index, rows, held, dq, basis)
+            budget.spend(tries)
+            if stage is not None:
+                return stage
+        if not rows.A_set.shape[0]:
+            projected = rows.A_eq @ basis
+            if not projected.size or spectral_norm(projected) <= self.rank_tolerance:
+                # the level lies in the span of the rows above: it cannot move dq (a zero QP
+                # would be ill-posed for some backends)
+                return Stage(np.zeros(r), None, None, 0, None)
+        self.stage_counts["qp"] += 1
+        weight = self._weight if self.damping > 0.0 else self.regularization
+
+        def build(center: FloatArray | None) -> QPProblem:
+            return level_qp(index, rows, held, dq, basis, weight, center, self.margin)
+
+        x, z = self._qp_chain(build, r, held, dq, basis, budget, label, notes)
+        n_held = len(held)
+        if self._shortcuts:
+            problem = self._closed.problem(index, rows, held, dq, basis)
+            polished = self._polish(problem, basis, x, z, r, n_held, budget)
+            if polished is not None:
+                return polished
+        binding = np.abs(z) > self.freeze_tolerance
+        return Stage(x[:r], binding[:n_held], binding[n_held:], 0, None)
+
+    def _least_norm(
+        self,
+        stage: int,
+        held: HeldRows,
+        dq: FloatArray,
+        basis: FloatArray,
+        budget: _Budget,
+        notes: list[str],
+    ) -> FloatArray:
+        """Least-norm point ``dq + basis y`` that keeps every level at its optimum."""
+        if len(held) == 0:
+            # closed form: remove the component of dq in range(basis)
+            return dq - basis @ (basis.T @ dq)
+        label = _stage_label(None)
+        self._check_budget(budget, label)
+        r = basis.shape[1]
+        if self._shortcuts:
+            problem = self._closed.least_norm_problem(stage, held, dq, basis)
+            found = self._closed.certify(problem, basis, None)
+            budget.spend(problem.tries)
+            if found is not None:
+                return dq + basis @ found.y
+        self.stage_counts["qp"] += 1
+
+        def build(center: FloatArray | None) -> QPProblem:
+            return least_norm_qp(stage, held, dq, basis, self.margin)
+
+        x, z = self._qp_chain(build, r, held, dq, basis, budget, label, notes, regularize=False)
+        if self._shortcuts:
+            problem = self._closed.least_norm_problem(stage, held, dq, basis)
+            polished = self._polish(problem, basis, x, z, r, len(held), budget)
+            if polished is not None:
+                return dq + basis @ polished.y
+        return dq + basis @ x[:r]
+
+    def _polish(
+        self,
+        problem: object,
+        basis: FloatArray,
+        x: FloatArray,
+        z: FloatArray,
+        r: int,
+        n_held: int,
+        budget: _Budget,
+    ) -> Stage | None:
+        """The backend's active set certified in closed form (None: not certified)."""
+        from tpqp.solvers.hqp.shortcut import Certified
+
+        assert isinstance(problem, Certified)
+        guess = guess_from_qp(x, z, r, n_held, POLISH_THRESHOLD)
+        if guess[0].size != problem.set_value.size:  # least-norm stage: no own rows
+            guess = (np.zeros(problem.set_value.size, dtype=np.int8), guess[1])
+        found = self._closed.certify(problem, basis, guess)
+        budget.spend(problem.tries)
+        if found is not None:
+            self.stage_counts["polished"] += 1
+            self.stage_counts["closed_form"] -= 1  # counted as a QP stage
+        return found
+
+    # -- QP attempts and fallbacks --------------------------------------------------------------
+    def _check_budget(self, budget: _Budget, label: str) -> None:
+        if budget.left <= 0:
+            raise BudgetExhaustedError(
+                f"{label}: iteration budget of {self.iteration_budget} per solve exhausted"
+            )
+
+    def _qp_chain(
+        self,
+        build: object,
+        r: int,
+        held: HeldRows,
+        dq: FloatArray,
+        basis: FloatArray,
+        budget: _Budget,
+        label: str,
+        notes: list[str],
+        *,
+        regularize: bool = True,
+    ) -> tuple[FloatArray, FloatArray]:
+        """Solve a stage QP with the backend, then its fallbacks: ``(x, z)`` of the first
+        attempt that is finite and keeps the held rows.
+
+        Raises:
+            BudgetExhaustedError: the budget ran out before an attempt succeeded.
+            StageFailedError: every attempt broke down.
+        """
+        assert callable(build)
+        problem: QPProblem = build(None)
+        attempts: list[str] = [self.backend]
+        if self._fallbacks_enabled:
+            attempts += [f"{NATIVE_BACKEND} (10x looser)", FALLBACK_BACKEND]
+        tolerance = ACCEPT * (1.0 + float(np.abs(dq).max(initial=0.0)))
+        statuses: list[str] = []
+        for attempt, name in enumerate(attempts):
+            if budget.left <= 0:
+                raise BudgetExhaustedError(
+                    f"{label}: iteration budget of {self.iteration_budget} per solve exhausted "
+                    f"({'; '.join(statuses) or 'no attempt finished'})"
+                )
+            settings = QPSettings(
+                eps_abs=self.eps_abs,
+                duality_gap=self.duality_gap,
+                max_iter=min(self.max_iter, budget.left),
+                regularization=max(self.regularization, DEFAULT_REGULARIZATION),
+            )
+            if attempt == 0 and self.backend != NATIVE_BACKEND:
+                outcome = self._qpsolvers(build, problem, settings, r, budget, regularize)
+            elif attempt == 0:
+                outcome = self._proxqp.solve(problem, settings)
+                budget.spend(outcome.iterations)
+            elif attempt == 1:
+                outcome = self._proxqp.solve(problem, settings, loose=True)
+                budget.spend(outcome.iterations)
+            else:
+                outcome = daqp_backend.solve(problem, settings)
+                budget.spend(outcome.iterations)
+            reason = self._breakdown(outcome, held, dq, basis, r, tolerance)
+            if not reason:
+                if attempt:
+                    self.stage_counts["fallback"] += 1
+                    notes.append(f"{label}: {'; '.join(statuses)}; solved by {name}")
+                return outcome.x, outcome.z
+            statuses.append(f"{name} {reason}")
+        capped = settings.max_iter < self.max_iter
+        if capped and budget.left <= 0:
+            raise BudgetExhaustedError(
+                f"{label}: iteration budget of {self.iteration_budget} per solve exhausted "
+                f"({'; '.join(statuses)})"
+            )
+        raise StageFailedError(
+            f"{label}: {'; '.join(statuses)} (max_iter = {self.max_iter} per QP)"
+        )
+
+    def _breakdown(
+        self,
+        outcome: QPOutcome,
+        held: HeldRows,
+        dq: FloatArray,
+        basis: FloatArray,
+        r: int,
+        tolerance: float,
+    ) -> str:
+        """Why a backend's answer cannot be used ("" when it can)."""
+        if not outcome.found:
+            return f"status {outcome.status} after {outcome.iterations} iterations"
+        if not (np.isfinite(outcome.x).all() and np.isfinite(outcome.z).all()):
+            return "returned a non-finite solution"
+        left = held.violation(dq + basis @ outcome.x[:r])
+        if left > tolerance:
+            return f"left a held row by {left:.3g}"
+        return ""
+
+    def _qpsolvers(
+        self,
+        build: object,
+        problem: QPProblem,
+        settings: QPSettings,
+        r: int,
+        budget: _Budget,
+        regularize: bool,
+    ) -> QPOutcome:
+        """A qpsolvers backend, with proximal re-solves when it is regularised."""
+        assert callable(build)
+        outcome = qpsolvers_backend.solve(self.backend, problem, settings)
+        budget.spend(outcome.iterations)
+        if regularize and outcome.found and self.damping == 0.0 and self.regularization > 0.0:
+            # proximal-point re-solves centred on the last y remove the regularisation bias
+            x = outcome.x
+            for _ in range(self.proximal_steps):
+                refined = qpsolvers_backend.solve(self.backend, build(x[:r]), settings)
+                budget.spend(refined.iterations)
+                if not refined.found:
+                    return refined
+                change = float(np.abs(refined.x - x).max(initial=0.0))
+                x, outcome = refined.x, refined
+                if change <= self.eps_abs:
+                    break
+        return outcome
