@@ -25,7 +25,8 @@ __all__ = ["LevelReport", "SolveResult", "Solver", "build_result"]
 STATUS_OPTIMAL = "optimal"
 STATUS_FAILED = "failed"
 STATUS_BUDGET_EXHAUSTED = "budget_exhausted"
-STATUSES = (STATUS_OPTIMAL, STATUS_FAILED, STATUS_BUDGET_EXHAUSTED)
+STATUS_INEXACT = "inexact"
+STATUSES = (STATUS_OPTIMAL, STATUS_FAILED, STATUS_BUDGET_EXHAUSTED, STATUS_INEXACT)
 
 
 @dataclass(frozen=True, eq=False)
@@ -60,7 +61,9 @@ class SolveResult:
             QP backend and fallback broke down, or a per-QP iteration cap was hit; ``dq`` is the
             solution of the levels above it); or ``"budget_exhausted"`` (the solver's iteration
             budget per solve ran out; ``dq`` is the best point found, optimal for the levels
-            solved before). A level that conflicts with a higher one is a normal outcome: the
+            solved before); or ``"inexact"`` (every backend broke down on some stage, which was
+            then left where the levels above put ``dq``, and the cascade went on; ``message``
+            names the stage). A level that conflicts with a higher one is a normal outcome: the
             status stays ``"optimal"`` and ``unmet_level`` tells which level gave way.
         unmet_level: Index of the first level whose residual exceeds the tolerance, or None.
         unmet_by: Residual of that level (0.0 when every level is met).

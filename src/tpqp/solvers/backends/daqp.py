@@ -23,6 +23,8 @@ def solve(problem: QPProblem, settings: QPSettings) -> QPOutcome:
     lower = np.ascontiguousarray(problem.lower, dtype=np.float64)
     upper = np.ascontiguousarray(problem.upper, dtype=np.float64)
     # DAQP wants finite bounds: +-1e30 is its "no bound"
+    finite = np.concatenate((lower[np.isfinite(lower)], upper[np.isfinite(upper)]))
+    size = max(1.0, float(np.abs(finite).max(initial=0.0)))  # primal tolerance relative to it
     lower = np.where(np.isfinite(lower), lower, -1e30)
     upper = np.where(np.isfinite(upper), upper, 1e30)
     try:
@@ -35,7 +37,7 @@ def solve(problem: QPProblem, settings: QPSettings) -> QPOutcome:
             np.zeros(n_in, dtype=np.int32),
             eps_prox=settings.regularization,
             iter_limit=max(1, settings.max_iter),
-            primal_tol=settings.eps_abs,
+            primal_tol=settings.eps_abs * size,
         )
     except Exception as error:  # the extension raises its own types on bad input
         return QPOutcome(np.zeros(n_var), np.zeros(n_in), 0, False, type(error).__name__)

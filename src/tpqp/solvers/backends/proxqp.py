@@ -16,7 +16,7 @@ from tpqp.solvers.backends import QPOutcome, QPProblem, QPSettings
 
 __all__ = ["ProxQPBackend"]
 
-INNER_ITERATIONS = 50  # ProxQP inner iterations per outer one
+INNER_ITERATIONS = 10  # ProxQP inner iterations per outer one
 CACHE_SIZE = 64  # QP objects kept (one per shape)
 
 
@@ -48,7 +48,9 @@ class ProxQPBackend:
         factor = 10.0 if loose else 1.0
         qp.settings.eps_abs = factor * settings.eps_abs
         qp.settings.eps_duality_gap_abs = factor * settings.duality_gap
-        qp.settings.max_iter = max(1, settings.max_iter)
+        # ProxQP caps outer iterations; each runs up to INNER_ITERATIONS inner ones, and
+        # info.iter counts the inner ones: the cap keeps their total within max_iter
+        qp.settings.max_iter = max(1, settings.max_iter // INNER_ITERATIONS)
         C = problem.C if n_in else None
         lower = problem.lower if n_in else None
         upper = problem.upper if n_in else None

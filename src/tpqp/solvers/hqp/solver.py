@@ -38,7 +38,13 @@ from tpqp.solvers.backends import (
 from tpqp.solvers.backends import daqp as daqp_backend
 from tpqp.solvers.backends import qpsolvers_ as qpsolvers_backend
 from tpqp.solvers.backends.proxqp import ProxQPBackend
-from tpqp.solvers.base import STATUS_BUDGET_EXHAUSTED, Solver, SolveResult, build_result
+from tpqp.solvers.base import (
+    STATUS_BUDGET_EXHAUSTED,
+    STATUS_INEXACT,
+    Solver,
+    SolveResult,
+    build_result,
+)
 from tpqp.solvers.hqp.shortcut import ClosedForm, Stage, guess_from_qp
 from tpqp.solvers.hqp.stage import HeldRows, LevelRows, least_norm_qp, level_qp
 from tpqp.solvers.linalg import null_space_update, spectral_norm
@@ -179,6 +185,9 @@ class HQPSolver(Solver):
             self.closed_form and native and not (self.damping == 0.0 and self.regularization > 0.0)
         )
         self._fallbacks_enabled = native
+        # a stage every backend breaks down on is left at y = 0 (status "inexact"), except in
+        # the pure QP cascade (closed_form=False), a reference that reports "failed"
+        self._skip_on_breakdown = self.closed_form
         self.stage_counts = {"closed_form": 0, "active_set": 0, "qp": 0, "polished": 0}
         self.stage_counts["fallback"] = 0
         self._weight = self.damping * self.damping
@@ -207,6 +216,7 @@ class HQPSolver(Solver):
         basis = np.eye(n)
         budget = _Budget(self.iteration_budget)
         notes: list[str] = []
+        skipped: list[str] = []
         failure, status = "", ""
         try:
             for index, level in enumerate(level_list):
@@ -215,7 +225,15 @@ class HQPSolver(Solver):
                 rows = LevelRows(level)
                 A_set, l_set, u_set = rows.A_set, rows.l_set, rows.u_set
                 if basis.shape[1]:
-                    stage = self._solve_level(index, rows, held, dq, basis, budget, notes)
+                    try:
+                        stage = self._solve_level(index, rows, held, dq, basis, budget, notes)
+                    except StageFailedError as error:
+                        if not self._fallbacks_enabled or not self._skip_on_breakdown:
+                            raise
+                        # y = 0 is feasible (held bounds contain dq): the levels above stay at
+                        # their optimum, this one is held where it is
+                        skipped.append(str(error))
+                        stage = Stage(np.zeros(basis.shape[1]), None, None, 0, None)
                     dq = dq + basis @ stage.y
                     held.include(dq)
                     # rows with a non-zero multiplier are active in every optimum of this stage
@@ -242,6 +260,10 @@ class HQPSolver(Solver):
             failure = str(error)
         except BudgetExhaustedError as error:
             failure, status = str(error), STATUS_BUDGET_EXHAUSTED
+        if skipped and not status:
+            status = STATUS_INEXACT
+            failure = "; ".join([*skipped, failure] if failure else skipped)
+            notes.extend(f"{entry}; stage left at the previous point" for entry in skipped)
         return build_result(
             level_list,
             dq,
@@ -385,7 +407,8 @@ class HQPSolver(Solver):
         problem: QPProblem = build(None)
         attempts: list[str] = [self.backend]
         if self._fallbacks_enabled:
-            attempts += [f"{NATIVE_BACKEND} (10x looser)", FALLBACK_BACKEND]
+            # DAQP first: deterministic and bounded by its iteration cap; ProxQP after it
+            attempts = [FALLBACK_BACKEND, NATIVE_BACKEND, f"{NATIVE_BACKEND} (10x looser)"]
         tolerance = ACCEPT * (1.0 + float(np.abs(dq).max(initial=0.0)))
         statuses: list[str] = []
         for attempt, name in enumerate(attempts):
@@ -400,17 +423,13 @@ class HQPSolver(Solver):
                 max_iter=min(self.max_iter, budget.left),
                 regularization=max(self.regularization, DEFAULT_REGULARIZATION),
             )
-            if attempt == 0 and self.backend != NATIVE_BACKEND:
+            if not self._fallbacks_enabled:
                 outcome = self._qpsolvers(build, problem, settings, r, budget, regularize)
-            elif attempt == 0:
-                outcome = self._proxqp.solve(problem, settings)
-                budget.spend(outcome.iterations)
-            elif attempt == 1:
-                outcome = self._proxqp.solve(problem, settings, loose=True)
-                budget.spend(outcome.iterations)
-            else:
+            elif name == FALLBACK_BACKEND:
                 outcome = daqp_backend.solve(problem, settings)
-                budget.spend(outcome.iterations)
+            else:
+                outcome = self._proxqp.solve(problem, settings, loose=name != NATIVE_BACKEND)
+            budget.spend(outcome.iterations)
             reason = self._breakdown(outcome, held, dq, basis, r, tolerance)
             if not reason:
                 if attempt:
@@ -459,7 +478,6 @@ class HQPSolver(Solver):
         """A qpsolvers backend, with proximal re-solves when it is regularised."""
         assert callable(build)
         outcome = qpsolvers_backend.solve(self.backend, problem, settings)
-        budget.spend(outcome.iterations)
         if regularize and outcome.found and self.damping == 0.0 and self.regularization > 0.0:
             # proximal-point re-solves centred on the last y remove the regularisation bias
             x = outcome.x
