@@ -12,6 +12,7 @@ from tpqp.solvers.backends import QPOutcome, QPProblem, QPSettings
 
 __all__ = ["solve"]
 
+ETA_PROX = 1e-12  # proximal iterations stop at this step (DAQP's default stops too early)
 EXIT_OPTIMAL = (1, 2)  # optimal, optimal with a soft constraint (never used here)
 
 
@@ -23,27 +24,31 @@ def solve(problem: QPProblem, settings: QPSettings) -> QPOutcome:
     lower = np.ascontiguousarray(problem.lower, dtype=np.float64)
     upper = np.ascontiguousarray(problem.upper, dtype=np.float64)
     # DAQP wants finite bounds: +-1e30 is its "no bound"
-    finite = np.concatenate((lower[np.isfinite(lower)], upper[np.isfinite(upper)]))
-    size = max(1.0, float(np.abs(finite).max(initial=0.0)))  # primal tolerance relative to it
-    lower = np.where(np.isfinite(lower), lower, -1e30)
-    upper = np.where(np.isfinite(upper), upper, 1e30)
+    # rows scaled to unit norm (the same constraints): the primal tolerance is then one
+    # number for rows of any magnitude; the multipliers are scaled back below
+    C = np.ascontiguousarray(problem.C, dtype=np.float64).reshape(n_in, n_var)
+    norms = np.sqrt(np.einsum("ij,ij->i", C, C))
+    norms[norms == 0.0] = 1.0
+    C = C / norms[:, None]
+    lower = np.where(np.isfinite(lower), lower / norms, -1e30)
+    upper = np.where(np.isfinite(upper), upper / norms, 1e30)
     try:
         x, _, exitflag, info = daqp.solve(
             np.ascontiguousarray(problem.H, dtype=np.float64),
             np.ascontiguousarray(problem.g, dtype=np.float64),
-            np.ascontiguousarray(problem.C, dtype=np.float64).reshape(n_in, n_var),
+            C,
             upper,
             lower,
             np.zeros(n_in, dtype=np.int32),
             eps_prox=settings.regularization,
+            eta_prox=ETA_PROX,
             iter_limit=max(1, settings.max_iter),
-            primal_tol=settings.eps_abs * size,
+            primal_tol=settings.eps_abs,
         )
     except Exception as error:  # the extension raises its own types on bad input
         return QPOutcome(np.zeros(n_var), np.zeros(n_in), 0, False, type(error).__name__)
     found = int(exitflag) in EXIT_OPTIMAL
     z = np.asarray(info.get("lam", np.zeros(n_in)), dtype=np.float64)
-    if z.size != n_in:
-        z = np.zeros(n_in)
+    z = z / norms if z.size == n_in else np.zeros(n_in)
     iterations = int(info.get("iterations", 1))
     return QPOutcome(np.asarray(x, dtype=np.float64), z, iterations, found, f"exitflag {exitflag}")

@@ -57,7 +57,7 @@ SEMIDEFINITE_BACKENDS = frozenset(
     {"proxsuite", "proxqp", "osqp", "clarabel", "piqp", "scs", "ecos", "cvxopt", "qpalm", "highs"}
 )
 DEFAULT_REGULARIZATION = 1e-6
-DEFAULT_MARGIN = 1e-9
+DEFAULT_MARGIN = 0.0
 DEFAULT_BUDGET = 400  # iterations per solve (closed-form guesses count one each)
 ACCEPT = 1e-6  # a stage may leave a held row by ACCEPT * (1 + |dq|) before it is a breakdown
 POLISH_THRESHOLD = 1e-7  # multipliers / slacks above this are on a bound in a backend's answer
