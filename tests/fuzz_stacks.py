@@ -89,8 +89,11 @@ def random_level(
     return Level(A, lower, upper, name=name), feasible
 
 
-def random_stack(rng: np.random.Generator, moderate: bool | None = None) -> FuzzStack:
-    """A random stack of 2-5 levels (moderate or not: half each when None)."""
+def random_stack(
+    rng: np.random.Generator, moderate: bool | None = None, exclude: tuple[str, ...] = ()
+) -> FuzzStack:
+    """A random stack of 2-5 levels (moderate or not: half each when None); structures in
+    ``exclude`` are replaced by ``"plain"``."""
     if moderate is None:
         moderate = bool(rng.random() < 0.5)
     count = int(rng.integers(2, 6))
@@ -99,6 +102,8 @@ def random_stack(rng: np.random.Generator, moderate: bool | None = None) -> Fuzz
     for index in range(count):
         kind = KINDS[int(rng.integers(len(KINDS)))]
         structure = STRUCTURES[int(rng.choice(4, p=[0.4, 0.25, 0.2, 0.15]))]
+        if structure in exclude:
+            structure = "plain"
         level, feasible = random_level(
             rng, moderate=moderate, kind=kind, structure=structure, name=f"{kind}{index}"
         )
@@ -110,9 +115,11 @@ def random_stack(rng: np.random.Generator, moderate: bool | None = None) -> Fuzz
     return FuzzStack(levels, moderate, first_feasible, tuple(kinds), tuple(structures))
 
 
-def stack_from_seed(seed: int, moderate: bool | None = None) -> FuzzStack:
+def stack_from_seed(
+    seed: int, moderate: bool | None = None, exclude: tuple[str, ...] = ()
+) -> FuzzStack:
     """:func:`random_stack` of ``numpy.random.default_rng(seed)``."""
-    return random_stack(np.random.default_rng(seed), moderate)
+    return random_stack(np.random.default_rng(seed), moderate, exclude)
 
 
 def first_level_violated(stack: FuzzStack, dq: np.ndarray, tolerance: float = 1e-6) -> bool:

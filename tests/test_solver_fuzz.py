@@ -42,10 +42,12 @@ def describe(stack: FuzzStack) -> str:
 def reference_residuals(levels: list[Level]) -> np.ndarray | None:
     """Per-level residuals of the lexicographic optimum, from the definition.
 
-    Stage ``k``: ``min ||w||^2 + delta ||x||^2`` over ``(x, w)`` subject to
-    ``l_k <= A_k x + w <= u_k`` and every higher level ``j`` held at its optimal violation,
-    ``min(l_j, a_j) - tau <= A_j x <= max(u_j, a_j) + tau`` with ``a_j = A_j x_j*``; solved by
-    quadprog (a dual active-set method, unlike the HQP's backends). None if quadprog fails.
+    Stage ``k``: ``min ||w||^2`` over ``(x, w)`` subject to ``l_k <= A_k x + w <= u_k`` and
+    every higher level ``j`` held at its optimal violation,
+    ``min(l_j, a_j) - tau <= A_j x <= max(u_j, a_j) + tau`` with ``a_j = A_j x_j*``. quadprog (a
+    dual active-set method, unlike the HQP's backends) needs a strictly convex objective: each
+    stage is solved with ``delta ||x - x_c||^2`` and re-solved with ``x_c`` the last solution
+    (proximal point iterations, which converge to an exact minimiser). None if quadprog fails.
     """
     n = levels[0].n
     held_A: list[np.ndarray] = []
@@ -53,7 +55,7 @@ def reference_residuals(levels: list[Level]) -> np.ndarray | None:
     held_u: list[np.ndarray] = []
     residuals = []
     x = np.zeros(n)
-    delta = 1e-12
+    delta = 1e-6
     for level in levels:
         m = level.m
         if m == 0:
@@ -62,7 +64,6 @@ def reference_residuals(levels: list[Level]) -> np.ndarray | None:
         P = np.zeros((n + m, n + m))
         P[:n, :n] = delta * np.eye(n)
         P[n:, n:] = np.eye(m)
-        q = np.zeros(n + m)
         rows = [np.hstack((level.A, np.eye(m)))]
         lower, upper = [level.lower], [level.upper]
         for A, low, up in zip(held_A, held_l, held_u, strict=True):
@@ -73,10 +74,15 @@ def reference_residuals(levels: list[Level]) -> np.ndarray | None:
         lo, hi = np.concatenate(lower), np.concatenate(upper)
         G = np.vstack((C[np.isfinite(hi)], -C[np.isfinite(lo)]))
         h = np.concatenate((hi[np.isfinite(hi)], -lo[np.isfinite(lo)]))
-        solution = qpsolvers.solve_qp(P, q, G, h, solver="quadprog")
-        if solution is None or not np.isfinite(solution).all():
-            return None
-        x = solution[:n]
+        for _ in range(12):
+            q = np.concatenate((-delta * x, np.zeros(m)))
+            solution = qpsolvers.solve_qp(P, q, G, h, solver="quadprog")
+            if solution is None or not np.isfinite(solution).all():
+                return None
+            step = float(np.abs(solution[:n] - x).max())
+            x = solution[:n]
+            if step <= 1e-13 * (1.0 + float(np.abs(x).max())):
+                break
         reached = level.A @ x
         tau = 1e-10 * (1.0 + np.abs(reached))
         held_A.append(level.A)
@@ -122,7 +128,9 @@ def test_recursion_keeps_a_feasible_first_level(seed: int) -> None:
 @SHORT
 @given(seed=SEEDS)
 def test_hqp_residuals_match_a_lexicographic_reference(seed: int) -> None:
-    stack = moderate(seed)
+    """Nearly parallel levels (condition numbers up to 1e9) are left out here: their
+    lexicographic optimum moves by more than 1e-6 within the reference's own tolerances."""
+    stack = stack_from_seed(seed, moderate=True, exclude=("nearly_parallel",))
     note(describe(stack))
     expected = reference_residuals(stack.levels)
     if expected is None:  # quadprog broke down: no reference for this stack

@@ -32,10 +32,13 @@ def solve(problem: QPProblem, settings: QPSettings) -> QPOutcome:
     C = C / norms[:, None]
     lower = np.where(np.isfinite(lower), lower / norms, -1e30)
     upper = np.where(np.isfinite(upper), upper / norms, 1e30)
+    # the objective scaled to a unit Hessian entry (the same minimiser): the proximal steps
+    # then converge at any magnitude of the rows
+    scale = float(np.abs(problem.H).max(initial=0.0)) or 1.0
     try:
         x, _, exitflag, info = daqp.solve(
-            np.ascontiguousarray(problem.H, dtype=np.float64),
-            np.ascontiguousarray(problem.g, dtype=np.float64),
+            np.ascontiguousarray(problem.H, dtype=np.float64) / scale,
+            np.ascontiguousarray(problem.g, dtype=np.float64) / scale,
             C,
             upper,
             lower,
@@ -49,6 +52,6 @@ def solve(problem: QPProblem, settings: QPSettings) -> QPOutcome:
         return QPOutcome(np.zeros(n_var), np.zeros(n_in), 0, False, type(error).__name__)
     found = int(exitflag) in EXIT_OPTIMAL
     z = np.asarray(info.get("lam", np.zeros(n_in)), dtype=np.float64)
-    z = z / norms if z.size == n_in else np.zeros(n_in)
+    z = z * (scale / norms) if z.size == n_in else np.zeros(n_in)
     iterations = int(info.get("iterations", 1))
     return QPOutcome(np.asarray(x, dtype=np.float64), z, iterations, found, f"exitflag {exitflag}")

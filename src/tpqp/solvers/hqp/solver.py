@@ -420,7 +420,11 @@ class HQPSolver(Solver):
             settings = QPSettings(
                 eps_abs=self.eps_abs,
                 duality_gap=self.duality_gap,
-                max_iter=min(self.max_iter, budget.left),
+                # every attempt but the last leaves half of the budget to the next ones
+                max_iter=min(
+                    self.max_iter,
+                    budget.left if attempt == len(attempts) - 1 else max(1, budget.left // 2),
+                ),
                 regularization=max(self.regularization, DEFAULT_REGULARIZATION),
             )
             if not self._fallbacks_enabled:
