@@ -137,17 +137,34 @@ def test_a_second_solve_repeats_the_first_bit_for_bit(seed: int) -> None:
 
 
 def test_qp_answers_are_polished_in_closed_form() -> None:
-    """A stage the guesses cannot certify goes to ProxQP; its active set is then certified in
-    closed form, so the answer does not carry ProxQP's last bits."""
-    polished = 0
-    for seed in range(40):
-        levels = binding_stack(2000 + seed)
-        solver = HQPSolver()
-        result = solver.solve(levels)
-        assert result.success, result.message
-        polished += solver.stage_counts["polished"]
-        assert solver.stage_counts["polished"] <= solver.stage_counts["qp"]
-    assert polished > 0
+    """A stage the guesses cannot certify goes to DAQP (bit-reproducible); when DAQP breaks
+    down and ProxQP answers, its active set is certified in closed form, so the answer does not
+    carry ProxQP's last bits."""
+    from tpqp.solvers.backends import daqp as daqp_backend
+    from tpqp.solvers.backends import QPOutcome
+
+    def broken(problem, settings):  # type: ignore[no-untyped-def]
+        n_var, n_in = problem.H.shape[0], problem.C.shape[0]
+        return QPOutcome(np.zeros(n_var), np.zeros(n_in), 1, False, "exitflag -4")
+
+    polished = fallbacks = 0
+    original = daqp_backend.solve
+    daqp_backend.solve = broken
+    try:
+        for seed in range(40):
+            levels = binding_stack(2000 + seed)
+            solver = HQPSolver()
+            result = solver.solve(levels)
+            assert result.success, result.message
+            polished += solver.stage_counts["polished"]
+            fallbacks += len(result.fallbacks)
+            assert all("solved by proxsuite" in entry for entry in result.fallbacks)
+            assert solver.stage_counts["polished"] <= solver.stage_counts["qp"]
+            expected = HQPSolver(closed_form=False).solve(levels)
+            assert_same(result.dq, expected.dq, f"seed {seed}")
+    finally:
+        daqp_backend.solve = original
+    assert polished > 0 and fallbacks > 0
 
 
 def test_violated_feasible_set_level_is_solved_in_closed_form() -> None:

@@ -35,7 +35,8 @@ def moderate(seed: int) -> FuzzStack:
 
 
 def describe(stack: FuzzStack) -> str:
-    return f"kinds {stack.kinds}, structures {stack.structures}, rows {[lv.m for lv in stack.levels]}"
+    rows = [level.m for level in stack.levels]
+    return f"kinds {stack.kinds}, structures {stack.structures}, rows {rows}"
 
 
 # -- an independent lexicographic reference ----------------------------------------------------

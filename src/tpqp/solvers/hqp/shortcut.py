@@ -48,6 +48,7 @@ _NO_FLAGS = np.zeros(0, dtype=bool)
 _NO_SIGNS = np.zeros(0, dtype=np.int8)
 _UNDECIDED = np.zeros((0, 0))  # marker: the next null-space basis needs its own SVD
 
+
 @dataclass
 class Stage:
     """Outcome of one stage: step ``y``, rows to fix below (None: none), iterations, and the
@@ -254,9 +255,7 @@ class ClosedForm:
             found.iterations += stage_tries
         return found, problem.tries + stage_tries
 
-    def certify(
-        self, problem: Certified, basis: FloatArray, start: Guess | None
-    ) -> Stage | None:
+    def certify(self, problem: Certified, basis: FloatArray, start: Guess | None) -> Stage | None:
         """KKT-certified active-set guesses for one stage (see :class:`Certified`).
 
         The first guess is ``start`` (e.g. a backend's active set), else the unconstrained one
@@ -290,7 +289,6 @@ class ClosedForm:
             guess, cautious = outcome
         return None
 
-
     def _feasible_point(
         self,
         rows: FloatArray,
@@ -302,8 +300,9 @@ class ClosedForm:
         """A step ``y`` with ``lower <= value + rows y <= upper`` (every row), or None.
 
         Active-set guesses on ``min ||y||^2`` over that polytope, starting from the rows
-        violated at ``y = 0`` on their violated bound. Each guess is the least-norm solution of its rows on their bounds (truncated
-        SVD: rank-deficient guesses are fine as long as they are consistent); the first one
+        violated at ``y = 0`` on their violated bound. Each guess is the least-norm solution of
+        its rows on their bounds (truncated SVD: rank-deficient guesses are fine as long as
+        they are consistent); the first one
         inside every row is returned, as such a point is optimal. Rows whose multiplier has the
         wrong sign leave, violated rows enter. ``self._last_tries`` counts the solves.
         """
@@ -367,9 +366,7 @@ class ClosedForm:
         self._last_tries = tries
         return found
 
-    def _try_guess(
-        self, p: Certified, guess: Guess
-    ) -> Stage | tuple[Guess, Guess | None] | None:
+    def _try_guess(self, p: Certified, guess: Guess) -> Stage | tuple[Guess, Guess | None] | None:
         """Solve one active-set guess in closed form and check the KKT conditions.
 
         Returns the stage (``next_basis`` in null-space coordinates, or None) when certified,
@@ -513,9 +510,7 @@ class ClosedForm:
         return (next_S, next_H), cautious
 
 
-def guess_from_qp(
-    x: FloatArray, z: FloatArray, r: int, n_held: int, threshold: float
-) -> Guess:
+def guess_from_qp(x: FloatArray, z: FloatArray, r: int, n_held: int, threshold: float) -> Guess:
     """Active set of a backend's answer: held rows by the sign of their multiplier, own rows by
     the sign of their slack ``w = x[r:]`` (``w > 0``: pulled up to the lower bound)."""
     sign_H = np.zeros(n_held, dtype=np.int8)
@@ -526,4 +521,3 @@ def guess_from_qp(
     sign_S[slack > threshold] = -1
     sign_S[slack < -threshold] = 1
     return sign_S, sign_H
-

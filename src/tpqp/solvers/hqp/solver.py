@@ -3,25 +3,27 @@
 Each stage is solved by the first of these that gives an answer:
 
 1. the closed form (:mod:`~tpqp.solvers.hqp.shortcut`), native backend only;
-2. the stage QP (:mod:`~tpqp.solvers.hqp.stage`) with the chosen backend, cold-started; for the
-   native backend its answer is then *polished*: its active set is certified in closed form,
-   which makes the answer a function of the stage alone (ProxQP's last bits depend on memory
-   layout);
-3. native backend only, on a breakdown (no solution, non-finite numbers, a held row left): the
-   same QP with 10x looser ProxQP tolerances, then DAQP (:mod:`~tpqp.solvers.backends.daqp`).
+2. the stage QP (:mod:`~tpqp.solvers.hqp.stage`). With the native backend (``"proxsuite"``)
+   the QP goes to DAQP first (:mod:`~tpqp.solvers.backends.daqp`: deterministic to the bit,
+   bounded by its iteration cap), then, on a breakdown (no solution, non-finite numbers, a held
+   row left), to ProxQP and to ProxQP with 10x looser tolerances. The answer is then
+   *polished*: its active set is certified in closed form when possible, so it is a function
+   of the stage alone. Any other backend name is a pure qpsolvers reference (no fallback).
 
 Every stage is feasible by construction (held bounds contain the current point, own rows have
 slacks), so a breakdown is numerical; each recovery is reported in
-:attr:`~tpqp.solvers.base.SolveResult.fallbacks`. All stages and retries of one ``solve()``
-share one iteration budget; when it runs out the cascade stops at the last completed stage
-(optimal for the levels above) with status ``"budget_exhausted"``. Nothing is remembered
-between solves except allocated ProxQP objects, which are re-initialised every time.
+:attr:`~tpqp.solvers.base.SolveResult.fallbacks`. A stage every backend breaks down on is left
+at the point the levels above gave (status ``"inexact"``) and the cascade goes on. All stages
+and attempts of one ``solve()`` share one iteration budget (each attempt but the last may use
+half of what is left); when it runs out the cascade stops at the last completed stage (optimal
+for the levels above) with status ``"budget_exhausted"``. Nothing is remembered between solves
+except allocated ProxQP objects, which are re-initialised every time.
 """
 
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
@@ -45,7 +47,7 @@ from tpqp.solvers.base import (
     SolveResult,
     build_result,
 )
-from tpqp.solvers.hqp.shortcut import ClosedForm, Stage, guess_from_qp
+from tpqp.solvers.hqp.shortcut import Certified, ClosedForm, Stage, guess_from_qp
 from tpqp.solvers.hqp.stage import HeldRows, LevelRows, least_norm_qp, level_qp
 from tpqp.solvers.linalg import null_space_update, spectral_norm
 from tpqp.solvers.recursive import SolverSettingsError, check_nonnegative
@@ -93,8 +95,8 @@ class HQPSolver(Solver):
     """Lexicographic cascade of QPs (see :mod:`tpqp.solvers.hqp`).
 
     Args:
-        backend: ``"proxsuite"`` (native dense ProxQP, with closed-form stages, polishing and a
-            DAQP fallback) or the name of an installed ``qpsolvers`` backend (``"daqp"``,
+        backend: ``"proxsuite"`` (the native path: closed-form stages, stage QPs by DAQP with
+            ProxQP as fallback, polished in closed form) or the name of an installed ``qpsolvers`` backend (``"daqp"``,
             ``"quadprog"``, ``"osqp"``, ``"proxqp"``...), used as a pure QP reference.
         damping: :math:`\\lambda \\ge 0`, weight of :math:`\\|\\dot q - \\dot q_{k-1}\\|` per level.
         eps_abs: Absolute accuracy asked of the backend (where it has such a setting).
@@ -307,9 +309,9 @@ class HQPSolver(Solver):
         def build(center: FloatArray | None) -> QPProblem:
             return level_qp(index, rows, held, dq, basis, weight, center, self.margin)
 
-        x, z = self._qp_chain(build, r, held, dq, basis, budget, label, notes)
+        x, z, exact = self._qp_chain(build, r, held, dq, basis, budget, label, notes)
         n_held = len(held)
-        if self._shortcuts:
+        if self._shortcuts and not exact:
             problem = self._closed.problem(index, rows, held, dq, basis)
             polished = self._polish(problem, basis, x, z, r, n_held, budget)
             if polished is not None:
@@ -344,8 +346,10 @@ class HQPSolver(Solver):
         def build(center: FloatArray | None) -> QPProblem:
             return least_norm_qp(stage, held, dq, basis, self.margin)
 
-        x, z = self._qp_chain(build, r, held, dq, basis, budget, label, notes, regularize=False)
-        if self._shortcuts:
+        x, z, exact = self._qp_chain(
+            build, r, held, dq, basis, budget, label, notes, regularize=False
+        )
+        if self._shortcuts and not exact:
             problem = self._closed.least_norm_problem(stage, held, dq, basis)
             polished = self._polish(problem, basis, x, z, r, len(held), budget)
             if polished is not None:
@@ -354,7 +358,7 @@ class HQPSolver(Solver):
 
     def _polish(
         self,
-        problem: object,
+        problem: Certified,
         basis: FloatArray,
         x: FloatArray,
         z: FloatArray,
@@ -363,9 +367,6 @@ class HQPSolver(Solver):
         budget: _Budget,
     ) -> Stage | None:
         """The backend's active set certified in closed form (None: not certified)."""
-        from tpqp.solvers.hqp.shortcut import Certified
-
-        assert isinstance(problem, Certified)
         guess = guess_from_qp(x, z, r, n_held, POLISH_THRESHOLD)
         if guess[0].size != problem.set_value.size:  # least-norm stage: no own rows
             guess = (np.zeros(problem.set_value.size, dtype=np.int8), guess[1])
@@ -385,7 +386,7 @@ class HQPSolver(Solver):
 
     def _qp_chain(
         self,
-        build: object,
+        build: Callable[[FloatArray | None], QPProblem],
         r: int,
         held: HeldRows,
         dq: FloatArray,
@@ -395,16 +396,17 @@ class HQPSolver(Solver):
         notes: list[str],
         *,
         regularize: bool = True,
-    ) -> tuple[FloatArray, FloatArray]:
-        """Solve a stage QP with the backend, then its fallbacks: ``(x, z)`` of the first
-        attempt that is finite and keeps the held rows.
+    ) -> tuple[FloatArray, FloatArray, bool]:
+        """Solve a stage QP with the backend, then its fallbacks: ``(x, z, reproducible)`` of
+        the first attempt that is finite and keeps the held rows; ``reproducible`` is False
+        for a ProxQP answer of the native path (its last bits depend on memory layout: it is
+        polished).
 
         Raises:
             BudgetExhaustedError: the budget ran out before an attempt succeeded.
             StageFailedError: every attempt broke down.
         """
-        assert callable(build)
-        problem: QPProblem = build(None)
+        problem = build(None)
         attempts: list[str] = [self.backend]
         if self._fallbacks_enabled:
             # DAQP first: deterministic and bounded by its iteration cap; ProxQP after it
@@ -439,7 +441,8 @@ class HQPSolver(Solver):
                 if attempt:
                     self.stage_counts["fallback"] += 1
                     notes.append(f"{label}: {'; '.join(statuses)}; solved by {name}")
-                return outcome.x, outcome.z
+                reproducible = not self._fallbacks_enabled or name == FALLBACK_BACKEND
+                return outcome.x, outcome.z, reproducible
             statuses.append(f"{name} {reason}")
         capped = settings.max_iter < self.max_iter
         if capped and budget.left <= 0:
@@ -472,7 +475,7 @@ class HQPSolver(Solver):
 
     def _qpsolvers(
         self,
-        build: object,
+        build: Callable[[FloatArray | None], QPProblem],
         problem: QPProblem,
         settings: QPSettings,
         r: int,
@@ -480,7 +483,6 @@ class HQPSolver(Solver):
         regularize: bool,
     ) -> QPOutcome:
         """A qpsolvers backend, with proximal re-solves when it is regularised."""
-        assert callable(build)
         outcome = qpsolvers_backend.solve(self.backend, problem, settings)
         if regularize and outcome.found and self.damping == 0.0 and self.regularization > 0.0:
             # proximal-point re-solves centred on the last y remove the regularisation bias
