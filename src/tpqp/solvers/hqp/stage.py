@@ -146,9 +146,11 @@ def level_qp(
     center: FloatArray | None,
     margin: float,
 ) -> QPProblem:
-    """QP of one level over ``x = (y, w_I)``, ``dq_k = dq + basis y`` (module docstring).
+    """QP of one level over ``x = (y, v_I)``, ``dq_k = dq + basis y``, ``w_I = |A_I| v_I``
+    (module docstring; each own row and its slack scaled by the row's norm).
 
-    Constraint rows: the held rows first, then the level's own set-based rows.
+    Constraint rows: the held rows first, then the level's own set-based rows (multipliers in
+    units of the unit-norm rows, like the held rows).
     """
     r = basis.shape[1]
     A_eq, A_set = rows.A_eq, rows.A_set
@@ -156,10 +158,14 @@ def level_qp(
     projected = A_eq @ basis
     error_eq = rows.b_eq - A_eq @ dq
     value_set = A_set @ dq
+    # slack of own row i as w_i = s_i v_i, s_i = |A_i| (the same QP): every own constraint row
+    # is then well scaled, [A_i Z / s_i, 1], and the slack weighs s_i^2 in the objective
+    norms = np.sqrt(np.einsum("ij,ij->i", A_set, A_set))
+    norms[norms == 0.0] = 1.0
     H = np.zeros((r + m_in, r + m_in))
     H[:r, :r] = projected.T @ projected
     H[:r, :r] += weight * np.eye(r)
-    H[r:, r:] = np.eye(m_in)
+    H[r:, r:] = np.diag(norms * norms)
     g = np.zeros(r + m_in)
     g[:r] = -(projected.T @ error_eq)
     if center is not None:
@@ -169,10 +175,10 @@ def level_qp(
     n_held = C_held.shape[0]
     C = np.zeros((n_held + m_in, r + m_in))
     C[:n_held, :r] = C_held @ basis
-    C[n_held:, :r] = A_set @ basis
+    C[n_held:, :r] = (A_set @ basis) / norms[:, None]
     C[n_held:, r:] = np.eye(m_in)
-    lower = np.concatenate((l_held - held_value, rows.l_set - value_set))
-    upper = np.concatenate((u_held - held_value, rows.u_set - value_set))
+    lower = np.concatenate((l_held - held_value, (rows.l_set - value_set) / norms))
+    upper = np.concatenate((u_held - held_value, (rows.u_set - value_set) / norms))
     return QPProblem(H, g, C, lower, upper)
 
 
