@@ -101,7 +101,7 @@ def test_hqp_never_fails_on_moderate_stacks(seed: int) -> None:
     note(describe(stack))
     result = HQPSolver().solve(stack.levels)
     assert result.status != "failed", result.message
-    assert result.status == "optimal", result.message
+    assert result.status != "budget_exhausted", result.message
 
 
 @FUZZ

@@ -210,13 +210,14 @@ class ClosedForm:
             # set-based level, some rows violated at dq: objective 0 (the optimum) at any point
             # inside every row, held and own; look for one as the least-norm point of
             # that polytope (active-set guesses, own rows as hard constraints)
-            stage = self._feasible_point(
-                np.vstack((problem.held_rows, problem.set_rows)),
-                np.concatenate((problem.held_value, set_value)),
-                np.concatenate((problem.held_lower, rows.l_set)),
-                np.concatenate((problem.held_upper, rows.u_set)),
-                n_held,
-            )
+            with np.errstate(all="ignore"):  # overflow at extreme scales: non-finite, dropped
+                stage = self._feasible_point(
+                    np.vstack((problem.held_rows, problem.set_rows)),
+                    np.concatenate((problem.held_value, set_value)),
+                    np.concatenate((problem.held_lower, rows.l_set)),
+                    np.concatenate((problem.held_upper, rows.u_set)),
+                    n_held,
+                )
             stage_tries = self._last_tries
             if stage is not None:
                 return stage, stage_tries
@@ -272,7 +273,8 @@ class ClosedForm:
         cautious: Guess | None = None
         limit = problem.tries + MAX_GUESSES
         while problem.tries < limit:
-            outcome = self._try_guess(problem, guess)
+            with np.errstate(all="ignore"):  # overflow at extreme scales: caught as non-finite
+                outcome = self._try_guess(problem, guess)
             if isinstance(outcome, Stage):
                 self.stage_counts["closed_form"] += 1
                 if outcome.next_basis is not None:
