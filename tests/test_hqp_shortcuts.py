@@ -140,8 +140,8 @@ def test_qp_answers_are_polished_in_closed_form() -> None:
     """A stage the guesses cannot certify goes to DAQP (bit-reproducible); when DAQP breaks
     down and ProxQP answers, its active set is certified in closed form, so the answer does not
     carry ProxQP's last bits."""
-    from tpqp.solvers.backends import daqp as daqp_backend
     from tpqp.solvers.backends import QPOutcome
+    from tpqp.solvers.backends import daqp as daqp_backend
 
     def broken(problem, settings):  # type: ignore[no-untyped-def]
         n_var, n_in = problem.H.shape[0], problem.C.shape[0]

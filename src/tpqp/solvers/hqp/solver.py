@@ -96,8 +96,9 @@ class HQPSolver(Solver):
 
     Args:
         backend: ``"proxsuite"`` (the native path: closed-form stages, stage QPs by DAQP with
-            ProxQP as fallback, polished in closed form) or the name of an installed ``qpsolvers`` backend (``"daqp"``,
-            ``"quadprog"``, ``"osqp"``, ``"proxqp"``...), used as a pure QP reference.
+            ProxQP as fallback, polished in closed form) or the name of an installed
+            ``qpsolvers`` backend (``"daqp"``, ``"quadprog"``, ``"osqp"``, ``"proxqp"``...),
+            used as a pure QP reference.
         damping: :math:`\\lambda \\ge 0`, weight of :math:`\\|\\dot q - \\dot q_{k-1}\\|` per level.
         eps_abs: Absolute accuracy asked of the backend (where it has such a setting).
         max_iter: Iteration cap of every single QP (where the backend has one); hitting it on
