@@ -477,6 +477,9 @@ def run_benchmarks(budget: Budget) -> dict[str, Any]:
                 )
     results["hqp_backends"] = backends
 
+    # issue 11: worst case on random 8-column stacks (tests/fuzz_stacks.py, up to ~60 rows)
+    results["worst_case_fuzz"] = worst_case_fuzz(200 if budget is QUICK else 2000)
+
     # issue 4: map loading and cells
     results["octree"] = octree_figures(budget, robot, controller)
 
@@ -501,6 +504,34 @@ def run_benchmarks(budget: Budget) -> dict[str, Any]:
     results["mission_wall"] = mission
     results["ratios"] = ratios(results)
     return results
+
+
+def worst_case_fuzz(count: int) -> dict[str, Any]:
+    """Solve time of both solvers over ``count`` random fuzz stacks (one solver each, reused):
+    median, p99 and max, and the number of solves over 5 ms."""
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+    from fuzz_stacks import stack_from_seed
+
+    stacks = [stack_from_seed(seed).levels for seed in range(count)]
+    figures: dict[str, Any] = {}
+    for name, factory in solver_factories().items():
+        solver = factory()
+        for levels in stacks[:10]:  # warm-up
+            solver.solve(levels)
+        times = []
+        for levels in stacks:
+            start = time.perf_counter()
+            solver.solve(levels)
+            times.append(time.perf_counter() - start)
+        values = np.array(times) * 1e6
+        figures[name] = {
+            "median_us": float(np.median(values)),
+            "p99_us": float(np.percentile(values, 99)),
+            "max_us": float(values.max()),
+            "over_5ms": int(np.count_nonzero(values > 5e3)),
+            "n": count,
+        }
+    return figures
 
 
 def octree_figures(budget: Budget, robot: Robot, controller: Controller) -> dict[str, Any]:
@@ -629,6 +660,12 @@ def format_table(results: dict[str, Any]) -> str:
     lines = [f"{'figure':58s} {'median':>11s} {'p95':>11s}"]
 
     def walk(prefix: str, node: dict[str, Any]) -> None:
+        if "max_us" in node:
+            lines.append(
+                f"{prefix:58s} {node['median_us']:9.1f}us {node['p99_us']:9.1f}us (p99) "
+                f"{node['max_us']:9.1f}us (max), {node['over_5ms']} over 5 ms"
+            )
+            return
         if "median_us" in node:
             lines.append(f"{prefix:58s} {node['median_us']:9.1f}us {node['p95_us']:9.1f}us")
             return

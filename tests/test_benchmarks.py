@@ -59,6 +59,7 @@ SECTIONS = {
     "octree": ["from_bt_and_coal_tree", "cells14_uncached", "cells14_cached"],
     "pink": ["solve_ik", "configuration_and_solve_ik"],
     "mission_wall": ["recursive", "hqp"],
+    "worst_case_fuzz": ["recursive", "hqp"],
 }
 
 
