@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Sequence
+from dataclasses import replace
 
 import numpy as np
 
@@ -60,7 +61,8 @@ SEMIDEFINITE_BACKENDS = frozenset(
 )
 DEFAULT_REGULARIZATION = 1e-6
 DEFAULT_MARGIN = 0.0
-DEFAULT_BUDGET = 400  # iterations per solve (closed-form guesses count one each)
+DEFAULT_BUDGET = 600  # iterations per solve, in DAQP iterations (a closed-form guess: one)
+PROXQP_COST = 3  # budget charged per ProxQP (inner) iteration
 ACCEPT = 1e-6  # a stage may leave a held row by ACCEPT * (1 + |dq|) before it is a breakdown
 POLISH_THRESHOLD = 1e-7  # multipliers / slacks above this are on a bound in a backend's answer
 
@@ -258,15 +260,21 @@ class HQPSolver(Solver):
                 if A_set.shape[0]:
                     held.keep(A_set, l_set, u_set, A_set @ dq, index)
             if self.damping == 0.0 and basis.shape[1]:
-                dq = self._least_norm(len(level_list), held, dq, basis, budget, notes)
+                try:
+                    dq = self._least_norm(len(level_list), held, dq, basis, budget, notes)
+                except StageFailedError as error:
+                    if not self._fallbacks_enabled or not self._skip_on_breakdown:
+                        raise
+                    skipped.append(str(error))  # dq is a lexicographic optimum, not least-norm
         except StageFailedError as error:
             failure = str(error)
         except BudgetExhaustedError as error:
             failure, status = str(error), STATUS_BUDGET_EXHAUSTED
-        if skipped and not status:
-            status = STATUS_INEXACT
-            failure = "; ".join([*skipped, failure] if failure else skipped)
+        if skipped:
             notes.extend(f"{entry}; stage left at the previous point" for entry in skipped)
+            if not status:
+                status = STATUS_INEXACT
+                failure = "; ".join([*skipped, failure] if failure else skipped)
         return build_result(
             level_list,
             dq,
@@ -414,6 +422,7 @@ class HQPSolver(Solver):
             attempts = [FALLBACK_BACKEND, NATIVE_BACKEND, f"{NATIVE_BACKEND} (10x looser)"]
         tolerance = ACCEPT * (1.0 + float(np.abs(dq).max(initial=0.0)))
         statuses: list[str] = []
+        capped = False  # an attempt failed at a cap the budget set below max_iter
         for attempt, name in enumerate(attempts):
             if budget.left <= 0:
                 raise BudgetExhaustedError(
@@ -435,9 +444,19 @@ class HQPSolver(Solver):
             elif name == FALLBACK_BACKEND:
                 outcome = daqp_backend.solve(problem, settings)
             else:
-                outcome = self._proxqp.solve(problem, settings, loose=name != NATIVE_BACKEND)
+                # a ProxQP iteration costs about PROXQP_COST DAQP iterations: it gets that
+                # much less of the budget and is charged that much more
+                share = replace(settings, max_iter=max(1, settings.max_iter // PROXQP_COST))
+                outcome = self._proxqp.solve(problem, share, loose=name != NATIVE_BACKEND)
+                outcome.iterations *= PROXQP_COST
             budget.spend(outcome.iterations)
             reason = self._breakdown(outcome, held, dq, basis, r, tolerance)
+            # a failed attempt that used its whole share of the budget
+            capped = capped or (
+                bool(reason)
+                and settings.max_iter < self.max_iter
+                and outcome.iterations >= settings.max_iter
+            )
             if not reason:
                 if attempt:
                     self.stage_counts["fallback"] += 1
@@ -445,8 +464,7 @@ class HQPSolver(Solver):
                 reproducible = not self._fallbacks_enabled or name == FALLBACK_BACKEND
                 return outcome.x, outcome.z, reproducible
             statuses.append(f"{name} {reason}")
-        capped = settings.max_iter < self.max_iter
-        if capped and budget.left <= 0:
+        if capped:
             raise BudgetExhaustedError(
                 f"{label}: iteration budget of {self.iteration_budget} per solve exhausted "
                 f"({'; '.join(statuses)})"
