@@ -5,7 +5,7 @@ Usage::
     python benchmarks/fuzz_solvers.py --count 10000 --seed 0
 
 Prints, per solver: status counts (all stacks, moderate ones), median / p99 / max solve time,
-solves over 5 ms, feasible first levels violated (above 1e-6, absolute and relative; all and
+solves over 5 ms (wall clock, and process CPU time, which a loaded machine disturbs less), feasible first levels violated (above 1e-6, absolute and relative; all and
 moderate stacks) and non-finite results; for the HQP also stacks solved with a fallback and
 stacks where a solver reused across the run differs from a fresh one (above 1e-9 or status).
 """
@@ -33,6 +33,7 @@ def run(count: int, seed: int) -> dict[str, dict[str, object]]:
     solvers = {"recursive": RecursiveSolver(), "hqp": HQPSolver()}
     figures: dict[str, dict[str, object]] = {}
     times: dict[str, list[float]] = {name: [] for name in solvers}
+    cpu: dict[str, list[float]] = {name: [] for name in solvers}  # less sensitive to load
     status: dict[str, collections.Counter[str]] = {n: collections.Counter() for n in solvers}
     moderate_status: dict[str, collections.Counter[str]] = {
         n: collections.Counter() for n in solvers
@@ -47,13 +48,14 @@ def run(count: int, seed: int) -> dict[str, dict[str, object]]:
         feasible += stack.first_feasible
         moderate += stack.moderate
         for name, solver in solvers.items():
-            started = time.perf_counter()
+            started, started_cpu = time.perf_counter(), time.process_time()
             try:
                 result = solver.solve(stack.levels)
             except Exception as error:  # counted, never expected
                 status[name][f"exception {type(error).__name__}"] += 1
                 continue
             times[name].append(time.perf_counter() - started)
+            cpu[name].append(time.process_time() - started_cpu)
             status[name][result.status] += 1
             if stack.moderate:
                 moderate_status[name][result.status] += 1
@@ -69,6 +71,7 @@ def run(count: int, seed: int) -> dict[str, dict[str, object]]:
                 history[1] += fresh.status != result.status
     for name in solvers:
         values = np.array(times[name]) * 1e3
+        cpu_values = np.array(cpu[name]) * 1e3
         figures[name] = {
             "status": dict(sorted(status[name].items())),
             "status (moderate)": dict(sorted(moderate_status[name].items())),
@@ -76,6 +79,11 @@ def run(count: int, seed: int) -> dict[str, dict[str, object]]:
                 f"{np.median(values):.2f} / {np.percentile(values, 99):.2f} / {values.max():.2f}"
             ),
             "solves over 5 ms": int(np.count_nonzero(values > SLOW * 1e3)),
+            "CPU median / p99 / max [ms]": (
+                f"{np.median(cpu_values):.2f} / {np.percentile(cpu_values, 99):.2f} / "
+                f"{cpu_values.max():.2f}"
+            ),
+            "CPU over 5 ms": int(np.count_nonzero(cpu_values > SLOW * 1e3)),
             "feasible first level violated (all / moderate)": tuple(violated[name]),
             "non-finite": nonfinite[name],
         }
