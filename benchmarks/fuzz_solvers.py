@@ -4,10 +4,11 @@ Usage::
 
     python benchmarks/fuzz_solvers.py --count 10000 --seed 0
 
-Prints, per solver: status counts (all stacks, moderate ones), median / p99 / max solve time,
-solves over 5 ms (wall clock, and process CPU time, which a loaded machine disturbs less), feasible first levels violated (above 1e-6, absolute and relative; all and
-moderate stacks) and non-finite results; for the HQP also stacks solved with a fallback and
-stacks where a solver reused across the run differs from a fresh one (above 1e-9 or status).
+Prints, per solver: status counts (all stacks, moderate ones), median / p99 / max solve time
+and solves over 5 ms (wall clock, and process CPU time, which a loaded machine disturbs less),
+feasible first levels violated (above 1e-6, absolute and relative; all and moderate stacks)
+and non-finite results; for the HQP also stacks solved with a fallback and stacks where a
+solver reused across the run differs from a fresh one (above 1e-9 or status).
 """
 
 from __future__ import annotations
