@@ -1,7 +1,8 @@
 """HQP closed-form stages (KKT-certified active-set guesses) against the pure QP cascade.
 
-``HQPSolver(closed_form=True)`` (the default) solves a stage without ProxQP when a guessed
-active set gives a certified KKT point; ``closed_form=False`` solves every stage with ProxQP.
+``HQPSolver(closed_form=True)`` (the default) solves a stage without a QP when a guessed
+active set gives a certified KKT point; ``closed_form=False`` solves every stage with the QP
+backends (DAQP, then ProxQP).
 Both must give the same answer on random hierarchies whose inequalities bind (with and without
 damping, with rank-deficient rows), and agree with an independent qpsolvers backend. The
 counters in ``stage_counts`` show that the shortcuts do run on binding stages.
@@ -73,7 +74,7 @@ def test_shortcuts_equal_the_qp_cascade(seed: int, damping: float, rank_deficien
 
 @pytest.mark.parametrize("damping", [0.0, 0.1])
 def test_shortcuts_equal_the_qp_cascade_with_a_shared_solver(damping: float) -> None:
-    """Remembered active sets (the first guess of the next solve) never change an answer."""
+    """A solver shared over many stacks gives the answers of the pure QP cascade."""
     shared = HQPSolver(damping=damping)
     for seed in [*range(40), *range(20)]:
         levels = binding_stack(1000 + seed, rank_deficient=seed % 3 == 0)
