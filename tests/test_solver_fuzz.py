@@ -163,11 +163,15 @@ _SHARED = {"hqp": HQPSolver(), "recursive": RecursiveSolver()}
 @given(seed=SEEDS)
 @pytest.mark.parametrize("name", ["hqp", "recursive"])
 def test_a_reused_solver_equals_a_fresh_one(name: str, seed: int) -> None:
-    """The shared solver has solved every earlier example (of every test run so far)."""
+    """The shared solver has solved every earlier example (of every test run so far): the
+    same bits, or within 1e-9 for a stage solved by the ProxQP fallback."""
     stack = stack_from_seed(seed)
     note(describe(stack))
     fresh = (HQPSolver() if name == "hqp" else RecursiveSolver()).solve(stack.levels)
     reused = _SHARED[name].solve(stack.levels)
     assert reused.status == fresh.status
-    assert reused.dq.tobytes() == fresh.dq.tobytes()
-    np.testing.assert_array_equal(reused.residuals, fresh.residuals)
+    if name == "recursive" or not any("solved by proxsuite" in f for f in fresh.fallbacks):
+        assert reused.dq.tobytes() == fresh.dq.tobytes()
+        np.testing.assert_array_equal(reused.residuals, fresh.residuals)
+    else:  # a ProxQP fallback answer (its last bits follow memory layout)
+        np.testing.assert_allclose(reused.dq, fresh.dq, rtol=1e-9, atol=1e-9)
