@@ -1,7 +1,8 @@
 """HQP closed-form stages (KKT-certified active-set guesses) against the pure QP cascade.
 
-``HQPSolver(closed_form=True)`` (the default) solves a stage without ProxQP when a guessed
-active set gives a certified KKT point; ``closed_form=False`` solves every stage with ProxQP.
+``HQPSolver(closed_form=True)`` (the default) solves a stage without a QP when a guessed
+active set gives a certified KKT point; ``closed_form=False`` solves every stage with the QP
+backends (DAQP, then ProxQP).
 Both must give the same answer on random hierarchies whose inequalities bind (with and without
 damping, with rank-deficient rows), and agree with an independent qpsolvers backend. The
 counters in ``stage_counts`` show that the shortcuts do run on binding stages.
@@ -73,7 +74,7 @@ def test_shortcuts_equal_the_qp_cascade(seed: int, damping: float, rank_deficien
 
 @pytest.mark.parametrize("damping", [0.0, 0.1])
 def test_shortcuts_equal_the_qp_cascade_with_a_shared_solver(damping: float) -> None:
-    """Remembered active sets (the first guess of the next solve) never change an answer."""
+    """A solver shared over many stacks gives the answers of the pure QP cascade."""
     shared = HQPSolver(damping=damping)
     for seed in [*range(40), *range(20)]:
         levels = binding_stack(1000 + seed, rank_deficient=seed % 3 == 0)
@@ -120,16 +121,51 @@ def test_binding_box_is_solved_in_closed_form(seed: int) -> None:
 
 
 @pytest.mark.parametrize("seed", [1, 2, 7])
-def test_qp_active_set_is_the_next_solves_first_guess(seed: int) -> None:
-    """Stages whose guesses run out go to ProxQP; its active set certifies the same stage next
-    time (what a control loop sees: slowly changing stacks)."""
+def test_a_second_solve_repeats_the_first_bit_for_bit(seed: int) -> None:
+    """Nothing is remembered between solves: the same stages are taken the same way and give
+    the same bits (what a control loop needs for reproducible runs)."""
     levels = box_and_task(seed)
     solver = HQPSolver()
     first = solver.solve(levels)
-    assert solver.stage_counts["qp"] == 1  # 4-8 binding rows: not found from scratch
+    counts = dict(solver.stage_counts)
+    solver.solve(binding_stack(seed))  # something else in between
+    between = dict(solver.stage_counts)
     second = solver.solve(levels)
-    assert solver.stage_counts["qp"] == 1 and solver.stage_counts["active_set"] == 1
-    assert_same(second.dq, first.dq, "remembered")
+    for key, value in solver.stage_counts.items():
+        assert value - between[key] == counts[key], key
+    assert second.dq.tobytes() == first.dq.tobytes()
+    assert second.iterations == first.iterations
+
+
+def test_qp_answers_are_polished_in_closed_form() -> None:
+    """A stage the guesses cannot certify goes to DAQP (bit-reproducible); when DAQP breaks
+    down and ProxQP answers, its active set is certified in closed form, so the answer does not
+    carry ProxQP's last bits."""
+    from tpqp.solvers.backends import QPOutcome
+    from tpqp.solvers.backends import daqp as daqp_backend
+
+    def broken(problem, settings):  # type: ignore[no-untyped-def]
+        n_var, n_in = problem.H.shape[0], problem.C.shape[0]
+        return QPOutcome(np.zeros(n_var), np.zeros(n_in), 1, False, "exitflag -4")
+
+    polished = fallbacks = 0
+    original = daqp_backend.solve
+    daqp_backend.solve = broken
+    try:
+        for seed in range(40):
+            levels = binding_stack(2000 + seed)
+            solver = HQPSolver()
+            result = solver.solve(levels)
+            assert result.success, result.message
+            polished += solver.stage_counts["polished"]
+            fallbacks += len(result.fallbacks)
+            assert all("solved by proxsuite" in entry for entry in result.fallbacks)
+            assert solver.stage_counts["polished"] <= solver.stage_counts["qp"]
+            expected = HQPSolver(closed_form=False).solve(levels)
+            assert_same(result.dq, expected.dq, f"seed {seed}")
+    finally:
+        daqp_backend.solve = original
+    assert polished > 0 and fallbacks > 0
 
 
 def test_violated_feasible_set_level_is_solved_in_closed_form() -> None:
