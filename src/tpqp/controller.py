@@ -4,22 +4,27 @@ The hierarchy (highest priority first; :data:`DEFAULT_LEVELS`):
 
 0. ``limits``: velocity limits (box rows on every dof) and joint limits (set-based).
 1. ``obstacles``: obstacle avoidance of the active mode (eqs. 6-12). Two tasks live here,
-   ``obstacles_mode1`` (mode-1 spheres against the depth-11 cells of the whole map) and
-   ``obstacles_mode2`` (mode-2 spheres against the depth-14 cells within
-   ``intervention_radius`` of the intervention waypoint); the mode switch enables one and
-   disables the other, as the paper switches tasks in the hierarchy.
+   ``obstacles_mode1`` (mode-1 spheres against the coarse cells of the whole map, 0.96 m on
+   the paper's 0.03 m map: depth 11) and ``obstacles_mode2`` (mode-2 spheres against the fine
+   cells, 0.12 m: depth 14, within ``intervention_radius`` of the intervention waypoint); the
+   depths follow from the map's resolution (:func:`tpqp.octree.mode_depths`). The mode switch
+   enables one and disables the other, as the paper switches tasks in the hierarchy.
 2. ``random_noise``: the escape task (eqs. 13-15), enabled only while the robot is trapped.
 3. ``pose``: the 6-D pose of the tracking frame (the tool).
 4. ``posture``: the arm posture (lowest priority: uses what redundancy is left).
 
 Intended contact: in mode 2 the jaw beyond ``end_effector`` is outside the safety spheres (so
-the tool can reach the handle), and the depth-14 cells whose centre lies in the valve's
-``handle_region`` (a ball around the handle, ``BopLayout.handle_region``) are removed from the
+the tool can reach the handle), and the mode-2 cells whose centre lies in the valve's
+``handle_region`` (a ball around the handle, ``BopLayout.handle_region``, or the
+``handle_radius`` ball of a valve the mission declares) are removed from the
 mode-2 obstacles of a mission that turns that valve. The same ball is left out of the true
 clearance that judges the run (``tpqp.simulate``): touching the handle is the job, not a
 collision. The ball (radius about 0.15 m around the middle of the stem) also takes in the
 patch of panel face around the stem base, about 0.13 m across; the rest of the panel, the other
 valves and the beams stay obstacles.
+
+The base's position limits (the ``limits`` level) are a workspace box around the map
+(:func:`workspace_box`): the map's bounds grown by a margin, wherever the map lies.
 
 The controller owns no time: :meth:`Controller.step` maps a state and a reference pose to a
 command; the mission loop (:mod:`tpqp.simulate`) advances time and switches modes.
@@ -36,8 +41,8 @@ import pinocchio as pin
 from tpqp.errors import TpqpError
 from tpqp.levels import Level
 from tpqp.obstacles import ObstacleSet, ProximityQuery
-from tpqp.octree import OctreeMap
-from tpqp.robot import Robot, RobotState
+from tpqp.octree import OctreeMap, mode_depths
+from tpqp.robot import Robot, RobotState, WorkspaceBox
 from tpqp.solvers import RecursiveSolver, Solver, SolveResult
 from tpqp.spheres import SphereSet
 from tpqp.stack import CompiledStack, TaskStack
@@ -53,8 +58,28 @@ from tpqp.tasks import (
 
 DEFAULT_LEVELS = ("limits", "obstacles", "random_noise", "pose", "posture")
 
-# Mode-1 cells are read at depth 11, mode-2 cells at depth 14 (the paper, section II).
-MODE_DEPTH = {1: 11, 2: 14}
+
+def workspace_box(
+    bounds: tuple[np.ndarray, np.ndarray], margin: float, yaw: tuple[float, float] | None = None
+) -> WorkspaceBox:
+    """The base's workspace box: the map's bounds grown by ``margin`` on every side.
+
+    Args:
+        bounds: (min corner, max corner) of the map [m] (:attr:`OctreeMap.bounds`).
+        margin: [m], > 0.
+        yaw: yaw range [rad] (default: that of :class:`WorkspaceBox`).
+
+    Raises:
+        TpqpError: a non-positive or non-finite margin, or non-finite bounds.
+    """
+    if not (np.isfinite(margin) and margin > 0):
+        raise TpqpError(f"workspace margin must be a positive number of metres, got {margin!r}")
+    lower = np.asarray(bounds[0], dtype=float) - margin
+    upper = np.asarray(bounds[1], dtype=float) + margin
+    if lower.shape != (3,) or upper.shape != (3,) or not np.all(np.isfinite([lower, upper])):
+        raise TpqpError(f"workspace box needs finite (3,) bounds, got {bounds!r}")
+    box = WorkspaceBox(lower=tuple(lower.tolist()), upper=tuple(upper.tolist()))  # type: ignore[arg-type]
+    return box if yaw is None else WorkspaceBox(box.lower, box.upper, yaw)
 
 
 @dataclass(frozen=True)
@@ -160,24 +185,27 @@ def mode_obstacles(
     center: np.ndarray | None = None,
     radius: float | None = None,
     exclude: list[tuple[np.ndarray, float]] | None = None,
+    depth: int | None = None,
 ) -> ModeObstacles:
     """Build the obstacle set and proximity query of one mode.
 
     Args:
         robot: the robot (its sphere set of ``mode``).
         octree: the scene map.
-        mode: 1 (whole map at depth 11) or 2 (depth 14 within ``radius`` of ``center``).
+        mode: 1 (whole map, coarse cells) or 2 (fine cells within ``radius`` of ``center``).
         settings: activation distance and pairs per sphere.
         center, radius: the mode-2 region (ignored for mode 1).
         exclude: balls ``(center, radius)``; cells whose centre lies inside one are removed
             (intended contact: the valve handle the tool grasps).
+        depth: octree depth of the cells; default ``mode_depths(octree.resolution)[mode]``.
     """
+    level = mode_depths(octree.resolution)[mode] if depth is None else depth
     if mode == 1:
-        cells = octree.cells(MODE_DEPTH[1])
+        cells = octree.cells(level)
     else:
         if center is None or radius is None:
             raise TpqpError("mode 2 needs the intervention waypoint and radius")
-        cells = octree.cells(MODE_DEPTH[2], center=center, radius=radius)
+        cells = octree.cells(level, center=center, radius=radius)
     obstacles = ObstacleSet.from_cells(cells, kind=settings.obstacle_model)
     if exclude:
         keep = np.ones(len(obstacles.centers), dtype=bool)

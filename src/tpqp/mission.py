@@ -3,7 +3,14 @@
 A mission is a YAML file (or a bundled one addressed by name, see :func:`bundled_missions`)::
 
     name: bop
-    scene: bop                      # a registered scene (tpqp.scenes.SCENES)
+    scene: bop                      # a registered scene (tpqp.scenes.SCENES), or the path of an
+                                    # OctoMap .bt file (relative to this file, or absolute)
+    valves:                         # optional: intended contacts, for maps without a layout
+      valve_a: {position: [x, y, z], handle_radius: 0.15}   # [m] ball around the handle
+    mode_cell_size: [0.96, 0.12]    # optional [m]: obstacle cell sides of modes 1 and 2; the
+                                    # octree depths whose cells are nearest (the default)
+    workspace_margin: 8.0           # optional [m]: the base's workspace box is the map's
+                                    # bounds grown by this margin (default 8 m)
     control_period: 0.1             # [s] the vehicle controller runs at 10 Hz
     frame: tool                     # robot frame that tracks the waypoints
     start: [x, y, z, yaw, j1, j2, j3, j4]
@@ -21,6 +28,9 @@ A mission is a YAML file (or a bundled one addressed by name, see :func:`bundled
         position: [...]
         quaternion: [...]
         action: {turn_valve: {angle_deg: 90, valve: valve2}}
+
+A ``turn_valve`` names a valve of ``valves`` or, when the mission declares none of that name,
+one of the scene's own (the ``bop`` panel's ``valve1`` .. ``valve4``).
 
 Every field is validated on load; an error names the field (``waypoints[3].quaternion``) and
 what is wrong with it. Checks that need the scene (a waypoint inside an obstacle) are done by
@@ -51,6 +61,8 @@ DEFAULT_TOLERANCES: dict[str, dict[str, float]] = {
     "intervention": {"position_tolerance": 0.01, "angle_tolerance_deg": 1.0, "timeout": 90.0},
 }
 QUATERNION_TOLERANCE = 1e-6
+DEFAULT_HANDLE_RADIUS = 0.15  # [m] radius of a declared valve's intended-contact ball
+DEFAULT_WORKSPACE_MARGIN = 8.0  # [m] the base's workspace box: the map's bounds grown by this
 DEFAULT_SPEED = 0.25  # [m/s] reference speed along a leg
 DEFAULT_ANGULAR_SPEED = 0.25  # [rad/s] reference rotation speed along a leg
 
@@ -68,6 +80,27 @@ class TurnValve:
     angle: float
     valve: str
     angular_speed: float = 0.2
+
+
+@dataclass(frozen=True)
+class Valve:
+    """A valve declared by the mission: an intended contact of the tool.
+
+    Attributes:
+        name: the name ``turn_valve`` refers to.
+        position: centre of the handle [m], NED world, shape (3,).
+        handle_radius: cells centred within this distance of ``position`` are the handle: they
+            are removed from the mode-2 obstacles and from the clearance judge [m].
+    """
+
+    name: str
+    position: np.ndarray
+    handle_radius: float = DEFAULT_HANDLE_RADIUS
+
+    @property
+    def region(self) -> tuple[np.ndarray, float]:
+        """The intended-contact ball (centre, radius)."""
+        return self.position, self.handle_radius
 
 
 @dataclass(frozen=True)
@@ -118,6 +151,10 @@ class Mission:
         intervention_radius: mode-2 obstacles are the depth-14 cells within this radius of the
             intervention waypoint [m] (the paper: 2 m).
         source: file the mission was read from, if any.
+        valves: valves declared by the mission, by name (intended contacts).
+        mode_cell_size: obstacle cell sides (mode 1, mode 2) [m]; None: the paper's 0.96 m and
+            0.12 m (:func:`tpqp.octree.mode_depths`).
+        workspace_margin: margin around the map's bounds of the base's workspace box [m].
     """
 
     name: str
@@ -128,6 +165,14 @@ class Mission:
     frame: str = "tool"
     intervention_radius: float = 2.0
     source: Path | None = field(default=None, compare=False)
+    valves: Mapping[str, Valve] = field(default_factory=dict)
+    mode_cell_size: tuple[float, float] | None = None
+    workspace_margin: float = DEFAULT_WORKSPACE_MARGIN
+
+    @property
+    def scene_dir(self) -> Path | None:
+        """Folder a relative ``scene`` path is read from: the mission file's folder."""
+        return None if self.source is None else self.source.parent
 
     @property
     def intervention_center(self) -> np.ndarray | None:
@@ -249,6 +294,43 @@ def _parse_waypoint(raw: Any, index: int, defaults: Mapping[str, Mapping[str, fl
     )
 
 
+def _parse_valves(raw: Any) -> dict[str, Valve]:
+    if raw is None:
+        return {}
+    if not isinstance(raw, Mapping):
+        raise MissionError(
+            "valves: expected a mapping NAME: {position: [x, y, z], handle_radius: r}"
+        )
+    valves = {}
+    for name, params in raw.items():
+        where = f"valves.{name}"
+        if not isinstance(name, str) or not name:
+            raise MissionError(f"valves: valve names must be non-empty strings, got {name!r}")
+        if not isinstance(params, Mapping):
+            raise MissionError(f"{where}: expected a mapping with position and handle_radius")
+        _check_keys(params, {"position", "handle_radius"}, where)
+        valves[name] = Valve(
+            name=name,
+            position=_vector(_require(params, "position", where), 3, f"{where}.position"),
+            handle_radius=_positive(
+                params.get("handle_radius", DEFAULT_HANDLE_RADIUS), f"{where}.handle_radius"
+            ),
+        )
+    return valves
+
+
+def _parse_cell_sizes(raw: Any) -> tuple[float, float] | None:
+    if raw is None:
+        return None
+    if isinstance(raw, (str, bytes)) or not isinstance(raw, Sequence) or len(raw) != 2:
+        raise MissionError(
+            f"mode_cell_size: expected two sizes [mode 1, mode 2] in metres, got {raw!r}"
+        )
+    first = _positive(raw[0], "mode_cell_size[0]")
+    second = _positive(raw[1], "mode_cell_size[1]")
+    return first, second
+
+
 def mission_from_dict(data: Any, source: Path | None = None, nq: int = 8) -> Mission:
     """Validate a parsed mission document.
 
@@ -274,11 +356,14 @@ def mission_from_dict(data: Any, source: Path | None = None, nq: int = 8) -> Mis
             "defaults",
             "intervention_radius",
             "description",
+            "valves",
+            "mode_cell_size",
+            "workspace_margin",
         }
         _check_keys(data, allowed, "mission")
         scene = _require(data, "scene", "mission")
-        if not isinstance(scene, str):
-            raise MissionError(f"scene: expected a scene name, got {scene!r}")
+        if not isinstance(scene, str) or not scene.strip():
+            raise MissionError(f"scene: expected a scene name or a .bt file path, got {scene!r}")
         defaults = data.get("defaults", {}) or {}
         if not isinstance(defaults, Mapping) or set(defaults) - set(KINDS):
             raise MissionError(f"defaults: expected a mapping with keys among {list(KINDS)}")
@@ -310,6 +395,11 @@ def mission_from_dict(data: Any, source: Path | None = None, nq: int = 8) -> Mis
                 data.get("intervention_radius", 2.0), "intervention_radius"
             ),
             source=source,
+            valves=_parse_valves(data.get("valves")),
+            mode_cell_size=_parse_cell_sizes(data.get("mode_cell_size")),
+            workspace_margin=_positive(
+                data.get("workspace_margin", DEFAULT_WORKSPACE_MARGIN), "workspace_margin"
+            ),
         )
     except MissionError as exc:
         if origin:
@@ -341,15 +431,27 @@ def mission_to_dict(mission: Mission) -> dict[str, Any]:
                 }
             }
         waypoints.append(entry)
-    return {
+    document: dict[str, Any] = {
         "name": mission.name,
         "scene": mission.scene,
         "control_period": mission.control_period,
         "frame": mission.frame,
         "intervention_radius": mission.intervention_radius,
-        "start": [float(v) for v in mission.start],
-        "waypoints": waypoints,
+        "workspace_margin": mission.workspace_margin,
     }
+    if mission.valves:
+        document["valves"] = {
+            name: {
+                "position": [float(v) for v in valve.position],
+                "handle_radius": valve.handle_radius,
+            }
+            for name, valve in mission.valves.items()
+        }
+    if mission.mode_cell_size is not None:
+        document["mode_cell_size"] = [float(v) for v in mission.mode_cell_size]
+    document["start"] = [float(v) for v in mission.start]
+    document["waypoints"] = waypoints
+    return document
 
 
 def bundled_missions() -> dict[str, Path]:

@@ -454,6 +454,9 @@ class Clearance(NamedTuple):
         point_on_map: (3,) closest point on the closest cell (NaN when not ``in_range``).
         cell_center: (3,) centre of the closest cell (NaN when not ``in_range``).
         in_range: True when ``distance`` is exact (<= max_distance).
+        lower_bound: a lower bound of the true clearance [m]: ``distance`` when ``in_range``,
+            else the larger of ``max_distance`` and the nearest-cell bound (nearest cell
+            centre to each geometry's bounding sphere, minus the cell half diagonal).
     """
 
     distance: float
@@ -462,6 +465,7 @@ class Clearance(NamedTuple):
     point_on_map: FloatArray
     cell_center: FloatArray
     in_range: bool
+    lower_bound: float = math.nan
 
 
 Placement = tuple[str, coal.CollisionGeometry, "pin.SE3 | coal.Transform3s"]
@@ -575,6 +579,7 @@ class ClearanceQuery:
             raise ObstacleError(f"clearance max_distance must be >= 0, got {max_distance}")
         balls = _exclusion_balls(exclude)
         best = _NearestCell(max_distance)
+        nearest_bound = math.inf
         placed: list[tuple[str, coal.CollisionGeometry, FloatArray, FloatArray, FloatArray, float]]
         placed = []
         for name, geometry, placement in placements:
@@ -582,32 +587,32 @@ class ClearanceQuery:
             local_center, bounding_radius = _bounding_sphere(geometry)
             world_center = rotation @ local_center + translation
             placed.append((name, geometry, rotation, translation, world_center, bounding_radius))
-        if placed and max_distance <= _LARGE_SEARCH:
+        if placed:
             # One nearest-cell call for every geometry gives each a lower bound (nearest cell
             # centre minus bounding radius and cell half diagonal); geometries are measured
             # from the most threatened on, so the best distance found early shrinks the
-            # search balls of the others, and those whose bound exceeds it are skipped.
+            # search balls of the others, and those whose bound exceeds it are skipped. When
+            # every bound exceeds the cap, this one call is the whole query.
             centers = np.array([entry[4] for entry in placed])
             radii = np.array([entry[5] for entry in placed])
             reach = float(radii.max()) + max_distance + self._half_diagonal
             # beyond ``reach`` no cell matters: the tree stops there (inf = none)
             nearest, _ = self._tree.query(centers, k=1, distance_upper_bound=reach)
             lower = np.asarray(nearest) - radii - self._half_diagonal
+            nearest_bound = float(lower.min())
             order: list[int] = np.argsort(lower, kind="stable").tolist()
             for index in order:
                 if lower[index] > best.bound:
                     break
                 name, geometry, rotation, translation, center, radius = placed[index]
                 self._measure(name, geometry, rotation, translation, center, radius, best, balls)
-        else:
-            for name, geometry, rotation, translation, center, radius in placed:
-                self._measure(name, geometry, rotation, translation, center, radius, best, balls)
         if best.name is None or best.distance > max_distance:
             nan = np.full(3, np.nan)
-            return Clearance(float(max_distance), None, nan, nan.copy(), nan.copy(), False)
+            bound = max(float(max_distance), nearest_bound)
+            return Clearance(float(max_distance), None, nan, nan.copy(), nan.copy(), False, bound)
         return Clearance(
             best.distance, best.name, best.point_on_geometry, best.point_on_map,
-            best.cell_center, True,
+            best.cell_center, True, best.distance,
         )  # fmt: skip
 
     def _measure(
@@ -624,22 +629,20 @@ class ClearanceQuery:
         """Lower ``best`` with the exact distance of one geometry if it is smaller."""
         if best.bound > _LARGE_SEARCH:  # tighten a loose cap with the nearest few cells first
             _, nearest = self._tree.query(world_center, k=min(16, len(self._centers)))
-            nearest_centers = self._centers[np.atleast_1d(nearest)]
-            upper = _point_signed_distance(geometry, (nearest_centers - translation) @ rotation)
-            if upper is not None:
-                best.bound = min(best.bound, float(upper.min()))
+            nearest_centers = _outside_balls(self._centers[np.atleast_1d(nearest)], balls)
+            if nearest_centers.shape[0]:
+                upper = _point_signed_distance(
+                    geometry, (nearest_centers - translation) @ rotation
+                )
+                if upper is not None:
+                    best.bound = min(best.bound, float(upper.min()))
         search = bounding_radius + best.bound + self._half_diagonal
         candidates = np.asarray(self._tree.query_ball_point(world_center, search), dtype=np.intp)
         if candidates.size == 0:
             return
-        cell_centers = self._centers[candidates]
-        ball_centers, ball_radii = balls
-        if ball_radii.size:
-            offsets = cell_centers[:, None, :] - ball_centers[None, :, :]
-            excluded = np.any(np.einsum("ijk,ijk->ij", offsets, offsets) <= ball_radii**2, axis=1)
-            cell_centers = cell_centers[~excluded]
-            if cell_centers.shape[0] == 0:
-                return
+        cell_centers = _outside_balls(self._centers[candidates], balls)
+        if cell_centers.shape[0] == 0:
+            return
         point_distance = _point_signed_distance(geometry, (cell_centers - translation) @ rotation)
         if point_distance is None:
             gap = np.linalg.norm(cell_centers - world_center, axis=1) - bounding_radius
@@ -668,6 +671,16 @@ class ClearanceQuery:
                 best.point_on_geometry = np.array(result.getNearestPoint1(), dtype=np.float64)
                 best.point_on_map = np.array(result.getNearestPoint2(), dtype=np.float64)
                 best.cell_center = cell_centers[row].copy()
+
+
+def _outside_balls(points: FloatArray, balls: tuple[FloatArray, FloatArray]) -> FloatArray:
+    """The points (cell centres) that lie in none of the exclusion balls."""
+    ball_centers, ball_radii = balls
+    if ball_radii.size == 0:
+        return points
+    offsets = points[:, None, :] - ball_centers[None, :, :]
+    excluded = np.any(np.einsum("ijk,ijk->ij", offsets, offsets) <= ball_radii**2, axis=1)
+    return points[~excluded]
 
 
 def _exclusion_balls(

@@ -68,6 +68,50 @@ def _check_depth(depth: int) -> int:
     return int(depth)
 
 
+MODE_CELL_SIZES = (0.96, 0.12)
+"""[m] Obstacle cell sides the paper reads its 0.03 m map at: mode 1 (navigation,
+inspection) 0.96 m, mode 2 (intervention) 0.12 m."""
+
+
+def depth_for_cell_size(resolution: float, cell_size: float) -> int:
+    """The octree depth whose cells are nearest to ``cell_size`` (ratio, not difference).
+
+    Depth :math:`d` has cells of side :math:`r\,2^{16-d}`; the depth chosen minimises
+    :math:`|\log(r\,2^{16-d} / s)|`, ties going to the finer depth, clipped to 1..16.
+
+    Raises:
+        DepthError: ``resolution`` or ``cell_size`` not a positive finite number.
+    """
+    for name, value in (("resolution", resolution), ("cell size", cell_size)):
+        if not (isinstance(value, (int, float, np.floating)) and np.isfinite(value) and value > 0):
+            raise DepthError(f"{name} must be a positive finite number, got {value!r}")
+    exact = TREE_DEPTH - float(np.log2(float(cell_size) / float(resolution)))
+    # round half up: a tie between two depths goes to the deeper (finer) one
+    return int(min(TREE_DEPTH, max(1, np.floor(exact + 0.5))))
+
+
+def mode_depths(
+    resolution: float, cell_sizes: tuple[float, float] | None = None
+) -> dict[int, int]:
+    """Depths of the mode-1 and mode-2 obstacle cells of a map of this ``resolution``.
+
+    The single place where the depths are decided: the controller, the replay and the report
+    all call it. At 0.03 m (the paper's maps) the defaults give depths 11 (0.96 m) and
+    14 (0.12 m); at 0.1 m, 13 (0.8 m) and 16 (0.1 m).
+
+    Args:
+        resolution: leaf size of the map [m].
+        cell_sizes: wanted cell sides (mode 1, mode 2) [m]; default :data:`MODE_CELL_SIZES`.
+
+    Raises:
+        DepthError: a non-positive resolution or cell size, or not two sizes.
+    """
+    sizes = MODE_CELL_SIZES if cell_sizes is None else tuple(cell_sizes)
+    if len(sizes) != 2:
+        raise DepthError(f"mode cell sizes must be two numbers (mode 1, mode 2), got {sizes!r}")
+    return {mode: depth_for_cell_size(resolution, size) for mode, size in zip((1, 2), sizes)}
+
+
 def _pack(indices: IntArray) -> IntArray:
     """Pack (n, 3) per-axis node indices (< 2**16 each) into one int64 per node."""
     return (indices[:, 0] << 32) | (indices[:, 1] << 16) | indices[:, 2]

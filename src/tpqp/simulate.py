@@ -10,8 +10,17 @@ Each tick of ``control_period`` seconds (default 0.1 s: the GIRONA 500's own con
    detector of the random-noise task,
 4. compiles the hierarchy and solves it (:class:`tpqp.controller.Controller`),
 5. logs everything, including the true clearance of the URDF collision geometry against the
-   full-resolution map (not only the spheres),
+   full-resolution map (not only the spheres): exact within :data:`CLEARANCE_EXACT_BAND`,
+   a cheap nearest-cell lower bound beyond it (``clearance_exact`` False); after the run the
+   steps that may hold the minimum are measured exactly, so that ``min_clearance_m`` is exact
+   wherever it is below the cap (:data:`DEFAULT_CLEARANCE_CAP`, 2 m),
 6. integrates ``q <- q (+) dq * dt`` with the state's ``integrate``.
+
+The scene is the mission's ``scene`` (a registered scene or an OctoMap ``.bt`` file, see
+:func:`tpqp.scenes.resolve_scene`) or the ``scene`` argument of :func:`simulate`. The base's
+workspace box is the map's bounds grown by the mission's ``workspace_margin``
+(:func:`tpqp.controller.workspace_box`); the obstacle depths follow from the map's resolution
+and the mission's ``mode_cell_size`` (:func:`tpqp.octree.mode_depths`).
 
 A waypoint is reached when its reference has arrived and the tracking frame is within the
 waypoint's position and angle tolerances; a ``turn_valve`` action then rotates the reference
@@ -41,18 +50,20 @@ from tpqp.controller import (
     StepOutput,
     mode_obstacles,
     pose_error,
+    workspace_box,
 )
 from tpqp.errors import MissionError, SceneError
 from tpqp.mission import Mission, Waypoint, load_mission, mission_to_dict
 from tpqp.obstacles import clearance
+from tpqp.octree import mode_depths
 from tpqp.quaternions import quaternion_to_rotation, rotation_to_quaternion
 from tpqp.reference import (
     Leg,
     angle_about_local_z,
     rotation_about_local_z,
 )
-from tpqp.robot import Robot, RobotState
-from tpqp.scenes import Scene, load_scene
+from tpqp.robot import Robot, RobotState, WorkspaceBox
+from tpqp.scenes import MapLayout, Scene, resolve_scene
 from tpqp.solvers import Solver, make_solver
 
 ProgressCallback = Callable[[float, int, int], None]
@@ -62,10 +73,44 @@ TRAP_LAG = 0.1
 fraction of the leg's ``max_lag``: the obstacles hold the robot back."""
 
 
+DEFAULT_CLEARANCE_CAP = 2.0
+"""[m] The run's minimum clearance is exact wherever it is below this; above it, the run only
+knows that it is above (``clearance_capped`` in the summary)."""
+
+CLEARANCE_EXACT_BAND = 0.5
+"""[m] Every step measures the clearance exactly up to this distance, in the control-step
+budget; beyond it the step logs a cheap lower bound, and the steps that may hold the run's
+minimum are measured exactly after the run (:meth:`_MissionLoop.refine_clearance`)."""
+
+
 @lru_cache(maxsize=1)
 def default_robot() -> Robot:
     """The GIRONA 500, built once per process."""
     return Robot.girona500()
+
+
+@lru_cache(maxsize=4)
+def robot_in_workspace(box: WorkspaceBox) -> Robot:
+    """The GIRONA 500 with its base limited to ``box`` (built once per box)."""
+    return Robot.girona500(workspace=box)
+
+
+def mission_scene(mission: Mission, scene: str | Path | None = None) -> Scene:
+    """The scene of a mission: ``scene`` if given (a name, or a path from the working
+    directory), else the mission's own ``scene`` (a path relative to the mission file).
+
+    Raises:
+        SceneError: an unknown scene name.
+        OctreeError: a map file that cannot be read or has no occupied cell (names the file).
+    """
+    if scene is not None:
+        return resolve_scene(scene)
+    return resolve_scene(mission.scene, mission.scene_dir)
+
+
+def mission_workspace(mission: Mission, scene: Scene) -> WorkspaceBox:
+    """The base's workspace box of a mission: the scene's bounds grown by its margin."""
+    return workspace_box(scene.bounds, mission.workspace_margin)
 
 
 @dataclass
@@ -85,7 +130,12 @@ class MissionRun:
         (out / "summary.json").write_text(json.dumps(self.summary, indent=2) + "\n")
         np.savez_compressed(out / "trajectory.npz", allow_pickle=False, **self.arrays)
         self.scene.octree.to_bt(out / "scene.bt")
-        if self.mission.source is not None:
+        if isinstance(self.scene.layout, MapLayout):
+            # a map read from a file: the saved mission reads the saved copy of the map
+            document = mission_to_dict(self.mission)
+            document["scene"] = "scene.bt"
+            (out / "mission.yaml").write_text(yaml.safe_dump(document, sort_keys=False))
+        elif self.mission.source is not None:
             shutil.copyfile(self.mission.source, out / "mission.yaml")
         else:
             document = mission_to_dict(self.mission)
@@ -102,10 +152,11 @@ def check_against_scene(mission: Mission, scene: Scene, robot: Robot) -> None:
     """Reject, before a run, what the mission file alone cannot show to be wrong.
 
     Raises:
-        MissionError: a waypoint inside or against an obstacle (outside the intended-contact
-            regions of the valves that the mission turns), an unknown valve, or a start
-            configuration in collision.
+        MissionError: a start or a waypoint outside the robot's workspace box, a waypoint
+            inside or against an obstacle (outside the intended-contact regions of the valves
+            that the mission turns), an unknown valve, or a start configuration in collision.
     """
+    check_workspace(mission, robot.workspace)
     contact = intended_contact(mission, scene)
     probe = coal.Sphere(WAYPOINT_PROBE_RADIUS)
     for index, waypoint in enumerate(mission.waypoints):
@@ -128,16 +179,50 @@ def check_against_scene(mission: Mission, scene: Scene, robot: Robot) -> None:
         )
 
 
+def check_workspace(mission: Mission, box: WorkspaceBox) -> None:
+    """Reject a start (base position) or a waypoint outside the base's workspace box.
+
+    Raises:
+        MissionError: naming the point, the box and the ``workspace_margin`` that sets it.
+    """
+    lower = np.asarray(box.lower, dtype=float)
+    upper = np.asarray(box.upper, dtype=float)
+    shown = f"[{lower.round(2).tolist()}, {upper.round(2).tolist()}]"
+    points = [("start", "base position", np.asarray(mission.start[:3], dtype=float))]
+    points += [
+        (f"waypoints[{i}] ({w.name})", "position", np.asarray(w.position, dtype=float))
+        for i, w in enumerate(mission.waypoints)
+    ]
+    for where, what, point in points:
+        if np.any(point < lower) or np.any(point > upper):
+            raise MissionError(
+                f"{where}: {what} {point.round(3).tolist()} lies outside the workspace box "
+                f"{shown} (the map's bounds grown by workspace_margin = "
+                f"{mission.workspace_margin} m); move it or raise workspace_margin"
+            )
+
+
 def intended_contact(mission: Mission, scene: Scene) -> list[tuple[np.ndarray, float]]:
-    """Balls around the valve handles the mission turns: the tool is meant to touch them."""
+    """Balls around the valve handles the mission turns: the tool is meant to touch them.
+
+    A valve the mission declares (``valves``) comes first; otherwise the scene's own.
+    """
     balls = []
     for index, waypoint in enumerate(mission.waypoints):
         if waypoint.action is None:
             continue
+        valve = mission.valves.get(waypoint.action.valve)
+        if valve is not None:
+            balls.append(valve.region)
+            continue
         try:
             balls.append(scene.handle_region(waypoint.action.valve))
         except SceneError as exc:
-            raise MissionError(f"waypoints[{index}].action.turn_valve.valve: {exc}") from None
+            declared = sorted(mission.valves)
+            hint = f"; the mission declares {declared}" if declared else ""
+            raise MissionError(
+                f"waypoints[{index}].action.turn_valve.valve: {exc}{hint}"
+            ) from None
     return balls
 
 
@@ -150,7 +235,8 @@ def build_controller(
 ) -> Controller:
     """The controller of a mission: both modes' obstacles and the default hierarchy."""
     contact = intended_contact(mission, scene)
-    modes = {1: mode_obstacles(robot, scene.octree, 1, settings)}
+    depths = mode_depths(scene.octree.resolution, mission.mode_cell_size)
+    modes = {1: mode_obstacles(robot, scene.octree, 1, settings, depth=depths[1])}
     center = mission.intervention_center
     if center is not None:
         modes[2] = mode_obstacles(
@@ -161,6 +247,7 @@ def build_controller(
             center=center,
             radius=mission.intervention_radius,
             exclude=contact,
+            depth=depths[2],
         )
     return Controller(
         robot, solver, modes, frame=mission.frame, q_posture=mission.start, settings=settings
@@ -213,7 +300,9 @@ class _MissionLoop:
         controller: Controller,
         other: Solver | None,
         progress: ProgressCallback | None,
+        clearance_cap: float = DEFAULT_CLEARANCE_CAP,
     ) -> None:
+        self.clearance_cap = float(clearance_cap)
         self.mission = mission
         self.scene = scene
         self.robot = robot
@@ -281,6 +370,38 @@ class _MissionLoop:
             if self.failure:
                 return
 
+    def refine_clearance(self) -> int:
+        """Make the run's minimum clearance exact wherever it is below the cap.
+
+        Each step measured the clearance exactly within :data:`CLEARANCE_EXACT_BAND` and logged
+        a lower bound beyond it. The steps whose bound is below both the cap and the smallest
+        exact value are measured again, exactly up to that value, in order of increasing bound
+        (which stops as soon as no bound is below the minimum found). Returns how many steps
+        were measured again.
+        """
+        rows = self.log.rows
+        values = np.asarray(rows["clearance"], dtype=float)
+        exact = np.asarray(rows["clearance_exact"], dtype=bool)
+        threshold = min(float(values[exact].min(initial=math.inf)), self.clearance_cap)
+        candidates = np.flatnonzero(~exact & (values < threshold))
+        remeasured = 0
+        for index in candidates[np.argsort(values[candidates], kind="stable")]:
+            if values[index] >= threshold:
+                break
+            placements = self.robot.state(rows["q"][index]).collision_placements()
+            measured = clearance(
+                self.scene.octree, placements, max_distance=threshold, exclude=self.contact
+            )
+            remeasured += 1
+            if measured.in_range:
+                values[index], exact[index] = measured.distance, True
+                threshold = min(threshold, measured.distance)
+            else:
+                values[index] = min(max(values[index], measured.lower_bound), self.clearance_cap)
+        rows["clearance"] = values.tolist()
+        rows["clearance_exact"] = exact.tolist()
+        return remeasured
+
     def _finish_waypoint(self, now: _WaypointProgress, state: RobotState) -> None:
         frame, waypoint, leg = self.mission.frame, now.waypoint, now.leg
         if now.turn_start_rotation is not None and not self.failure:
@@ -328,9 +449,13 @@ class _MissionLoop:
             active[level_index] = int(np.count_nonzero(report.active))
         sphere_active = {mode: np.zeros(count, dtype=bool) for mode, count in self.sphere_counts}
         sphere_active[controller.mode] = out.sphere_active
-        true_clearance = clearance(
-            self.scene.octree, state.collision_placements(), exclude=self.contact
-        ).distance
+        measured = clearance(
+            self.scene.octree,
+            state.collision_placements(),
+            max_distance=min(CLEARANCE_EXACT_BAND, self.clearance_cap),
+            exclude=self.contact,
+        )
+        logged = measured.distance if measured.in_range else measured.lower_bound
         self.log.add(
             t=t,
             q=np.array(state.q),
@@ -341,7 +466,8 @@ class _MissionLoop:
             target_position=ref_position,
             position_error=position_error,
             angle_error=angle_error,
-            clearance=true_clearance,
+            clearance=min(logged, self.clearance_cap),
+            clearance_exact=measured.in_range,
             level_residual=residual,
             level_rows=rows,
             level_active=active,
@@ -366,6 +492,8 @@ def simulate(
     compare: str | Solver | None = None,
     robot: Robot | None = None,
     progress: ProgressCallback | None = None,
+    scene: str | Path | None = None,
+    clearance_cap: float = DEFAULT_CLEARANCE_CAP,
 ) -> MissionRun:
     """Run a mission kinematically.
 
@@ -376,32 +504,44 @@ def simulate(
         random_noise: include the random-noise escape task.
         settings: controller gains and thresholds (defaults: :class:`ControllerSettings`).
         compare: another solver solved at every state of this run (``dq_other`` in the log).
-        robot: the robot (default: the GIRONA 500).
+        robot: the robot (default: the GIRONA 500 with its base in the mission's workspace
+            box, :func:`mission_workspace`; a robot given here keeps its own box).
         progress: called as ``progress(t, waypoint_index, waypoints_total)`` each step.
+        scene: overrides the mission's scene: a registered name or an OctoMap ``.bt`` path
+            (relative to the working directory).
+        clearance_cap: the true clearance is exact wherever it is below this [m] (>= 0).
+
+    Raises:
+        MissionError: the mission is invalid, or invalid in its scene (see
+            :func:`check_against_scene`), or ``clearance_cap`` is negative.
+        SceneError, OctreeError: the scene is unknown or its map file cannot be used.
 
     Returns:
         The run (summary and arrays); :meth:`MissionRun.write` saves it.
     """
     wall_start = time.perf_counter()
-    robot = robot or default_robot()
+    if not (math.isfinite(clearance_cap) and clearance_cap >= 0.0):
+        raise MissionError(f"clearance_cap must be a finite number >= 0 m, got {clearance_cap!r}")
     if not isinstance(mission, Mission):
-        mission = load_mission(mission, nq=robot.nq)
-    scene = load_scene(mission.scene)
-    check_against_scene(mission, scene, robot)
+        mission = load_mission(mission, nq=robot.nq if robot is not None else 8)
+    scene_obj = mission_scene(mission, scene)
+    robot = robot or robot_in_workspace(mission_workspace(mission, scene_obj))
+    check_against_scene(mission, scene_obj, robot)
     solver_obj = make_solver(solver) if isinstance(solver, str) else solver
     other = make_solver(compare) if isinstance(compare, str) else compare
     settings = replace(
         settings or ControllerSettings(), noise_seed=int(seed), random_noise=bool(random_noise)
     )
-    controller = build_controller(mission, scene, robot, solver_obj, settings)
-    loop = _MissionLoop(mission, scene, robot, controller, other, progress)
+    controller = build_controller(mission, scene_obj, robot, solver_obj, settings)
+    loop = _MissionLoop(mission, scene_obj, robot, controller, other, progress, clearance_cap)
     loop.run()
+    loop.refine_clearance()
     arrays = loop.log.arrays()
     arrays["level_names"] = np.array(controller.level_names)
     summary = _summary(loop, solver_obj, seed, random_noise, time.perf_counter() - wall_start)
     if other is not None:
         summary["compare_solver"] = other.name
-    return MissionRun(mission, scene, summary, arrays, controller.level_names)
+    return MissionRun(mission, scene_obj, summary, arrays, controller.level_names)
 
 
 def _phases(state: RobotState, frame: str, waypoint: Waypoint) -> list[Leg]:
@@ -437,12 +577,14 @@ def _summary(
     mission, controller = loop.mission, loop.controller
     arrays = loop.log.rows
     clearance_values = np.asarray(arrays["clearance"])
+    exact = np.asarray(arrays["clearance_exact"], dtype=bool)
+    depths = mode_depths(loop.scene.octree.resolution, mission.mode_cell_size)
     solver_ms = 1e3 * np.asarray(arrays["solver_time"])
     dq = np.asarray(arrays["dq"])
     reached = sum(1 for w in loop.waypoint_results if w["reached"])
     return {
         "mission": mission.name,
-        "scene": mission.scene,
+        "scene": loop.scene.name,
         "solver": solver.name,
         "seed": int(seed),
         "random_noise": bool(random_noise),
@@ -452,12 +594,19 @@ def _summary(
         "failure": loop.failure or None,
         "collisions": int(np.count_nonzero(clearance_values < 0.0)),
         "min_clearance_m": float(np.min(clearance_values)),
+        "clearance_cap_m": loop.clearance_cap,
+        "clearance_capped": bool(not np.any(exact)),
         "steps": len(arrays["t"]),
         "sim_time_s": float(arrays["t"][-1]),
         "wall_s": float(wall_s),
         "control_period_s": mission.control_period,
         "valve_turned_deg": loop.valve_turned_deg,
         "level_names": list(controller.level_names),
+        "map_resolution_m": loop.scene.octree.resolution,
+        "mode_cell_size_m": {
+            str(mode): loop.scene.octree.cell_size(depth) for mode, depth in depths.items()
+        },
+        "mode_depths": {str(mode): depth for mode, depth in depths.items()},
         "obstacle_cells": {
             str(mode): int(len(data.obstacles.centers)) for mode, data in controller.modes.items()
         },

@@ -7,12 +7,18 @@
 
 :func:`get_scene` builds a scene by name; :data:`SCENES` lists them. Structures are generated
 once per process (``functools.lru_cache``).
+
+Any OctoMap binary file is a scene too: :func:`scene_from_file` reads one (its layout is a
+:class:`MapLayout`, the map's bounds; valves come from the mission), and :func:`resolve_scene`
+takes what a mission's ``scene`` field holds, a registered name or a ``.bt`` path.
 """
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import numpy.typing as npt
@@ -25,6 +31,7 @@ from tpqp.scenes.trap import TrapLayout, trap_layout, trap_structure
 __all__ = [
     "SCENES",
     "BopLayout",
+    "MapLayout",
     "Scene",
     "SceneSpec",
     "TrapLayout",
@@ -32,12 +39,27 @@ __all__ = [
     "bop_structure",
     "get_scene",
     "load_scene",
+    "resolve_scene",
+    "scene_from_file",
     "trap_layout",
     "trap_structure",
 ]
 
-Layout = BopLayout | TrapLayout
 FloatArray = npt.NDArray[np.float64]
+
+
+@dataclass(frozen=True, eq=False)
+class MapLayout:
+    """Layout of a scene read from a file: only what the map itself tells.
+
+    Attributes:
+        bounds: (min corner, max corner) of the occupied cells [m].
+    """
+
+    bounds: tuple[FloatArray, FloatArray]
+
+
+Layout = BopLayout | TrapLayout | MapLayout
 
 
 @dataclass(frozen=True)
@@ -57,6 +79,11 @@ class Scene:
     name: str
     octree: OctreeMap
     layout: Layout
+
+    @property
+    def bounds(self) -> tuple[FloatArray, FloatArray]:
+        """(min corner, max corner) of the map's occupied cells [m] (:attr:`OctreeMap.bounds`)."""
+        return self.octree.bounds
 
     def handle_region(self, valve: str) -> tuple[FloatArray, float]:
         """Ball (centre, radius) around a valve handle (see :meth:`BopLayout.handle_region`).
@@ -129,3 +156,54 @@ def get_scene(name: str) -> Scene:
 
 load_scene = get_scene
 """Alias of :func:`get_scene`."""
+
+
+def scene_from_file(path: str | Path) -> Scene:
+    """A scene from an OctoMap binary file (``.bt``); read once per file version.
+
+    Raises:
+        OctreeError: the file is missing, unreadable, empty, corrupt or not an OctoMap, or the
+            map has no occupied cell; the message names the file.
+    """
+    file_path = Path(path).expanduser()
+    try:
+        stat = file_path.resolve().stat()
+    except OSError:
+        stat = None
+    if stat is None:
+        # let the reader name the problem (missing file, not a file, ...)
+        return _read_scene(str(file_path), 0, 0)
+    return _read_scene(str(file_path.resolve()), stat.st_mtime_ns, stat.st_size)
+
+
+@functools.lru_cache(maxsize=8)
+def _read_scene(path: str, mtime_ns: int, size: int) -> Scene:
+    """The scene of one file version (``mtime_ns`` and ``size`` key the cache)."""
+    octree = OctreeMap.from_bt(path)
+    return Scene(name=path, octree=octree, layout=MapLayout(bounds=octree.bounds))
+
+
+def resolve_scene(scene: str | Path, base_dir: str | Path | None = None) -> Scene:
+    """The scene a mission's ``scene`` field names: a registered scene or a ``.bt`` file.
+
+    Args:
+        scene: a name of :data:`SCENES`, or the path of an OctoMap binary file.
+        base_dir: folder relative paths are read from (the mission file's folder); default
+            the working directory.
+
+    Raises:
+        SceneError: neither a registered scene nor a path to a file.
+        OctreeError: the file cannot be read as a map with occupied cells (names the file).
+    """
+    text = str(scene)
+    if text in SCENES:
+        return get_scene(text)
+    path = Path(text).expanduser()
+    if not path.is_absolute() and base_dir is not None:
+        path = Path(base_dir) / path
+    if path.suffix.lower() != ".bt" and not path.is_file():
+        raise SceneError(
+            f"unknown scene {text!r}: neither a registered scene "
+            f"({', '.join(sorted(SCENES))}) nor an OctoMap .bt file"
+        )
+    return scene_from_file(path)
