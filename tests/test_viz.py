@@ -23,11 +23,11 @@ import umsgpack
 from meshcat.animation import Animation
 from test_report import write_synthetic_run
 
+from tpqp.octree import mode_depths
 from tpqp.report import load_run
 from tpqp.robot import Robot
 from tpqp.viz.recorder import Recorder, RecorderError, iter_page_commands
 from tpqp.viz.replay import (
-    MODE_DEPTH,
     keyframe_indices,
     pooled_any,
     replay_html,
@@ -297,7 +297,7 @@ def test_replay_mode2_cells_are_within_the_intervention_radius(replay) -> None:
     vertices = command["object"]["geometries"][0]["data"]["attributes"]["position"]["array"]
     vertices = vertices.reshape(-1, 3).astype(float)
     grasp = np.array([0.5, 2.4, -2.8])  # intervention waypoint of the synthetic mission
-    cell = 0.1 * 2 ** (16 - MODE_DEPTH[2])  # test map resolution 0.1 m
+    cell = 0.1 * 2 ** (16 - mode_depths(0.1)[2])  # test map resolution 0.1 m: 0.1 m cells
     assert np.linalg.norm(vertices - grasp, axis=1).max() <= 2.0 + cell * np.sqrt(3) / 2 + 1e-6
 
 

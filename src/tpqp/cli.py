@@ -48,7 +48,7 @@ def _summary_table(summary: dict) -> str:
         ("all reached", summary["all_reached"]),
         ("waypoints", f"{summary['waypoints_reached']}/{summary['waypoints_total']}"),
         ("collisions (true geometry)", summary["collisions"]),
-        ("min clearance [m]", f"{summary['min_clearance_m']:.3f}"),
+        ("min clearance [m]", _clearance_text(summary)),
         ("valve turned [deg]", _fmt(summary.get("valve_turned_deg"))),
         ("steps", summary["steps"]),
         ("sim time [s]", f"{summary['sim_time_s']:.1f}"),
@@ -69,6 +69,13 @@ def _summary_table(summary: dict) -> str:
     return "\n".join(lines + ["waypoints:"] + waypoint_lines)
 
 
+def _clearance_text(summary: dict) -> str:
+    """The minimum clearance, or "> cap" when the robot never came within the cap."""
+    if summary.get("clearance_capped"):
+        return f"> {summary['clearance_cap_m']:.3f} (never within the cap)"
+    return f"{summary['min_clearance_m']:.3f}"
+
+
 def _fmt(value: float | None) -> str:
     return "-" if value is None else f"{value:.2f}"
 
@@ -87,6 +94,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         random_noise=not args.no_random_noise,
         compare=compare,
         progress=bar,
+        scene=args.scene,
     )
     bar.close()
     out = run.write(args.out)
@@ -176,6 +184,10 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--solver", choices=SOLVERS, default="recursive")
     run.add_argument("--seed", type=int, default=0, help="seed of the random-noise task")
     run.add_argument("--no-random-noise", action="store_true", help="disable the escape task")
+    run.add_argument(
+        "--scene",
+        help="replace the mission's scene: a bundled scene name or an OctoMap .bt file",
+    )
     run.add_argument("--out", required=True, help="output folder")
     run.add_argument(
         "--compare", action="store_true", help="also solve with the other solver at every state"

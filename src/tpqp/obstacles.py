@@ -595,9 +595,8 @@ class ClearanceQuery:
             # every bound exceeds the cap, this one call is the whole query.
             centers = np.array([entry[4] for entry in placed])
             radii = np.array([entry[5] for entry in placed])
-            reach = float(radii.max()) + max_distance + self._half_diagonal
-            # beyond ``reach`` no cell matters: the tree stops there (inf = none)
-            nearest, _ = self._tree.query(centers, k=1, distance_upper_bound=reach)
+            # unbounded: far from the map the nearest cell still gives a useful lower bound
+            nearest, _ = self._tree.query(centers, k=1)
             lower = np.asarray(nearest) - radii - self._half_diagonal
             nearest_bound = float(lower.min())
             order: list[int] = np.argsort(lower, kind="stable").tolist()
@@ -631,9 +630,7 @@ class ClearanceQuery:
             _, nearest = self._tree.query(world_center, k=min(16, len(self._centers)))
             nearest_centers = _outside_balls(self._centers[np.atleast_1d(nearest)], balls)
             if nearest_centers.shape[0]:
-                upper = _point_signed_distance(
-                    geometry, (nearest_centers - translation) @ rotation
-                )
+                upper = _point_signed_distance(geometry, (nearest_centers - translation) @ rotation)
                 if upper is not None:
                     best.bound = min(best.bound, float(upper.min()))
         search = bounding_radius + best.bound + self._half_diagonal

@@ -76,8 +76,8 @@ inspection) 0.96 m, mode 2 (intervention) 0.12 m."""
 def depth_for_cell_size(resolution: float, cell_size: float) -> int:
     """The octree depth whose cells are nearest to ``cell_size`` (ratio, not difference).
 
-    Depth :math:`d` has cells of side :math:`r\,2^{16-d}`; the depth chosen minimises
-    :math:`|\log(r\,2^{16-d} / s)|`, ties going to the finer depth, clipped to 1..16.
+    Depth :math:`d` has cells of side :math:`r \\cdot 2^{16-d}`; the depth chosen minimises
+    :math:`|\\log(r \\cdot 2^{16-d} / s)|`, ties going to the finer depth, clipped to 1..16.
 
     Raises:
         DepthError: ``resolution`` or ``cell_size`` not a positive finite number.
@@ -90,9 +90,7 @@ def depth_for_cell_size(resolution: float, cell_size: float) -> int:
     return int(min(TREE_DEPTH, max(1, np.floor(exact + 0.5))))
 
 
-def mode_depths(
-    resolution: float, cell_sizes: tuple[float, float] | None = None
-) -> dict[int, int]:
+def mode_depths(resolution: float, cell_sizes: tuple[float, float] | None = None) -> dict[int, int]:
     """Depths of the mode-1 and mode-2 obstacle cells of a map of this ``resolution``.
 
     The single place where the depths are decided: the controller, the replay and the report
@@ -109,7 +107,10 @@ def mode_depths(
     sizes = MODE_CELL_SIZES if cell_sizes is None else tuple(cell_sizes)
     if len(sizes) != 2:
         raise DepthError(f"mode cell sizes must be two numbers (mode 1, mode 2), got {sizes!r}")
-    return {mode: depth_for_cell_size(resolution, size) for mode, size in zip((1, 2), sizes)}
+    return {
+        mode: depth_for_cell_size(resolution, size)
+        for mode, size in zip((1, 2), sizes, strict=True)
+    }
 
 
 def _pack(indices: IntArray) -> IntArray:

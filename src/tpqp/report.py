@@ -47,7 +47,7 @@ TRAJECTORY_ARRAYS = (
     "random_noise",
     "solver_time",
 )
-OPTIONAL_ARRAYS = ("dq_other",)
+OPTIONAL_ARRAYS = ("dq_other", "clearance_exact")
 RESIDUAL_FLOOR = 1e-12  # [task units] residuals below this are drawn at this value (log axes)
 ERROR_FLOOR = 1e-4  # [m] and [deg]: waypoint errors below this are drawn at this value
 MODE_COLORS = {1: "#2E86C1", 2: "#E67E22"}
@@ -319,7 +319,12 @@ def plot_sphere_activity(run: RunRecord | str | Path, ax: Axes | None = None) ->
 
 
 def plot_clearance(run: RunRecord | str | Path, ax: Axes | None = None) -> Figure:
-    """True clearance of the robot to the map over time, with the zero line and the minimum."""
+    """True clearance of the robot to the map over time, with the zero line and the minimum.
+
+    Steps measured exactly (``clearance_exact``) are drawn as a line; the others hold a lower
+    bound (the robot was farther than it), drawn dotted, and the cap of the run
+    (``clearance_cap_m``) is drawn as a cap: a dashed line, never as a minimum.
+    """
     run = _as_run(run)
     figure, ax = _target(ax)
     ax.set_title("true clearance (URDF geometry vs full map)")
@@ -328,10 +333,20 @@ def plot_clearance(run: RunRecord | str | Path, ax: Axes | None = None) -> Figur
         return figure
     clearance = np.asarray(run.arrays["clearance"], dtype=float)
     finite = np.isfinite(clearance)
-    ax.plot(run.t, clearance, lw=1.0, color="#1F618D")
+    exact = finite.copy()
+    if run.has("clearance_exact"):
+        exact &= np.asarray(run.arrays["clearance_exact"], dtype=bool)
+    cap = run.summary.get("clearance_cap_m")
+    cap = float(cap) if isinstance(cap, (int, float)) and math.isfinite(cap) else None
+    ax.plot(run.t, np.where(exact, clearance, np.nan), lw=1.0, color="#1F618D", label="exact")
+    if np.any(finite & ~exact):
+        bound = np.where(finite & ~exact, clearance, np.nan)
+        ax.plot(run.t, bound, lw=0.8, ls=":", color="0.5", label="lower bound (farther)")
+    if cap is not None:
+        ax.axhline(cap, color="0.35", lw=0.8, ls="--", label=f"cap {cap:.2f} m")
     ax.axhline(0.0, color="#C0392B", lw=1.0)
-    if np.any(finite):
-        index = int(np.nanargmin(np.where(finite, clearance, np.inf)))
+    if np.any(exact):
+        index = int(np.argmin(np.where(exact, clearance, np.inf)))
         value = float(clearance[index])
         ax.plot(run.t[index], value, "v", color="#C0392B", ms=7)
         ax.annotate(
@@ -343,11 +358,25 @@ def plot_clearance(run: RunRecord | str | Path, ax: Axes | None = None) -> Figur
             color="#C0392B",
             bbox={"facecolor": "white", "alpha": 0.8, "lw": 0, "pad": 1.5},
         )
-        collisions = int(np.count_nonzero(clearance[finite] < 0.0))
+        collisions = int(np.count_nonzero(clearance[exact] < 0.0))
         if collisions:
             ax.fill_between(run.t, clearance, 0.0, where=clearance < 0, color="#C0392B", alpha=0.3)
         top = float(np.nanpercentile(clearance[finite], 99))
-        ax.set_ylim(min(-0.05, value - 0.05), max(0.1, 1.1 * top))
+        ax.set_ylim(min(-0.05, value - 0.05), max(0.1, 1.1 * top, 1.1 * (cap or 0.0)))
+    elif np.any(finite):
+        shown = f"{cap:.2f} m cap" if cap is not None else "measured range"
+        ax.text(
+            0.5,
+            0.5,
+            f"never within the {shown}: no minimum measured",
+            transform=ax.transAxes,
+            ha="center",
+            fontsize="small",
+            color="0.3",
+        )
+        ax.set_ylim(-0.05, 1.2 * float(np.nanmax(clearance[finite])))
+    if np.any(finite & ~exact) or cap is not None:
+        ax.legend(loc="upper right", fontsize="x-small")
     ax.set_ylabel("clearance [m]")
     ax.grid(True, alpha=0.3)
     return figure
@@ -441,8 +470,22 @@ def summary_lines(run: RunRecord) -> list[str]:
         f"collisions (steps): {summary.get('collisions', '?')}",
     ]
     min_clearance = summary.get("min_clearance_m")
-    if isinstance(min_clearance, (int, float)) and math.isfinite(min_clearance):
+    cap = summary.get("clearance_cap_m")
+    if summary.get("clearance_capped") and isinstance(cap, (int, float)):
+        lines.append(f"min clearance: > {cap:.3f} m (never within the cap)")
+    elif isinstance(min_clearance, (int, float)) and math.isfinite(min_clearance):
         lines.append(f"min clearance: {min_clearance:.3f} m")
+    depths = summary.get("mode_depths")
+    sizes = summary.get("mode_cell_size_m")
+    if isinstance(depths, Mapping) and isinstance(sizes, Mapping):
+        lines.append(
+            "obstacle cells: "
+            + ", ".join(
+                f"mode {mode} depth {depths[mode]} ({float(sizes[mode]):.3g} m)"
+                for mode in sorted(depths)
+                if mode in sizes
+            )
+        )
     lines.append(f"steps: {run.steps}   sim time: {float(run.t[-1]) if run.steps else 0:.1f} s")
     timing = summary.get("solver_time_ms")
     if isinstance(timing, Mapping):

@@ -220,9 +220,7 @@ def intended_contact(mission: Mission, scene: Scene) -> list[tuple[np.ndarray, f
         except SceneError as exc:
             declared = sorted(mission.valves)
             hint = f"; the mission declares {declared}" if declared else ""
-            raise MissionError(
-                f"waypoints[{index}].action.turn_valve.valve: {exc}{hint}"
-            ) from None
+            raise MissionError(f"waypoints[{index}].action.turn_valve.valve: {exc}{hint}") from None
     return balls
 
 
@@ -603,6 +601,10 @@ def _summary(
         "valve_turned_deg": loop.valve_turned_deg,
         "level_names": list(controller.level_names),
         "map_resolution_m": loop.scene.octree.resolution,
+        "workspace_box_m": {
+            "lower": [float(v) for v in loop.robot.workspace.lower],
+            "upper": [float(v) for v in loop.robot.workspace.upper],
+        },
         "mode_cell_size_m": {
             str(mode): loop.scene.octree.cell_size(depth) for mode, depth in depths.items()
         },

@@ -33,7 +33,8 @@ import numpy as np
 from meshcat.animation import Animation
 from scipy.spatial.transform import Rotation
 
-from tpqp.errors import ConfigurationError, MissionError, OctreeError
+from tpqp.errors import ConfigurationError, DepthError, MissionError, OctreeError
+from tpqp.octree import mode_depths
 from tpqp.report import RunRecord, load_run, summary_lines
 from tpqp.viz.viewer import (
     CELL_COLOR,
@@ -46,8 +47,6 @@ from tpqp.viz.viewer import (
     new_clip,
 )
 
-#: Octree depth of the obstacle cells of each mode (paper: 0.96 m and 0.12 m cells at 3 cm).
-MODE_DEPTH = {1: 11, 2: 14}
 DEFAULT_INTERVENTION_RADIUS = 2.0  # [m] mode-2 cells are within this radius of the centre
 MAX_PATH_CHUNKS = 120
 
@@ -147,6 +146,20 @@ def _intervention_region(run: RunRecord, marks: WaypointMarks) -> tuple[np.ndarr
     return center, radius
 
 
+def _mode_cell_size(run: RunRecord) -> tuple[float, float] | None:
+    """The ``mode_cell_size`` of the run's ``mission.yaml`` (None: the default sizes)."""
+    mission_path = run.directory / "mission.yaml"
+    if not mission_path.is_file():
+        return None
+    try:
+        import yaml
+
+        sizes = yaml.safe_load(mission_path.read_text()).get("mode_cell_size")
+        return None if sizes is None else (float(sizes[0]), float(sizes[1]))
+    except (OSError, ValueError, AttributeError, TypeError, IndexError, yaml.YAMLError):
+        return None
+
+
 def _mode_cells(
     run: RunRecord, marks: WaypointMarks, modes: Sequence[int]
 ) -> dict[int, tuple[np.ndarray, float]]:
@@ -161,12 +174,16 @@ def _mode_cells(
     except OctreeError:
         return {}
     center, radius = _intervention_region(run, marks)
+    try:
+        depths = mode_depths(octree.resolution, _mode_cell_size(run))
+    except DepthError:
+        depths = mode_depths(octree.resolution)
     cells: dict[int, tuple[np.ndarray, float]] = {}
     for mode in modes:
         if mode == 1:
-            selected = octree.cells(MODE_DEPTH[1])
+            selected = octree.cells(depths[1])
         elif center is not None:
-            selected = octree.cells(MODE_DEPTH[2], center=center, radius=radius)
+            selected = octree.cells(depths[2], center=center, radius=radius)
         else:
             continue
         cells[mode] = (np.asarray(selected.centers, dtype=float), float(selected.size))
@@ -384,6 +401,9 @@ def _status_script(
         "clr": np.round(np.asarray(run.arrays.get("clearance", np.full(steps, np.nan)))[keys], 3)
         .astype(float)
         .tolist(),
+        "exact": np.asarray(run.arrays.get("clearance_exact", np.ones(steps, bool)), dtype=bool)[
+            keys
+        ].tolist(),
         "names": list(marks.names),
     }
     payload = json.dumps(data).replace("NaN", "null")
@@ -410,7 +430,7 @@ def _status_script(
   function update() {{
     var i = index(viewer.animator.time || 0);
     var w = d.wp[i], name = (w >= 0 && w < d.names.length) ? d.names[w] : "";
-    var c = d.clr[i] === null ? "n/a" : d.clr[i].toFixed(3) + " m";
+    var c = d.clr[i] === null ? "n/a" : (d.exact[i] ? "" : ">= ") + d.clr[i].toFixed(3) + " m";
     el.textContent = "t = " + d.t[i].toFixed(1) + " s | waypoint " + w + " " + name +
       " | mode " + d.mode[i] + " | clearance " + c;
     requestAnimationFrame(update);
