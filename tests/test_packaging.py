@@ -36,6 +36,8 @@ def test_wheel_holds_the_urdf_and_the_missions(tmp_path: Path) -> None:
     names = set(zipfile.ZipFile(wheel).namelist())
     assert "tpqp/urdf/girona500_arm.urdf" in names
     assert {"tpqp/missions/bop.yaml", "tpqp/missions/trap.yaml"} <= names
+    assert {"tpqp/missions/iauv_testmap.yaml", "tpqp/maps/iauv_testmap.bt"} <= names
+    assert "tpqp/maps/iauv_testmap.LICENSE" in names
     assert "tpqp/py.typed" in names
     # an installed wheel resolves the URDF inside the package
     target = tmp_path / "site"
@@ -47,7 +49,9 @@ def test_wheel_holds_the_urdf_and_the_missions(tmp_path: Path) -> None:
     )
     probe = (
         "import tpqp, tpqp.resources as r; "
-        "print(tpqp.__file__); print(r.girona500_urdf()); print(tpqp.Robot.girona500().nq)"
+        "print(tpqp.__file__); print(r.girona500_urdf()); print(tpqp.Robot.girona500().nq); "
+        "from tpqp.mission import load_mission; from tpqp.simulate import mission_scene; "
+        "print(mission_scene(load_mission('iauv_testmap')).name)"
     )
     env_path = f"{target}"
     shown = subprocess.run(
@@ -62,3 +66,5 @@ def test_wheel_holds_the_urdf_and_the_missions(tmp_path: Path) -> None:
     lines = shown.stdout.split()
     assert lines[0].startswith(str(target)) and lines[1].startswith(str(target))
     assert lines[2] == "8"
+    # the bundled mission on a map file reads the map inside the installed package
+    assert lines[3].startswith(str(target)) and lines[3].endswith("tpqp/maps/iauv_testmap.bt")

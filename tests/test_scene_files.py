@@ -28,9 +28,8 @@ DATA = Path(__file__).parent / "data"
 TEST_MAP = DATA / "iauv_testmap.bt"
 SOLVERS = ("recursive", "hqp")
 
-# Tool orientations (quaternion x, y, z, w) of the generated valve mission: a pure yaw of pi
-# (inspection, the vehicle faces -x) and the tool pointing -x into the wall (intervention).
-FACE_WEST = [0.0, 0.0, 1.0, 0.0]
+# Tool orientation (quaternion x, y, z, w) of the generated valve mission: the tool points -x,
+# into the wall.
 TOOL_WEST = [0.7071067811865476, 0.0, -0.7071067811865476, 0.0]
 
 
@@ -67,31 +66,36 @@ def rod_points(start: list[float], stop: list[float], radius: float, spacing: fl
 
 @pytest.fixture(scope="module")
 def valve_map(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """A 0.03 m map: a wall 0.2 m thick facing +x (face at x = 0.2), with a valve stem
-    sticking out of it at (y, z) = (0, 1) to x = 0.32, off the origin in y."""
+    """A 0.03 m map far from the origin, as real maps are: on a seabed patch at z = 8.2, a
+    wall 0.2 m thick and 3 m high facing +x (face at x = 20.2) with a valve stem sticking out
+    of it at (y, z) = (-10, 6) to x = 20.32. The old fixed +-20 m base box excluded the
+    vehicle."""
     folder = tmp_path_factory.mktemp("valve_map")
-    wall = box_shell([0.0, 5.0, 0.0], [0.2, 7.0, 2.0], 0.015)
-    stem = rod_points([0.2, 6.0, 1.0], [0.32, 6.0, 1.0], 0.015, 0.015)
-    return write_octomap(folder / "wall_valve.bt", np.concatenate([wall, stem]), 0.03)
+    wall = box_shell([20.0, -11.0, 5.0], [20.2, -9.0, 8.0], 0.015)
+    stem = rod_points([20.2, -10.0, 6.0], [20.32, -10.0, 6.0], 0.015, 0.015)
+    xs, ys = np.meshgrid(np.arange(19.0, 25.0, 0.03), np.arange(-11.5, -8.5, 0.03))
+    seabed = np.column_stack([xs.ravel(), ys.ravel(), np.full(xs.size, 8.2)])
+    points = np.concatenate([wall, stem, seabed])
+    return write_octomap(folder / "wall_valve.bt", points, 0.03)
 
 
 def valve_mission(map_path: Path) -> dict:
     return {
         "name": "wall_valve",
         "scene": map_path.name,  # relative to the mission file
-        "valves": {"stem": {"position": [0.3, 6.0, 1.0], "handle_radius": 0.15}},
+        "valves": {"stem": {"position": [20.3, -10.0, 6.0], "handle_radius": 0.15}},
         # vehicle 4 m out from the wall, 0.7 m above the stem, facing it
-        "start": [4.0, 6.0, 0.3, math.pi, 0.0, 0.0, 0.0, 0.0],
+        "start": [24.0, -10.0, 5.3, math.pi, 0.0, 0.0, 0.0, 0.0],
         "defaults": {
             "inspection": {"timeout": 60.0, "speed": 0.3},
             "intervention": {"timeout": 60.0, "speed": 0.1},
         },
         "waypoints": [
-            {"name": "standoff", "kind": "inspection", "position": [2.2, 6.0, 1.0],
+            {"name": "standoff", "kind": "inspection", "position": [22.2, -10.0, 6.0],
              "quaternion": TOOL_WEST},
-            {"name": "pre_grasp", "kind": "intervention", "position": [0.5, 6.0, 1.0],
+            {"name": "pre_grasp", "kind": "intervention", "position": [20.5, -10.0, 6.0],
              "quaternion": TOOL_WEST},
-            {"name": "grasp", "kind": "intervention", "position": [0.33, 6.0, 1.0],
+            {"name": "grasp", "kind": "intervention", "position": [20.33, -10.0, 6.0],
              "quaternion": TOOL_WEST, "speed": 0.05,
              "action": {"turn_valve": {"angle_deg": 90.0, "valve": "stem"}}},
         ],
@@ -217,14 +221,18 @@ def test_points_outside_the_workspace_box_are_refused_before_the_run(
 ) -> None:
     document = valve_mission(valve_map)
     far = {**document, "waypoints": [*document["waypoints"][:1]]}
-    far["waypoints"] = [{**far["waypoints"][0], "position": [30.0, 6.0, 1.0]}]
+    far["waypoints"] = [{**far["waypoints"][0], "position": [40.0, -10.0, 6.0]}]
     path = write_mission(valve_map.parent / "far.yaml", far)
     with pytest.raises(MissionError, match=r"waypoints\[0\] \(standoff\).*workspace box"):
         simulate(path)
-    start_far = {**document, "start": [-20.0, 6.0, 0.3, math.pi, 0, 0, 0, 0]}
+    start_far = {**document, "start": [0.0, -10.0, 5.3, math.pi, 0, 0, 0, 0]}
     path = write_mission(valve_map.parent / "start_far.yaml", start_far)
     with pytest.raises(MissionError, match="start: base position"):
         simulate(path)
+    # the fixed +-20 m box of a robot built without the map leaves this map's vehicle out
+    valve = write_mission(valve_map.parent / "valve_box.yaml", document)
+    with pytest.raises(MissionError, match=r"start: base position \[24.0"):
+        simulate(valve, robot=default_robot())
     # a larger margin takes the start in (then the run is checked as usual)
     widened = {**start_far, "workspace_margin": 25.0, "waypoints": document["waypoints"][:1]}
     mission = load_mission(write_mission(valve_map.parent / "widened.yaml", widened))

@@ -1,4 +1,4 @@
-"""Locate files that ship with tpqp (the GIRONA 500 URDF, bundled missions).
+"""Locate files that ship with tpqp (the GIRONA 500 URDF, bundled missions and maps).
 
 The URDF lives at ``urdf/girona500_arm.urdf`` in the source tree; wheels carry it as
 ``tpqp/urdf/girona500_arm.urdf`` (hatch ``force-include``). Editable installs find the
@@ -31,3 +31,8 @@ def girona500_urdf() -> Path:
 def missions_dir() -> Path:
     """Folder holding the bundled mission YAML files."""
     return _PACKAGE_DIR / "missions"
+
+
+def maps_dir() -> Path:
+    """Folder holding the bundled OctoMap files (``iauv_testmap.bt`` and its license)."""
+    return _PACKAGE_DIR / "maps"
