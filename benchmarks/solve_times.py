@@ -38,6 +38,7 @@ from tpqp.levels import Level
 from tpqp.obstacles import clearance
 from tpqp.octree import OctreeMap
 from tpqp.robot import Robot, RobotState
+from tpqp.scenes import get_scene
 from tpqp.scenes.bop import bop_structure
 from tpqp.solvers import HQPSolver, RecursiveSolver, Solver
 from tpqp.tasks import EndEffectorPose, JointLimits, Posture, VehicleYaw
@@ -315,9 +316,9 @@ def solver_factories() -> dict[str, Callable[[], Solver]]:
 def run_benchmarks(budget: Budget) -> dict[str, Any]:
     """Every figure of the benchmark (nested dict of medians/p95 in us, walls in s)."""
     results: dict[str, Any] = {}
-    robot = simulate_module.default_robot()
     runs = {name: logged_run(name) for name in ("recursive", "hqp")}
-    scene = simulate_module.load_scene("bop")
+    robot = runs["recursive"].controller.robot  # the run's robot (its base box is the map's)
+    scene = get_scene("bop")
     contact = simulate_module.intended_contact(simulate_module.load_mission("bop"), scene)
     modes = (1, 2)
     prepared = {
@@ -423,6 +424,7 @@ def run_benchmarks(budget: Budget) -> dict[str, Any]:
             "state_and_step": time_calls(step_only, pairs, reps, warm),
         }
     results["control_step"] = steps
+    results["clearance_cap"] = clearance_cap_figures(budget, robot, runs, scene, contact)
 
     # scaling with obstacle rows and levels (GIRONA 500 stack)
     sample_q = sample_configurations(robot, 20)
@@ -501,6 +503,68 @@ def run_benchmarks(budget: Budget) -> dict[str, Any]:
     results["mission_wall"] = mission
     results["ratios"] = ratios(results)
     return results
+
+
+def clearance_cap_figures(
+    budget: Budget,
+    robot: Robot,
+    runs: dict[str, LoggedRun],
+    scene: Any,
+    contact: list[tuple[np.ndarray, float]],
+) -> dict[str, Any]:
+    """The clearance that judges a run, exact below the cap (issue 12).
+
+    ``per_step_band``: what the mission loop measures each tick (exact within
+    ``CLEARANCE_EXACT_BAND``, a nearest-cell bound beyond); ``exact_to_cap``: what measuring
+    exactly up to ``DEFAULT_CLEARANCE_CAP`` each tick would cost, both on every ``bop`` state
+    of the recursive run (fresh states); ``refine_*``: the pass after a run that makes its
+    minimum exact, on a run whose minimum lies beyond the band (``iauv_testmap``, 0.1 m map).
+    """
+    band = simulate_module.CLEARANCE_EXACT_BAND
+    cap = simulate_module.DEFAULT_CLEARANCE_CAP
+    ticks = runs["recursive"].ticks[:: budget.state_stride]
+    count = min(budget.repeat, 400)
+    fresh = [robot.state(ticks[i % len(ticks)].q) for i in range(count)]
+
+    def measure(limit: float) -> Callable[[RobotState], object]:
+        def call(state: RobotState) -> object:
+            return clearance(scene.octree, state.collision_placements(), limit, exclude=contact)
+
+        return call
+
+    figures: dict[str, Any] = {
+        "per_step_band": time_calls(measure(band), fresh, count, 0),
+        "exact_to_cap": time_calls(
+            measure(cap), [robot.state(state.q) for state in fresh], count, 0
+        ),
+        "band_m": band,
+        "cap_m": cap,
+    }
+    loop_class = simulate_module._MissionLoop
+    original = loop_class.refine_clearance
+    record: dict[str, float] = {}
+
+    def timed(self: Any) -> int:
+        start = time.perf_counter()
+        remeasured = original(self)
+        record["seconds"] = time.perf_counter() - start
+        record["remeasured"] = remeasured
+        return remeasured
+
+    loop_class.refine_clearance = timed  # type: ignore[method-assign]
+    try:
+        run = simulate_module.simulate("iauv_testmap", solver="recursive")
+    finally:
+        loop_class.refine_clearance = original  # type: ignore[method-assign]
+    figures["refine_iauv_testmap"] = {
+        "median_s": float(record["seconds"]),
+        "max_s": float(record["seconds"]),
+        "remeasured_steps": int(record["remeasured"]),
+        "steps": int(run.summary["steps"]),
+        "min_clearance_m": float(run.summary["min_clearance_m"]),
+        "mission_wall_s": float(run.summary["wall_s"]),
+    }
+    return figures
 
 
 def octree_figures(budget: Budget, robot: Robot, controller: Controller) -> dict[str, Any]:
