@@ -167,14 +167,14 @@ def check_against_scene(mission: Mission, scene: Scene, robot: Robot) -> None:
         if distance < 0.0:
             raise MissionError(
                 f"waypoints[{index}] ({waypoint.name}): position {waypoint.position.tolist()} "
-                f"lies inside an obstacle of scene '{mission.scene}' (or within "
+                f"lies inside an obstacle of scene '{scene.name}' (or within "
                 f"{WAYPOINT_PROBE_RADIUS} m of one)"
             )
     start_state = robot.state(mission.start)
     start_clearance = clearance(scene.octree, start_state.collision_placements()).distance
     if start_clearance < 0.0:
         raise MissionError(
-            f"start: the robot is in collision with scene '{mission.scene}' "
+            f"start: the robot is in collision with scene '{scene.name}' "
             f"(clearance {start_clearance:.3f} m)"
         )
 
