@@ -196,9 +196,10 @@ def check_workspace(mission: Mission, box: WorkspaceBox) -> None:
     for where, what, point in points:
         if np.any(point < lower) or np.any(point > upper):
             raise MissionError(
-                f"{where}: {what} {point.round(3).tolist()} lies outside the workspace box "
-                f"{shown} (the map's bounds grown by workspace_margin = "
-                f"{mission.workspace_margin} m); move it or raise workspace_margin"
+                f"{where}: {what} {point.round(3).tolist()} lies outside the base's workspace "
+                f"box {shown} (for the default robot: the map's bounds grown by "
+                f"workspace_margin = {mission.workspace_margin} m); move it or raise "
+                "workspace_margin"
             )
 
 
