@@ -517,8 +517,9 @@ def clearance_cap_figures(
     ``per_step_band``: what the mission loop measures each tick (exact within
     ``CLEARANCE_EXACT_BAND``, a nearest-cell bound beyond); ``exact_to_cap``: what measuring
     exactly up to ``DEFAULT_CLEARANCE_CAP`` each tick would cost, both on every ``bop`` state
-    of the recursive run (fresh states); ``refine_*``: the pass after a run that makes its
-    minimum exact, on a run whose minimum lies beyond the band (``iauv_testmap``, 0.1 m map).
+    of the recursive run (fresh states); ``mission_iauv_testmap``: every clearance query of
+    the mission loop on a run whose minimum lies beyond the band (``iauv_testmap``, 0.1 m map),
+    which measures exactly up to the smallest clearance of the run so far.
     """
     band = simulate_module.CLEARANCE_EXACT_BAND
     cap = simulate_module.DEFAULT_CLEARANCE_CAP
@@ -540,29 +541,28 @@ def clearance_cap_figures(
         "band_m": band,
         "cap_m": cap,
     }
-    loop_class = simulate_module._MissionLoop
-    original = loop_class.refine_clearance
-    record: dict[str, float] = {}
+    measured = simulate_module.clearance
+    samples: list[float] = []
 
-    def timed(self: Any) -> int:
-        start = time.perf_counter()
-        remeasured = original(self)
-        record["seconds"] = time.perf_counter() - start
-        record["remeasured"] = remeasured
-        return remeasured
+    def timed(*args: Any, **kwargs: Any) -> Any:
+        begin = time.perf_counter_ns()
+        result = measured(*args, **kwargs)
+        samples.append((time.perf_counter_ns() - begin) / 1e3)
+        return result
 
-    loop_class.refine_clearance = timed  # type: ignore[method-assign]
+    simulate_module.clearance = timed  # type: ignore[assignment]
     try:
         run = simulate_module.simulate("iauv_testmap", solver="recursive")
     finally:
-        loop_class.refine_clearance = original  # type: ignore[method-assign]
-    figures["refine_iauv_testmap"] = {
-        "median_s": float(record["seconds"]),
-        "max_s": float(record["seconds"]),
-        "remeasured_steps": int(record["remeasured"]),
+        simulate_module.clearance = measured  # type: ignore[assignment]
+    exact = np.asarray(run.arrays["clearance_exact"], dtype=bool)
+    figures["mission_iauv_testmap"] = {
+        "median_us": float(np.median(samples)),
+        "p95_us": float(np.percentile(samples, 95)),
+        "n": len(samples),
+        "exact_steps": int(np.count_nonzero(exact)),
         "steps": int(run.summary["steps"]),
         "min_clearance_m": float(run.summary["min_clearance_m"]),
-        "mission_wall_s": float(run.summary["wall_s"]),
     }
     return figures
 

@@ -57,7 +57,7 @@ SECTIONS = {
     "issue3_four_levels": ["recursive", "hqp"],
     "hqp_backends": ["proxsuite_mode1", "proxsuite_mode2"],
     "octree": ["from_bt_and_coal_tree", "cells14_uncached", "cells14_cached"],
-    "clearance_cap": ["per_step_band", "exact_to_cap", "refine_iauv_testmap"],
+    "clearance_cap": ["per_step_band", "exact_to_cap", "mission_iauv_testmap"],
     "pink": ["solve_ik", "configuration_and_solve_ik"],
     "mission_wall": ["recursive", "hqp"],
 }

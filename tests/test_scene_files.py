@@ -17,11 +17,17 @@ from tpqp.cli import main
 from tpqp.controller import ControllerSettings, workspace_box
 from tpqp.errors import DepthError, MissionError, OctreeError, SceneError, TpqpError
 from tpqp.mission import bundled_missions, load_mission
-from tpqp.obstacles import clearance
+from tpqp.obstacles import ObstacleError, clearance, placement_displacement
 from tpqp.octree import depth_for_cell_size, mode_depths
 from tpqp.report import load_run, plot_clearance, summary_lines
 from tpqp.scenes import MapLayout, resolve_scene
-from tpqp.simulate import build_controller, default_robot, mission_scene, simulate
+from tpqp.simulate import (
+    CLEARANCE_TOLERANCE,
+    build_controller,
+    default_robot,
+    mission_scene,
+    simulate,
+)
 from tpqp.solvers import make_solver
 
 DATA = Path(__file__).parent / "data"
@@ -269,11 +275,12 @@ def test_clearance_minimum_is_exact_below_the_cap(testmap_run) -> None:
     summary, arrays = run.summary, run.arrays
     assert summary["clearance_cap_m"] == 2.0 and summary["clearance_capped"] is False
     values, exact = arrays["clearance"], arrays["clearance_exact"]
-    # the run stays beyond the per-step exact band: its minimum was measured after the run
+    # the run stays beyond the 0.5 m band: its minimum was measured as the run's smallest so far
     assert 0.5 < summary["min_clearance_m"] < 2.0
     index = int(np.argmin(np.where(exact, values, np.inf)))
     assert values[index] == summary["min_clearance_m"] == values.min()
-    assert np.all(values[~exact] >= summary["min_clearance_m"])  # bounds: never below it
+    # bounds: never more than the tolerance below it
+    assert np.all(values[~exact] >= summary["min_clearance_m"] - CLEARANCE_TOLERANCE)
     robot = default_robot()
     for step in (index, *np.flatnonzero(~exact)[:: max(1, int(np.sum(~exact)) // 5)]):
         placements = robot.state(arrays["q"][step]).collision_placements()
@@ -283,6 +290,24 @@ def test_clearance_minimum_is_exact_below_the_cap(testmap_run) -> None:
             assert values[step] == pytest.approx(truth.distance, abs=1e-9)
         else:
             assert values[step] <= truth.distance + 1e-9
+
+
+def test_placement_displacement_bounds_the_motion_of_every_point() -> None:
+    import coal
+    import pinocchio as pin
+
+    box = coal.Box(2.0, 1.0, 1.0)
+    start = [("hull", box, pin.SE3(np.eye(3), np.zeros(3)))]
+    moved = [("hull", box, pin.SE3(np.eye(3), np.array([0.3, 0.0, 0.0])))]
+    assert placement_displacement(moved, start) == pytest.approx(0.3)
+    turn = pin.utils.rotate("z", 0.1)
+    turned = [("hull", box, pin.SE3(turn, np.zeros(3)))]
+    corner = np.array([1.0, 0.5, 0.5])
+    bound = placement_displacement(turned, start)
+    assert bound >= np.linalg.norm(turn @ corner - corner)
+    assert bound == pytest.approx(2 * math.sin(0.05) * np.linalg.norm(corner))
+    with pytest.raises(ObstacleError, match="reference"):
+        placement_displacement(moved, [])
 
 
 def test_capped_clearance_is_reported_and_drawn_as_a_cap(tmp_path: Path) -> None:

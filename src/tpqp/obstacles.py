@@ -670,6 +670,40 @@ class ClearanceQuery:
                 best.cell_center = cell_centers[row].copy()
 
 
+def placement_displacement(
+    placements: Sequence[Placement], reference: Sequence[Placement]
+) -> float:
+    """Largest distance any point of the geometries moved between two placements [m].
+
+    For a geometry in a ball of radius :math:`r` about its local centre :math:`c`, placed at
+    :math:`(R_1, t_1)` then :math:`(R_2, t_2)`, every point moves by at most
+    :math:`\\|(R_2 c + t_2) - (R_1 c + t_1)\\| + \\|R_2 - R_1\\|_2\\, r`, with
+    :math:`\\|R_2 - R_1\\|_2 = 2 \\sin(\theta / 2)` for the angle :math:`\theta` of
+    :math:`R_2 R_1^T`. A clearance is 1-Lipschitz in that motion: it changed by at most this.
+
+    Raises:
+        ObstacleError: the two lists do not hold the same geometries, or a bad placement.
+    """
+    if len(placements) != len(reference):
+        raise ObstacleError(
+            f"placement_displacement: {len(placements)} placements vs {len(reference)} reference"
+        )
+    largest = 0.0
+    for (name, geometry, placement), (other, _, placed_before) in zip(
+        placements, reference, strict=True
+    ):
+        if name != other:
+            raise ObstacleError(f"placement_displacement: geometry {name!r} vs {other!r}")
+        rotation, translation = _rotation_translation(placement)
+        rotation_before, translation_before = _rotation_translation(placed_before)
+        local_center, radius = _bounding_sphere(geometry)
+        shift = (rotation - rotation_before) @ local_center + translation - translation_before
+        cosine = (float(np.trace(rotation @ rotation_before.T)) - 1.0) / 2.0
+        turn = 2.0 * math.sin(math.acos(min(1.0, max(-1.0, cosine))) / 2.0)
+        largest = max(largest, float(np.linalg.norm(shift)) + turn * radius)
+    return largest
+
+
 def _outside_balls(points: FloatArray, balls: tuple[FloatArray, FloatArray]) -> FloatArray:
     """The points (cell centres) that lie in none of the exclusion balls."""
     ball_centers, ball_radii = balls

@@ -10,10 +10,10 @@ Each tick of ``control_period`` seconds (default 0.1 s: the GIRONA 500's own con
    detector of the random-noise task,
 4. compiles the hierarchy and solves it (:class:`tpqp.controller.Controller`),
 5. logs everything, including the true clearance of the URDF collision geometry against the
-   full-resolution map (not only the spheres): exact within :data:`CLEARANCE_EXACT_BAND`,
-   a cheap nearest-cell lower bound beyond it (``clearance_exact`` False); after the run the
-   steps that may hold the minimum are measured exactly, so that ``min_clearance_m`` is exact
-   wherever it is below the cap (:data:`DEFAULT_CLEARANCE_CAP`, 2 m),
+   full-resolution map (not only the spheres): exact within :data:`CLEARANCE_EXACT_BAND` and
+   wherever it is below the smallest value of the run so far (up to the cap,
+   :data:`DEFAULT_CLEARANCE_CAP`, 2 m), else a cheap nearest-cell lower bound
+   (``clearance_exact`` False); so ``min_clearance_m`` is exact wherever it is below the cap,
 6. integrates ``q <- q (+) dq * dt`` with the state's ``integrate``.
 
 The scene is the mission's ``scene`` (a registered scene or an OctoMap ``.bt`` file, see
@@ -54,7 +54,7 @@ from tpqp.controller import (
 )
 from tpqp.errors import MissionError, SceneError
 from tpqp.mission import Mission, Waypoint, load_mission, mission_to_dict
-from tpqp.obstacles import clearance
+from tpqp.obstacles import clearance, placement_displacement
 from tpqp.octree import mode_depths
 from tpqp.quaternions import quaternion_to_rotation, rotation_to_quaternion
 from tpqp.reference import (
@@ -78,9 +78,23 @@ DEFAULT_CLEARANCE_CAP = 2.0
 knows that it is above (``clearance_capped`` in the summary)."""
 
 CLEARANCE_EXACT_BAND = 0.5
-"""[m] Every step measures the clearance exactly up to this distance, in the control-step
-budget; beyond it the step logs a cheap lower bound, and the steps that may hold the run's
-minimum are measured exactly after the run (:meth:`_MissionLoop.refine_clearance`)."""
+"""[m] Every step measures the clearance exactly up to this distance, and up to the smallest
+clearance of the run so far when that is larger (at most the cap): a step farther than both
+cannot hold the run's minimum, and logs a cheap lower bound instead
+(:meth:`_MissionLoop.clearance_limit`).
+
+A step is not queried at all when the robot's motion since the last queried step proves its
+clearance at most :data:`CLEARANCE_TOLERANCE` below what must be measured
+(:func:`tpqp.obstacles.placement_displacement`): a robot held still beside a wall costs
+nothing."""
+
+CLEARANCE_QUERY_MARGIN = 0.25
+"""[m] A queried step is measured this far beyond what must be measured, so that the motion
+bound can skip the next steps (about 8 steps at 0.3 m/s)."""
+
+CLEARANCE_TOLERANCE = 1e-3
+"""[m] ``min_clearance_m`` is exact to this: a step skipped by the motion bound is at most this
+much below the minimum reported."""
 
 
 @lru_cache(maxsize=1)
@@ -302,6 +316,9 @@ class _MissionLoop:
         clearance_cap: float = DEFAULT_CLEARANCE_CAP,
     ) -> None:
         self.clearance_cap = float(clearance_cap)
+        self.smallest_clearance = math.inf  # smallest exact clearance of the run so far [m]
+        # the last step queried: its placements and a lower bound of its clearance [m]
+        self.queried: tuple[list[Any], float] | None = None
         self.mission = mission
         self.scene = scene
         self.robot = robot
@@ -369,37 +386,36 @@ class _MissionLoop:
             if self.failure:
                 return
 
-    def refine_clearance(self) -> int:
-        """Make the run's minimum clearance exact wherever it is below the cap.
+    def clearance_limit(self) -> float:
+        """How far this step's clearance is measured exactly [m].
 
-        Each step measured the clearance exactly within :data:`CLEARANCE_EXACT_BAND` and logged
-        a lower bound beyond it. The steps whose bound is below both the cap and the smallest
-        exact value are measured again, exactly up to that value, in order of increasing bound
-        (which stops as soon as no bound is below the minimum found). Returns how many steps
-        were measured again.
+        Up to :data:`CLEARANCE_EXACT_BAND`, and up to the smallest clearance of the run so far
+        when that is larger, never beyond the cap. A step farther than that cannot lower the
+        run's minimum, so the minimum is exact wherever it is below the cap, while the steps
+        far from it pay only the nearest-cell bound.
         """
-        rows = self.log.rows
-        values = np.asarray(rows["clearance"], dtype=float)
-        exact = np.asarray(rows["clearance_exact"], dtype=bool)
-        threshold = min(float(values[exact].min(initial=math.inf)), self.clearance_cap)
-        candidates = np.flatnonzero(~exact & (values < threshold))
-        remeasured = 0
-        for index in candidates[np.argsort(values[candidates], kind="stable")]:
-            if values[index] >= threshold:
-                break
-            placements = self.robot.state(rows["q"][index]).collision_placements()
-            measured = clearance(
-                self.scene.octree, placements, max_distance=threshold, exclude=self.contact
-            )
-            remeasured += 1
-            if measured.in_range:
-                values[index], exact[index] = measured.distance, True
-                threshold = min(threshold, measured.distance)
-            else:
-                values[index] = min(max(values[index], measured.lower_bound), self.clearance_cap)
-        rows["clearance"] = values.tolist()
-        rows["clearance_exact"] = exact.tolist()
-        return remeasured
+        band = min(CLEARANCE_EXACT_BAND, self.clearance_cap)
+        return max(band, min(self.clearance_cap, self.smallest_clearance))
+
+    def _true_clearance(self, state: RobotState) -> tuple[float, bool]:
+        """This step's clearance [m] and whether it is exact (else a lower bound)."""
+        placements = list(state.collision_placements())
+        limit = self.clearance_limit()
+        if self.queried is not None:
+            before, bound_before = self.queried
+            bound = bound_before - placement_displacement(placements, before)
+            if bound >= limit - CLEARANCE_TOLERANCE:
+                return bound, False
+        # measured a little beyond the limit: an exact value (or a bound) with room above the
+        # limit lets the next steps be bounded by their motion alone
+        reach = min(self.clearance_cap, limit + CLEARANCE_QUERY_MARGIN)
+        measured = clearance(
+            self.scene.octree, placements, max_distance=reach, exclude=self.contact
+        )
+        if measured.in_range:
+            self.smallest_clearance = min(self.smallest_clearance, measured.distance)
+        self.queried = (placements, measured.lower_bound)
+        return measured.lower_bound, measured.in_range
 
     def _finish_waypoint(self, now: _WaypointProgress, state: RobotState) -> None:
         frame, waypoint, leg = self.mission.frame, now.waypoint, now.leg
@@ -448,13 +464,7 @@ class _MissionLoop:
             active[level_index] = int(np.count_nonzero(report.active))
         sphere_active = {mode: np.zeros(count, dtype=bool) for mode, count in self.sphere_counts}
         sphere_active[controller.mode] = out.sphere_active
-        measured = clearance(
-            self.scene.octree,
-            state.collision_placements(),
-            max_distance=min(CLEARANCE_EXACT_BAND, self.clearance_cap),
-            exclude=self.contact,
-        )
-        logged = measured.distance if measured.in_range else measured.lower_bound
+        logged, exact = self._true_clearance(state)
         self.log.add(
             t=t,
             q=np.array(state.q),
@@ -466,7 +476,7 @@ class _MissionLoop:
             position_error=position_error,
             angle_error=angle_error,
             clearance=min(logged, self.clearance_cap),
-            clearance_exact=measured.in_range,
+            clearance_exact=exact,
             level_residual=residual,
             level_rows=rows,
             level_active=active,
@@ -534,7 +544,6 @@ def simulate(
     controller = build_controller(mission, scene_obj, robot, solver_obj, settings)
     loop = _MissionLoop(mission, scene_obj, robot, controller, other, progress, clearance_cap)
     loop.run()
-    loop.refine_clearance()
     arrays = loop.log.arrays()
     arrays["level_names"] = np.array(controller.level_names)
     summary = _summary(loop, solver_obj, seed, random_noise, time.perf_counter() - wall_start)
