@@ -1,6 +1,7 @@
 """Mission files: a scene, a start configuration and ordered waypoints.
 
-A mission is a YAML file (or a bundled one addressed by name, see :func:`bundled_missions`)::
+A mission is a YAML file (or a bundled one addressed by name, see :func:`bundled_missions` and
+:func:`load_mission`)::
 
     name: bop
     scene: bop                      # a registered scene (tpqp.scenes.SCENES), or the path of an
@@ -33,8 +34,10 @@ A ``turn_valve`` names a valve of ``valves`` or, when the mission declares none 
 one of the scene's own (the ``bop`` panel's ``valve1`` .. ``valve4``).
 
 Every field is validated on load; an error names the field (``waypoints[3].quaternion``) and
-what is wrong with it. Checks that need the scene (a waypoint inside an obstacle) are done by
-:func:`check_against_scene` before a run starts.
+what is wrong with it. Checks that need the scene are done by
+:func:`tpqp.simulate.check_against_scene` before a run starts: a map file that cannot be read,
+is empty or has no occupied cell (the error names the file), a start or a waypoint outside the
+workspace box, a waypoint inside an obstacle, an unknown valve.
 """
 
 from __future__ import annotations
@@ -460,7 +463,11 @@ def bundled_missions() -> dict[str, Path]:
 
 
 def load_mission(name_or_path: str | Path, nq: int = 8) -> Mission:
-    """Load a bundled mission by name (``"bop"``, ``"trap"``) or a YAML file by path.
+    """Load a bundled mission by name or a YAML file by path.
+
+    Bundled: ``"bop"``, ``"bop_corner"``, ``"trap"`` (scenes generated in code) and
+    ``"iauv_testmap"`` (six viewpoints around the wall of the real 0.1 m OctoMap of the public
+    iauv_demo, read from ``tpqp/maps/iauv_testmap.bt``).
 
     Raises:
         MissionError: unknown name, unreadable file, invalid YAML or an invalid field.
