@@ -38,6 +38,7 @@ from tpqp.levels import Level
 from tpqp.obstacles import clearance
 from tpqp.octree import OctreeMap
 from tpqp.robot import Robot, RobotState
+from tpqp.scenes import get_scene
 from tpqp.scenes.bop import bop_structure
 from tpqp.solvers import HQPSolver, RecursiveSolver, Solver
 from tpqp.tasks import EndEffectorPose, JointLimits, Posture, VehicleYaw
@@ -315,9 +316,9 @@ def solver_factories() -> dict[str, Callable[[], Solver]]:
 def run_benchmarks(budget: Budget) -> dict[str, Any]:
     """Every figure of the benchmark (nested dict of medians/p95 in us, walls in s)."""
     results: dict[str, Any] = {}
-    robot = simulate_module.default_robot()
     runs = {name: logged_run(name) for name in ("recursive", "hqp")}
-    scene = simulate_module.load_scene("bop")
+    robot = runs["recursive"].controller.robot  # the run's robot (its base box is the map's)
+    scene = get_scene("bop")
     contact = simulate_module.intended_contact(simulate_module.load_mission("bop"), scene)
     modes = (1, 2)
     prepared = {
@@ -423,6 +424,7 @@ def run_benchmarks(budget: Budget) -> dict[str, Any]:
             "state_and_step": time_calls(step_only, pairs, reps, warm),
         }
     results["control_step"] = steps
+    results["clearance_cap"] = clearance_cap_figures(budget, robot, runs, scene, contact)
 
     # scaling with obstacle rows and levels (GIRONA 500 stack)
     sample_q = sample_configurations(robot, 20)
@@ -531,6 +533,68 @@ def worst_case_fuzz(count: int) -> dict[str, Any]:
             "over_5ms": int(np.count_nonzero(values > 5e3)),
             "n": count,
         }
+    return figures
+
+
+def clearance_cap_figures(
+    budget: Budget,
+    robot: Robot,
+    runs: dict[str, LoggedRun],
+    scene: Any,
+    contact: list[tuple[np.ndarray, float]],
+) -> dict[str, Any]:
+    """The clearance that judges a run, exact below the cap (issue 12).
+
+    ``per_step_band``: what the mission loop measures each tick (exact within
+    ``CLEARANCE_EXACT_BAND``, a nearest-cell bound beyond); ``exact_to_cap``: what measuring
+    exactly up to ``DEFAULT_CLEARANCE_CAP`` each tick would cost, both on every ``bop`` state
+    of the recursive run (fresh states); ``mission_iauv_testmap``: every clearance query of
+    the mission loop on a run whose minimum lies beyond the band (``iauv_testmap``, 0.1 m map),
+    which measures exactly up to the smallest clearance of the run so far.
+    """
+    band = simulate_module.CLEARANCE_EXACT_BAND
+    cap = simulate_module.DEFAULT_CLEARANCE_CAP
+    ticks = runs["recursive"].ticks[:: budget.state_stride]
+    count = min(budget.repeat, 400)
+    fresh = [robot.state(ticks[i % len(ticks)].q) for i in range(count)]
+
+    def measure(limit: float) -> Callable[[RobotState], object]:
+        def call(state: RobotState) -> object:
+            return clearance(scene.octree, state.collision_placements(), limit, exclude=contact)
+
+        return call
+
+    figures: dict[str, Any] = {
+        "per_step_band": time_calls(measure(band), fresh, count, 0),
+        "exact_to_cap": time_calls(
+            measure(cap), [robot.state(state.q) for state in fresh], count, 0
+        ),
+        "band_m": band,
+        "cap_m": cap,
+    }
+    measured = simulate_module.clearance
+    samples: list[float] = []
+
+    def timed(*args: Any, **kwargs: Any) -> Any:
+        begin = time.perf_counter_ns()
+        result = measured(*args, **kwargs)
+        samples.append((time.perf_counter_ns() - begin) / 1e3)
+        return result
+
+    simulate_module.clearance = timed  # type: ignore[assignment]
+    try:
+        run = simulate_module.simulate("iauv_testmap", solver="recursive")
+    finally:
+        simulate_module.clearance = measured  # type: ignore[assignment]
+    exact = np.asarray(run.arrays["clearance_exact"], dtype=bool)
+    figures["mission_iauv_testmap"] = {
+        "median_us": float(np.median(samples)),
+        "p95_us": float(np.percentile(samples, 95)),
+        "n": len(samples),
+        "exact_steps": int(np.count_nonzero(exact)),
+        "steps": int(run.summary["steps"]),
+        "min_clearance_m": float(run.summary["min_clearance_m"]),
+    }
     return figures
 
 

@@ -10,8 +10,17 @@ Each tick of ``control_period`` seconds (default 0.1 s: the GIRONA 500's own con
    detector of the random-noise task,
 4. compiles the hierarchy and solves it (:class:`tpqp.controller.Controller`),
 5. logs everything, including the true clearance of the URDF collision geometry against the
-   full-resolution map (not only the spheres),
+   full-resolution map (not only the spheres): exact within :data:`CLEARANCE_EXACT_BAND` and
+   wherever it is below the smallest value of the run so far (up to the cap,
+   :data:`DEFAULT_CLEARANCE_CAP`, 2 m), else a cheap nearest-cell lower bound
+   (``clearance_exact`` False); so ``min_clearance_m`` is exact wherever it is below the cap,
 6. integrates ``q <- q (+) dq * dt`` with the state's ``integrate``.
+
+The scene is the mission's ``scene`` (a registered scene or an OctoMap ``.bt`` file, see
+:func:`tpqp.scenes.resolve_scene`) or the ``scene`` argument of :func:`simulate`. The base's
+workspace box is the map's bounds grown by the mission's ``workspace_margin``
+(:func:`tpqp.controller.workspace_box`); the obstacle depths follow from the map's resolution
+and the mission's ``mode_cell_size`` (:func:`tpqp.octree.mode_depths`).
 
 A waypoint is reached when its reference has arrived and the tracking frame is within the
 waypoint's position and angle tolerances; a ``turn_valve`` action then rotates the reference
@@ -42,18 +51,20 @@ from tpqp.controller import (
     StepOutput,
     mode_obstacles,
     pose_error,
+    workspace_box,
 )
 from tpqp.errors import MissionError, SceneError
 from tpqp.mission import Mission, Waypoint, load_mission, mission_to_dict
-from tpqp.obstacles import clearance
+from tpqp.obstacles import clearance, placement_displacement
+from tpqp.octree import mode_depths
 from tpqp.quaternions import quaternion_to_rotation, rotation_to_quaternion
 from tpqp.reference import (
     Leg,
     angle_about_local_z,
     rotation_about_local_z,
 )
-from tpqp.robot import Robot, RobotState
-from tpqp.scenes import Scene, load_scene
+from tpqp.robot import Robot, RobotState, WorkspaceBox
+from tpqp.scenes import MapLayout, Scene, resolve_scene
 from tpqp.solvers import Solver, make_solver
 
 ProgressCallback = Callable[[float, int, int], None]
@@ -63,10 +74,58 @@ TRAP_LAG = 0.1
 fraction of the leg's ``max_lag``: the obstacles hold the robot back."""
 
 
+DEFAULT_CLEARANCE_CAP = 2.0
+"""[m] The run's minimum clearance is exact wherever it is below this; above it, the run only
+knows that it is above (``clearance_capped`` in the summary)."""
+
+CLEARANCE_EXACT_BAND = 0.5
+"""[m] Every step measures the clearance exactly up to this distance, and up to the smallest
+clearance of the run so far when that is larger (at most the cap): a step farther than both
+cannot hold the run's minimum, and logs a cheap lower bound instead
+(:meth:`_MissionLoop.clearance_limit`).
+
+A step is not queried at all when the robot's motion since the last queried step proves its
+clearance at most :data:`CLEARANCE_TOLERANCE` below what must be measured
+(:func:`tpqp.obstacles.placement_displacement`): a robot held still beside a wall costs
+nothing."""
+
+CLEARANCE_QUERY_MARGIN = 0.25
+"""[m] A queried step is measured this far beyond what must be measured, so that the motion
+bound can skip the next steps (about 8 steps at 0.3 m/s)."""
+
+CLEARANCE_TOLERANCE = 1e-3
+"""[m] ``min_clearance_m`` is exact to this: a step skipped by the motion bound is at most this
+much below the minimum reported."""
+
+
 @lru_cache(maxsize=1)
 def default_robot() -> Robot:
     """The GIRONA 500, built once per process."""
     return Robot.girona500()
+
+
+@lru_cache(maxsize=4)
+def robot_in_workspace(box: WorkspaceBox) -> Robot:
+    """The GIRONA 500 with its base limited to ``box`` (built once per box)."""
+    return Robot.girona500(workspace=box)
+
+
+def mission_scene(mission: Mission, scene: str | Path | None = None) -> Scene:
+    """The scene of a mission: ``scene`` if given (a name, or a path from the working
+    directory), else the mission's own ``scene`` (a path relative to the mission file).
+
+    Raises:
+        SceneError: an unknown scene name.
+        OctreeError: a map file that cannot be read or has no occupied cell (names the file).
+    """
+    if scene is not None:
+        return resolve_scene(scene)
+    return resolve_scene(mission.scene, mission.scene_dir)
+
+
+def mission_workspace(mission: Mission, scene: Scene) -> WorkspaceBox:
+    """The base's workspace box of a mission: the scene's bounds grown by its margin."""
+    return workspace_box(scene.bounds, mission.workspace_margin)
 
 
 @dataclass
@@ -86,7 +145,12 @@ class MissionRun:
         (out / "summary.json").write_text(json.dumps(self.summary, indent=2) + "\n")
         np.savez_compressed(out / "trajectory.npz", allow_pickle=False, **self.arrays)
         self.scene.octree.to_bt(out / "scene.bt")
-        if self.mission.source is not None:
+        if isinstance(self.scene.layout, MapLayout):
+            # a map read from a file: the saved mission reads the saved copy of the map
+            document = mission_to_dict(self.mission)
+            document["scene"] = "scene.bt"
+            (out / "mission.yaml").write_text(yaml.safe_dump(document, sort_keys=False))
+        elif self.mission.source is not None:
             shutil.copyfile(self.mission.source, out / "mission.yaml")
         else:
             document = mission_to_dict(self.mission)
@@ -103,10 +167,11 @@ def check_against_scene(mission: Mission, scene: Scene, robot: Robot) -> None:
     """Reject, before a run, what the mission file alone cannot show to be wrong.
 
     Raises:
-        MissionError: a waypoint inside or against an obstacle (outside the intended-contact
-            regions of the valves that the mission turns), an unknown valve, or a start
-            configuration in collision.
+        MissionError: a start or a waypoint outside the robot's workspace box, a waypoint
+            inside or against an obstacle (outside the intended-contact regions of the valves
+            that the mission turns), an unknown valve, or a start configuration in collision.
     """
+    check_workspace(mission, robot.workspace)
     contact = intended_contact(mission, scene)
     probe = coal.Sphere(WAYPOINT_PROBE_RADIUS)
     for index, waypoint in enumerate(mission.waypoints):
@@ -117,28 +182,61 @@ def check_against_scene(mission: Mission, scene: Scene, robot: Robot) -> None:
         if distance < 0.0:
             raise MissionError(
                 f"waypoints[{index}] ({waypoint.name}): position {waypoint.position.tolist()} "
-                f"lies inside an obstacle of scene '{mission.scene}' (or within "
+                f"lies inside an obstacle of scene '{scene.name}' (or within "
                 f"{WAYPOINT_PROBE_RADIUS} m of one)"
             )
     start_state = robot.state(mission.start)
     start_clearance = clearance(scene.octree, start_state.collision_placements()).distance
     if start_clearance < 0.0:
         raise MissionError(
-            f"start: the robot is in collision with scene '{mission.scene}' "
+            f"start: the robot is in collision with scene '{scene.name}' "
             f"(clearance {start_clearance:.3f} m)"
         )
 
 
+def check_workspace(mission: Mission, box: WorkspaceBox) -> None:
+    """Reject a start (base position) or a waypoint outside the base's workspace box.
+
+    Raises:
+        MissionError: naming the point, the box and the ``workspace_margin`` that sets it.
+    """
+    lower = np.asarray(box.lower, dtype=float)
+    upper = np.asarray(box.upper, dtype=float)
+    shown = f"[{lower.round(2).tolist()}, {upper.round(2).tolist()}]"
+    points = [("start", "base position", np.asarray(mission.start[:3], dtype=float))]
+    points += [
+        (f"waypoints[{i}] ({w.name})", "position", np.asarray(w.position, dtype=float))
+        for i, w in enumerate(mission.waypoints)
+    ]
+    for where, what, point in points:
+        if np.any(point < lower) or np.any(point > upper):
+            raise MissionError(
+                f"{where}: {what} {point.round(3).tolist()} lies outside the base's workspace "
+                f"box {shown} (for the default robot: the map's bounds grown by "
+                f"workspace_margin = {mission.workspace_margin} m); move it or raise "
+                "workspace_margin"
+            )
+
+
 def intended_contact(mission: Mission, scene: Scene) -> list[tuple[np.ndarray, float]]:
-    """Balls around the valve handles the mission turns: the tool is meant to touch them."""
+    """Balls around the valve handles the mission turns: the tool is meant to touch them.
+
+    A valve the mission declares (``valves``) comes first; otherwise the scene's own.
+    """
     balls = []
     for index, waypoint in enumerate(mission.waypoints):
         if waypoint.action is None:
             continue
+        valve = mission.valves.get(waypoint.action.valve)
+        if valve is not None:
+            balls.append(valve.region)
+            continue
         try:
             balls.append(scene.handle_region(waypoint.action.valve))
         except SceneError as exc:
-            raise MissionError(f"waypoints[{index}].action.turn_valve.valve: {exc}") from None
+            declared = sorted(mission.valves)
+            hint = f"; the mission declares {declared}" if declared else ""
+            raise MissionError(f"waypoints[{index}].action.turn_valve.valve: {exc}{hint}") from None
     return balls
 
 
@@ -151,7 +249,8 @@ def build_controller(
 ) -> Controller:
     """The controller of a mission: both modes' obstacles and the default hierarchy."""
     contact = intended_contact(mission, scene)
-    modes = {1: mode_obstacles(robot, scene.octree, 1, settings)}
+    depths = mode_depths(scene.octree.resolution, mission.mode_cell_size)
+    modes = {1: mode_obstacles(robot, scene.octree, 1, settings, depth=depths[1])}
     center = mission.intervention_center
     if center is not None:
         modes[2] = mode_obstacles(
@@ -162,6 +261,7 @@ def build_controller(
             center=center,
             radius=mission.intervention_radius,
             exclude=contact,
+            depth=depths[2],
         )
     return Controller(
         robot, solver, modes, frame=mission.frame, q_posture=mission.start, settings=settings
@@ -214,7 +314,12 @@ class _MissionLoop:
         controller: Controller,
         other: Solver | None,
         progress: ProgressCallback | None,
+        clearance_cap: float = DEFAULT_CLEARANCE_CAP,
     ) -> None:
+        self.clearance_cap = float(clearance_cap)
+        self.smallest_clearance = math.inf  # smallest exact clearance of the run so far [m]
+        # the last step queried: its placements and a lower bound of its clearance [m]
+        self.queried: tuple[list[Any], float] | None = None
         self.mission = mission
         self.scene = scene
         self.robot = robot
@@ -283,6 +388,37 @@ class _MissionLoop:
             if self.failure:
                 return
 
+    def clearance_limit(self) -> float:
+        """How far this step's clearance is measured exactly [m].
+
+        Up to :data:`CLEARANCE_EXACT_BAND`, and up to the smallest clearance of the run so far
+        when that is larger, never beyond the cap. A step farther than that cannot lower the
+        run's minimum, so the minimum is exact wherever it is below the cap, while the steps
+        far from it pay only the nearest-cell bound.
+        """
+        band = min(CLEARANCE_EXACT_BAND, self.clearance_cap)
+        return max(band, min(self.clearance_cap, self.smallest_clearance))
+
+    def _true_clearance(self, state: RobotState) -> tuple[float, bool]:
+        """This step's clearance [m] and whether it is exact (else a lower bound)."""
+        placements = list(state.collision_placements())
+        limit = self.clearance_limit()
+        if self.queried is not None:
+            before, bound_before = self.queried
+            bound = bound_before - placement_displacement(placements, before)
+            if bound >= limit - CLEARANCE_TOLERANCE:
+                return bound, False
+        # measured a little beyond the limit: an exact value (or a bound) with room above the
+        # limit lets the next steps be bounded by their motion alone
+        reach = min(self.clearance_cap, limit + CLEARANCE_QUERY_MARGIN)
+        measured = clearance(
+            self.scene.octree, placements, max_distance=reach, exclude=self.contact
+        )
+        if measured.in_range:
+            self.smallest_clearance = min(self.smallest_clearance, measured.distance)
+        self.queried = (placements, measured.lower_bound)
+        return measured.lower_bound, measured.in_range
+
     def _finish_waypoint(self, now: _WaypointProgress, state: RobotState) -> None:
         frame, waypoint, leg = self.mission.frame, now.waypoint, now.leg
         if now.turn_start_rotation is not None and not self.failure:
@@ -330,9 +466,7 @@ class _MissionLoop:
             active[level_index] = int(np.count_nonzero(report.active))
         sphere_active = {mode: np.zeros(count, dtype=bool) for mode, count in self.sphere_counts}
         sphere_active[controller.mode] = out.sphere_active
-        true_clearance = clearance(
-            self.scene.octree, state.collision_placements(), exclude=self.contact
-        ).distance
+        logged, exact = self._true_clearance(state)
         self.log.add(
             t=t,
             q=np.array(state.q),
@@ -343,7 +477,8 @@ class _MissionLoop:
             target_position=ref_position,
             position_error=position_error,
             angle_error=angle_error,
-            clearance=true_clearance,
+            clearance=min(logged, self.clearance_cap),
+            clearance_exact=exact,
             level_residual=residual,
             level_rows=rows,
             level_active=active,
@@ -370,6 +505,8 @@ def simulate(
     compare: str | Solver | None = None,
     robot: Robot | None = None,
     progress: ProgressCallback | None = None,
+    scene: str | Path | None = None,
+    clearance_cap: float = DEFAULT_CLEARANCE_CAP,
 ) -> MissionRun:
     """Run a mission kinematically.
 
@@ -380,25 +517,36 @@ def simulate(
         random_noise: include the random-noise escape task.
         settings: controller gains and thresholds (defaults: :class:`ControllerSettings`).
         compare: another solver solved at every state of this run (``dq_other`` in the log).
-        robot: the robot (default: the GIRONA 500).
+        robot: the robot (default: the GIRONA 500 with its base in the mission's workspace
+            box, :func:`mission_workspace`; a robot given here keeps its own box).
         progress: called as ``progress(t, waypoint_index, waypoints_total)`` each step.
+        scene: overrides the mission's scene: a registered name or an OctoMap ``.bt`` path
+            (relative to the working directory).
+        clearance_cap: the true clearance is exact wherever it is below this [m] (>= 0).
+
+    Raises:
+        MissionError: the mission is invalid, or invalid in its scene (see
+            :func:`check_against_scene`), or ``clearance_cap`` is negative.
+        SceneError, OctreeError: the scene is unknown or its map file cannot be used.
 
     Returns:
         The run (summary and arrays); :meth:`MissionRun.write` saves it.
     """
     wall_start = time.perf_counter()
-    robot = robot or default_robot()
+    if not (math.isfinite(clearance_cap) and clearance_cap >= 0.0):
+        raise MissionError(f"clearance_cap must be a finite number >= 0 m, got {clearance_cap!r}")
     if not isinstance(mission, Mission):
-        mission = load_mission(mission, nq=robot.nq)
-    scene = load_scene(mission.scene)
-    check_against_scene(mission, scene, robot)
+        mission = load_mission(mission, nq=robot.nq if robot is not None else 8)
+    scene_obj = mission_scene(mission, scene)
+    robot = robot or robot_in_workspace(mission_workspace(mission, scene_obj))
+    check_against_scene(mission, scene_obj, robot)
     solver_obj = make_solver(solver) if isinstance(solver, str) else solver
     other = make_solver(compare) if isinstance(compare, str) else compare
     settings = replace(
         settings or ControllerSettings(), noise_seed=int(seed), random_noise=bool(random_noise)
     )
-    controller = build_controller(mission, scene, robot, solver_obj, settings)
-    loop = _MissionLoop(mission, scene, robot, controller, other, progress)
+    controller = build_controller(mission, scene_obj, robot, solver_obj, settings)
+    loop = _MissionLoop(mission, scene_obj, robot, controller, other, progress, clearance_cap)
     loop.run()
     arrays = loop.log.arrays()
     arrays["level_names"] = np.array(controller.level_names)
@@ -410,7 +558,7 @@ def simulate(
     summary["dof_units"] = dof_units(robot)
     if other is not None:
         summary["compare_solver"] = other.name
-    return MissionRun(mission, scene, summary, arrays, controller.level_names)
+    return MissionRun(mission, scene_obj, summary, arrays, controller.level_names)
 
 
 def dof_units(robot: Robot) -> list[str]:
@@ -456,12 +604,14 @@ def _summary(
     mission, controller = loop.mission, loop.controller
     arrays = loop.log.rows
     clearance_values = np.asarray(arrays["clearance"])
+    exact = np.asarray(arrays["clearance_exact"], dtype=bool)
+    depths = mode_depths(loop.scene.octree.resolution, mission.mode_cell_size)
     solver_ms = 1e3 * np.asarray(arrays["solver_time"])
     dq = np.asarray(arrays["dq"])
     reached = sum(1 for w in loop.waypoint_results if w["reached"])
     return {
         "mission": mission.name,
-        "scene": mission.scene,
+        "scene": loop.scene.name,
         "solver": solver.name,
         "seed": int(seed),
         "random_noise": bool(random_noise),
@@ -471,12 +621,23 @@ def _summary(
         "failure": loop.failure or None,
         "collisions": int(np.count_nonzero(clearance_values < 0.0)),
         "min_clearance_m": float(np.min(clearance_values)),
+        "clearance_cap_m": loop.clearance_cap,
+        "clearance_capped": bool(not np.any(exact)),
         "steps": len(arrays["t"]),
         "sim_time_s": float(arrays["t"][-1]),
         "wall_s": float(wall_s),
         "control_period_s": mission.control_period,
         "valve_turned_deg": loop.valve_turned_deg,
         "level_names": list(controller.level_names),
+        "map_resolution_m": loop.scene.octree.resolution,
+        "workspace_box_m": {
+            "lower": [float(v) for v in loop.robot.workspace.lower],
+            "upper": [float(v) for v in loop.robot.workspace.upper],
+        },
+        "mode_cell_size_m": {
+            str(mode): loop.scene.octree.cell_size(depth) for mode, depth in depths.items()
+        },
+        "mode_depths": {str(mode): depth for mode, depth in depths.items()},
         "obstacle_cells": {
             str(mode): int(len(data.obstacles.centers)) for mode, data in controller.modes.items()
         },
