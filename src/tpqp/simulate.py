@@ -366,6 +366,8 @@ def simulate(
     compare: str | Solver | None = None,
     robot: Robot | None = None,
     progress: ProgressCallback | None = None,
+    route: str | None = None,
+    scene: Scene | None = None,
 ) -> MissionRun:
     """Run a mission kinematically.
 
@@ -378,15 +380,21 @@ def simulate(
         compare: another solver solved at every state of this run (``dq_other`` in the log).
         robot: the robot (default: the GIRONA 500).
         progress: called as ``progress(t, waypoint_index, waypoints_total)`` each step.
+        route: how the legs between waypoints are laid: ``None`` or ``"direct"`` (straight
+            legs). ``"planned"`` and ``"auto"`` need route planning, which this build lacks.
+        scene: the mission's scene, already built (default: ``load_scene(mission.scene)``);
+            lets a caller that runs many missions build it once.
 
     Returns:
         The run (summary and arrays); :meth:`MissionRun.write` saves it.
     """
     wall_start = time.perf_counter()
+    check_route(route)
     robot = robot or default_robot()
     if not isinstance(mission, Mission):
         mission = load_mission(mission, nq=robot.nq)
-    scene = load_scene(mission.scene)
+    if scene is None:
+        scene = load_scene(mission.scene)
     check_against_scene(mission, scene, robot)
     solver_obj = make_solver(solver) if isinstance(solver, str) else solver
     other = make_solver(compare) if isinstance(compare, str) else compare
@@ -402,6 +410,25 @@ def simulate(
     if other is not None:
         summary["compare_solver"] = other.name
     return MissionRun(mission, scene, summary, arrays, controller.level_names)
+
+
+ROUTES = ("direct", "planned", "auto")
+"""Route names: straight legs, planned legs, planned only where the straight leg is blocked."""
+
+
+def check_route(route: str | None) -> None:
+    """Accept the routes this build can run: ``None`` and ``"direct"`` (straight legs).
+
+    Raises:
+        MissionError: an unknown route name, or a planned route (not available in this build).
+    """
+    if route is None or route == "direct":
+        return
+    if route in ROUTES:
+        raise MissionError(
+            f"route {route!r}: route planning is not available in this build; use 'direct'"
+        )
+    raise MissionError(f"unknown route {route!r}; known routes: {', '.join(ROUTES)}")
 
 
 def _phases(state: RobotState, frame: str, waypoint: Waypoint) -> list[Leg]:
