@@ -1,4 +1,5 @@
-"""Command line: ``tpqp run``, ``tpqp replay``, ``tpqp info`` (also ``python -m tpqp``)."""
+"""Command line: ``tpqp run``, ``tpqp replay``, ``tpqp info``, ``tpqp missions random``,
+``tpqp campaign`` (also ``python -m tpqp``)."""
 
 from __future__ import annotations
 
@@ -163,6 +164,67 @@ def _cmd_info(args: argparse.Namespace) -> int:
     return 0
 
 
+SPEC_OPTIONS = (
+    ("viewpoints", "LO,HI", "viewpoints per mission (default 1,3)"),
+    ("radius", "LO,HI", "viewpoint ring radius about the structure's axis [m]"),
+    ("depth", "LO,HI", "viewpoint (tool) depth, world z NED [m]"),
+    ("step_deg", "LO,HI", "bearing step between viewpoints [deg] (default 30,90)"),
+    ("start_radius", "LO,HI", "start ring radius [m]"),
+    ("start_depth", "LO,HI", "start (vehicle) depth [m]"),
+    ("intervention", "P", "probability of ending with a valve turn (default 0)"),
+    ("turn_deg", "LO,HI", "valve rotation [deg] (default 45,90)"),
+    ("speed", "V", "reference speed of the inspection legs [m/s] (default 0.3)"),
+    ("timeout", "S", "per-waypoint timeout of the inspection legs [s] (default 120)"),
+)
+
+
+def _cmd_missions_random(args: argparse.Namespace) -> int:
+    from tpqp.mission_gen import RandomMissionSpec, generate_missions, load_spec, spec_from_mapping
+
+    base = load_spec(args.spec) if args.spec else RandomMissionSpec()
+    spec = spec_from_mapping({name: getattr(args, name) for name, _, _ in SPEC_OPTIONS}, base)
+    result = generate_missions(args.scene, args.count, args.seed, args.out, spec)
+    print(
+        f"wrote {len(result.paths)} missions to {args.out}/ "
+        f"({result.viewpoint_redraws} viewpoint redraws, {result.start_redraws} start redraws "
+        "rejected by the validator)"
+    )
+    return 0
+
+
+def _cmd_campaign(args: argparse.Namespace) -> int:
+    from tpqp.campaign import parse_seeds, run_campaign
+    from tpqp.errors import CampaignInterruptedError
+
+    try:
+        result = run_campaign(
+            args.missions,
+            args.out,
+            solvers=args.solvers.split(","),
+            seeds=parse_seeds(args.seeds),
+            routes=args.routes.split(","),
+            workers=args.workers,
+            dask=args.dask,
+            keep_runs=args.keep_runs,
+            progress=not args.quiet,
+            progress_interval=args.progress_interval,
+        )
+    except CampaignInterruptedError as exc:
+        print(f"tpqp: {exc}", file=sys.stderr)
+        return 1
+    for group in result.summary["groups"]:
+        lo, hi = group["ci95"]
+        clearance = group["min_clearance_m"]
+        worst = "-" if clearance["worst"] is None else f"{clearance['worst']:.3f}"
+        print(
+            f"{group['solver']:<10} {group['route']:<8} {group['completed']}/{group['runs']} "
+            f"completed = {group['rate']:.0%} [{lo:.0%}, {hi:.0%}]"
+            f"  collisions {group['collisions']}"
+            f"  worst min clearance {worst} m"
+        )
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``tpqp`` command."""
     parser = argparse.ArgumentParser(
@@ -192,6 +254,48 @@ def build_parser() -> argparse.ArgumentParser:
     info = commands.add_parser("info", help="print the robot's joints, frames, limits, spheres")
     info.add_argument("--html", help="also write a MeshCat HTML page of the robot and spheres")
     info.set_defaults(func=_cmd_info)
+
+    missions = commands.add_parser("missions", help="mission generators")
+    generators = missions.add_subparsers(dest="generator", required=True)
+    random = generators.add_parser(
+        "random",
+        help="write N valid random missions on a scene (ranges: tpqp.mission_gen)",
+        description="Viewpoints on a ring around the structure, facing it; a random start; "
+        "optionally a valve turn. Ranges come from --spec FILE (YAML with the option names) and "
+        "the options below (which win); unset ranges are derived from the scene.",
+    )
+    random.add_argument("--scene", required=True, help="scene name (or file) to generate on")
+    random.add_argument("--count", type=int, required=True, help="number of missions")
+    random.add_argument("--seed", type=int, default=0, help="seed (same seed, same files)")
+    random.add_argument("--out", required=True, help="output folder")
+    random.add_argument("--spec", help="YAML file with the ranges below")
+    for name, metavar, text in SPEC_OPTIONS:
+        random.add_argument("--" + name.replace("_", "-"), dest=name, metavar=metavar, help=text)
+    random.set_defaults(func=_cmd_missions_random)
+
+    campaign = commands.add_parser(
+        "campaign", help="run missions x solvers x seeds x routes and write success rates"
+    )
+    campaign.add_argument("missions", nargs="+", metavar="MISSION", help="bundled names or files")
+    campaign.add_argument("--solvers", default="recursive,hqp", help="comma-separated")
+    campaign.add_argument("--seeds", default="0", help="0,1,2 or 0-9")
+    campaign.add_argument("--routes", default="direct", help="comma-separated: direct,auto")
+    campaign.add_argument("--workers", type=int, help="workers (default: the number of cores)")
+    campaign.add_argument(
+        "--dask", metavar="ADDRESS", help="a Dask scheduler address, or 'local' (LocalCluster)"
+    )
+    campaign.add_argument(
+        "--keep-runs", action="store_true", help="keep each run's full tpqp-run folder"
+    )
+    campaign.add_argument("--out", required=True, help="campaign folder (rerun to resume)")
+    campaign.add_argument("--quiet", action="store_true", help="no progress bar")
+    campaign.add_argument(
+        "--progress-interval",
+        type=float,
+        default=10.0,
+        help="seconds between progress lines when stderr is not a terminal",
+    )
+    campaign.set_defaults(func=_cmd_campaign)
     return parser
 
 

@@ -73,3 +73,12 @@ class SceneError(TpqpError, ValueError):
 # -- missions -----------------------------------------------------------------------------------
 class MissionError(TpqpError, ValueError):
     """A mission file with a missing or invalid field (the message names the field)."""
+
+
+# -- campaigns ----------------------------------------------------------------------------------
+class CampaignError(TpqpError, ValueError):
+    """A campaign that cannot start: a bad mission file (named), solver, seed list or executor."""
+
+
+class CampaignInterruptedError(TpqpError, RuntimeError):
+    """A campaign stopped early (Ctrl-C, a dead worker); its finished runs are saved."""

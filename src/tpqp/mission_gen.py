@@ -139,7 +139,8 @@ class RandomMissionSpec:
             raise MissionError(
                 f"random missions: {self.viewpoints[1]} viewpoints of up to "
                 f"{max(self.step_deg)} deg may turn the vehicle by more than its yaw joint "
-                "allows (690 deg with the start and intervention legs); lower viewpoints or step_deg"
+                "allows (690 deg with the start and intervention legs); lower viewpoints or "
+                "step_deg"
             )
 
 
@@ -269,7 +270,8 @@ def generate_missions(
         header = (
             f"# Random mission {index} of seed {seed} on scene {scene!r} (tpqp missions random)\n"
         )
-        path.write_text(header + yaml.safe_dump(document, sort_keys=False, width=120, default_flow_style=None))
+        text = yaml.safe_dump(document, sort_keys=False, width=120, default_flow_style=None)
+        path.write_text(header + text)
         mission = load_mission(path, nq=robot.nq)
         check_against_scene(mission, built, robot)
         result.paths.append(path)
