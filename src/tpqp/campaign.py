@@ -81,9 +81,6 @@ _BOOL_COLUMNS = {"completed"}
 KEEP_FILES = ("summary.json", "trajectory.npz")
 """Files a run folder keeps when the campaign does not keep full runs."""
 
-Z95 = 1.959963984540054
-"""Two-sided 95 % quantile of the standard normal distribution."""
-
 Row = dict[str, Any]
 
 
@@ -135,28 +132,28 @@ def parse_seeds(text: str) -> list[int]:
     return unique
 
 
-def wilson_interval(successes: int, trials: int, z: float = Z95) -> tuple[float, float]:
-    """Wilson score interval of a binomial proportion (95 % for the default ``z``).
+def wilson_interval(successes: int, trials: int, confidence: float = 0.95) -> tuple[float, float]:
+    """Wilson score interval of a binomial proportion (E. B. Wilson, 1927; Newcombe, Stat. Med.
+    17, 1998, method 3), computed by :meth:`scipy.stats.binomtest(...).proportion_ci`.
 
     .. math:: \\frac{\\hat p + \\frac{z^2}{2n} \\pm z \\sqrt{\\frac{\\hat p (1 - \\hat p)}{n}
               + \\frac{z^2}{4 n^2}}}{1 + \\frac{z^2}{n}}
 
-    (E. B. Wilson, 1927; Newcombe, Stat. Med. 17, 1998, method 3). No trials: ``(0, 1)``.
+    No trials: ``(0, 1)``.
 
     Raises:
         CampaignError: negative counts or more successes than trials.
     """
+    from scipy.stats import binomtest
+
     if trials < 0 or successes < 0 or successes > trials:
         raise CampaignError(
             f"wilson_interval: need 0 <= successes <= trials, got {successes}/{trials}"
         )
     if trials == 0:
         return 0.0, 1.0
-    p = successes / trials
-    z2n = z * z / trials
-    center = (p + z2n / 2.0) / (1.0 + z2n)
-    half = z / (1.0 + z2n) * math.sqrt(p * (1.0 - p) / trials + z2n / (4.0 * trials))
-    return max(0.0, center - half), min(1.0, center + half)
+    interval = binomtest(successes, trials).proportion_ci(confidence, method="wilson")
+    return float(interval.low), float(interval.high)
 
 
 @dataclass(frozen=True)
@@ -497,8 +494,13 @@ class Executor(Protocol):
 
 
 def _pool_context() -> Any:
-    methods = multiprocessing.get_all_start_methods()
-    return multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
+    """Forkserver where available (workers fork from a server that imported tpqp once, never
+    from this possibly multi-threaded process), else spawn."""
+    if "forkserver" in multiprocessing.get_all_start_methods():
+        context = multiprocessing.get_context("forkserver")
+        context.set_forkserver_preload(["tpqp.campaign", "tpqp.simulate"])
+        return context
+    return multiprocessing.get_context("spawn")
 
 
 class PoolExecutor:
@@ -518,7 +520,10 @@ class PoolExecutor:
         return self.workers
 
     def submit(self, task: RunTask) -> Any:
-        return self._pool.submit(execute_run, task)
+        try:
+            return self._pool.submit(execute_run, task)
+        except BrokenProcessPool as exc:
+            raise CampaignInterruptedError(f"a worker process died ({exc})") from None
 
     def wait(self, handles: Sequence[Any], timeout: float) -> list[Any]:
         done, _ = wait_futures(handles, timeout=timeout, return_when=FIRST_COMPLETED)
@@ -533,10 +538,12 @@ class PoolExecutor:
             ) from None
 
     def close(self, cancel: bool) -> None:
+        processes = list((getattr(self._pool, "_processes", None) or {}).values())
         self._pool.shutdown(wait=not cancel, cancel_futures=cancel)
-        if cancel:
-            for process in list(getattr(self._pool, "_processes", {}).values()):
-                process.terminate()
+        if cancel:  # runs in flight are abandoned: stop their workers now
+            for process in processes:
+                if process.is_alive():
+                    process.terminate()
 
 
 class DaskExecutor:
@@ -918,7 +925,7 @@ def run_campaign(
             f"{results_path}; rerun the same command to run the other {len(plan) - len(rows)}"
         )
     say(
-        f"campaign: {summary['runs_executed']} run, {reused} reused, "
+        f"campaign: {summary['runs_executed']} executed, {reused} reused, "
         f"{summary['runs_failed']} failed; written to {out}/"
     )
     return CampaignResult(out, final_rows, summary, outcomes)
