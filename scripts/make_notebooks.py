@@ -765,9 +765,130 @@ iframe(replay.read_text(encoding="utf-8"), height=520)
     ),
 ]
 
+# -- notebook 03: a campaign ---------------------------------------------------------------------
+NB03: list[Cell] = [
+    (
+        "md",
+        r"""
+# How often does it work? A small campaign
+
+One tuned run says little about a controller; a success rate over many varied missions, with
+its confidence interval, does. This notebook generates random BOP missions
+(`tpqp missions random`), runs each with both solvers on a local process pool
+(`tpqp campaign`), and compares them from `results.csv`. It is kept small (a few short
+missions) so that it runs in a minute; the README's *Campaigns* section has the figures of a
+larger one, made with the same two commands.
+""",
+    ),
+    (
+        "code",
+        """
+%matplotlib inline
+import html
+import json
+import tempfile
+from pathlib import Path
+
+import numpy as np
+from IPython.display import HTML, Markdown, display
+
+from tpqp.campaign import plot_campaign, read_results, run_campaign
+from tpqp.mission import load_mission
+from tpqp.mission_gen import RandomMissionSpec, generate_missions
+"""
+        + TABLE_HELPER
+        + """
+
+workdir = Path(tempfile.mkdtemp(prefix="tpqp_campaign_"))
+""",
+    ),
+    (
+        "md",
+        r"""
+## 1. Random missions
+
+Each mission: a start on an outer ring, facing the structure, then viewpoints on an inner ring
+around it (tool poses facing the stack's axis). Here one viewpoint per mission, close to the
+start's depth, so that each run is short. A viewpoint that the validator rejects (within
+0.1 m of an occupied cell) is drawn again; the same seed gives the same files.
+""",
+    ),
+    (
+        "code",
+        """
+spec = RandomMissionSpec(
+    viewpoints=(1, 1), radius=(5.0, 5.5), depth=(0.5, 1.5),
+    start_radius=(6.5, 7.0), start_depth=(0.0, 0.5), step_deg=(30.0, 60.0),
+)
+generated = generate_missions("bop", 3, seed=0, out_dir=workdir / "missions", spec=spec)
+print(f"{len(generated.paths)} missions, {generated.viewpoint_redraws} viewpoint redraws")
+for path in generated.paths:
+    mission = load_mission(path)
+    view = mission.waypoints[0]
+    print(f"{mission.name}: start {mission.start[:3].round(2)}, viewpoint {view.position}")
+""",
+    ),
+    (
+        "md",
+        r"""
+## 2. The campaign
+
+Every mission x solver x seed x route runs through `tpqp.simulate.simulate`, the function
+behind `tpqp run`, on a pool of worker processes that build the robot and the scene once each.
+`results.csv` is rewritten atomically after each run, so rerunning the same call resumes.
+""",
+    ),
+    (
+        "code",
+        """
+out = workdir / "campaign"
+result = run_campaign(generated.paths, out, solvers=["recursive", "hqp"], seeds=[0],
+                      workers=2, progress=False)
+print({key: result.summary[key] for key in ("runs_total", "runs_executed", "runs_reused")})
+again = run_campaign(generated.paths, out, solvers=["recursive", "hqp"], seeds=[0],
+                     workers=2, progress=False)
+print("second call:", {key: again.summary[key] for key in ("runs_executed", "runs_reused")})
+
+rows = read_results(out / "results.csv")
+display(markdown_table(
+    ["mission", "solver", "completed", "waypoints", "min clearance [m]", "sim time [s]",
+     "random-noise steps", "failure"],
+    [[r["mission"], r["solver"], r["completed"], f"{r['waypoints_reached']}/{r['waypoints_total']}",
+      r["min_clearance_m"], r["sim_time_s"], r["random_noise_steps"], r["failure"] or ""]
+     for r in rows]))
+""",
+    ),
+    (
+        "md",
+        r"""
+## 3. Solvers compared
+
+`summary.json` holds, per solver x route, the success rate with its 95 % Wilson interval,
+the runs with a collision and the median and worst minimum clearance. With a handful of
+missions the intervals are wide: telling the solvers apart takes hundreds of missions.
+""",
+    ),
+    (
+        "code",
+        """
+summary = json.loads((out / "summary.json").read_text())
+display(markdown_table(
+    ["solver", "route", "completed", "rate", "95 % interval", "runs with collisions",
+     "median min clearance [m]", "worst [m]"],
+    [[g["solver"], g["route"], f"{g['completed']}/{g['runs']}", g["rate"],
+      f"[{g['ci95'][0]:.2f}, {g['ci95'][1]:.2f}]", g["collisions"],
+      g["min_clearance_m"]["median"], g["min_clearance_m"]["worst"]]
+     for g in summary["groups"]]))
+display(plot_campaign(rows))
+""",
+    ),
+]
+
+
 NOTEBOOKS: dict[str, list[Cell]] = {
     "01_recursive_vs_hqp.ipynb": NB01,
     "02_bop_mission.ipynb": NB02,
+    "03_campaign.ipynb": NB03,
 }
 
 

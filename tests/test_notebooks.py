@@ -18,7 +18,7 @@ nbformat = pytest.importorskip("nbformat")
 
 ROOT = Path(__file__).resolve().parents[1]
 NOTEBOOK_DIR = ROOT / "notebooks"
-NOTEBOOKS = ("01_recursive_vs_hqp.ipynb", "02_bop_mission.ipynb")
+NOTEBOOKS = ("01_recursive_vs_hqp.ipynb", "02_bop_mission.ipynb", "03_campaign.ipynb")
 CELL_TIMEOUT_S = 300  # per cell; a hang fails instead of blocking CI
 
 

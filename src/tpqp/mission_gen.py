@@ -46,7 +46,7 @@ from tpqp.scenes import Scene, load_scene
 
 Range = tuple[float, float]
 
-MAX_DRAWS = 500
+MAX_DRAWS = 200
 """Draws allowed for one viewpoint (or start) before the ranges are declared unusable."""
 
 PANEL_STANDOFF = 2.0  # [m] tool in front of the handle tip, along the valve axis
