@@ -23,6 +23,7 @@ import yaml
 
 from tpqp.campaign import (
     COLUMNS,
+    CampaignProgress,
     parse_seeds,
     read_results,
     run_campaign,
@@ -30,8 +31,8 @@ from tpqp.campaign import (
     wilson_interval,
 )
 from tpqp.cli import main
-from tpqp.errors import CampaignError
-from tpqp.simulate import default_robot
+from tpqp.errors import CampaignError, MissionError
+from tpqp.simulate import default_robot, simulate
 
 SOLVERS = ("recursive", "hqp")
 SEEDS = (0, 1)
@@ -104,6 +105,8 @@ def _children(pid: int) -> dict[int, int]:
 @pytest.fixture(scope="module")
 def pool_campaign(missions: list[Path], tmp_path_factory: pytest.TempPathFactory) -> dict:
     """A campaign killed mid-way (a worker gets SIGKILL), then resumed, then resumed again."""
+    if not Path("/proc").is_dir():
+        pytest.skip("finds the pool's worker processes in /proc")
     out = tmp_path_factory.mktemp("pool")
     command = [sys.executable, "-m", "tpqp", "campaign", *map(str, missions)]
     command += ["--solvers", ",".join(SOLVERS), "--seeds", "0-1", "--workers", "2"]
@@ -254,7 +257,7 @@ def test_a_run_that_raises_is_recorded_and_the_campaign_goes_on(
     monkeypatch.setattr(module, "simulate", flaky)
     result = run_campaign(
         missions[:1], tmp_path, ["recursive"], SEEDS, workers=1, dask="local",
-        dask_processes=False, progress=False,
+        dask_processes=False, progress=False, keep_runs=True,
     )  # fmt: skip
     by_seed = {row["seed"]: row for row in result.rows}
     assert by_seed[0]["status"] == "done" and by_seed[0]["completed"]
@@ -263,6 +266,10 @@ def test_a_run_that_raises_is_recorded_and_the_campaign_goes_on(
     assert result.summary["runs_failed"] == 1
     assert result.summary["groups"][0]["errors"] == 1
     assert not (tmp_path / "runs" / "short_a" / "recursive_direct_seed1").exists()
+    kept = tmp_path / "runs" / "short_a" / "recursive_direct_seed0"  # --keep-runs: tpqp run's files
+    assert sorted(p.name for p in kept.iterdir()) == sorted(
+        ["summary.json", "trajectory.npz", "scene.bt", "mission.yaml", "replay.html", "report.png"]
+    )
 
 
 def test_a_bad_mission_file_stops_the_campaign_before_it_starts(
@@ -332,3 +339,22 @@ def test_summary_counts_rates_collisions_and_clearance() -> None:
     assert group["ci95"] == pytest.approx(list(wilson_interval(2, 4)))
     assert (group["collisions"], group["collision_steps"], group["errors"]) == (1, 2, 1)
     assert group["min_clearance_m"] == {"median": 0.1, "worst": -0.01}
+
+
+def test_progress_prints_lines_when_not_a_terminal(capsys: pytest.CaptureFixture[str]) -> None:
+    progress = CampaignProgress(total=5, initial=1, enabled=True, interval=3600.0)
+    progress.update(2, running=2, failed=1)  # the first line comes at once
+    progress.update(3, running=2, failed=1)  # within the interval: no line
+    progress.update(5, running=0, failed=1)  # the last one always
+    progress.close()
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 2
+    assert "2/5" in lines[0] and "running=2, failed=1" in lines[0]
+    assert "5/5" in lines[1] and "running=0, failed=1" in lines[1]
+
+
+def test_simulate_accepts_direct_routes_only_in_this_build() -> None:
+    with pytest.raises(MissionError, match="route planning is not available"):
+        simulate("trap", route="auto")
+    with pytest.raises(MissionError, match="unknown route"):
+        simulate("trap", route="scenic")
