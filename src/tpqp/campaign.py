@@ -30,6 +30,7 @@ from __future__ import annotations
 import contextlib
 import csv
 import json
+import logging
 import math
 import multiprocessing
 import os
@@ -77,6 +78,12 @@ COLUMNS: tuple[str, ...] = (
 _INT_COLUMNS = {"seed", "waypoints_reached", "waypoints_total", "collisions", "random_noise_steps"}
 _FLOAT_COLUMNS = {"min_clearance_m", "sim_time_s", "wall_s", "valve_turned_deg"}
 _BOOL_COLUMNS = {"completed"}
+
+ROUTES = ("direct", "planned", "auto")
+"""Route names a campaign accepts; :func:`tpqp.simulate.simulate` decides what each one does."""
+
+SOLVERS = ("recursive", "hqp")
+"""Solver names a campaign accepts."""
 
 KEEP_FILES = ("summary.json", "trajectory.npz")
 """Files a run folder keeps when the campaign does not keep full runs."""
@@ -290,7 +297,7 @@ def row_from_summary(key: RunKey, summary: dict[str, Any], mission_file: str) ->
         "random_noise_steps": int(summary["random_noise_steps"]),
         "valve_turned_deg": summary.get("valve_turned_deg"),
         "failure": summary.get("failure")
-        or ("collision" if not completed and summary["all_reached"] else None),
+        or (f"{summary['collisions']} steps in collision" if not completed else None),
         "mission_file": mission_file,
     }
 
@@ -566,6 +573,7 @@ class DaskExecutor:
                 threads_per_worker=1,
                 processes=processes,
                 dashboard_address=None,
+                silence_logs=logging.ERROR,
             )
             self._client = Client(self._cluster)
             self.description = f"a Dask LocalCluster of {workers} worker(s)"
@@ -726,6 +734,15 @@ def _recover(out: Path, key: RunKey, mission_file: str) -> Row | None:
         return None
 
 
+def _remove_leftovers(out: Path) -> None:
+    """Staging folders and temporary files of a campaign process that was killed outright."""
+    for path in [*out.glob(".results-*.csv"), *out.glob("runs/*/.*")]:
+        if path.is_dir():
+            shutil.rmtree(path, ignore_errors=True)
+        else:
+            path.unlink(missing_ok=True)
+
+
 def _write_run(out: Path, outcome: RunOutcome, entry: _Mission, keep_runs: bool) -> None:
     """Write a run folder next to its final place, then move it there (never half a folder)."""
     from tpqp.simulate import MissionRun
@@ -794,10 +811,8 @@ def run_campaign(
         CampaignError: a bad mission (named), axis or executor, before anything runs.
         CampaignInterruptedError: Ctrl-C or a dead worker; the finished runs are saved.
     """
-    from tpqp.simulate import ROUTES
-
     say = log or (lambda text: print(text, file=sys.stderr, flush=True))
-    solvers = _check_names("solvers", solvers, ("recursive", "hqp"))
+    solvers = _check_names("solvers", solvers, SOLVERS)
     routes = _check_names("routes", routes, ROUTES)
     seeds = list(dict.fromkeys(int(s) for s in seeds))
     if not seeds:
@@ -816,6 +831,7 @@ def run_campaign(
     ]
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
+    _remove_leftovers(out)
     results_path = out / "results.csv"
     rows: dict[RunKey, Row] = {}
     if results_path.exists():
