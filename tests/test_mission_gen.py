@@ -12,7 +12,8 @@ from tpqp.cli import main
 from tpqp.errors import MissionError
 from tpqp.mission import load_mission
 from tpqp.mission_gen import RandomMissionSpec, generate_missions, load_spec, spec_from_mapping
-from tpqp.scenes import load_scene
+from tpqp.octree import OctreeMap
+from tpqp.scenes import Scene, load_scene, trap_layout
 from tpqp.simulate import check_against_scene, default_robot
 
 
@@ -113,3 +114,20 @@ def test_spec_file_and_command_line(tmp_path: Path, capsys: pytest.CaptureFixtur
         main(["missions", "random", "--scene", "nowhere", "--count", "1", "--out", str(out)]) == 2
     )
     assert "unknown scene" in capsys.readouterr().err
+
+
+def test_generator_works_on_a_scene_read_from_a_bt_file(tmp_path: Path) -> None:
+    """Only the scene's occupied cells are used: the bundled OctoMap test map (no valves)."""
+    octree = OctreeMap.from_bt(Path(__file__).parent / "data" / "iauv_testmap.bt")
+    scene = Scene(name="iauv_testmap", octree=octree, layout=trap_layout())
+    result = generate_missions(scene, 2, 0, tmp_path, RandomMissionSpec(viewpoints=(2, 2)))
+    lo, hi = octree.bounds
+    robot = default_robot()
+    for path in result.paths:
+        mission = load_mission(path)
+        assert mission.scene == str((Path(__file__).parent / "data" / "iauv_testmap.bt").resolve())
+        check_against_scene(mission, scene, robot)
+        for waypoint in mission.waypoints:
+            assert lo[2] <= waypoint.position[2] <= hi[2]
+    with pytest.raises(MissionError, match="no valves"):
+        generate_missions(scene, 1, 0, tmp_path, RandomMissionSpec(intervention=1.0))

@@ -42,7 +42,7 @@ from tpqp.mission import load_mission, mission_from_dict
 from tpqp.quaternions import rotation_to_quaternion
 from tpqp.reference import rotation_about_local_z
 from tpqp.robot import Robot
-from tpqp.scenes import Scene, load_scene
+from tpqp.scenes import SCENES, Scene, load_scene
 
 Range = tuple[float, float]
 
@@ -235,7 +235,7 @@ def scene_valves(scene: Scene) -> tuple[str, ...]:
 
 
 def generate_missions(
-    scene: str,
+    scene: str | Scene,
     count: int,
     seed: int,
     out_dir: str | Path,
@@ -244,7 +244,10 @@ def generate_missions(
 ) -> GeneratedMissions:
     """Write ``count`` valid random missions on ``scene`` to ``out_dir``.
 
-    Files are ``<scene>_s<seed>_<index>.yaml``; the mission names are the file stems.
+    ``scene`` is a scene name (or file) for :func:`tpqp.scenes.load_scene`, or a built
+    :class:`Scene` (for instance one read from an OctoMap ``.bt`` file); the missions' ``scene``
+    field is its registered name, else the absolute path of its map file. Files are
+    ``<scene>_s<seed>_<index>.yaml``; the mission names are the file stems.
 
     Raises:
         MissionError: bad count or spec, or ranges in which no valid viewpoint can be drawn.
@@ -255,27 +258,35 @@ def generate_missions(
     if count < 1:
         raise MissionError(f"random missions: count must be >= 1, got {count}")
     robot = robot or default_robot()
-    built = load_scene(scene)
+    built = scene if isinstance(scene, Scene) else load_scene(scene)
     spec = (spec or RandomMissionSpec()).resolved(built)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    scene_field = str(Path(scene).resolve()) if Path(scene).is_file() else scene
-    stem = Path(scene).stem
+    scene_field = _scene_field(scene, built)
+    stem = Path(built.name).stem
     result = GeneratedMissions(spec=spec)
     for index in range(count):
         name = f"{stem}_s{seed}_{index:03d}"
         rng = np.random.default_rng([seed, index])
         document = _draw_mission(name, scene_field, built, spec, rng, robot, result)
         path = out / f"{name}.yaml"
-        header = (
-            f"# Random mission {index} of seed {seed} on scene {scene!r} (tpqp missions random)\n"
-        )
+        header = f"# Random mission {index} of seed {seed} on scene {built.name!r} (tpqp)\n"
         text = yaml.safe_dump(document, sort_keys=False, width=120, default_flow_style=None)
         path.write_text(header + text)
         mission = load_mission(path, nq=robot.nq)
         check_against_scene(mission, built, robot)
         result.paths.append(path)
     return result
+
+
+def _scene_field(requested: str | Scene, scene: Scene) -> str:
+    """What a generated mission's ``scene:`` says: the registered name, else the map file."""
+    if isinstance(requested, str):
+        return str(Path(requested).resolve()) if Path(requested).is_file() else requested
+    if scene.name in SCENES:
+        return scene.name
+    source = Path(scene.octree.source)
+    return str(source.resolve()) if source.is_file() else scene.name
 
 
 def _draw_mission(
