@@ -110,7 +110,7 @@ def robot_in_workspace(box: WorkspaceBox) -> Robot:
     return Robot.girona500(workspace=box)
 
 
-def mission_scene(mission: Mission, scene: str | Path | None = None) -> Scene:
+def mission_scene(mission: Mission, scene: str | Path | Scene | None = None) -> Scene:
     """The scene of a mission: ``scene`` if given (a name, or a path from the working
     directory), else the mission's own ``scene`` (a path relative to the mission file).
 
@@ -118,6 +118,8 @@ def mission_scene(mission: Mission, scene: str | Path | None = None) -> Scene:
         SceneError: an unknown scene name.
         OctreeError: a map file that cannot be read or has no occupied cell (names the file).
     """
+    if isinstance(scene, Scene):
+        return scene
     if scene is not None:
         return resolve_scene(scene)
     return resolve_scene(mission.scene, mission.scene_dir)
@@ -505,8 +507,9 @@ def simulate(
     compare: str | Solver | None = None,
     robot: Robot | None = None,
     progress: ProgressCallback | None = None,
-    scene: str | Path | None = None,
+    scene: str | Path | Scene | None = None,
     clearance_cap: float = DEFAULT_CLEARANCE_CAP,
+    route: str | None = None,
 ) -> MissionRun:
     """Run a mission kinematically.
 
@@ -521,8 +524,11 @@ def simulate(
             box, :func:`mission_workspace`; a robot given here keeps its own box).
         progress: called as ``progress(t, waypoint_index, waypoints_total)`` each step.
         scene: overrides the mission's scene: a registered name or an OctoMap ``.bt`` path
-            (relative to the working directory).
+            (relative to the working directory), or a :class:`Scene` already built (lets a
+            caller that runs many missions build it once).
         clearance_cap: the true clearance is exact wherever it is below this [m] (>= 0).
+        route: how the legs between waypoints are laid: ``None`` or ``"direct"`` (straight
+            legs).
 
     Raises:
         MissionError: the mission is invalid, or invalid in its scene (see
@@ -533,6 +539,7 @@ def simulate(
         The run (summary and arrays); :meth:`MissionRun.write` saves it.
     """
     wall_start = time.perf_counter()
+    check_route(route)
     if not (math.isfinite(clearance_cap) and clearance_cap >= 0.0):
         raise MissionError(f"clearance_cap must be a finite number >= 0 m, got {clearance_cap!r}")
     if not isinstance(mission, Mission):
@@ -569,6 +576,25 @@ def dof_units(robot: Robot) -> list[str]:
     jacobians = pin.computeJointJacobians(model, data, pin.neutral(model))
     rotates = np.abs(jacobians[3:]).max(axis=0) > 0.0
     return ["rad/s" if flag else "m/s" for flag in rotates]
+
+
+ROUTES = ("direct", "planned", "auto")
+"""Route names: straight legs, planned legs, planned only where the straight leg is blocked."""
+
+
+def check_route(route: str | None) -> None:
+    """Accept the routes this build can run: ``None`` and ``"direct"`` (straight legs).
+
+    Raises:
+        MissionError: an unknown route name, or a planned route (not available in this build).
+    """
+    if route is None or route == "direct":
+        return
+    if route in ROUTES:
+        raise MissionError(
+            f"route {route!r}: route planning is not available in this build; use 'direct'"
+        )
+    raise MissionError(f"unknown route {route!r}; known routes: {', '.join(ROUTES)}")
 
 
 def _phases(state: RobotState, frame: str, waypoint: Waypoint) -> list[Leg]:
