@@ -73,3 +73,12 @@ class SceneError(TpqpError, ValueError):
 # -- missions -----------------------------------------------------------------------------------
 class MissionError(TpqpError, ValueError):
     """A mission file with a missing or invalid field (the message names the field)."""
+
+
+class RunError(TpqpError, ValueError):
+    """A bad argument of a run: a negative seed, an output path that is a file, a run that
+    would exceed the bounded simulated time."""
+
+
+class TpqpWarning(UserWarning):
+    """Something tpqp accepted after correcting it (a nearly-unit quaternion, normalised)."""

@@ -4,32 +4,47 @@ A mission is a YAML file (or a bundled one addressed by name, see :func:`bundled
 
     name: bop
     scene: bop                      # a registered scene (tpqp.scenes.SCENES)
-    control_period: 0.1             # [s] the vehicle controller runs at 10 Hz
+    control_period: 0.1             # [s] the vehicle controller runs at 10 Hz (0.001..10)
     frame: tool                     # robot frame that tracks the waypoints
     start: [x, y, z, yaw, j1, j2, j3, j4]
-    defaults:                       # optional, per kind
-      inspection:   {position_tolerance: 0.05, angle_tolerance_deg: 5, timeout: 120}
-      intervention: {position_tolerance: 0.01, angle_tolerance_deg: 1, timeout: 120}
+    defaults:                       # optional, per kind (these are the built-in defaults)
+      inspection:   {position_tolerance: 0.05, angle_tolerance_deg: 5, timeout: 150}
+      intervention: {position_tolerance: 0.01, angle_tolerance_deg: 1, timeout: 90}
     waypoints:
       - name: north
         kind: inspection            # inspection -> mode 1, intervention -> mode 2
         position: [x, y, z]         # [m] NED world
-        quaternion: [x, y, z, w]    # unit, orientation of `frame` in the world
+        quaternion: [x, y, z, w]    # orientation of `frame` in the world
         speed: 0.3                  # [m/s] optional reference speed along the leg
+      - name: east
+        kind: inspection
+        position: [...]
+        yaw_deg: 90                 # instead of quaternion: a rotation about world z
       - name: grasp
         kind: intervention
         position: [...]
-        quaternion: [...]
+        rpy_deg: [r, p, y]          # instead of quaternion: R = Rz(y) Ry(p) Rx(r)
         action: {turn_valve: {angle_deg: 90, valve: valve2}}
 
+Each waypoint gives its orientation exactly once, as ``quaternion``, ``yaw_deg`` or
+``rpy_deg``. A quaternion whose norm is within :data:`QUATERNION_NORMALISE_TOLERANCE` of 1 (one
+written with 4 decimals, say) is normalised, with a :class:`~tpqp.errors.TpqpWarning` when its
+norm differed from 1 by more than :data:`QUATERNION_TOLERANCE`.
+
 Every field is validated on load; an error names the field (``waypoints[3].quaternion``) and
-what is wrong with it. Checks that need the scene (a waypoint inside an obstacle) are done by
-:func:`check_against_scene` before a run starts.
+what is wrong with it. Numbers have ranges (:data:`CONTROL_PERIOD_RANGE`, :data:`MAX_TIMEOUT`,
+:data:`MAX_SPEED`, ...), and the whole mission is bounded in simulated time and in control
+steps (:func:`check_run_budget`), so that no mission file can make a run last forever. A
+mapping key written twice is an error naming the key and its line. Checks that need the scene
+(a waypoint inside an obstacle or outside the workspace) are done by
+:func:`tpqp.simulate.check_against_scene` before a run starts.
 """
 
 from __future__ import annotations
 
 import math
+import numbers
+import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -38,7 +53,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from tpqp.errors import MissionError
+from tpqp.errors import MissionError, RunError, TpqpWarning
 from tpqp.resources import missions_dir
 
 KINDS = ("inspection", "intervention")
@@ -51,6 +66,27 @@ DEFAULT_TOLERANCES: dict[str, dict[str, float]] = {
     "intervention": {"position_tolerance": 0.01, "angle_tolerance_deg": 1.0, "timeout": 90.0},
 }
 QUATERNION_TOLERANCE = 1e-6
+"""A quaternion norm closer than this to 1 is taken as unit without comment."""
+QUATERNION_NORMALISE_TOLERANCE = 1e-3
+"""A quaternion norm within this of 1 is normalised (with a warning); farther is an error."""
+CONTROL_PERIOD_RANGE = (1e-3, 10.0)
+"""[s] allowed control periods: 1 ms (1 kHz) to 10 s."""
+MAX_TIMEOUT = 3600.0
+"""[s] longest timeout of one waypoint."""
+MAX_SPEED = 5.0
+"""[m/s] fastest reference speed along a leg (the GIRONA 500 cruises below 1 m/s)."""
+MAX_ANGULAR_SPEED = 2.0 * math.pi
+"""[rad/s] fastest reference rotation speed along a leg or a valve turn."""
+MAX_POSITION_TOLERANCE = 10.0
+"""[m] loosest position tolerance of a waypoint."""
+MAX_ANGLE_TOLERANCE_DEG = 180.0
+"""[deg] loosest angle tolerance of a waypoint (180 accepts any orientation)."""
+MAX_INTERVENTION_RADIUS = 50.0
+"""[m] largest radius of the mode-2 obstacle region."""
+MAX_MISSION_TIME = 4.0 * 3600.0
+"""[s] longest simulated time of a whole mission (the sum of its waypoints' timeouts)."""
+MAX_STEPS = 400_000
+"""Most control steps of a whole mission (sum of timeouts / control period)."""
 DEFAULT_SPEED = 0.25  # [m/s] reference speed along a leg
 DEFAULT_ANGULAR_SPEED = 0.25  # [rad/s] reference rotation speed along a leg
 
@@ -150,35 +186,91 @@ def _vector(value: Any, size: int, where: str) -> np.ndarray:
         raise MissionError(f"{where}: expected a list of {size} numbers, got {value!r}")
     if len(value) != size:
         raise MissionError(f"{where}: expected {size} numbers, got {len(value)}")
-    try:
-        array = np.array([float(v) for v in value], dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise MissionError(f"{where}: expected numbers, got {value!r}") from exc
+    if any(isinstance(v, (bool, np.bool_)) or not isinstance(v, numbers.Real) for v in value):
+        raise MissionError(f"{where}: expected numbers, got {value!r}")
+    array = np.array([float(v) for v in value], dtype=float)
     if not np.all(np.isfinite(array)):
         raise MissionError(f"{where}: entries must be finite, got {value!r}")
     array.flags.writeable = False
     return array
 
 
-def _positive(value: Any, where: str) -> float:
-    try:
-        number = float(value)
-    except (TypeError, ValueError) as exc:
-        raise MissionError(f"{where}: expected a number, got {value!r}") from exc
-    if not math.isfinite(number) or number <= 0.0:
+def _number(value: Any, where: str) -> float:
+    """A finite real number (YAML int or float; not a string, a bool or a list)."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
+        raise MissionError(f"{where}: expected a number, got {value!r}")
+    number = float(value)
+    if not math.isfinite(number):
+        raise MissionError(f"{where}: must be a finite number, got {value!r}")
+    return number
+
+
+def _positive(value: Any, where: str, upper: float = math.inf, unit: str = "") -> float:
+    """A number in (0, upper]."""
+    number = _number(value, where)
+    if number <= 0.0:
         raise MissionError(f"{where}: must be a positive finite number, got {value!r}")
+    if number > upper:
+        raise MissionError(f"{where}: must be at most {upper:g}{unit}, got {value!r}")
     return number
 
 
 def _unit_quaternion(value: Any, where: str) -> np.ndarray:
+    """A quaternion (x, y, z, w) of norm within the tolerance of 1, returned normalised."""
     quaternion = _vector(value, 4, where)
     norm = float(np.linalg.norm(quaternion))
-    if abs(norm - 1.0) > QUATERNION_TOLERANCE:
+    if abs(norm - 1.0) > QUATERNION_NORMALISE_TOLERANCE:
         raise MissionError(
             f"{where}: quaternion (x, y, z, w) must have unit norm, got norm {norm:.9f} "
-            f"(tolerance {QUATERNION_TOLERANCE:g})"
+            f"(tolerance {QUATERNION_NORMALISE_TOLERANCE:g})"
         )
+    if abs(norm - 1.0) > QUATERNION_TOLERANCE:
+        warnings.warn(
+            f"{where}: quaternion norm {norm:.6f} is not 1; normalised",
+            TpqpWarning,
+            stacklevel=2,
+        )
+    normalised = quaternion / norm
+    normalised.flags.writeable = False
+    return normalised
+
+
+def _rpy_quaternion(roll: float, pitch: float, yaw: float) -> np.ndarray:
+    """Quaternion (x, y, z, w) of R = Rz(yaw) Ry(pitch) Rx(roll), angles in radians."""
+    cr, sr = math.cos(roll / 2.0), math.sin(roll / 2.0)
+    cp, sp = math.cos(pitch / 2.0), math.sin(pitch / 2.0)
+    cy, sy = math.cos(yaw / 2.0), math.sin(yaw / 2.0)
+    quaternion = np.array(
+        [
+            sr * cp * cy - cr * sp * sy,
+            cr * sp * cy + sr * cp * sy,
+            cr * cp * sy - sr * sp * cy,
+            cr * cp * cy + sr * sp * sy,
+        ]
+    )
+    quaternion.flags.writeable = False
     return quaternion
+
+
+ORIENTATION_FIELDS = ("quaternion", "yaw_deg", "rpy_deg")
+"""The ways a waypoint can give its orientation (exactly one of them)."""
+
+
+def _orientation(raw: Mapping[str, Any], where: str) -> np.ndarray:
+    """The waypoint's orientation from ``quaternion``, ``yaw_deg`` or ``rpy_deg``."""
+    given = [name for name in ORIENTATION_FIELDS if name in raw]
+    if len(given) != 1:
+        raise MissionError(
+            f"{where}: give the orientation exactly once, as one of {list(ORIENTATION_FIELDS)}; "
+            f"got {given or 'none'}"
+        )
+    if given[0] == "quaternion":
+        return _unit_quaternion(raw["quaternion"], f"{where}.quaternion")
+    if given[0] == "yaw_deg":
+        yaw = _number(raw["yaw_deg"], f"{where}.yaw_deg")
+        return _rpy_quaternion(0.0, 0.0, math.radians(yaw))
+    roll, pitch, yaw = _vector(raw["rpy_deg"], 3, f"{where}.rpy_deg")
+    return _rpy_quaternion(math.radians(roll), math.radians(pitch), math.radians(yaw))
 
 
 def _check_keys(mapping: Mapping[str, Any], allowed: set[str], where: str) -> None:
@@ -197,13 +289,15 @@ def _parse_action(raw: Any, where: str) -> TurnValve:
     if not isinstance(params, Mapping):
         raise MissionError(f"{where}: expected a mapping with angle_deg and valve")
     _check_keys(params, {"angle_deg", "valve", "angular_speed"}, where)
-    angle_deg = float(_require(params, "angle_deg", where))
-    if not math.isfinite(angle_deg) or angle_deg == 0.0 or abs(angle_deg) > 360.0:
+    angle_deg = _number(_require(params, "angle_deg", where), f"{where}.angle_deg")
+    if angle_deg == 0.0 or abs(angle_deg) > 360.0:
         raise MissionError(f"{where}.angle_deg: must be non-zero and within +-360, got {angle_deg}")
     valve = _require(params, "valve", where)
     if not isinstance(valve, str):
         raise MissionError(f"{where}.valve: expected a valve name, got {valve!r}")
-    speed = _positive(params.get("angular_speed", 0.2), f"{where}.angular_speed")
+    speed = _positive(
+        params.get("angular_speed", 0.2), f"{where}.angular_speed", MAX_ANGULAR_SPEED, " rad/s"
+    )
     return TurnValve(angle=math.radians(angle_deg), valve=valve, angular_speed=speed)
 
 
@@ -215,7 +309,7 @@ def _parse_waypoint(raw: Any, index: int, defaults: Mapping[str, Mapping[str, fl
         "name",
         "kind",
         "position",
-        "quaternion",
+        *ORIENTATION_FIELDS,
         "position_tolerance",
         "angle_tolerance_deg",
         "timeout",
@@ -235,18 +329,81 @@ def _parse_waypoint(raw: Any, index: int, defaults: Mapping[str, Mapping[str, fl
         name=str(raw.get("name", f"wp{index}")),
         kind=kind,
         position=_vector(_require(raw, "position", where), 3, f"{where}.position"),
-        quaternion=_unit_quaternion(_require(raw, "quaternion", where), f"{where}.quaternion"),
-        position_tolerance=_positive(merged["position_tolerance"], f"{where}.position_tolerance"),
-        angle_tolerance=math.radians(
-            _positive(merged["angle_tolerance_deg"], f"{where}.angle_tolerance_deg")
+        quaternion=_orientation(raw, where),
+        position_tolerance=_positive(
+            merged["position_tolerance"],
+            f"{where}.position_tolerance",
+            MAX_POSITION_TOLERANCE,
+            " m",
         ),
-        timeout=_positive(merged["timeout"], f"{where}.timeout"),
-        speed=_positive(merged.get("speed", DEFAULT_SPEED), f"{where}.speed"),
+        angle_tolerance=math.radians(
+            _positive(
+                merged["angle_tolerance_deg"],
+                f"{where}.angle_tolerance_deg",
+                MAX_ANGLE_TOLERANCE_DEG,
+                " deg",
+            )
+        ),
+        timeout=_positive(merged["timeout"], f"{where}.timeout", MAX_TIMEOUT, " s"),
+        speed=_positive(merged.get("speed", DEFAULT_SPEED), f"{where}.speed", MAX_SPEED, " m/s"),
         angular_speed=_positive(
-            merged.get("angular_speed", DEFAULT_ANGULAR_SPEED), f"{where}.angular_speed"
+            merged.get("angular_speed", DEFAULT_ANGULAR_SPEED),
+            f"{where}.angular_speed",
+            MAX_ANGULAR_SPEED,
+            " rad/s",
         ),
         action=action,
     )
+
+
+def _control_period(value: Any) -> float:
+    period = _number(value, "control_period")
+    low, high = CONTROL_PERIOD_RANGE
+    if not low <= period <= high:
+        raise MissionError(f"control_period: must be within {low:g}..{high:g} s, got {value!r}")
+    return period
+
+
+def _check_budget(mission: Mission, error: type[MissionError] | type[RunError]) -> None:
+    low, high = CONTROL_PERIOD_RANGE
+    period = mission.control_period
+    if not (isinstance(period, numbers.Real) and low <= period <= high):
+        raise error(f"control_period: must be within {low:g}..{high:g} s, got {period!r}")
+    total = 0.0
+    for index, waypoint in enumerate(mission.waypoints):
+        timeout = waypoint.timeout
+        if not (isinstance(timeout, numbers.Real) and 0.0 < timeout <= MAX_TIMEOUT):
+            raise error(
+                f"waypoints[{index}].timeout: must be within (0, {MAX_TIMEOUT:g}] s, "
+                f"got {timeout!r}"
+            )
+        total += float(timeout)
+    if total > MAX_MISSION_TIME:
+        raise error(
+            f"mission: the waypoints' timeouts add up to {total:g} s of simulated time, more "
+            f"than the bound of {MAX_MISSION_TIME:g} s"
+        )
+    steps = total / period
+    if steps > MAX_STEPS:
+        raise error(
+            f"mission: {total:g} s of timeouts at control_period {period:g} s is up to "
+            f"{steps:.0f} control steps, more than the bound of {MAX_STEPS}; use a longer "
+            "control_period or shorter timeouts"
+        )
+
+
+def check_run_budget(mission: Mission) -> None:
+    """Check that a run of ``mission`` is bounded, also for a :class:`Mission` built in code.
+
+    A run ends at the latest when every waypoint has timed out, so its simulated time is
+    bounded by the sum of the timeouts; that sum must be at most :data:`MAX_MISSION_TIME` and
+    take at most :data:`MAX_STEPS` control steps, and the control period must lie within
+    :data:`CONTROL_PERIOD_RANGE`.
+
+    Raises:
+        RunError: naming the bound that the mission exceeds.
+    """
+    _check_budget(mission, RunError)
 
 
 def mission_from_dict(data: Any, source: Path | None = None, nq: int = 8) -> Mission:
@@ -299,18 +456,23 @@ def mission_from_dict(data: Any, source: Path | None = None, nq: int = 8) -> Mis
         frame = data.get("frame", "tool")
         if not isinstance(frame, str):
             raise MissionError(f"frame: expected a frame name, got {frame!r}")
-        return Mission(
+        mission = Mission(
             name=str(data.get("name", source.stem if source else "mission")),
             scene=scene,
             start=_vector(_require(data, "start", "mission"), nq, "start"),
             waypoints=waypoints,
-            control_period=_positive(data.get("control_period", 0.1), "control_period"),
+            control_period=_control_period(data.get("control_period", 0.1)),
             frame=frame,
             intervention_radius=_positive(
-                data.get("intervention_radius", 2.0), "intervention_radius"
+                data.get("intervention_radius", 2.0),
+                "intervention_radius",
+                MAX_INTERVENTION_RADIUS,
+                " m",
             ),
             source=source,
         )
+        _check_budget(mission, MissionError)
+        return mission
     except MissionError as exc:
         if origin:
             raise MissionError(f"{origin}{exc}") from None
@@ -375,9 +537,39 @@ def load_mission(name_or_path: str | Path, nq: int = 8) -> Mission:
                 "nor an existing file"
             )
     try:
-        data = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as exc:
-        raise MissionError(f"{path}: not valid YAML: {exc}") from None
+        raw = path.read_bytes()
     except OSError as exc:
         raise MissionError(f"{path}: cannot be read: {exc}") from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise MissionError(
+            f"{path}: not UTF-8 text (byte {raw[exc.start]:#04x} at offset {exc.start})"
+        ) from None
+    try:
+        data = yaml.load(text, Loader=_UniqueKeyLoader)  # noqa: S506 (a SafeLoader subclass)
+    except yaml.YAMLError as exc:
+        raise MissionError(f"{path}: not valid YAML: {exc}") from None
+    except MissionError as exc:
+        raise MissionError(f"{path}: {exc}") from None
     return mission_from_dict(data, source=path, nq=nq)
+
+
+class _UniqueKeyLoader(yaml.SafeLoader):
+    """The safe YAML loader, except that a mapping key written twice is an error."""
+
+    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:
+        seen: dict[Any, int] = {}
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=deep)  # type: ignore[no-untyped-call]
+            line = key_node.start_mark.line + 1
+            try:
+                first = seen.get(key)
+            except TypeError:  # an unhashable key: SafeLoader itself reports it
+                break
+            if first is not None:
+                raise MissionError(
+                    f"duplicate key {key!r} on line {line} (first given on line {first})"
+                )
+            seen[key] = line
+        return super().construct_mapping(node, deep=deep)

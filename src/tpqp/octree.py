@@ -39,6 +39,14 @@ from tpqp.errors import DepthError, OctreeError, PointCloudError
 TREE_DEPTH = 16
 """Depth of every OctoMap octree (fixed by the library's 16-bit keys)."""
 
+MAX_CELLS = 1 << 22
+"""Most cells one :meth:`OctreeMap.cells` answer may hold (4 194 304, about 100 MB of
+centres): a pruned leaf near the root covers :math:`8^{d - d_{leaf}}` cells at depth
+:math:`d`, so a tiny file can describe more cells than memory holds."""
+
+ENCLOSURE_DIRECTIONS = 64
+"""Rays cast by :meth:`OctreeMap.encloses` (a Fibonacci sphere of directions)."""
+
 _KEY_CENTER = 1 << (TREE_DEPTH - 1)  # 32768: the key of coordinate 0
 _BT_HEADER = b"# Octomap OcTree binary file"
 
@@ -58,6 +66,19 @@ class Cells(NamedTuple):
     centers: FloatArray
     size: float
     depth: int
+
+
+def _fibonacci_directions(n: int) -> FloatArray:
+    """``n`` unit vectors spread evenly over the sphere (a Fibonacci lattice)."""
+    i = np.arange(n) + 0.5
+    polar = np.arccos(1.0 - 2.0 * i / n)
+    azimuth = np.pi * (1.0 + np.sqrt(5.0)) * i
+    return np.column_stack(
+        [np.cos(azimuth) * np.sin(polar), np.sin(azimuth) * np.sin(polar), np.cos(polar)]
+    )
+
+
+_ENCLOSURE_RAYS = _fibonacci_directions(ENCLOSURE_DIRECTIONS)
 
 
 def _check_depth(depth: int) -> int:
@@ -114,6 +135,52 @@ def _check_bt_file(path: Path) -> None:
         raise OctreeError(
             f"{path} is not an OctoMap binary file: first line is {shown!r}, "
             f"expected {_BT_HEADER.decode()!r}"
+        )
+    _check_bt_fields(path)
+
+
+def _check_bt_fields(path: Path) -> None:
+    """Name the bad field of a ``.bt`` header (``id``, ``size``, ``res``) before OctoMap reads it.
+
+    OctoMap reports every header problem as one failed read; the header is text lines
+    ``id OcTree``, ``size N``, ``res R`` up to the line ``data``.
+    """
+    fields: dict[str, str] = {}
+    with path.open("rb") as stream:
+        stream.readline(256)
+        for _ in range(64):  # comment lines, fields, then "data"
+            line = stream.readline(256)
+            if not line:
+                raise OctreeError(f"octomap file {path}: header ends before its 'data' line")
+            text = line.decode("ascii", errors="replace").strip()
+            if text == "data":
+                break
+            if not text or text.startswith("#"):
+                continue
+            name, _, value = text.partition(" ")
+            fields[name] = value.strip()
+        else:
+            raise OctreeError(f"octomap file {path}: no 'data' line in its header")
+    if fields.get("id", "OcTree") != "OcTree":
+        raise OctreeError(f"octomap file {path}: header field id is {fields['id']!r}, not OcTree")
+    if "res" not in fields:
+        raise OctreeError(f"octomap file {path}: header has no 'res' (resolution) field")
+    try:
+        resolution = float(fields["res"])
+    except ValueError:
+        raise OctreeError(
+            f"octomap file {path}: header field res (resolution) is {fields['res']!r}, "
+            "not a number"
+        ) from None
+    if not (np.isfinite(resolution) and resolution > 0.0):
+        raise OctreeError(
+            f"octomap file {path}: header field res (resolution) is {fields['res']}; "
+            "it must be a positive finite number of metres"
+        )
+    size = fields.get("size", "0")
+    if not size.isdigit():
+        raise OctreeError(
+            f"octomap file {path}: header field size is {size!r}, not a non-negative integer"
         )
 
 
@@ -347,16 +414,25 @@ class OctreeMap:
             )
         keys = np.floor(array * (1.0 / self._resolution)).astype(np.int64) + _KEY_CENTER
         in_range = np.all((keys >= 0) & (keys < 2 * _KEY_CENTER), axis=1)
-        packed = _pack(np.where(in_range[:, None], keys, 0))
-        occupied_keys = self._full_resolution_keys
-        position = np.minimum(np.searchsorted(occupied_keys, packed), len(occupied_keys) - 1)
-        found = in_range & (occupied_keys[position] == packed)
+        keys = np.where(in_range[:, None], keys, 0)
+        found = np.zeros(len(keys), dtype=bool)
+        # a point is in an occupied cell when its ancestor at some leaf depth is that leaf
+        for leaf_depth, leaf_index in self._leaf_index_by_depth.items():
+            packed = _pack(keys >> (TREE_DEPTH - leaf_depth))
+            position = np.minimum(np.searchsorted(leaf_index, packed), len(leaf_index) - 1)
+            found |= leaf_index[position] == packed
+        found &= in_range
         return bool(found[0]) if single else found
 
     @functools.cached_property
-    def _full_resolution_keys(self) -> IntArray:
-        """Sorted packed keys of the occupied depth-16 cells."""
-        return _pack(_node_indices_at_depth(self._leaf_keys, self._leaf_depths, TREE_DEPTH))
+    def _leaf_index_by_depth(self) -> dict[int, IntArray]:
+        """Per leaf depth, the sorted packed node indices of the occupied leaves of that depth."""
+        return {
+            int(d): np.sort(
+                _pack(self._leaf_keys[self._leaf_depths == d] >> (TREE_DEPTH - int(d)))
+            )
+            for d in np.unique(self._leaf_depths)
+        }
 
     def cell_size(self, depth: int) -> float:
         """Side of a cell at ``depth`` [m]: ``resolution * 2**(16 - depth)``."""
@@ -386,6 +462,15 @@ class OctreeMap:
         level = _check_depth(depth)
         all_cells = self._cells_cache.get(level)
         if all_cells is None:
+            count = self.cell_count(level)
+            if count > MAX_CELLS:
+                shallowest = int(self._leaf_depths.min())
+                raise OctreeError(
+                    f"{self._source}: cells({level}) would hold {count} cells, more than "
+                    f"MAX_CELLS = {MAX_CELLS} (a pruned leaf at depth {shallowest} covers "
+                    f"{8 ** max(level - shallowest, 0)} cells of depth {level}); query a "
+                    "shallower depth"
+                )
             indices = _node_indices_at_depth(self._leaf_keys, self._leaf_depths, level)
             centers = self._centers_of(indices, np.full(len(indices), level, dtype=np.int64))
             centers.setflags(write=False)
@@ -405,6 +490,56 @@ class OctreeMap:
         selected = all_cells.centers[inside]
         selected.setflags(write=False)
         return Cells(selected, all_cells.size, level)
+
+    def cell_count(self, depth: int) -> int:
+        """Number of occupied cells at ``depth``, counted from the leaves without building them.
+
+        Leaves are disjoint: a leaf at or below ``depth`` lies in one depth-``depth`` cell
+        (shared with its siblings), a pruned leaf above it covers :math:`8^{depth - d}` cells.
+        """
+        level = _check_depth(depth)
+        deep = self._leaf_depths >= level
+        count = int(np.unique(_pack(self._leaf_keys[deep] >> (TREE_DEPTH - level))).size)
+        for leaf_depth, n in zip(*np.unique(self._leaf_depths[~deep], return_counts=True)):
+            count += int(n) * 8 ** (level - int(leaf_depth))
+        return count
+
+    def encloses(self, points: npt.ArrayLike) -> bool | npt.NDArray[np.bool_]:
+        """Whether each point is enclosed by occupied cells: every ray from it hits one.
+
+        Maps of solids are surface maps (the inside of a closed surface is free in the map), so
+        :meth:`is_occupied` misses a point deep inside a solid. Here OctoMap casts
+        :data:`ENCLOSURE_DIRECTIONS` rays (``castRay``, unknown cells passed through) from the
+        point, each up to the far side of the map's bounds; the point is enclosed when none
+        escapes. A point on an occupied cell is enclosed.
+
+        Args:
+            points: (3,) point or (n, 3) points [m].
+
+        Returns:
+            A bool for one point, a (n,) boolean array for several.
+
+        Raises:
+            OctreeError: bad shape or NaN.
+        """
+        array = np.asarray(points, dtype=np.float64)
+        single = array.shape == (3,)
+        array = array.reshape(-1, 3) if single else array
+        if array.ndim != 2 or array.shape[1] != 3 or not np.all(np.isfinite(array)):
+            raise OctreeError(f"encloses(): points must be finite (3,) or (n, 3), got {points!r}")
+        low, high = self.bounds
+        tree = self._tree
+        end = np.zeros(3)
+        result = np.zeros(len(array), dtype=bool)
+        for i, point in enumerate(array):
+            if np.any(point < low) or np.any(point > high):
+                continue  # outside the bounding box: some axis ray escapes
+            max_range = float(np.linalg.norm(np.maximum(high - point, point - low))) + 1.0
+            result[i] = all(
+                tree.castRay(point, direction, end, True, max_range)  # type: ignore[attr-defined]
+                for direction in _ENCLOSURE_RAYS
+            )
+        return bool(result[0]) if single else result
 
     def _centers_of(self, indices: IntArray, depths: IntArray) -> FloatArray:
         """Centres of nodes given per-axis indices at their depths (see module docstring)."""

@@ -42,8 +42,8 @@ from tpqp.controller import (
     mode_obstacles,
     pose_error,
 )
-from tpqp.errors import MissionError, SceneError
-from tpqp.mission import Mission, Waypoint, load_mission, mission_to_dict
+from tpqp.errors import MissionError, RunError, SceneError
+from tpqp.mission import Mission, Waypoint, check_run_budget, load_mission, mission_to_dict
 from tpqp.obstacles import clearance
 from tpqp.quaternions import quaternion_to_rotation, rotation_to_quaternion
 from tpqp.reference import (
@@ -79,10 +79,15 @@ class MissionRun:
     level_names: tuple[str, ...] = field(default_factory=tuple)
 
     def write(self, out_dir: str | Path) -> Path:
-        """Write ``summary.json``, ``trajectory.npz``, ``scene.bt`` and ``mission.yaml``."""
-        out = Path(out_dir)
-        out.mkdir(parents=True, exist_ok=True)
-        (out / "summary.json").write_text(json.dumps(self.summary, indent=2) + "\n")
+        """Write ``summary.json``, ``trajectory.npz``, ``scene.bt`` and ``mission.yaml``.
+
+        The folder is prepared by :func:`prepare_run_dir` (files of an earlier run go).
+
+        Raises:
+            RunError: ``out_dir`` is a file or cannot be created.
+        """
+        out = prepare_run_dir(out_dir)
+        (out / "summary.json").write_text(summary_json(self.summary))
         np.savez_compressed(out / "trajectory.npz", allow_pickle=False, **self.arrays)
         self.scene.octree.to_bt(out / "scene.bt")
         if self.mission.source is not None:
@@ -91,6 +96,83 @@ class MissionRun:
             document = mission_to_dict(self.mission)
             (out / "mission.yaml").write_text(yaml.safe_dump(document, sort_keys=False))
         return out
+
+
+RUN_FILES = (
+    "summary.json",
+    "trajectory.npz",
+    "scene.bt",
+    "mission.yaml",
+    "report.png",
+    "compare.png",
+    "replay.html",
+)
+"""Files a run folder can hold (docs/run_format.md); a new run into the folder removes them."""
+
+
+def prepare_run_dir(out_dir: str | Path) -> Path:
+    """Create the run folder ``out_dir`` (or empty it of an earlier run's files) and return it.
+
+    Only the files of :data:`RUN_FILES` are removed: a ``compare.png`` or ``replay.html`` of an
+    earlier run never sits next to the new run's record. Call it before a run to fail at once.
+
+    Raises:
+        RunError: the path exists and is not a folder, or the folder cannot be created.
+    """
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise RunError(f"output folder {out} exists and is not a folder")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        for name in RUN_FILES:
+            stale = out / name
+            if stale.is_file() or stale.is_symlink():
+                stale.unlink()
+    except OSError as exc:
+        raise RunError(f"output folder {out} cannot be prepared: {exc}") from None
+    return out
+
+
+def json_safe(value: Any) -> tuple[Any, list[str]]:
+    """``value`` with every non-finite float replaced by ``None``, and the paths replaced.
+
+    Returns:
+        The cleaned value (dicts, lists and tuples rebuilt; numpy scalars made Python) and the
+        JSON paths (``solver_time_ms.max``) of the numbers that were not finite.
+    """
+    replaced: list[str] = []
+
+    def clean(item: Any, path: str) -> Any:
+        if isinstance(item, dict):
+            return {key: clean(v, f"{path}.{key}" if path else str(key)) for key, v in item.items()}
+        if isinstance(item, (list, tuple)):
+            return [clean(v, f"{path}[{i}]") for i, v in enumerate(item)]
+        if isinstance(item, np.ndarray):
+            return clean(item.tolist(), path)
+        if isinstance(item, (bool, np.bool_)):
+            return bool(item)
+        if isinstance(item, (np.integer,)):
+            return int(item)
+        if isinstance(item, (float, np.floating)):
+            if not math.isfinite(float(item)):
+                replaced.append(path)
+                return None
+            return float(item)
+        return item
+
+    return clean(value, ""), replaced
+
+
+def summary_json(summary: dict[str, Any]) -> str:
+    """``summary.json`` text: valid JSON always.
+
+    A number that is not finite (a run whose clearance or solve time was NaN or infinite) is
+    written as ``null``, and the field ``non_finite`` lists where that happened.
+    """
+    cleaned, replaced = json_safe(summary)
+    if replaced:
+        cleaned["non_finite"] = sorted(set(cleaned.get("non_finite") or []) | set(replaced))
+    return json.dumps(cleaned, indent=2, allow_nan=False) + "\n"
 
 
 WAYPOINT_PROBE_RADIUS = 0.1
@@ -103,13 +185,18 @@ def check_against_scene(mission: Mission, scene: Scene, robot: Robot) -> None:
 
     Raises:
         MissionError: a waypoint inside or against an obstacle (outside the intended-contact
-            regions of the valves that the mission turns), an unknown valve, or a start
-            configuration in collision.
+            regions of the valves that the mission turns), a waypoint enclosed by a solid of
+            the map (:meth:`OctreeMap.encloses`: maps are surface maps, so the inside of a
+            solid is free space in the map itself), a waypoint the tracking frame cannot reach
+            from the base workspace box, a start configuration outside the robot's limits, an
+            unknown valve, or a start configuration in collision.
     """
     contact = intended_contact(mission, scene)
+    check_workspace(mission, robot)
     probe = coal.Sphere(WAYPOINT_PROBE_RADIUS)
     for index, waypoint in enumerate(mission.waypoints):
-        placement = pin.SE3(np.eye(3), np.asarray(waypoint.position, dtype=float))
+        position = np.asarray(waypoint.position, dtype=float)
+        placement = pin.SE3(np.eye(3), position)
         distance = clearance(
             scene.octree, [("waypoint", probe, placement)], exclude=contact
         ).distance
@@ -119,6 +206,13 @@ def check_against_scene(mission: Mission, scene: Scene, robot: Robot) -> None:
                 f"lies inside an obstacle of scene '{mission.scene}' (or within "
                 f"{WAYPOINT_PROBE_RADIUS} m of one)"
             )
+        in_contact = any(np.linalg.norm(position - c) <= r for c, r in contact)
+        if not in_contact and bool(scene.octree.encloses(position)):
+            raise MissionError(
+                f"waypoints[{index}] ({waypoint.name}): position {waypoint.position.tolist()} "
+                f"lies inside a solid body of scene '{mission.scene}' (enclosed by its "
+                "occupied cells in every direction)"
+            )
     start_state = robot.state(mission.start)
     start_clearance = clearance(scene.octree, start_state.collision_placements()).distance
     if start_clearance < 0.0:
@@ -126,6 +220,59 @@ def check_against_scene(mission: Mission, scene: Scene, robot: Robot) -> None:
             f"start: the robot is in collision with scene '{mission.scene}' "
             f"(clearance {start_clearance:.3f} m)"
         )
+
+
+def frame_reach(robot: Robot, frame: str) -> float:
+    """Upper bound of the distance from the base to ``frame`` [m], whatever the joints.
+
+    The sum of the lengths of the joint and frame placements on the chain from the base joint
+    to the frame: no configuration of the arm puts the frame farther from the base.
+    """
+    model = robot.model
+    frame_obj = model.frames[robot.frame_id(frame)]
+    reach = float(np.linalg.norm(frame_obj.placement.translation))
+    joint = int(frame_obj.parentJoint)
+    first_arm_joint = 1 if robot.base == "fixed" else 2
+    while joint >= first_arm_joint:
+        reach += float(np.linalg.norm(model.jointPlacements[joint].translation))
+        joint = int(model.parents[joint])
+    return reach
+
+
+def check_workspace(mission: Mission, robot: Robot) -> None:
+    """The start within the robot's limits, every waypoint within reach of the base box.
+
+    The box is the one the controller uses: the robot's base position limits (its
+    :class:`~tpqp.robot.WorkspaceBox`). A waypoint farther from the box than
+    :func:`frame_reach` cannot be reached by the tracking frame.
+
+    Raises:
+        MissionError: naming the start entry or the waypoint, and the box.
+    """
+    lower, upper = robot.position_lower, robot.position_upper
+    start = np.asarray(mission.start, dtype=float)
+    outside = np.flatnonzero((start < lower - 1e-9) | (start > upper + 1e-9))
+    if outside.size:
+        i = int(outside[0])
+        raise MissionError(
+            f"start[{i}] ({robot.dof_names[i]}) = {start[i]:g} lies outside the robot's limits "
+            f"[{lower[i]:g}, {upper[i]:g}] (base workspace box and joint limits)"
+        )
+    if robot.base == "fixed":
+        box_lower, box_upper = np.zeros(3), np.zeros(3)
+    else:
+        box_lower, box_upper = lower[:3], upper[:3]
+    reach = frame_reach(robot, mission.frame)
+    for index, waypoint in enumerate(mission.waypoints):
+        position = np.asarray(waypoint.position, dtype=float)
+        gap = float(np.linalg.norm(position - np.clip(position, box_lower, box_upper)))
+        if gap > reach:
+            raise MissionError(
+                f"waypoints[{index}] ({waypoint.name}): position {position.tolist()} is "
+                f"{gap:.2f} m outside the base workspace box {box_lower.tolist()}.."
+                f"{box_upper.tolist()}, farther than the {reach:.2f} m reach of frame "
+                f"'{mission.frame}'"
+            )
 
 
 def intended_contact(mission: Mission, scene: Scene) -> list[tuple[np.ndarray, float]]:
@@ -381,11 +528,19 @@ def simulate(
 
     Returns:
         The run (summary and arrays); :meth:`MissionRun.write` saves it.
+
+    Raises:
+        MissionError: an invalid mission file, or a mission that the scene or the robot's
+            workspace rules out (:func:`check_against_scene`).
+        RunError: a bad seed, or a mission whose run would not be bounded
+            (:func:`tpqp.mission.check_run_budget`).
     """
     wall_start = time.perf_counter()
+    seed = check_seed(seed)
     robot = robot or default_robot()
     if not isinstance(mission, Mission):
         mission = load_mission(mission, nq=robot.nq)
+    check_run_budget(mission)
     scene = load_scene(mission.scene)
     check_against_scene(mission, scene, robot)
     solver_obj = make_solver(solver) if isinstance(solver, str) else solver
@@ -402,6 +557,19 @@ def simulate(
     if other is not None:
         summary["compare_solver"] = other.name
     return MissionRun(mission, scene, summary, arrays, controller.level_names)
+
+
+def check_seed(seed: Any) -> int:
+    """The seed of a run as an int: a non-negative integer (what numpy's generators accept).
+
+    Raises:
+        RunError: a negative, non-integer or boolean seed.
+    """
+    if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer)):
+        raise RunError(f"seed must be a non-negative integer, got {seed!r}")
+    if seed < 0:
+        raise RunError(f"seed must be a non-negative integer, got {seed}")
+    return int(seed)
 
 
 def _phases(state: RobotState, frame: str, waypoint: Waypoint) -> list[Leg]:
