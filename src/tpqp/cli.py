@@ -1,43 +1,73 @@
-"""Command line: ``tpqp run``, ``tpqp replay``, ``tpqp info`` (also ``python -m tpqp``)."""
+"""Command line: ``tpqp run``, ``tpqp replay``, ``tpqp info`` (also ``python -m tpqp``).
+
+Exit codes: 0 success, 1 a mission not completed (a waypoint missed or a collision), 2 bad
+input (the message names it), 3 an internal error (a bug: its traceback is printed).
+"""
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import time
+import traceback
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from tpqp.errors import TpqpError
 
 SOLVERS = ("recursive", "hqp")
+EXIT_INTERNAL = 3
+"""Exit code of an unexpected error (a bug); 1 is a mission not completed, 2 bad input."""
 
 
-class _ProgressBar:
-    """A one-line progress bar on stderr (sim time and waypoint), throttled to 10 Hz."""
+class _Progress:
+    """Progress of a run on stderr, advanced on simulated time.
+
+    On a terminal a ``tqdm`` bar (simulated seconds, the waypoint being tracked, the rate in
+    simulated seconds per wall second); otherwise one line every :attr:`every` wall seconds and
+    one per new waypoint, so that logs of batch runs show where a run is.
+    """
+
+    every = 10.0  # [s] wall time between two lines when stderr is not a terminal
 
     def __init__(self, enabled: bool) -> None:
-        self.enabled = enabled and sys.stderr.isatty()
-        self._last = 0.0
+        self.enabled = enabled
+        self.tty = sys.stderr.isatty()
+        self._bar: Any = None
+        self._last_line = -math.inf
+        self._waypoint = -1
+        self._t = 0.0
 
     def __call__(self, t: float, waypoint: int, total: int) -> None:
         if not self.enabled:
             return
-        now = time.perf_counter()
-        if now - self._last < 0.1:
-            return
-        self._last = now
-        done = int(30 * waypoint / max(total, 1))
-        bar = "#" * done + "-" * (30 - done)
-        sys.stderr.write(f"\r[{bar}] waypoint {waypoint + 1}/{total}  t = {t:7.1f} s")
-        sys.stderr.flush()
+        if self.tty:
+            if self._bar is None:
+                from tqdm import tqdm
+
+                self._bar = tqdm(
+                    total=None, unit="s sim", file=sys.stderr, dynamic_ncols=True, leave=True
+                )
+            if waypoint != self._waypoint:
+                self._bar.set_description(f"waypoint {waypoint + 1}/{total}", refresh=False)
+            self._bar.update(max(t - self._t, 0.0))
+        else:
+            now = time.monotonic()
+            if waypoint != self._waypoint or now - self._last_line >= self.every:
+                self._last_line = now
+                print(f"tpqp: t = {t:8.1f} s  waypoint {waypoint + 1}/{total}", file=sys.stderr)
+        self._waypoint = waypoint
+        self._t = t
 
     def close(self) -> None:
-        if self.enabled:
-            sys.stderr.write("\n")
+        if self._bar is not None:
+            self._bar.close()
+            self._bar = None
 
 
 def _summary_table(summary: dict) -> str:
@@ -74,21 +104,24 @@ def _fmt(value: float | None) -> str:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from tpqp.simulate import simulate
+    from tpqp.simulate import check_run_dir, simulate
 
-    bar = _ProgressBar(not args.quiet)
+    check_run_dir(args.out)  # before the run: an unusable --out fails at once
+    bar = _Progress(not args.quiet)
     compare = None
     if args.compare:
         compare = "hqp" if args.solver == "recursive" else "recursive"
-    run = simulate(
-        args.mission,
-        solver=args.solver,
-        seed=args.seed,
-        random_noise=not args.no_random_noise,
-        compare=compare,
-        progress=bar,
-    )
-    bar.close()
+    try:
+        run = simulate(
+            args.mission,
+            solver=args.solver,
+            seed=args.seed,
+            random_noise=not args.no_random_noise,
+            compare=compare,
+            progress=bar,
+        )
+    finally:
+        bar.close()
     out = run.write(args.out)
     if not args.no_replay:
         from tpqp.viz import write_replay
@@ -152,7 +185,10 @@ def _cmd_info(args: argparse.Namespace) -> int:
             for mode in (1, 2)
         },
     }
-    print(json.dumps(info, indent=2))
+    if args.json:
+        print(json.dumps(info, indent=2))
+    else:
+        print(_info_table(info))
     if args.html:
         from tpqp.viz import robot_scene_html
 
@@ -163,18 +199,87 @@ def _cmd_info(args: argparse.Namespace) -> int:
     return 0
 
 
+def _info_table(info: dict[str, Any]) -> str:
+    """``tpqp info`` for people: the robot's dofs, frames and safety spheres as tables."""
+    lines = [f"robot   {info['urdf']}", f"nq, nv  {info['nq']}, {info['nv']}", "", "dofs:"]
+    lines.append(f"  {'name':<20} {'lower':>9} {'upper':>9} {'v max':>8}")
+    for dof in info["dofs"]:
+        lines.append(
+            f"  {dof['name']:<20} {dof['lower']:>9.3f} {dof['upper']:>9.3f} "
+            f"{dof['velocity_limit']:>8.3f}"
+        )
+    lines += ["", "frames at the neutral configuration [m]:"]
+    for name, position in info["frames"].items():
+        lines.append(f"  {name:<20} " + " ".join(f"{v:>8.3f}" for v in position))
+    for mode, spheres in info["safety_spheres"].items():
+        lines += ["", f"safety spheres, mode {mode}:"]
+        lines.append(f"  {'name':<24} {'frame':<22} {'radius':>7}  offset [m]")
+        for sphere in spheres:
+            offset = " ".join(f"{v:>7.3f}" for v in sphere["offset"])
+            lines.append(
+                f"  {sphere['name']:<24} {sphere['frame']:<22} {sphere['radius']:>7.3f}  {offset}"
+            )
+    return "\n".join(lines)
+
+
+def _seed(text: str) -> int:
+    """argparse type of ``--seed``: a non-negative integer."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {value}")
+    return value
+
+
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    import tpqp
+
+    try:
+        return version("tpqp")
+    except PackageNotFoundError:
+        return tpqp.__version__
+
+
+def _bundled_mission_names() -> str:
+    from tpqp.mission import bundled_missions
+
+    return ", ".join(bundled_missions())
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``tpqp`` command."""
     parser = argparse.ArgumentParser(
         prog="tpqp",
         description="Set-based task-priority control of the GIRONA 500 I-AUV.",
     )
+    parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
     commands = parser.add_subparsers(dest="command", required=True)
 
-    run = commands.add_parser("run", help="simulate a mission and write its report")
-    run.add_argument("mission", nargs="?", default="bop", help="bundled name or YAML file")
-    run.add_argument("--solver", choices=SOLVERS, default="recursive")
-    run.add_argument("--seed", type=int, default=0, help="seed of the random-noise task")
+    run = commands.add_parser(
+        "run",
+        help="simulate a mission and write its report",
+        description="Simulate a mission and write its run folder (docs/run_format.md).",
+        epilog=f"bundled missions: {_bundled_mission_names()}",
+    )
+    run.add_argument(
+        "mission",
+        nargs="?",
+        default="bop",
+        help="bundled mission name or YAML file (default: %(default)s)",
+    )
+    run.add_argument(
+        "--solver",
+        choices=SOLVERS,
+        default="recursive",
+        help="hierarchy solver: %(choices)s (default: %(default)s)",
+    )
+    run.add_argument(
+        "--seed", type=_seed, default=0, help="seed of the random-noise task (default: 0)"
+    )
     run.add_argument("--no-random-noise", action="store_true", help="disable the escape task")
     run.add_argument("--out", required=True, help="output folder")
     run.add_argument(
@@ -190,6 +295,7 @@ def build_parser() -> argparse.ArgumentParser:
     replay.set_defaults(func=_cmd_replay)
 
     info = commands.add_parser("info", help="print the robot's joints, frames, limits, spheres")
+    info.add_argument("--json", action="store_true", help="print JSON (for programs)")
     info.add_argument("--html", help="also write a MeshCat HTML page of the robot and spheres")
     info.set_defaults(func=_cmd_info)
     return parser
@@ -203,6 +309,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     except TpqpError as exc:
         print(f"tpqp: error: {exc}", file=sys.stderr)
         return 2
+    except OSError as exc:  # the file system refused (permissions, disk full): not a bug
+        print(f"tpqp: error: {exc}", file=sys.stderr)
+        return 2
+    except Exception:  # a bug of tpqp: show it, and keep exit 1 for "mission not completed"
+        traceback.print_exc()
+        print(f"tpqp: internal error (exit {EXIT_INTERNAL}); please report it", file=sys.stderr)
+        return EXIT_INTERNAL
 
 
 if __name__ == "__main__":

@@ -13,6 +13,7 @@ Arrays missing from a run are shown as a note inside their panel rather than fai
 from __future__ import annotations
 
 import json
+import zipfile
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -116,6 +117,47 @@ class RunRecord:
         return self.arrays[name]
 
 
+def _read_trajectory(path: Path) -> dict[str, np.ndarray]:
+    """The arrays of ``trajectory.npz``; a zero-byte, truncated or non-npz file is named."""
+    if path.stat().st_size == 0:
+        raise RunFileError(f"{path}: empty file (zero bytes), not a trajectory archive")
+    try:
+        loaded = np.load(path, allow_pickle=False)
+        if not isinstance(loaded, np.lib.npyio.NpzFile):
+            raise RunFileError(f"{path}: a single .npy array, not an .npz archive of arrays")
+        with loaded as archive:
+            return {name: np.asarray(archive[name]) for name in archive.files}
+    except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile) as exc:
+        raise RunFileError(f"{path}: cannot be read (truncated or not an .npz): {exc}") from None
+
+
+def _check_run_values(path: Path, arrays: dict[str, np.ndarray]) -> None:
+    """Reject values no run writes: non-finite or unordered ``t``, a ``mode`` other than 1 or 2,
+    a negative ``waypoint`` index, a ``q`` that is not one row per step."""
+    t = arrays["t"]
+    if t.ndim != 1 or not np.issubdtype(t.dtype, np.number):
+        raise RunFileError(f"{path}: 't' must be a 1-D numeric array, got shape {t.shape}")
+    if not np.all(np.isfinite(t)) or np.any(np.diff(t) < 0.0):
+        raise RunFileError(f"{path}: 't' must be finite and non-decreasing")
+    if "mode" in arrays:
+        mode = arrays["mode"]
+        bad = ~np.isin(mode, (1, 2))
+        if np.any(bad):
+            step = int(np.flatnonzero(bad.reshape(-1))[0])
+            raise RunFileError(
+                f"{path}: 'mode' = {mode.reshape(-1)[step]!r} at step {step}; modes are 1 "
+                "(inspection) and 2 (intervention)"
+            )
+    if "waypoint" in arrays:
+        waypoint = arrays["waypoint"]
+        if not np.issubdtype(waypoint.dtype, np.integer) or np.any(waypoint < 0):
+            raise RunFileError(f"{path}: 'waypoint' must hold non-negative integer indices")
+    if "q" in arrays:
+        q = arrays["q"]
+        if q.ndim != 2 or not np.issubdtype(q.dtype, np.number) or not np.all(np.isfinite(q)):
+            raise RunFileError(f"{path}: 'q' must be a finite (steps, nq) array, got {q.shape}")
+
+
 def load_run(run_dir: str | Path) -> RunRecord:
     """Read ``trajectory.npz`` (required) and ``summary.json`` (optional) of a run folder.
 
@@ -129,13 +171,10 @@ def load_run(run_dir: str | Path) -> RunRecord:
     trajectory_path = directory / "trajectory.npz"
     if not trajectory_path.is_file():
         raise RunFileError(f"{trajectory_path}: missing (is '{directory}' a run folder?)")
-    try:
-        with np.load(trajectory_path, allow_pickle=False) as archive:
-            arrays = {name: np.asarray(archive[name]) for name in archive.files}
-    except (OSError, ValueError) as exc:
-        raise RunFileError(f"{trajectory_path}: cannot be read: {exc}") from None
+    arrays = _read_trajectory(trajectory_path)
     if "t" not in arrays:
         raise RunFileError(f"{trajectory_path}: no time array 't'")
+    _check_run_values(trajectory_path, arrays)
     steps = len(arrays["t"])
     per_step = {}
     extras = {}
@@ -156,6 +195,8 @@ def load_run(run_dir: str | Path) -> RunRecord:
             summary = json.loads(summary_path.read_text())
         except (OSError, json.JSONDecodeError) as exc:
             raise RunFileError(f"{summary_path}: not valid JSON: {exc}") from None
+        except UnicodeDecodeError as exc:
+            raise RunFileError(f"{summary_path}: not UTF-8 text: {exc}") from None
         if not isinstance(summary, dict):
             raise RunFileError(f"{summary_path}: expected a JSON object")
     return RunRecord(directory=directory, summary=summary, arrays=per_step, extras=extras)

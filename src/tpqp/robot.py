@@ -20,9 +20,14 @@ from __future__ import annotations
 
 import difflib
 import importlib.util
+import contextlib
 import math
+import os
 import sys
+import tempfile
 import xml.etree.ElementTree as ET
+from collections.abc import Iterator
+from xml.parsers import expat
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -173,6 +178,110 @@ def _check_urdf_text(path: Path) -> None:
         raise ModelFileError(f"URDF file {path} has root element <{root.tag}>, expected <robot>")
     if root.find("link") is None:
         raise ModelFileError(f"URDF file {path} declares no <link>")
+    _check_urdf_joints(path, root)
+
+
+_URDF_JOINT_TYPES = ("revolute", "continuous", "prismatic", "fixed", "floating", "planar")
+
+
+def _joint_lines(path: Path) -> list[int]:
+    """Line numbers of the top-level ``<joint>`` elements (not those inside transmissions)."""
+    lines: list[int] = []
+    depth = 0
+    parser = expat.ParserCreate()
+
+    def start(name: str, _attrs: dict[str, str]) -> None:
+        nonlocal depth
+        depth += 1
+        if depth == 2 and name == "joint":
+            lines.append(parser.CurrentLineNumber)
+
+    def end(_name: str) -> None:
+        nonlocal depth
+        depth -= 1
+
+    parser.StartElementHandler = start
+    parser.EndElementHandler = end
+    parser.ParseFile(path.open("rb"))
+    return lines
+
+
+def _check_urdf_joints(path: Path, root: ET.Element) -> None:
+    """Name the joint and line of what Pinocchio would only call "not a valid URDF model".
+
+    Checks each top-level ``<joint>``: a name, a known type, parent and child links that exist,
+    and a ``<limit>`` whose numbers parse and have ``lower <= upper``.
+    """
+    links = {link.get("name") for link in root.findall("link")}
+    joints = root.findall("joint")
+    lines = _joint_lines(path)
+    for index, joint in enumerate(joints):
+        line = lines[index] if index < len(lines) else 0
+        name = joint.get("name")
+        where = f"URDF file {path}, line {line}: joint"
+        if not name:
+            raise ModelFileError(f"{where} #{index + 1} has no name attribute")
+        where = f"{where} {name!r}"
+        kind = joint.get("type")
+        if kind not in _URDF_JOINT_TYPES:
+            raise ModelFileError(f"{where} has type {kind!r}; URDF types: {list(_URDF_JOINT_TYPES)}")
+        for tag in ("parent", "child"):
+            element = joint.find(tag)
+            link = None if element is None else element.get("link")
+            if link is None:
+                raise ModelFileError(f"{where} has no <{tag} link=...>")
+            if link not in links:
+                raise ModelFileError(f"{where}: its {tag} link {link!r} is not declared")
+        limit = joint.find("limit")
+        if limit is None:
+            continue
+        values = {}
+        for attribute in ("lower", "upper", "velocity", "effort"):
+            text = limit.get(attribute)
+            if text is None:
+                continue
+            try:
+                values[attribute] = float(text)
+            except ValueError:
+                raise ModelFileError(
+                    f"{where}: <limit {attribute}={text!r}> is not a number"
+                ) from None
+            if math.isnan(values[attribute]):
+                raise ModelFileError(f"{where}: <limit {attribute}> is NaN")
+        if kind in ("revolute", "prismatic") and values.get("lower", 0.0) > values.get(
+            "upper", 0.0
+        ):
+            raise ModelFileError(
+                f"{where}: <limit> has lower {values.get('lower', 0.0):g} > upper "
+                f"{values.get('upper', 0.0):g}"
+            )
+
+
+@contextlib.contextmanager
+def _parser_messages() -> Iterator[list[str]]:
+    """Collect what the C++ URDF parser writes to stderr (its only account of a failure)."""
+    messages: list[str] = []
+    try:
+        stderr_fd = sys.stderr.fileno()
+    except (AttributeError, OSError, ValueError):
+        yield messages
+        return
+    sys.stderr.flush()
+    saved = os.dup(stderr_fd)
+    with tempfile.TemporaryFile() as captured:
+        os.dup2(captured.fileno(), stderr_fd)
+        try:
+            yield messages
+        finally:
+            os.dup2(saved, stderr_fd)
+            os.close(saved)
+            captured.seek(0)
+            text = captured.read().decode("utf-8", errors="replace")
+            messages += [
+                line.strip().removeprefix("Error:").strip()
+                for line in text.splitlines()
+                if line.strip().startswith("Error:")
+            ]
 
 
 def _root_joint(base: str) -> Any:
@@ -201,14 +310,20 @@ def _build_models(
     root_joint = _root_joint(base)
     dirs = [str(d) for d in package_dirs] if package_dirs is not None else []
     try:
-        if root_joint is None:
-            model = pin.buildModelFromUrdf(str(path))
-        else:
-            model = pin.buildModelFromUrdf(str(path), root_joint, _ROOT_JOINT_NAME)
-        collision = pin.buildGeomFromUrdf(model, str(path), pin.GeometryType.COLLISION, None, dirs)
-        visual = pin.buildGeomFromUrdf(model, str(path), pin.GeometryType.VISUAL, None, dirs)
+        with _parser_messages() as messages:
+            if root_joint is None:
+                model = pin.buildModelFromUrdf(str(path))
+            else:
+                model = pin.buildModelFromUrdf(str(path), root_joint, _ROOT_JOINT_NAME)
+            geometry = pin.GeometryType.COLLISION
+            collision = pin.buildGeomFromUrdf(model, str(path), geometry, None, dirs)
+            visual = pin.buildGeomFromUrdf(model, str(path), pin.GeometryType.VISUAL, None, dirs)
     except (ValueError, RuntimeError, OSError, IndexError) as exc:
-        raise ModelFileError(f"Pinocchio could not parse URDF {path}: {exc}") from exc
+        detail = f" (URDF parser: {'; '.join(messages)})" if messages else ""
+        raise ModelFileError(f"Pinocchio could not parse URDF {path}: {exc}{detail}") from exc
+    if messages:  # urdfdom skipped part of the file and went on: the model is not the file's
+        reported = "; ".join(dict.fromkeys(messages))
+        raise ModelFileError(f"URDF file {path}: the URDF parser reported {reported}")
     return model, collision, visual
 
 

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import shutil
 import time
 from collections.abc import Callable
@@ -110,6 +111,25 @@ RUN_FILES = (
 """Files a run folder can hold (docs/run_format.md); a new run into the folder removes them."""
 
 
+def check_run_dir(out_dir: str | Path) -> Path:
+    """Check, before a run, that ``out_dir`` can become its run folder (nothing is changed).
+
+    Raises:
+        RunError: the path is a file, or its nearest existing parent is not a writable folder.
+    """
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise RunError(f"output folder {out} exists and is not a folder")
+    parent = out
+    while not parent.exists():
+        parent = parent.parent
+    if not parent.is_dir():
+        raise RunError(f"output folder {out} cannot be created: {parent} is not a folder")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise RunError(f"output folder {out} cannot be written: no write permission on {parent}")
+    return out
+
+
 def prepare_run_dir(out_dir: str | Path) -> Path:
     """Create the run folder ``out_dir`` (or empty it of an earlier run's files) and return it.
 
@@ -119,9 +139,7 @@ def prepare_run_dir(out_dir: str | Path) -> Path:
     Raises:
         RunError: the path exists and is not a folder, or the folder cannot be created.
     """
-    out = Path(out_dir)
-    if out.exists() and not out.is_dir():
-        raise RunError(f"output folder {out} exists and is not a folder")
+    out = check_run_dir(out_dir)
     try:
         out.mkdir(parents=True, exist_ok=True)
         for name in RUN_FILES:
