@@ -262,7 +262,7 @@ BAD_URDFS = {
         "<?xml version='1.0'?><robot name='x'><link name='a'/>"
         "<joint name='j' type='revolute'><parent link='a'/><child link='missing'/>"
         "<axis xyz='0 0 1'/><limit lower='0' upper='1' effort='1' velocity='1'/></joint></robot>",
-        "Pinocchio could not parse",
+        "joint 'j': its child link 'missing' is not declared",
     ),
     "missing_mesh.urdf": (
         "<?xml version='1.0'?><robot name='x'><link name='a'><collision><geometry>"

@@ -38,6 +38,16 @@ def _frozen_copy(values: ArrayLike) -> FloatArray:
     return array
 
 
+def _numeric_copy(values: ArrayLike, label: str, what: str) -> FloatArray:
+    """:func:`_frozen_copy`, with a ragged, non-numeric or string input named as such."""
+    if isinstance(values, (str, bytes)):
+        raise LevelError(f"{label}: {what} must be numbers, got the string {values!r}")
+    try:
+        return _frozen_copy(values)
+    except (TypeError, ValueError) as exc:
+        raise LevelError(f"{label}: {what} is not a rectangular array of numbers ({exc})") from None
+
+
 def _read_only(array: FloatArray, fresh: bool) -> FloatArray:
     """``array`` itself when it is a read-only float64 array owning its data, or ``fresh`` (a
     temporary nobody else holds: frozen in place); otherwise a read-only copy."""
@@ -77,9 +87,11 @@ class Level:
 
     def __post_init__(self) -> None:
         label = f"level {self.name!r}" if self.name else "level"
-        A = _frozen_copy(self.A)
-        lower = _frozen_copy(self.lower)
-        upper = _frozen_copy(self.upper)
+        A = _numeric_copy(self.A, label, "A")
+        lower = _numeric_copy(self.lower, label, "lower")
+        upper = _numeric_copy(self.upper, label, "upper")
+        if not isinstance(self.name, str):
+            raise LevelError(f"level name must be a string, got {self.name!r}")
         if A.ndim != 2:
             raise LevelError(f"{label}: A must be 2-D (m, n), got shape {A.shape}")
         m = A.shape[0]
@@ -219,8 +231,9 @@ class Level:
     @classmethod
     def equality(cls, A: ArrayLike, b: ArrayLike, name: str = "") -> Level:
         """Level of equality rows :math:`A \\dot q = b` (``lower = upper = b``)."""
-        target = np.asarray(b, dtype=np.float64)
-        return cls(np.asarray(A, dtype=np.float64), target, target, name)
+        label = f"level {name!r}" if name else "level"
+        target = _numeric_copy(b, label, "b")
+        return cls(_numeric_copy(A, label, "A"), target, target, name)
 
     # -- shape and row kinds ------------------------------------------------------------------
     @property

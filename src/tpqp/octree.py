@@ -169,8 +169,7 @@ def _check_bt_fields(path: Path) -> None:
         resolution = float(fields["res"])
     except ValueError:
         raise OctreeError(
-            f"octomap file {path}: header field res (resolution) is {fields['res']!r}, "
-            "not a number"
+            f"octomap file {path}: header field res (resolution) is {fields['res']!r}, not a number"
         ) from None
     if not (np.isfinite(resolution) and resolution > 0.0):
         raise OctreeError(
@@ -428,9 +427,7 @@ class OctreeMap:
     def _leaf_index_by_depth(self) -> dict[int, IntArray]:
         """Per leaf depth, the sorted packed node indices of the occupied leaves of that depth."""
         return {
-            int(d): np.sort(
-                _pack(self._leaf_keys[self._leaf_depths == d] >> (TREE_DEPTH - int(d)))
-            )
+            int(d): np.sort(_pack(self._leaf_keys[self._leaf_depths == d] >> (TREE_DEPTH - int(d))))
             for d in np.unique(self._leaf_depths)
         }
 
@@ -500,7 +497,8 @@ class OctreeMap:
         level = _check_depth(depth)
         deep = self._leaf_depths >= level
         count = int(np.unique(_pack(self._leaf_keys[deep] >> (TREE_DEPTH - level))).size)
-        for leaf_depth, n in zip(*np.unique(self._leaf_depths[~deep], return_counts=True)):
+        shallow_depths, shallow_counts = np.unique(self._leaf_depths[~deep], return_counts=True)
+        for leaf_depth, n in zip(shallow_depths, shallow_counts, strict=True):
             count += int(n) * 8 ** (level - int(leaf_depth))
         return count
 

@@ -13,8 +13,8 @@ Arrays missing from a run are shown as a note inside their panel rather than fai
 from __future__ import annotations
 
 import json
-import zipfile
 import math
+import zipfile
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path

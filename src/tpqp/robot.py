@@ -18,20 +18,19 @@ linear rows first,
 
 from __future__ import annotations
 
+import contextlib
 import difflib
 import importlib.util
-import contextlib
 import math
 import os
 import sys
 import tempfile
 import xml.etree.ElementTree as ET
-from collections.abc import Iterator
-from xml.parsers import expat
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal
+from xml.parsers import expat
 
 import numpy as np
 import pinocchio as pin
@@ -224,7 +223,9 @@ def _check_urdf_joints(path: Path, root: ET.Element) -> None:
         where = f"{where} {name!r}"
         kind = joint.get("type")
         if kind not in _URDF_JOINT_TYPES:
-            raise ModelFileError(f"{where} has type {kind!r}; URDF types: {list(_URDF_JOINT_TYPES)}")
+            raise ModelFileError(
+                f"{where} has type {kind!r}; URDF types: {list(_URDF_JOINT_TYPES)}"
+            )
         for tag in ("parent", "child"):
             element = joint.find(tag)
             link = None if element is None else element.get("link")
@@ -584,7 +585,7 @@ class Robot:
     # -- frames -----------------------------------------------------------------------------------
     def has_frame(self, name: str) -> bool:
         """Whether the model has a frame called ``name``."""
-        return name in self._frame_ids
+        return isinstance(name, str) and name in self._frame_ids
 
     def frame_id(self, name: str) -> int:
         """Pinocchio frame index of ``name``.
@@ -592,6 +593,8 @@ class Robot:
         Raises:
             UnknownFrameError: If the model has no such frame (the message lists some).
         """
+        if not isinstance(name, str):
+            raise UnknownFrameError(f"a frame name must be a string, got {name!r}")
         try:
             return self._frame_ids[name]
         except KeyError:

@@ -22,6 +22,7 @@ Jacobian by damped least squares :math:`\\bar J^T(\\bar J \\bar J^T + \\lambda^2
 from __future__ import annotations
 
 import bisect
+import numbers
 import time
 from collections.abc import Sequence
 
@@ -42,6 +43,8 @@ class SolverSettingsError(SolverError, ValueError):
 
 def check_nonnegative(name: str, value: float, *, strict: bool = False) -> float:
     """Return ``value`` as float if finite and >= 0 (> 0 when ``strict``), else raise."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
+        raise SolverSettingsError(f"{name} must be a number, got {value!r}")
     number = float(value)
     if not np.isfinite(number) or number < 0.0 or (strict and number == 0.0):
         relation = "> 0" if strict else ">= 0"
