@@ -145,7 +145,7 @@ def _check_run_values(path: Path, arrays: dict[str, np.ndarray]) -> None:
         if np.any(bad):
             step = int(np.flatnonzero(bad.reshape(-1))[0])
             raise RunFileError(
-                f"{path}: 'mode' = {mode.reshape(-1)[step]!r} at step {step}; modes are 1 "
+                f"{path}: 'mode' = {mode.reshape(-1)[step].item()!r} at step {step}; modes are 1 "
                 "(inspection) and 2 (intervention)"
             )
     if "waypoint" in arrays:
