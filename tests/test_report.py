@@ -25,6 +25,7 @@ from tpqp.report import (
     plot_solver_time,
     plot_sphere_activity,
     plot_timeline,
+    plot_top_view,
     report_figure,
     write_report,
 )
@@ -248,8 +249,16 @@ def test_write_report_without_dq_other(run_dir_no_compare: Path) -> None:
 def test_report_figure_panels(run_dir: Path) -> None:
     figure = report_figure(run_dir)
     titles = [ax.get_title() for ax in figure.axes]
-    assert len(figure.axes) == 7  # five time panels, solver time, summary text
-    for expected in ("task residual", "set-based rows", "safety spheres", "clearance", "waypoints"):
+    # five time panels (the last with a second y axis), solver time, top view, summary text
+    assert len(figure.axes) == 9
+    for expected in (
+        "task residual",
+        "set-based rows",
+        "safety spheres",
+        "clearance",
+        "waypoints",
+        "top view",
+    ):
         assert any(expected in title for title in titles), (expected, titles)
     residual_axis = figure.axes[0]
     assert residual_axis.get_yscale() == "log"
@@ -323,3 +332,59 @@ def test_compare_difference_matches(run_dir: Path) -> None:
     drawn = figure.axes[0].get_lines()[0].get_ydata()
     expected = np.linalg.norm(run.arrays["dq"] - run.arrays["dq_other"], axis=1)
     np.testing.assert_allclose(drawn, expected, rtol=1e-12)
+
+
+def test_sphere_rows_are_named_and_unused_modes_left_out(tmp_path: Path) -> None:
+    steps = 20
+    np.savez(
+        tmp_path / "trajectory.npz",
+        t=0.1 * np.arange(steps),
+        mode=np.ones(steps, dtype=int),
+        sphere_active_1=np.zeros((steps, 3), dtype=bool),
+        sphere_active_2=np.zeros((steps, 11), dtype=bool),
+    )
+    names = {"1": ["vehicle_0", "vehicle_1", "arm"], "2": [f"s{i}" for i in range(11)]}
+    (tmp_path / "summary.json").write_text(json.dumps({"sphere_names": names}))
+    ax = plot_sphere_activity(load_run(tmp_path)).axes[0]
+    labels = [label.get_text() for label in ax.get_yticklabels()]
+    assert labels == ["vehicle_0 (m1)", "vehicle_1 (m1)", "arm (m1)"]  # no mode-2 block
+    assert ax.get_images()[0].get_array().shape == (3, steps)
+
+
+def test_position_and_angle_errors_have_their_own_axes(run_dir: Path) -> None:
+    figure = plot_timeline(load_run(run_dir))
+    ax, twin = figure.axes
+    assert ax.get_ylabel() == "position error [m]" and twin.get_ylabel() == "angle error [deg]"
+    assert len(ax.get_lines()) >= 1 and len(twin.get_lines()) == 1
+    assert twin.get_yscale() == "log"
+
+
+def test_solver_time_log_ticks_do_not_crowd(tmp_path: Path) -> None:
+    times = np.geomspace(8e-5, 2.5e-2, 500)  # 0.08 .. 25 ms: 2.5 decades
+    np.savez(tmp_path / "trajectory.npz", t=0.1 * np.arange(500), solver_time=times)
+    figure = plot_solver_time(load_run(tmp_path))
+    figure.canvas.draw()
+    ax = figure.axes[0]
+    low, high = ax.get_xlim()
+    shown = [t for t in ax.get_xticklabels() if t.get_text() and low <= t.get_position()[0] <= high]
+    assert [t.get_text() for t in shown] == ["0.1", "1", "10"]
+    assert not any(t.get_text() for t in ax.xaxis.get_minorticklabels())
+    boxes = [t.get_window_extent() for t in shown]
+    assert all(a.x1 < b.x0 for a, b in zip(boxes[:-1], boxes[1:], strict=True))  # no overlap
+
+
+def test_top_view_draws_the_cells_and_the_paths(run_dir: Path) -> None:
+    run = load_run(run_dir)
+    ax = plot_top_view(run).axes[0]
+    (image,) = ax.get_images()
+    occupied = np.isfinite(np.asarray(image.get_array(), dtype=float))
+    assert occupied.any()
+    left, right, bottom, top = image.get_extent()
+    # the test map spans x -3.05..3.75 (north: vertical), y 2.25..4.05 (east: horizontal)
+    assert left == pytest.approx(2.25, abs=0.2) and right == pytest.approx(4.05, abs=0.2)
+    assert bottom == pytest.approx(-3.05, abs=0.2) and top == pytest.approx(3.75, abs=0.2)
+    tool = run.arrays["tool_position"]
+    drawn = np.concatenate(
+        [line.get_xdata() for line in ax.get_lines()[1:] if line.get_xdata().size > 1]
+    )
+    assert np.allclose(np.sort(drawn)[[0, -1]], [tool[:, 1].min(), tool[:, 1].max()])

@@ -53,6 +53,7 @@ RESIDUAL_FLOOR = 1e-12  # [task units] residuals below this are drawn at this va
 ERROR_FLOOR = 1e-4  # [m] and [deg]: waypoint errors below this are drawn at this value
 MODE_COLORS = {1: "#2E86C1", 2: "#E67E22"}
 DOF_NAMES = ("x", "y", "z", "yaw", "j1", "j2", "j3", "j4")
+TOP_VIEW_CELL = 0.1  # [m] smallest cell of the top view (coarser than 3 cm: fewer pixels)
 
 
 class RunFileError(TpqpError, ValueError):
@@ -328,11 +329,14 @@ def plot_sphere_activity(run: RunRecord | str | Path, ax: Axes | None = None) ->
     run = _as_run(run)
     figure, ax = _target(ax)
     ax.set_title("safety spheres with an active avoidance row")
-    present = [m for m in (1, 2) if run.has(f"sphere_active_{m}")]
+    mode = run.arrays["mode"] if run.has("mode") else None
+    used = (1, 2) if mode is None else tuple(int(m) for m in np.unique(mode))
+    # a mode the run never used has no row to show (a mode-1-only mission: no mode-2 block)
+    present = [m for m in used if run.has(f"sphere_active_{m}")]
     if not present:
         _missing(ax, ["sphere_active_1", "sphere_active_2"])
         return figure
-    mode = run.arrays["mode"] if run.has("mode") else None
+    names = run.summary.get("sphere_names", {})
     rows, labels, boundaries = [], [], []
     for m in present:
         flags = np.asarray(run.arrays[f"sphere_active_{m}"], dtype=bool).reshape(run.steps, -1)
@@ -340,7 +344,11 @@ def plot_sphere_activity(run: RunRecord | str | Path, ax: Axes | None = None) ->
         # 0: mode not in use, 1: in use and inactive, 2: active
         codes = np.where(in_use[:, None], 1 + flags.astype(int), 0)
         rows.append(codes.T)
-        labels += [f"m{m} s{j}" for j in range(flags.shape[1])]
+        mode_names = names.get(str(m), []) if isinstance(names, Mapping) else []
+        labels += [
+            f"{mode_names[j]} (m{m})" if j < len(mode_names) else f"m{m} s{j}"
+            for j in range(flags.shape[1])
+        ]
         boundaries.append(sum(len(r) for r in rows))
     raster = np.concatenate(rows, axis=0)
     edges = _step_edges(run.t)
@@ -429,13 +437,21 @@ def plot_timeline(run: RunRecord | str | Path, ax: Axes | None = None) -> Figure
             ax.axvline(float(reached_at), color="#196F3D", lw=0.8, ls=":")
     if run.has("position_error"):
         error = np.maximum(np.asarray(run.arrays["position_error"], float), ERROR_FLOOR)
-        ax.semilogy(run.t, error, color="k", lw=1.0, label="position error [m]")
+        handles = ax.semilogy(run.t, error, color="k", lw=1.0, label="position error [m]")
+        ax.set_ylim(bottom=ERROR_FLOOR)
+        ax.set_ylabel("position error [m]")
         if run.has("angle_error"):
+            # metres and degrees are different quantities: each gets its own (log) axis
+            twin = ax.twinx()
             degrees = np.degrees(np.asarray(run.arrays["angle_error"], float))
             angle = np.maximum(degrees, ERROR_FLOOR)
-            ax.semilogy(run.t, angle, color="0.45", lw=0.8, label="angle error [deg]")
-        ax.set_ylim(bottom=ERROR_FLOOR)
-        ax.legend(fontsize="x-small", loc="lower left")
+            handles += twin.semilogy(
+                run.t, angle, color="#7D3C98", lw=0.8, label="angle error [deg] (right)"
+            )
+            twin.set_ylim(bottom=ERROR_FLOOR)
+            twin.set_ylabel("angle error [deg]", color="#7D3C98")
+            twin.tick_params(axis="y", colors="#7D3C98")
+        ax.legend(handles=handles, fontsize="x-small", loc="lower left")
     ax.set_xlabel("time [s]")
     ax.grid(True, alpha=0.3)
     return figure
@@ -459,6 +475,7 @@ def plot_solver_time(run: RunRecord | str | Path, ax: Axes | None = None) -> Fig
         # long tails (a few slow solves) would squash a linear histogram into one bar
         ax.hist(milliseconds, bins=np.geomspace(low, high, 41).tolist(), color="#5D6D7E")
         ax.set_xscale("log")
+        _log_ticks(ax, low, high)
     else:
         ax.hist(milliseconds, bins=40, color="#5D6D7E")
     for quantile, style in ((50, "-"), (95, "--")):
@@ -467,6 +484,85 @@ def plot_solver_time(run: RunRecord | str | Path, ax: Axes | None = None) -> Fig
     ax.set_xlabel("solve time [ms]")
     ax.set_ylabel("steps")
     ax.legend(fontsize="x-small")
+    return figure
+
+
+def _log_ticks(ax: Axes, low: float, high: float) -> None:
+    """Readable labels on a log x axis: decades only, plus 2 and 5 when it spans < 2 decades;
+    no labels on the minor ticks (they overlapped)."""
+    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
+
+    decades = math.log10(high / low)
+    subs = (1.0,) if decades >= 2.0 else (1.0, 2.0, 5.0)
+    ax.xaxis.set_major_locator(LogLocator(base=10.0, subs=subs, numticks=12))
+    ax.xaxis.set_major_formatter(FuncFormatter(lambda value, _: f"{value:g}"))
+    ax.xaxis.set_minor_formatter(NullFormatter())
+
+
+def plot_top_view(run: RunRecord | str | Path, ax: Axes | None = None) -> Figure:
+    """Top view (north up, east right) of the tool and vehicle paths over the scene's cells.
+
+    The cells are the run's ``scene.bt`` projected on the horizontal plane at the depth whose
+    cells are at least :data:`TOP_VIEW_CELL` wide (shade: how many cells of the column).
+    """
+    run = _as_run(run)
+    figure, ax = _target(ax, size=(5.0, 5.0))
+    ax.set_title("top view: path over the scene")
+    drawn = False
+    scene_path = run.directory / "scene.bt"
+    if scene_path.is_file():
+        from tpqp.octree import OctreeMap
+
+        try:
+            octree = OctreeMap.from_bt(scene_path)
+            depth = 16 - max(0, math.ceil(math.log2(TOP_VIEW_CELL / octree.resolution)))
+            cells = octree.cells(max(depth, 1))
+        except TpqpError:
+            cells = None
+        if cells is not None and len(cells.centers):
+            size = cells.size
+            index = np.floor(cells.centers[:, :2] / size).astype(np.int64)
+            low = index.min(axis=0)
+            counts = np.zeros(tuple(index.max(axis=0) - low + 1), dtype=float)
+            np.add.at(counts, tuple((index - low).T), 1.0)
+            counts[counts == 0] = np.nan
+            x0, y0 = low * size
+            ax.imshow(
+                counts,  # rows: north (x), columns: east (y)
+                origin="lower",
+                extent=(y0, y0 + counts.shape[1] * size, x0, x0 + counts.shape[0] * size),
+                cmap="Greys",
+                vmin=-0.5 * float(np.nanmax(counts)),  # a single cell is still clearly grey
+                interpolation="nearest",
+                alpha=0.8,
+            )
+            drawn = True
+    if run.has("q"):
+        base = np.asarray(run.arrays["q"], float)
+        ax.plot(base[:, 1], base[:, 0], color="#5D6D7E", lw=0.8, ls="--", label="vehicle")
+        drawn = True
+    if run.has("tool_position"):
+        tool = np.asarray(run.arrays["tool_position"], float)
+        mode = np.asarray(run.arrays["mode"]) if run.has("mode") else np.ones(run.steps, int)
+        for start, stop in _segments(mode):
+            color = MODE_COLORS.get(int(mode[start]), "0.3")
+            ax.plot(tool[start : stop + 1, 1], tool[start : stop + 1, 0], color=color, lw=1.2)
+        ax.plot([], [], color=MODE_COLORS[1], label="tool, mode 1")
+        if np.any(mode == 2):
+            ax.plot([], [], color=MODE_COLORS[2], label="tool, mode 2")
+        drawn = True
+    for entry in run.summary.get("waypoints", []):
+        position = entry.get("position")
+        if isinstance(position, list) and len(position) == 3:
+            ax.plot(position[1], position[0], "o", ms=3.5, color="#C0392B")
+    if not drawn:
+        _missing(ax, ["scene.bt", "q", "tool_position"])
+        return figure
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("east y [m]")
+    ax.set_ylabel("north x [m]")
+    ax.legend(fontsize="x-small", loc="best")
+    ax.grid(True, alpha=0.3)
     return figure
 
 
@@ -517,7 +613,8 @@ def plot_summary_text(run: RunRecord | str | Path, ax: Axes | None = None) -> Fi
 
 
 def report_figure(run: RunRecord | str | Path) -> Figure:
-    """The full report: five time panels sharing the time axis, solver time and summary."""
+    """The full report: five time panels sharing the time axis; solver time, top view of the
+    path over the scene, and summary."""
     run = _as_run(run)
     figure = Figure(figsize=(16.0, 15.0), layout="constrained")
     title = f"tpqp run: {run.summary.get('mission', run.directory.name)}"
@@ -534,8 +631,9 @@ def report_figure(run: RunRecord | str | Path) -> Figure:
         ax.tick_params(labelbottom=False)
     for ax in (time_axes[0], time_axes[1], time_axes[3]):
         _shade_modes(ax, run)
-    plot_solver_time(run, figure.add_subplot(grid[0:2, 1]))
-    plot_summary_text(run, figure.add_subplot(grid[2:5, 1]))
+    plot_solver_time(run, figure.add_subplot(grid[0, 1]))
+    plot_top_view(run, figure.add_subplot(grid[1:3, 1]))
+    plot_summary_text(run, figure.add_subplot(grid[3:5, 1]))
     return figure
 
 

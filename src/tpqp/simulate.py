@@ -656,4 +656,8 @@ def _summary(
         "nan_steps": int(np.count_nonzero(~np.all(np.isfinite(dq), axis=1))),
         "solver_failures": int(np.count_nonzero(~np.asarray(arrays["solver_ok"]))),
         "random_noise_steps": int(np.count_nonzero(arrays["random_noise"])),
+        "sphere_names": {
+            str(mode): [sphere.name for sphere in loop.robot.safety_spheres(mode).spheres]
+            for mode, _ in loop.sphere_counts
+        },
     }

@@ -39,6 +39,7 @@ from tpqp.viz.viewer import (
     CELL_COLOR,
     CELL_OPACITY,
     PATH_COLOR,
+    STRUCTURE_COLOR,
     ArrayTrack,
     Viewer,
     ViewerError,
@@ -147,18 +148,36 @@ def _intervention_region(run: RunRecord, marks: WaypointMarks) -> tuple[np.ndarr
     return center, radius
 
 
-def _mode_cells(
-    run: RunRecord, marks: WaypointMarks, modes: Sequence[int]
-) -> dict[int, tuple[np.ndarray, float]]:
-    """Obstacle cells (centres, size) of each mode read from the run's ``scene.bt``."""
+def _run_octree(run: RunRecord) -> Any:
+    """The run's ``scene.bt`` as an :class:`~tpqp.octree.OctreeMap` (None when absent)."""
     scene_path = run.directory / "scene.bt"
     if not scene_path.is_file():
-        return {}
+        return None
     from tpqp.octree import OctreeMap
 
     try:
-        octree = OctreeMap.from_bt(scene_path)
+        return OctreeMap.from_bt(scene_path)
     except OctreeError:
+        return None
+
+
+def _structure_cells(octree: Any) -> tuple[np.ndarray, float] | None:
+    """Centres and size of every occupied full-resolution cell of the map (None if too many)."""
+    if octree is None:
+        return None
+    try:
+        return np.asarray(octree.full_resolution_centers, dtype=float), float(octree.resolution)
+    except OctreeError:  # more cells than an answer may hold (a coarse pruned map)
+        return None
+
+
+def _mode_cells(
+    run: RunRecord, marks: WaypointMarks, modes: Sequence[int], octree: Any = None
+) -> dict[int, tuple[np.ndarray, float]]:
+    """Obstacle cells (centres, size) of each mode read from the run's ``scene.bt``."""
+    if octree is None:
+        octree = _run_octree(run)
+    if octree is None:
         return {}
     center, radius = _intervention_region(run, marks)
     cells: dict[int, tuple[np.ndarray, float]] = {}
@@ -272,7 +291,9 @@ def build_replay(
     modes = sorted({1, 2} | set(np.unique(mode_all).tolist()))
     tool = np.asarray(run.arrays.get("tool_position", np.zeros((steps, 3))), float)[keys]
     marks = waypoint_marks(run, robot.nq)
-    cells = _mode_cells(run, marks, modes)
+    octree = _run_octree(run)
+    cells = _mode_cells(run, marks, modes, octree)
+    structure = _structure_cells(octree)
 
     center, extent = _scene_center([tool, q[:, :3], marks.positions])
     if viewer is None:
@@ -310,6 +331,10 @@ def build_replay(
             tracks.append((node, ArrayTrack("position", "vector3", times, centers[:, j])))
             tracks.append((f"{node}/active", boolean_change_track("visible", times, active[:, j])))
             tracks.append((f"{node}/idle", boolean_change_track("visible", times, ~active[:, j])))
+
+    # the structure at full resolution, always shown, under the (translucent) cells of the modes
+    if structure is not None:
+        viewer.add_cells("structure", structure[0], structure[1], STRUCTURE_COLOR, 1.0, True)
 
     # obstacle cells, one merged mesh per mode
     for m, (cell_centers, size) in cells.items():
@@ -358,6 +383,7 @@ def _overlay(run: RunRecord, marks: WaypointMarks) -> str:
         '<span style="color:#E74C3C">&#9679;</span> avoidance row active<br>'
         '<span style="color:#7F8C8D">&#9632;</span> cells mode 1 '
         '<span style="color:#E67E22">&#9632;</span> cells mode 2 '
+        '<span style="color:#B3B6B7">&#9632;</span> structure (full resolution) '
         '<span style="color:#FFD900">&#9473;</span> path mode 1 '
         '<span style="color:#FF4D1A">&#9473;</span> mode 2<br>'
         '<span style="color:#FF00FF">&#9679;</span> current waypoint '

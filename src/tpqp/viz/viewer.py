@@ -51,6 +51,7 @@ SPHERE_IDLE_COLOR = {1: 0x2E86C1, 2: 0x28B463}
 SPHERE_ACTIVE_COLOR = 0xE74C3C
 CELL_COLOR = {1: 0x7F8C8D, 2: 0xE67E22}
 CELL_OPACITY = {1: 0.22, 2: 0.65}
+STRUCTURE_COLOR = 0xB3B6B7  # the full-resolution map, drawn under the cells of the modes
 PATH_COLOR = {1: (1.0, 0.85, 0.0), 2: (1.0, 0.3, 0.1)}
 WAYPOINT_MARKER_COLOR = 0xFF00FF
 TARGET_MARKER_COLOR = 0xC0392B
@@ -78,18 +79,24 @@ _FACE_CORNERS = 0.5 * np.array(
 )
 
 
-def merged_box_mesh(centers: np.ndarray, size: float) -> tuple[np.ndarray, np.ndarray]:
+def merged_box_mesh(
+    centers: np.ndarray, size: float, shared_vertices: bool = False
+) -> tuple[np.ndarray, np.ndarray]:
     """One triangle mesh for a set of equal axis-aligned cubes (octree cells).
 
     Faces shared by two cells of the set are left out, so a solid block of cells costs only
-    its outer surface. Each kept face has its own 4 vertices (flat normals).
+    its outer surface. Each kept face has its own 4 vertices (flat normals), unless
+    ``shared_vertices``: then faces meeting at a corner share its vertex, about 4 times fewer
+    vertices for a full-resolution map (the normals are then averaged at the corners).
 
     Args:
         centers: cell centres (k, 3) [m].
         size: cell edge length [m].
+        shared_vertices: merge the coincident corners of the faces.
 
     Returns:
-        ``(vertices (4 f, 3) float32, faces (2 f, 3) uint32)`` for ``f`` exposed faces.
+        ``(vertices (v, 3) float32, faces (2 f, 3) uint32)`` for ``f`` exposed faces, with
+        ``v = 4 f`` unless ``shared_vertices``.
 
     Raises:
         ViewerError: centres not of shape (k, 3), or a non-positive size.
@@ -112,10 +119,18 @@ def merged_box_mesh(centers: np.ndarray, size: float) -> tuple[np.ndarray, np.nd
         exposed = ~np.isin(neighbour, occupied, assume_unique=False)
         corner_blocks.append(centers[exposed][:, None, :] + size * corners[None, :, :])
     quads = np.concatenate(corner_blocks)  # (f, 4, 3)
-    vertices = quads.reshape(-1, 3).astype(np.float32)
     first = 4 * np.arange(len(quads), dtype=np.uint32)[:, None]
     faces = np.concatenate([first + [0, 1, 2], first + [0, 2, 3]], axis=1).reshape(-1, 3)
-    return vertices, faces.astype(np.uint32)
+    if not shared_vertices:
+        return quads.reshape(-1, 3).astype(np.float32), faces.astype(np.uint32)
+    # corners lie on the grid of half cells: pack their integer coordinates into one key each
+    corner_index = np.rint(quads.reshape(-1, 3) * (2.0 / size)).astype(np.int64)
+    corner_index -= corner_index.min(axis=0)
+    corner_span = corner_index.max(axis=0) + 1
+    keys = corner_index @ np.array([corner_span[1] * corner_span[2], corner_span[2], 1])
+    unique_keys, first_of, remap = np.unique(keys, return_index=True, return_inverse=True)
+    vertices = quads.reshape(-1, 3)[first_of].astype(np.float32)
+    return vertices, remap.reshape(-1)[faces].astype(np.uint32)
 
 
 def display_transform(center: np.ndarray) -> np.ndarray:
@@ -426,13 +441,16 @@ class Viewer:
         size: float,
         color: int = 0xE67E22,
         opacity: float = 0.6,
+        shared_vertices: bool = False,
     ) -> int:
         """Draw octree cells as ONE merged mesh at ``/meshcat/world/<name>``.
+
+        ``shared_vertices`` (see :func:`merged_box_mesh`) makes large maps lighter.
 
         Returns:
             the number of triangles sent.
         """
-        vertices, faces = merged_box_mesh(centers, size)
+        vertices, faces = merged_box_mesh(centers, size, shared_vertices=shared_vertices)
         node = self.node(name)
         if len(faces) == 0:
             node.delete()
