@@ -455,3 +455,33 @@ def test_replay_renders_in_headless_chromium(replay, tmp_path: Path) -> None:
     assert warm > 300, f"only {warm} non-background pixels: the scene did not render"
     distinct = len({tuple(p) for p in itertools.islice(lower.reshape(-1, 3).tolist(), 0, None, 7)})
     assert distinct > 100
+
+
+def test_merged_box_mesh_with_shared_vertices_is_the_same_surface() -> None:
+    rng = np.random.default_rng(3)
+    size = 0.05
+    cells = {tuple(v) for v in rng.integers(-5, 5, size=(200, 3)).tolist()}
+    centers = (np.array(sorted(cells)) + 0.5) * size
+    vertices, faces = merged_box_mesh(centers, size)
+    shared_vertices, shared_faces = merged_box_mesh(centers, size, shared_vertices=True)
+    assert len(shared_faces) == len(faces)
+    assert len(shared_vertices) < len(vertices) / 2
+    assert len(np.unique(shared_vertices, axis=0)) == len(shared_vertices)
+    np.testing.assert_allclose(shared_vertices[shared_faces], vertices[faces], atol=1e-6)
+
+
+def test_replay_shows_the_structure_at_full_resolution(replay, run_dir: Path) -> None:
+    from tpqp.octree import OctreeMap
+
+    _, _, commands = replay
+    (command,) = [c for c in commands if c["path"] == "/meshcat/world/structure"]
+    data = command["object"]["geometries"][0]["data"]
+    vertices = data["attributes"]["position"]["array"].reshape(-1, 3).astype(float)
+    octree = OctreeMap.from_bt(run_dir / "scene.bt")
+    _, expected_faces = merged_box_mesh(octree.full_resolution_centers, octree.resolution)
+    assert len(data["index"]["array"]) == expected_faces.size  # every exposed voxel face
+    low, high = octree.bounds
+    np.testing.assert_allclose(vertices.min(axis=0), low, atol=1e-5)
+    np.testing.assert_allclose(vertices.max(axis=0), high, atol=1e-5)
+    # always shown: no visibility track switches it off in either mode
+    assert "/meshcat/world/structure" not in _animation(commands)
