@@ -54,3 +54,41 @@ def test_version_and_run_help(capsys: pytest.CaptureFixture[str]) -> None:
     assert "(default: recursive)" in text
     listed = text.split("bundled missions:")[1].replace(",", " ").split()
     assert {"bop", "trap"} <= set(listed)
+
+
+def test_progress_lines_when_not_a_terminal(
+    capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from tpqp import cli
+
+    clock = iter([0.0, 1.0, 2.0, 12.5, 13.0])
+    monkeypatch.setattr(cli.time, "monotonic", lambda: next(clock))
+    progress = cli._Progress(enabled=True)
+    for t, waypoint in ((0.0, 0), (0.1, 0), (0.2, 1), (5.0, 1), (5.1, 1)):
+        progress(t, waypoint, 2)
+    progress.close()
+    lines = capsys.readouterr().err.splitlines()
+    # one line per new waypoint, and one when 10 s of wall time have passed
+    assert lines == [
+        "tpqp: t =      0.0 s  waypoint 1/2",
+        "tpqp: t =      0.2 s  waypoint 2/2",
+        "tpqp: t =      5.0 s  waypoint 2/2",
+    ]
+
+
+def test_progress_bar_advances_on_simulated_time(monkeypatch: pytest.MonkeyPatch) -> None:
+    import io
+
+    from tpqp import cli
+
+    stream = io.StringIO()
+    stream.isatty = lambda: True  # type: ignore[method-assign]
+    monkeypatch.setattr(cli.sys, "stderr", stream)
+    progress = cli._Progress(enabled=True)
+    for step in range(51):
+        progress(0.1 * step, step // 30, 2)
+    bar = progress._bar
+    assert bar is not None and bar.n == pytest.approx(5.0)
+    assert bar.desc.startswith("waypoint 2/2")
+    progress.close()
+    assert "s sim" in stream.getvalue()

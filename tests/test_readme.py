@@ -1,0 +1,37 @@
+"""The README's code examples run as written."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+README = Path(__file__).resolve().parents[1] / "README.md"
+
+
+def _example(marker: str) -> str:
+    text = README.read_text(encoding="utf-8")
+    match = re.search(
+        rf"<!-- readme-example: {re.escape(marker)} -->\s*```python\n(.*?)```", text, re.S
+    )
+    assert match, f"README has no example marked {marker!r}"
+    return match.group(1)
+
+
+def test_another_robot_example_reaches_its_target(capsys: pytest.CaptureFixture[str]) -> None:
+    namespace: dict[str, object] = {}
+    exec(compile(_example("another-robot"), "README.md", "exec"), namespace)  # noqa: S102
+    robot = namespace["robot"]
+    state = namespace["state"]
+    assert robot.nq == 9 and robot.base == "fixed"  # type: ignore[attr-defined]
+    assert float(namespace["error"]) < 1e-3  # type: ignore[arg-type]
+    # within the joint limits all along, and the orientation held
+    q = state.q  # type: ignore[attr-defined]
+    assert np.all(q >= robot.position_lower - 1e-9) and np.all(q <= robot.position_upper + 1e-9)  # type: ignore[attr-defined]
+    rotation = state.frame_rotation("panda_hand")  # type: ignore[attr-defined]
+    start = robot.state(namespace["q_home"]).frame_rotation("panda_hand")  # type: ignore[attr-defined]
+    angle = np.degrees(np.arccos(np.clip((np.trace(start.T @ rotation) - 1.0) / 2.0, -1.0, 1.0)))
+    assert angle < 0.1
+    assert "mm from the target" in capsys.readouterr().out
