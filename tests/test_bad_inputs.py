@@ -26,11 +26,13 @@ import yaml
 from tpqp import Level, RecursiveSolver, Robot
 from tpqp.cli import EXIT_INTERNAL, main
 from tpqp.errors import (
+    ConfigurationError,
     LevelError,
     MissionError,
     ModelFileError,
     OctreeError,
     RunError,
+    TaskError,
     TpqpWarning,
     UnknownFrameError,
 )
@@ -367,6 +369,38 @@ def test_wrong_types_in_the_api_are_named() -> None:
         Level(A=[[1.0, 2.0], [3.0]], lower=[0.0, 0.0], upper=[1.0, 1.0])  # type: ignore[arg-type]
     with pytest.raises(LevelError, match="lower must be numbers, got the string"):
         Level(A=[[1.0, 2.0]], lower="0", upper=[1.0])  # type: ignore[arg-type]
+
+
+def _api_cases() -> list[tuple[str, Any, type[Exception], str]]:
+    from tpqp import ControllerSettings
+    from tpqp.robot import WorkspaceBox
+    from tpqp.tasks import EndEffectorPose, JointLimits, Posture, VehicleYaw
+
+    robot = default_robot()
+    octree = load_scene("trap").octree
+    state = robot.state(robot.neutral())
+    return [
+        ("task gain", lambda: EndEffectorPose("tool", gain="2"), TaskError, "gain '2' is not"),
+        ("yaw gain", lambda: VehicleYaw(0.0, gain=[1.0]), TaskError, "gain [1.0] is not"),
+        ("buffer", lambda: JointLimits(robot, buffer="x"), TaskError, "buffer 'x' is not"),
+        ("posture", lambda: Posture(robot, [[0.0] * 4, [0.0] * 3]), TaskError, "not a vector"),
+        ("dt", lambda: state.integrate(np.zeros(8), "0.1"), ConfigurationError, "dt must be"),
+        ("box", lambda: WorkspaceBox(lower="abc"), ConfigurationError, "bounds must be numbers"),
+        ("settings", lambda: ControllerSettings(pose_gain="1"), TaskError, "pose_gain must be"),
+        ("center", lambda: octree.cells(11, center="abc", radius=1.0), OctreeError, "string"),
+        ("radius", lambda: octree.cells(11, center=[0, 0, 0], radius="1"), OctreeError, "'1'"),
+        ("points", lambda: octree.is_occupied([[0, 0], [1]]), OctreeError, "array of numbers"),
+        ("cloud", lambda: OctreeMap.from_points("abc"), OctreeError, "point cloud must be"),
+        ("mission", lambda: load_mission(3), MissionError, "bundled name or a path, got 3"),
+        ("urdf", lambda: Robot.from_urdf(3), ModelFileError, "str or a Path, got 3"),
+    ]
+
+
+@pytest.mark.parametrize("index", range(13))
+def test_more_wrong_types_in_the_api_are_named(index: int) -> None:
+    label, call, error, phrase = _api_cases()[index]
+    with pytest.raises(error, match=re.escape(phrase)):
+        call()
 
 
 # -- orientations people type ------------------------------------------------------------------

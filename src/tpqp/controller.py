@@ -27,13 +27,15 @@ command; the mission loop (:mod:`tpqp.simulate`) advances time and switches mode
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+from dataclasses import dataclass, fields
 from typing import Literal, NamedTuple
 
 import numpy as np
 import pinocchio as pin
 
-from tpqp.errors import TpqpError
+from tpqp.errors import TaskError, TpqpError
+from tpqp.finite import is_real
 from tpqp.levels import Level
 from tpqp.obstacles import ObstacleSet, ProximityQuery
 from tpqp.octree import OctreeMap
@@ -120,6 +122,20 @@ class ControllerSettings:
     suspend_pose_while_escaping: bool = True
     velocity_scale: float = 1.0
     velocity_limits: str = "auto"
+
+    def __post_init__(self) -> None:
+        """Every number-valued setting is a finite number (a string gain is named, not cast)."""
+        for item in fields(self):
+            default = item.default
+            value = getattr(self, item.name)
+            if isinstance(default, float) and not (is_real(value) and math.isfinite(value)):
+                raise TaskError(
+                    f"ControllerSettings.{item.name} must be a finite number, got {value!r}"
+                )
+            if isinstance(default, bool) and not isinstance(value, bool):
+                raise TaskError(
+                    f"ControllerSettings.{item.name} must be True or False, got {value!r}"
+                )
 
 
 class ModeObstacles(NamedTuple):

@@ -10,6 +10,8 @@ or an overflow of large finite entries, which the exact test then tells apart.
 from __future__ import annotations
 
 import math
+import numbers
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -19,3 +21,9 @@ def all_finite(values: NDArray[np.floating]) -> bool:
     """Whether every entry of the float array ``values`` (any shape) is finite."""
     flat = values.reshape(-1)
     return math.isfinite(flat @ flat) or bool(np.isfinite(flat).all())
+
+
+def is_real(value: Any) -> bool:
+    """Whether ``value`` is one real number (int, float or a numpy scalar; not a bool, a string
+    or a sequence): what a gain, a buffer, a time step or a radius must be."""
+    return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))

@@ -525,6 +525,8 @@ def load_mission(name_or_path: str | Path, nq: int = 8) -> Mission:
     Raises:
         MissionError: unknown name, unreadable file, invalid YAML or an invalid field.
     """
+    if not isinstance(name_or_path, (str, Path)):
+        raise MissionError(f"a mission is a bundled name or a path, got {name_or_path!r}")
     bundled = bundled_missions()
     text_name = str(name_or_path)
     if text_name in bundled:

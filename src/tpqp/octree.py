@@ -35,6 +35,7 @@ import numpy as np
 import numpy.typing as npt
 
 from tpqp.errors import DepthError, OctreeError, PointCloudError
+from tpqp.finite import is_real
 
 TREE_DEPTH = 16
 """Depth of every OctoMap octree (fixed by the library's 16-bit keys)."""
@@ -79,6 +80,16 @@ def _fibonacci_directions(n: int) -> FloatArray:
 
 
 _ENCLOSURE_RAYS = _fibonacci_directions(ENCLOSURE_DIRECTIONS)
+
+
+def _points_array(values: object, what: str, error: type[OctreeError]) -> FloatArray:
+    """``values`` as a float array; a string, ragged or non-numeric input is ``error``."""
+    if isinstance(values, (str, bytes)):
+        raise error(f"{what} must be numbers, got the string {values!r}")
+    try:
+        return np.asarray(values, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise error(f"{what} must be an array of numbers, got {values!r}") from None
 
 
 def _check_depth(depth: int) -> int:
@@ -261,7 +272,7 @@ class OctreeMap:
         """
         import octomap
 
-        cloud = np.asarray(points, dtype=np.float64)
+        cloud = _points_array(points, "point cloud", PointCloudError)
         if cloud.ndim != 2 or cloud.shape[1] != 3:
             raise PointCloudError(f"point cloud must have shape (n, 3), got {cloud.shape}")
         if cloud.shape[0] == 0:
@@ -269,8 +280,8 @@ class OctreeMap:
         if not np.all(np.isfinite(cloud)):
             bad = int(np.count_nonzero(~np.all(np.isfinite(cloud), axis=1)))
             raise PointCloudError(f"point cloud has {bad} points with NaN or inf coordinates")
-        if not (np.isfinite(resolution) and resolution > 0):
-            raise PointCloudError(f"octree resolution must be > 0, got {resolution}")
+        if not (is_real(resolution) and np.isfinite(resolution) and resolution > 0):
+            raise PointCloudError(f"octree resolution must be a number > 0, got {resolution!r}")
         if depth != TREE_DEPTH:
             raise DepthError(f"OctoMap trees have depth {TREE_DEPTH}, got depth {depth}")
         keys = np.floor(cloud * (1.0 / resolution)).astype(np.int64) + _KEY_CENTER
@@ -404,7 +415,7 @@ class OctreeMap:
         Raises:
             OctreeError: bad shape or NaN.
         """
-        array = np.asarray(points, dtype=np.float64)
+        array = _points_array(points, "points", OctreeError)
         single = array.shape == (3,)
         array = array.reshape(-1, 3) if single else array
         if array.ndim != 2 or array.shape[1] != 3 or not np.all(np.isfinite(array)):
@@ -477,11 +488,11 @@ class OctreeMap:
             return all_cells
         if center is None or radius is None:
             raise OctreeError("cells(): give both center and radius, or neither")
-        point = np.asarray(center, dtype=np.float64)
+        point = _points_array(center, "cells(): center", OctreeError)
         if point.shape != (3,) or not np.all(np.isfinite(point)):
             raise OctreeError(f"cells(): center must be a finite (3,) vector, got {center!r}")
-        if not (np.isfinite(radius) and radius >= 0):
-            raise OctreeError(f"cells(): radius must be finite and >= 0, got {radius}")
+        if not (is_real(radius) and np.isfinite(radius) and radius >= 0):
+            raise OctreeError(f"cells(): radius must be a finite number >= 0, got {radius!r}")
         offsets = all_cells.centers - point
         inside = np.einsum("ij,ij->i", offsets, offsets) <= radius * radius
         selected = all_cells.centers[inside]
@@ -520,7 +531,7 @@ class OctreeMap:
         Raises:
             OctreeError: bad shape or NaN.
         """
-        array = np.asarray(points, dtype=np.float64)
+        array = _points_array(points, "points", OctreeError)
         single = array.shape == (3,)
         array = array.reshape(-1, 3) if single else array
         if array.ndim != 2 or array.shape[1] != 3 or not np.all(np.isfinite(array)):

@@ -36,7 +36,7 @@ import numpy as np
 import pinocchio as pin
 
 from tpqp.errors import ConfigurationError, ModelFileError, SphereModeError, UnknownFrameError
-from tpqp.finite import all_finite
+from tpqp.finite import all_finite, is_real
 
 if TYPE_CHECKING:
     import coal
@@ -98,9 +98,15 @@ class WorkspaceBox:
     yaw: tuple[float, float] = (-2.0 * math.pi, 2.0 * math.pi)
 
     def __post_init__(self) -> None:
-        lower = np.asarray(self.lower, dtype=float)
-        upper = np.asarray(self.upper, dtype=float)
-        yaw = np.asarray(self.yaw, dtype=float)
+        try:
+            lower = np.asarray(self.lower, dtype=float)
+            upper = np.asarray(self.upper, dtype=float)
+            yaw = np.asarray(self.yaw, dtype=float)
+        except (TypeError, ValueError):
+            raise ConfigurationError(
+                f"workspace box bounds must be numbers, got lower={self.lower!r}, "
+                f"upper={self.upper!r}, yaw={self.yaw!r}"
+            ) from None
         if lower.shape != (3,) or upper.shape != (3,) or yaw.shape != (2,):
             raise ConfigurationError(
                 "workspace box needs lower and upper of 3 values and yaw of 2 values, got "
@@ -454,6 +460,8 @@ class Robot:
             ModelFileError: Missing file, not XML, no <robot>, or a Pinocchio parse failure.
             ConfigurationError: Unknown base kind or a bad ``velocity_limit``.
         """
+        if not isinstance(path, (str, os.PathLike)):
+            raise ModelFileError(f"URDF path must be a str or a Path, got {path!r}")
         urdf_path = Path(path)
         _root_joint(base)  # validate the base kind before touching the file
         _check_urdf_text(urdf_path)
@@ -794,8 +802,8 @@ class RobotState:
             ConfigurationError: ``dq`` of the wrong size or non-finite, or non-finite ``dt``.
         """
         velocity = _as_vector(dq, self._robot.nv, f"velocity dq of robot '{self._robot.name}'")
-        if not math.isfinite(dt):
-            raise ConfigurationError(f"time step dt must be finite, got {dt}")
+        if not is_real(dt) or not math.isfinite(dt):
+            raise ConfigurationError(f"time step dt must be a finite number, got {dt!r}")
         q_next = pin.integrate(self._robot.model, self._q, velocity * dt)
         return RobotState(self._robot, q_next)
 

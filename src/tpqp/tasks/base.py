@@ -38,7 +38,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from tpqp.errors import TaskError
-from tpqp.finite import all_finite
+from tpqp.finite import all_finite, is_real
 from tpqp.levels import Level
 
 if TYPE_CHECKING:
@@ -113,10 +113,9 @@ def validate_gain(gain: float, task_name: str) -> float:
     Raises:
         TaskError: ``gain`` is not a finite number > 0.
     """
-    try:
-        value = float(gain)
-    except (TypeError, ValueError) as exc:
-        raise TaskError(f"task '{task_name}': gain {gain!r} is not a number") from exc
+    if not is_real(gain):
+        raise TaskError(f"task '{task_name}': gain {gain!r} is not a number")
+    value = float(gain)
     if not math.isfinite(value) or value <= 0.0:
         raise TaskError(f"task '{task_name}': gain must be finite and > 0, got {gain!r}")
     return value
@@ -291,6 +290,8 @@ class SetBasedTask(Task):
 
     def __init__(self, name: str, gain: float = 1.0, buffer: float = 0.0) -> None:
         super().__init__(name, gain)
+        if not is_real(buffer):
+            raise TaskError(f"task '{name}': buffer {buffer!r} is not a number")
         buffer_value = float(buffer)
         if not math.isfinite(buffer_value) or buffer_value < 0.0:
             raise TaskError(f"task '{name}': buffer must be finite and >= 0, got {buffer!r}")

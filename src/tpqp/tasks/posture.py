@@ -70,7 +70,12 @@ class Posture(Task):
         Raises:
             TaskError: Wrong size or NaN/inf entries (the task is left unchanged).
         """
-        target = np.array(q_nominal, dtype=float).reshape(-1)
+        try:
+            target = np.array(q_nominal, dtype=float).reshape(-1)
+        except (TypeError, ValueError):
+            raise TaskError(
+                f"task '{self._name}': q_nominal is not a vector of numbers: {q_nominal!r}"
+            ) from None
         if target.shape != (self._nq,):
             raise TaskError(
                 f"task '{self._name}': q_nominal must have {self._nq} entries, got {target.size}"
