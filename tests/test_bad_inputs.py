@@ -348,6 +348,15 @@ def test_invalid_urdf_names_joint_and_line(tmp_path: Path, old: str, new: str, p
         Robot.from_urdf(path)
 
 
+def test_urdf_parts_the_parser_skips_are_named(tmp_path: Path) -> None:
+    # urdfdom reports a bad number on stderr and goes on without the element: not accepted
+    text = girona500_urdf().read_text()
+    path = tmp_path / "three.urdf"
+    path.write_text(re.sub(r'<origin xyz="[^"]+"', '<origin xyz="1 2 three"', text, count=1))
+    with pytest.raises(ModelFileError, match=r"URDF parser reported .*\[three\]"):
+        Robot.from_urdf(path)
+
+
 @pytest.mark.parametrize("resolution", [b"0", b"-0.1", b"nan"])
 def test_bt_resolution_is_named(tmp_path: Path, resolution: bytes) -> None:
     path = tmp_path / "res.bt"

@@ -268,13 +268,13 @@ def _check_urdf_joints(path: Path, root: ET.Element) -> None:
 def _parser_messages() -> Iterator[list[str]]:
     """Collect what the C++ URDF parser writes to stderr (its only account of a failure)."""
     messages: list[str] = []
+    stderr_fd = 2  # the C++ parser writes to the process's stderr, whatever sys.stderr is
     try:
-        stderr_fd = sys.stderr.fileno()
+        sys.stderr.flush()
+        saved = os.dup(stderr_fd)
     except (AttributeError, OSError, ValueError):
         yield messages
         return
-    sys.stderr.flush()
-    saved = os.dup(stderr_fd)
     with tempfile.TemporaryFile() as captured:
         os.dup2(captured.fileno(), stderr_fd)
         try:
