@@ -51,9 +51,11 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pinocchio as pin
 import yaml
 
 from tpqp.errors import MissionError, RunError, TpqpWarning
+from tpqp.quaternions import rotation_to_quaternion
 from tpqp.resources import missions_dir
 
 KINDS = ("inspection", "intervention")
@@ -236,18 +238,8 @@ def _unit_quaternion(value: Any, where: str) -> np.ndarray:
 
 
 def _rpy_quaternion(roll: float, pitch: float, yaw: float) -> np.ndarray:
-    """Quaternion (x, y, z, w) of R = Rz(yaw) Ry(pitch) Rx(roll), angles in radians."""
-    cr, sr = math.cos(roll / 2.0), math.sin(roll / 2.0)
-    cp, sp = math.cos(pitch / 2.0), math.sin(pitch / 2.0)
-    cy, sy = math.cos(yaw / 2.0), math.sin(yaw / 2.0)
-    quaternion = np.array(
-        [
-            sr * cp * cy - cr * sp * sy,
-            cr * sp * cy + sr * cp * sy,
-            cr * cp * sy - sr * sp * cy,
-            cr * cp * cy + sr * sp * sy,
-        ]
-    )
+    """Quaternion (x, y, z, w) of R = Rz(yaw) Ry(pitch) Rx(roll) (``pin.rpy``), radians."""
+    quaternion = rotation_to_quaternion(pin.rpy.rpyToMatrix(roll, pitch, yaw))
     quaternion.flags.writeable = False
     return quaternion
 
