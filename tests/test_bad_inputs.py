@@ -179,6 +179,12 @@ def test_a_run_folder_keeps_no_file_of_an_earlier_run(
     assert not (out / "report.png").exists()
     assert json.loads((out / "summary.json").read_text())["mission"] == "trap"
     assert (out / "notes.txt").read_text() == "mine"
+    # the folder's own mission.yaml can be run again into the same folder
+    again = main(["run", str(out / "mission.yaml"), "--out", str(out), "--quiet", "--no-replay"])
+    capsys.readouterr()
+    assert again in (0, 1)
+    assert yaml.safe_load((out / "mission.yaml").read_text())["name"] == "trap"
+    assert (out / "report.png").is_file()
     with pytest.raises(RunError, match="is not a folder"):
         prepare_run_dir(out / "notes.txt")
 

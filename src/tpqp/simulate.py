@@ -23,7 +23,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import shutil
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
@@ -87,12 +86,15 @@ class MissionRun:
         Raises:
             RunError: ``out_dir`` is a file or cannot be created.
         """
+        # read first: the mission file may be the mission.yaml of the folder being replaced
+        source = self.mission.source
+        mission_text = source.read_bytes() if source is not None and source.is_file() else None
         out = prepare_run_dir(out_dir)
         (out / "summary.json").write_text(summary_json(self.summary))
         np.savez_compressed(out / "trajectory.npz", allow_pickle=False, **self.arrays)
         self.scene.octree.to_bt(out / "scene.bt")
-        if self.mission.source is not None:
-            shutil.copyfile(self.mission.source, out / "mission.yaml")
+        if mission_text is not None:
+            (out / "mission.yaml").write_bytes(mission_text)
         else:
             document = mission_to_dict(self.mission)
             (out / "mission.yaml").write_text(yaml.safe_dump(document, sort_keys=False))
