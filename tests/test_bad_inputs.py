@@ -268,6 +268,25 @@ def test_mode_7_in_a_log_is_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture
     assert "'mode' = 7 at step 1" in err
 
 
+@pytest.mark.parametrize(
+    ("summary", "phrase"),
+    [
+        ({"waypoints": "abc"}, "field waypoints must be a list of objects"),
+        ({"waypoints": [{"position": [0, "x", 0]}]}, "waypoints[0].position must be a list of 3"),
+        ({"waypoints": [{"mode": 7}]}, "waypoints[0].mode must be 1 or 2"),
+        ({"solver_time_ms": {"median": "fast"}}, "solver_time_ms must be an object of numbers"),
+    ],
+)
+def test_summary_of_the_wrong_shape_is_exit_2(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], summary: dict[str, Any], phrase: str
+) -> None:
+    np.savez(tmp_path / "trajectory.npz", t=np.array([0.0, 0.1]), q=np.zeros((2, 8)))
+    (tmp_path / "summary.json").write_text(json.dumps(summary))
+    code, err = _cli(["replay", str(tmp_path)], capsys)
+    assert code == 2
+    assert phrase in err
+
+
 def test_an_internal_error_is_not_exit_1_or_2(
     capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:

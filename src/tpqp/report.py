@@ -159,6 +159,42 @@ def _check_run_values(path: Path, arrays: dict[str, np.ndarray]) -> None:
             raise RunFileError(f"{path}: 'q' must be a finite (steps, nq) array, got {q.shape}")
 
 
+def _is_number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def _check_summary(path: Path, summary: dict[str, Any]) -> None:
+    """Reject ``summary.json`` fields of a type no run writes (the plots read them)."""
+
+    def bad(field: str, expected: str) -> RunFileError:
+        return RunFileError(f"{path}: field {field} must be {expected}")
+
+    waypoints = summary.get("waypoints", [])
+    if not isinstance(waypoints, list) or not all(isinstance(w, dict) for w in waypoints):
+        raise bad("waypoints", "a list of objects")
+    for index, entry in enumerate(waypoints):
+        for key, size in (("position", 3), ("quaternion", 4)):
+            value = entry.get(key)
+            if value is not None and not (
+                isinstance(value, list) and len(value) == size and all(map(_is_number, value))
+            ):
+                raise bad(f"waypoints[{index}].{key}", f"a list of {size} numbers")
+        if "mode" in entry and entry["mode"] not in (1, 2):
+            raise bad(f"waypoints[{index}].mode", "1 or 2")
+    for key in ("level_names",):
+        if key in summary and not isinstance(summary[key], list):
+            raise bad(key, "a list of names")
+    names = summary.get("sphere_names", {})
+    if not isinstance(names, dict) or not all(isinstance(v, list) for v in names.values()):
+        raise bad("sphere_names", "an object of name lists")
+    timing = summary.get("solver_time_ms", {})
+    if not isinstance(timing, dict) or not all(v is None or _is_number(v) for v in timing.values()):
+        raise bad("solver_time_ms", "an object of numbers")
+    for key in ("valve_turned_deg", "min_clearance_m"):
+        if summary.get(key) is not None and not _is_number(summary[key]):
+            raise bad(key, "a number or null")
+
+
 def load_run(run_dir: str | Path) -> RunRecord:
     """Read ``trajectory.npz`` (required) and ``summary.json`` (optional) of a run folder.
 
@@ -200,6 +236,7 @@ def load_run(run_dir: str | Path) -> RunRecord:
             raise RunFileError(f"{summary_path}: not UTF-8 text: {exc}") from None
         if not isinstance(summary, dict):
             raise RunFileError(f"{summary_path}: expected a JSON object")
+        _check_summary(summary_path, summary)
     return RunRecord(directory=directory, summary=summary, arrays=per_step, extras=extras)
 
 
