@@ -82,3 +82,12 @@ class CampaignError(TpqpError, ValueError):
 
 class CampaignInterruptedError(TpqpError, RuntimeError):
     """A campaign stopped early (Ctrl-C, a dead worker); its finished runs are saved."""
+
+
+class RunError(TpqpError, ValueError):
+    """A bad argument of a run: a negative seed, an output path that is a file, a run that
+    would exceed the bounded simulated time."""
+
+
+class TpqpWarning(UserWarning):
+    """Something tpqp accepted after correcting it (a nearly-unit quaternion, normalised)."""

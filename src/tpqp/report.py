@@ -54,6 +54,7 @@ RESIDUAL_FLOOR = 1e-12  # [task units] residuals below this are drawn at this va
 ERROR_FLOOR = 1e-4  # [m] and [deg]: waypoint errors below this are drawn at this value
 MODE_COLORS = {1: "#2E86C1", 2: "#E67E22"}
 DOF_NAMES = ("x", "y", "z", "yaw", "j1", "j2", "j3", "j4")
+TOP_VIEW_CELL = 0.1  # [m] smallest cell of the top view (coarser than 3 cm: fewer pixels)
 
 
 class RunFileError(TpqpError, ValueError):
@@ -118,6 +119,83 @@ class RunRecord:
         return self.arrays[name]
 
 
+def _read_trajectory(path: Path) -> dict[str, np.ndarray]:
+    """The arrays of ``trajectory.npz``; a zero-byte, truncated or non-npz file is named."""
+    if path.stat().st_size == 0:
+        raise RunFileError(f"{path}: empty file (zero bytes), not a trajectory archive")
+    try:
+        loaded = np.load(path, allow_pickle=False)
+        if not isinstance(loaded, np.lib.npyio.NpzFile):
+            raise RunFileError(f"{path}: a single .npy array, not an .npz archive of arrays")
+        with loaded as archive:
+            return {name: np.asarray(archive[name]) for name in archive.files}
+    except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile) as exc:
+        raise RunFileError(f"{path}: cannot be read (truncated or not an .npz): {exc}") from None
+
+
+def _check_run_values(path: Path, arrays: dict[str, np.ndarray]) -> None:
+    """Reject values no run writes: non-finite or unordered ``t``, a ``mode`` other than 1 or 2,
+    a negative ``waypoint`` index, a ``q`` that is not one row per step."""
+    t = arrays["t"]
+    if t.ndim != 1 or not np.issubdtype(t.dtype, np.number):
+        raise RunFileError(f"{path}: 't' must be a 1-D numeric array, got shape {t.shape}")
+    if not np.all(np.isfinite(t)) or np.any(np.diff(t) < 0.0):
+        raise RunFileError(f"{path}: 't' must be finite and non-decreasing")
+    if "mode" in arrays:
+        mode = arrays["mode"]
+        bad = ~np.isin(mode, (1, 2))
+        if np.any(bad):
+            step = int(np.flatnonzero(bad.reshape(-1))[0])
+            raise RunFileError(
+                f"{path}: 'mode' = {mode.reshape(-1)[step].item()!r} at step {step}; modes are 1 "
+                "(inspection) and 2 (intervention)"
+            )
+    if "waypoint" in arrays:
+        waypoint = arrays["waypoint"]
+        if not np.issubdtype(waypoint.dtype, np.integer) or np.any(waypoint < 0):
+            raise RunFileError(f"{path}: 'waypoint' must hold non-negative integer indices")
+    if "q" in arrays:
+        q = arrays["q"]
+        if q.ndim != 2 or not np.issubdtype(q.dtype, np.number) or not np.all(np.isfinite(q)):
+            raise RunFileError(f"{path}: 'q' must be a finite (steps, nq) array, got {q.shape}")
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def _check_summary(path: Path, summary: dict[str, Any]) -> None:
+    """Reject ``summary.json`` fields of a type no run writes (the plots read them)."""
+
+    def bad(field: str, expected: str) -> RunFileError:
+        return RunFileError(f"{path}: field {field} must be {expected}")
+
+    waypoints = summary.get("waypoints", [])
+    if not isinstance(waypoints, list) or not all(isinstance(w, dict) for w in waypoints):
+        raise bad("waypoints", "a list of objects")
+    for index, entry in enumerate(waypoints):
+        for key, size in (("position", 3), ("quaternion", 4)):
+            value = entry.get(key)
+            if value is not None and not (
+                isinstance(value, list) and len(value) == size and all(map(_is_number, value))
+            ):
+                raise bad(f"waypoints[{index}].{key}", f"a list of {size} numbers")
+        if "mode" in entry and entry["mode"] not in (1, 2):
+            raise bad(f"waypoints[{index}].mode", "1 or 2")
+    for key in ("level_names",):
+        if key in summary and not isinstance(summary[key], list):
+            raise bad(key, "a list of names")
+    names = summary.get("sphere_names", {})
+    if not isinstance(names, dict) or not all(isinstance(v, list) for v in names.values()):
+        raise bad("sphere_names", "an object of name lists")
+    timing = summary.get("solver_time_ms", {})
+    if not isinstance(timing, dict) or not all(v is None or _is_number(v) for v in timing.values()):
+        raise bad("solver_time_ms", "an object of numbers")
+    for key in ("valve_turned_deg", "min_clearance_m"):
+        if summary.get(key) is not None and not _is_number(summary[key]):
+            raise bad(key, "a number or null")
+
+
 def load_run(run_dir: str | Path) -> RunRecord:
     """Read ``trajectory.npz`` (required) and ``summary.json`` (optional) of a run folder.
 
@@ -131,13 +209,10 @@ def load_run(run_dir: str | Path) -> RunRecord:
     trajectory_path = directory / "trajectory.npz"
     if not trajectory_path.is_file():
         raise RunFileError(f"{trajectory_path}: missing (is '{directory}' a run folder?)")
-    try:
-        with np.load(trajectory_path, allow_pickle=False) as archive:
-            arrays = {name: np.asarray(archive[name]) for name in archive.files}
-    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
-        raise RunFileError(f"{trajectory_path}: cannot be read: {exc}") from None
+    arrays = _read_trajectory(trajectory_path)
     if "t" not in arrays:
         raise RunFileError(f"{trajectory_path}: no time array 't'")
+    _check_run_values(trajectory_path, arrays)
     steps = len(arrays["t"])
     per_step = {}
     extras = {}
@@ -158,8 +233,11 @@ def load_run(run_dir: str | Path) -> RunRecord:
             summary = json.loads(summary_path.read_text())
         except (OSError, json.JSONDecodeError) as exc:
             raise RunFileError(f"{summary_path}: not valid JSON: {exc}") from None
+        except UnicodeDecodeError as exc:
+            raise RunFileError(f"{summary_path}: not UTF-8 text: {exc}") from None
         if not isinstance(summary, dict):
             raise RunFileError(f"{summary_path}: expected a JSON object")
+        _check_summary(summary_path, summary)
     return RunRecord(directory=directory, summary=summary, arrays=per_step, extras=extras)
 
 
@@ -335,11 +413,14 @@ def plot_sphere_activity(run: RunRecord | str | Path, ax: Axes | None = None) ->
     run = _as_run(run)
     figure, ax = _target(ax)
     ax.set_title("safety spheres with an active avoidance row")
-    present = [m for m in (1, 2) if run.has(f"sphere_active_{m}")]
+    mode = run.arrays["mode"] if run.has("mode") else None
+    used = (1, 2) if mode is None else tuple(int(m) for m in np.unique(mode))
+    # a mode the run never used has no row to show (a mode-1-only mission: no mode-2 block)
+    present = [m for m in used if run.has(f"sphere_active_{m}")]
     if not present:
         _missing(ax, ["sphere_active_1", "sphere_active_2"])
         return figure
-    mode = run.arrays["mode"] if run.has("mode") else None
+    names = run.summary.get("sphere_names", {})
     rows, labels, boundaries = [], [], []
     for m in present:
         flags = np.asarray(run.arrays[f"sphere_active_{m}"], dtype=bool).reshape(run.steps, -1)
@@ -347,7 +428,11 @@ def plot_sphere_activity(run: RunRecord | str | Path, ax: Axes | None = None) ->
         # 0: mode not in use, 1: in use and inactive, 2: active
         codes = np.where(in_use[:, None], 1 + flags.astype(int), 0)
         rows.append(codes.T)
-        labels += [f"m{m} s{j}" for j in range(flags.shape[1])]
+        mode_names = names.get(str(m), []) if isinstance(names, Mapping) else []
+        labels += [
+            f"{mode_names[j]} (m{m})" if j < len(mode_names) else f"m{m} s{j}"
+            for j in range(flags.shape[1])
+        ]
         boundaries.append(sum(len(r) for r in rows))
     raster = np.concatenate(rows, axis=0)
     edges = _step_edges(run.t)
@@ -465,13 +550,21 @@ def plot_timeline(run: RunRecord | str | Path, ax: Axes | None = None) -> Figure
             ax.axvline(float(reached_at), color="#196F3D", lw=0.8, ls=":")
     if run.has("position_error"):
         error = np.maximum(np.asarray(run.arrays["position_error"], float), ERROR_FLOOR)
-        ax.semilogy(run.t, error, color="k", lw=1.0, label="position error [m]")
+        handles = ax.semilogy(run.t, error, color="k", lw=1.0, label="position error [m]")
+        ax.set_ylim(bottom=ERROR_FLOOR)
+        ax.set_ylabel("position error [m]")
         if run.has("angle_error"):
+            # metres and degrees are different quantities: each gets its own (log) axis
+            twin = ax.twinx()
             degrees = np.degrees(np.asarray(run.arrays["angle_error"], float))
             angle = np.maximum(degrees, ERROR_FLOOR)
-            ax.semilogy(run.t, angle, color="0.45", lw=0.8, label="angle error [deg]")
-        ax.set_ylim(bottom=ERROR_FLOOR)
-        ax.legend(fontsize="x-small", loc="lower left")
+            handles += twin.semilogy(
+                run.t, angle, color="#7D3C98", lw=0.8, label="angle error [deg] (right)"
+            )
+            twin.set_ylim(bottom=ERROR_FLOOR)
+            twin.set_ylabel("angle error [deg]", color="#7D3C98")
+            twin.tick_params(axis="y", colors="#7D3C98")
+        ax.legend(handles=handles, fontsize="x-small", loc="lower left")
     ax.set_xlabel("time [s]")
     ax.grid(True, alpha=0.3)
     return figure
@@ -495,6 +588,7 @@ def plot_solver_time(run: RunRecord | str | Path, ax: Axes | None = None) -> Fig
         # long tails (a few slow solves) would squash a linear histogram into one bar
         ax.hist(milliseconds, bins=np.geomspace(low, high, 41).tolist(), color="#5D6D7E")
         ax.set_xscale("log")
+        _log_ticks(ax, low, high)
     else:
         ax.hist(milliseconds, bins=40, color="#5D6D7E")
     for quantile, style in ((50, "-"), (95, "--")):
@@ -503,6 +597,85 @@ def plot_solver_time(run: RunRecord | str | Path, ax: Axes | None = None) -> Fig
     ax.set_xlabel("solve time [ms]")
     ax.set_ylabel("steps")
     ax.legend(fontsize="x-small")
+    return figure
+
+
+def _log_ticks(ax: Axes, low: float, high: float) -> None:
+    """Readable labels on a log x axis: decades only, plus 2 and 5 when it spans < 2 decades;
+    no labels on the minor ticks (they overlapped)."""
+    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
+
+    decades = math.log10(high / low)
+    subs = (1.0,) if decades >= 2.0 else (1.0, 2.0, 5.0)
+    ax.xaxis.set_major_locator(LogLocator(base=10.0, subs=subs, numticks=12))
+    ax.xaxis.set_major_formatter(FuncFormatter(lambda value, _: f"{value:g}"))
+    ax.xaxis.set_minor_formatter(NullFormatter())
+
+
+def plot_top_view(run: RunRecord | str | Path, ax: Axes | None = None) -> Figure:
+    """Top view (north up, east right) of the tool and vehicle paths over the scene's cells.
+
+    The cells are the run's ``scene.bt`` projected on the horizontal plane at the depth whose
+    cells are at least :data:`TOP_VIEW_CELL` wide (shade: how many cells of the column).
+    """
+    run = _as_run(run)
+    figure, ax = _target(ax, size=(5.0, 5.0))
+    ax.set_title("top view: path over the scene")
+    drawn = False
+    scene_path = run.directory / "scene.bt"
+    if scene_path.is_file():
+        from tpqp.octree import OctreeMap
+
+        try:
+            octree = OctreeMap.from_bt(scene_path)
+            depth = 16 - max(0, math.ceil(math.log2(TOP_VIEW_CELL / octree.resolution)))
+            cells = octree.cells(max(depth, 1))
+        except TpqpError:
+            cells = None
+        if cells is not None and len(cells.centers):
+            size = cells.size
+            index = np.floor(cells.centers[:, :2] / size).astype(np.int64)
+            low = index.min(axis=0)
+            counts = np.zeros(tuple(index.max(axis=0) - low + 1), dtype=float)
+            np.add.at(counts, tuple((index - low).T), 1.0)
+            counts[counts == 0] = np.nan
+            x0, y0 = low * size
+            ax.imshow(
+                counts,  # rows: north (x), columns: east (y)
+                origin="lower",
+                extent=(y0, y0 + counts.shape[1] * size, x0, x0 + counts.shape[0] * size),
+                cmap="Greys",
+                vmin=-0.5 * float(np.nanmax(counts)),  # a single cell is still clearly grey
+                interpolation="nearest",
+                alpha=0.8,
+            )
+            drawn = True
+    if run.has("q"):
+        base = np.asarray(run.arrays["q"], float)
+        ax.plot(base[:, 1], base[:, 0], color="#5D6D7E", lw=0.8, ls="--", label="vehicle")
+        drawn = True
+    if run.has("tool_position"):
+        tool = np.asarray(run.arrays["tool_position"], float)
+        mode = np.asarray(run.arrays["mode"]) if run.has("mode") else np.ones(run.steps, int)
+        for start, stop in _segments(mode):
+            color = MODE_COLORS.get(int(mode[start]), "0.3")
+            ax.plot(tool[start : stop + 1, 1], tool[start : stop + 1, 0], color=color, lw=1.2)
+        ax.plot([], [], color=MODE_COLORS[1], label="tool, mode 1")
+        if np.any(mode == 2):
+            ax.plot([], [], color=MODE_COLORS[2], label="tool, mode 2")
+        drawn = True
+    for entry in run.summary.get("waypoints", []):
+        position = entry.get("position")
+        if isinstance(position, list) and len(position) == 3:
+            ax.plot(position[1], position[0], "o", ms=3.5, color="#C0392B")
+    if not drawn:
+        _missing(ax, ["scene.bt", "q", "tool_position"])
+        return figure
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("east y [m]")
+    ax.set_ylabel("north x [m]")
+    ax.legend(fontsize="x-small", loc="best")
+    ax.grid(True, alpha=0.3)
     return figure
 
 
@@ -570,7 +743,8 @@ def plot_summary_text(run: RunRecord | str | Path, ax: Axes | None = None) -> Fi
 
 
 def report_figure(run: RunRecord | str | Path) -> Figure:
-    """The full report: five time panels sharing the time axis, solver time and summary."""
+    """The full report: five time panels sharing the time axis; solver time, top view of the
+    path over the scene, and summary."""
     run = _as_run(run)
     figure = Figure(figsize=(16.0, 17.5), layout="constrained")
     title = f"tpqp run: {run.summary.get('mission', run.directory.name)}"
@@ -588,8 +762,9 @@ def report_figure(run: RunRecord | str | Path) -> Figure:
         ax.tick_params(labelbottom=False)
     for ax in (time_axes[0], time_axes[1], time_axes[2], time_axes[4]):
         _shade_modes(ax, run)
-    plot_solver_time(run, figure.add_subplot(grid[0:2, 1]))
-    plot_summary_text(run, figure.add_subplot(grid[2:6, 1]))
+    plot_solver_time(run, figure.add_subplot(grid[0, 1]))
+    plot_top_view(run, figure.add_subplot(grid[1:3, 1]))
+    plot_summary_text(run, figure.add_subplot(grid[3:6, 1]))
     return figure
 
 

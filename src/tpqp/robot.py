@@ -18,21 +18,25 @@ linear rows first,
 
 from __future__ import annotations
 
+import contextlib
 import difflib
 import importlib.util
 import math
+import os
 import sys
+import tempfile
 import xml.etree.ElementTree as ET
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal
+from xml.parsers import expat
 
 import numpy as np
 import pinocchio as pin
 
 from tpqp.errors import ConfigurationError, ModelFileError, SphereModeError, UnknownFrameError
-from tpqp.finite import all_finite
+from tpqp.finite import all_finite, is_real
 
 if TYPE_CHECKING:
     import coal
@@ -94,9 +98,15 @@ class WorkspaceBox:
     yaw: tuple[float, float] = (-2.0 * math.pi, 2.0 * math.pi)
 
     def __post_init__(self) -> None:
-        lower = np.asarray(self.lower, dtype=float)
-        upper = np.asarray(self.upper, dtype=float)
-        yaw = np.asarray(self.yaw, dtype=float)
+        try:
+            lower = np.asarray(self.lower, dtype=float)
+            upper = np.asarray(self.upper, dtype=float)
+            yaw = np.asarray(self.yaw, dtype=float)
+        except (TypeError, ValueError):
+            raise ConfigurationError(
+                f"workspace box bounds must be numbers, got lower={self.lower!r}, "
+                f"upper={self.upper!r}, yaw={self.yaw!r}"
+            ) from None
         if lower.shape != (3,) or upper.shape != (3,) or yaw.shape != (2,):
             raise ConfigurationError(
                 "workspace box needs lower and upper of 3 values and yaw of 2 values, got "
@@ -173,6 +183,112 @@ def _check_urdf_text(path: Path) -> None:
         raise ModelFileError(f"URDF file {path} has root element <{root.tag}>, expected <robot>")
     if root.find("link") is None:
         raise ModelFileError(f"URDF file {path} declares no <link>")
+    _check_urdf_joints(path, root)
+
+
+_URDF_JOINT_TYPES = ("revolute", "continuous", "prismatic", "fixed", "floating", "planar")
+
+
+def _joint_lines(path: Path) -> list[int]:
+    """Line numbers of the top-level ``<joint>`` elements (not those inside transmissions)."""
+    lines: list[int] = []
+    depth = 0
+    parser = expat.ParserCreate()
+
+    def start(name: str, _attrs: dict[str, str]) -> None:
+        nonlocal depth
+        depth += 1
+        if depth == 2 and name == "joint":
+            lines.append(parser.CurrentLineNumber)
+
+    def end(_name: str) -> None:
+        nonlocal depth
+        depth -= 1
+
+    parser.StartElementHandler = start
+    parser.EndElementHandler = end
+    parser.ParseFile(path.open("rb"))
+    return lines
+
+
+def _check_urdf_joints(path: Path, root: ET.Element) -> None:
+    """Name the joint and line of what Pinocchio would only call "not a valid URDF model".
+
+    Checks each top-level ``<joint>``: a name, a known type, parent and child links that exist,
+    and a ``<limit>`` whose numbers parse and have ``lower <= upper``.
+    """
+    links = {link.get("name") for link in root.findall("link")}
+    joints = root.findall("joint")
+    lines = _joint_lines(path)
+    for index, joint in enumerate(joints):
+        line = lines[index] if index < len(lines) else 0
+        name = joint.get("name")
+        where = f"URDF file {path}, line {line}: joint"
+        if not name:
+            raise ModelFileError(f"{where} #{index + 1} has no name attribute")
+        where = f"{where} {name!r}"
+        kind = joint.get("type")
+        if kind not in _URDF_JOINT_TYPES:
+            raise ModelFileError(
+                f"{where} has type {kind!r}; URDF types: {list(_URDF_JOINT_TYPES)}"
+            )
+        for tag in ("parent", "child"):
+            element = joint.find(tag)
+            link = None if element is None else element.get("link")
+            if link is None:
+                raise ModelFileError(f"{where} has no <{tag} link=...>")
+            if link not in links:
+                raise ModelFileError(f"{where}: its {tag} link {link!r} is not declared")
+        limit = joint.find("limit")
+        if limit is None:
+            continue
+        values = {}
+        for attribute in ("lower", "upper", "velocity", "effort"):
+            text = limit.get(attribute)
+            if text is None:
+                continue
+            try:
+                values[attribute] = float(text)
+            except ValueError:
+                raise ModelFileError(
+                    f"{where}: <limit {attribute}={text!r}> is not a number"
+                ) from None
+            if math.isnan(values[attribute]):
+                raise ModelFileError(f"{where}: <limit {attribute}> is NaN")
+        if kind in ("revolute", "prismatic") and values.get("lower", 0.0) > values.get(
+            "upper", 0.0
+        ):
+            raise ModelFileError(
+                f"{where}: <limit> has lower {values.get('lower', 0.0):g} > upper "
+                f"{values.get('upper', 0.0):g}"
+            )
+
+
+@contextlib.contextmanager
+def _parser_messages() -> Iterator[list[str]]:
+    """Collect what the C++ URDF parser writes to stderr (its only account of a failure)."""
+    messages: list[str] = []
+    stderr_fd = 2  # the C++ parser writes to the process's stderr, whatever sys.stderr is
+    try:
+        sys.stderr.flush()
+        saved = os.dup(stderr_fd)
+    except (AttributeError, OSError, ValueError):
+        yield messages
+        return
+    with tempfile.TemporaryFile() as captured:
+        os.dup2(captured.fileno(), stderr_fd)
+        try:
+            yield messages
+        finally:
+            os.dup2(saved, stderr_fd)
+            os.close(saved)
+            captured.seek(0)
+            text = captured.read().decode("utf-8", errors="replace")
+            messages += [
+                line.strip().removeprefix("Error:").strip()
+                for line in text.splitlines()
+                if line.strip().startswith("Error:")
+            ]
 
 
 def _root_joint(base: str) -> Any:
@@ -201,14 +317,20 @@ def _build_models(
     root_joint = _root_joint(base)
     dirs = [str(d) for d in package_dirs] if package_dirs is not None else []
     try:
-        if root_joint is None:
-            model = pin.buildModelFromUrdf(str(path))
-        else:
-            model = pin.buildModelFromUrdf(str(path), root_joint, _ROOT_JOINT_NAME)
-        collision = pin.buildGeomFromUrdf(model, str(path), pin.GeometryType.COLLISION, None, dirs)
-        visual = pin.buildGeomFromUrdf(model, str(path), pin.GeometryType.VISUAL, None, dirs)
+        with _parser_messages() as messages:
+            if root_joint is None:
+                model = pin.buildModelFromUrdf(str(path))
+            else:
+                model = pin.buildModelFromUrdf(str(path), root_joint, _ROOT_JOINT_NAME)
+            geometry = pin.GeometryType.COLLISION
+            collision = pin.buildGeomFromUrdf(model, str(path), geometry, None, dirs)
+            visual = pin.buildGeomFromUrdf(model, str(path), pin.GeometryType.VISUAL, None, dirs)
     except (ValueError, RuntimeError, OSError, IndexError) as exc:
-        raise ModelFileError(f"Pinocchio could not parse URDF {path}: {exc}") from exc
+        detail = f" (URDF parser: {'; '.join(messages)})" if messages else ""
+        raise ModelFileError(f"Pinocchio could not parse URDF {path}: {exc}{detail}") from exc
+    if messages:  # urdfdom skipped part of the file and went on: the model is not the file's
+        reported = "; ".join(dict.fromkeys(messages))
+        raise ModelFileError(f"URDF file {path}: the URDF parser reported {reported}")
     return model, collision, visual
 
 
@@ -338,6 +460,8 @@ class Robot:
             ModelFileError: Missing file, not XML, no <robot>, or a Pinocchio parse failure.
             ConfigurationError: Unknown base kind or a bad ``velocity_limit``.
         """
+        if not isinstance(path, (str, os.PathLike)):
+            raise ModelFileError(f"URDF path must be a str or a Path, got {path!r}")
         urdf_path = Path(path)
         _root_joint(base)  # validate the base kind before touching the file
         _check_urdf_text(urdf_path)
@@ -469,7 +593,7 @@ class Robot:
     # -- frames -----------------------------------------------------------------------------------
     def has_frame(self, name: str) -> bool:
         """Whether the model has a frame called ``name``."""
-        return name in self._frame_ids
+        return isinstance(name, str) and name in self._frame_ids
 
     def frame_id(self, name: str) -> int:
         """Pinocchio frame index of ``name``.
@@ -477,6 +601,8 @@ class Robot:
         Raises:
             UnknownFrameError: If the model has no such frame (the message lists some).
         """
+        if not isinstance(name, str):
+            raise UnknownFrameError(f"a frame name must be a string, got {name!r}")
         try:
             return self._frame_ids[name]
         except KeyError:
@@ -676,8 +802,8 @@ class RobotState:
             ConfigurationError: ``dq`` of the wrong size or non-finite, or non-finite ``dt``.
         """
         velocity = _as_vector(dq, self._robot.nv, f"velocity dq of robot '{self._robot.name}'")
-        if not math.isfinite(dt):
-            raise ConfigurationError(f"time step dt must be finite, got {dt}")
+        if not is_real(dt) or not math.isfinite(dt):
+            raise ConfigurationError(f"time step dt must be a finite number, got {dt!r}")
         q_next = pin.integrate(self._robot.model, self._q, velocity * dt)
         return RobotState(self._robot, q_next)
 
