@@ -329,10 +329,10 @@ def test_start_and_waypoints_outside_the_workspace_box() -> None:
     robot = default_robot()
     start = mission.start.copy()
     start[0] = 25.0
-    with pytest.raises(MissionError, match=r"start\[0\] \(base_x\) = 25 lies outside"):
+    with pytest.raises(MissionError, match=r"start: base position \[25.0, .*lies outside"):
         check_against_scene(replace(mission, start=start), scene, robot)
     far = replace(mission.waypoints[0], position=np.array([40.0, 0.0, 1.0]))
-    with pytest.raises(MissionError, match="outside the base workspace box"):
+    with pytest.raises(MissionError, match=r"waypoints\[0\].* outside the base's workspace box"):
         check_against_scene(replace(mission, waypoints=(far,)), scene, robot)
 
 
