@@ -309,12 +309,14 @@ def test_recursive_velocity_box_on_top_gives_up_the_obstacle_rows(
     query = BruteForceSphereQuery(obstacles, np.full(3, RHO), activation=0.2, max_per_sphere=1)
     avoid = ObstacleAvoidance(spheres, query, gain=2.0)
     pull = EndEffectorPosition("end_effector", obstacles[2], gain=1.0)
-    boxed = RecursiveSolver().solve(
-        TaskStack([[VelocityLimits(robot)], [avoid], [pull]]).levels(state)
-    )
+    boxed_levels = TaskStack([[VelocityLimits(robot)], [avoid], [pull]]).levels(state)
+    boxed = RecursiveSolver(activation="paper").solve(boxed_levels)
     rows = avoid.compile(state)  # the penetrating pairs: lower bound > 0 (push out)
     assert rows.m == 3 and np.all(rows.lower > 0.0)
     assert np.any(rows.A @ boxed.dq < 0.0)  # the box-clamped step drives one pair further in
+    # the tangent-cone activation releases the box rows the pull does not need at their bound
+    released = RecursiveSolver(activation="tangent_cone").solve(boxed_levels)
+    assert np.all(rows.A @ released.dq > 0.0)
 
     scaled = RecursiveSolver().solve(TaskStack([[avoid], [pull]]).levels(state)).dq
     ratio = max(1.0, float(np.max(np.abs(scaled) / robot.velocity_limit)))

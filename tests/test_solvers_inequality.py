@@ -15,6 +15,9 @@ import pytest
 from test_solvers_equality import solver
 
 from tpqp.levels import Level
+from tpqp.solvers import RecursiveSolver
+
+PAPER = RecursiveSolver(activation="paper")
 
 INF = np.inf
 N_DOF = 8
@@ -198,7 +201,7 @@ def test_lower_levels_never_break_feasible_higher_levels(kind: str, seed: int) -
 
 # -- where the solvers legitimately differ -------------------------------------------------------
 def test_difference_simultaneous_activation() -> None:
-    """Recursive activates every violated row at once; the QP keeps only the binding one.
+    """The paper's rule activates every violated row at once; the QP keeps only the binding one.
 
     Level 1: dq1 <= 1 and dq1 + dq2 <= 2.5; level 2: dq = (2, 1). The first pass predicts (2, 1),
     which leaves both sets, so both rows become equalities at their bounds: dq = (1, 1.5). The
@@ -207,7 +210,7 @@ def test_difference_simultaneous_activation() -> None:
     """
     sets = Level(np.array([[1.0, 0.0], [1.0, 1.0]]), [-INF, -INF], [1.0, 2.5], name="sets")
     task = Level.equality(np.eye(2), [2.0, 1.0], name="task")
-    recursive = solver("recursive").solve([sets, task])
+    recursive = PAPER.solve([sets, task])
     hqp = solver("proxsuite").solve([sets, task])
     np.testing.assert_allclose(recursive.dq, [1.0, 1.5], atol=1e-9)
     np.testing.assert_allclose(hqp.dq, [1.0, 1.0], atol=1e-7)
@@ -221,9 +224,10 @@ def test_difference_simultaneous_activation() -> None:
 def test_difference_activation_can_exhaust_the_null_space() -> None:
     """Box at the top, a feasible 2-row damper below, then a 6D task and a posture.
 
-    The recursion activates every box row that the first prediction violates (here all 8),
+    The paper's rule activates every box row that the first prediction violates (here all 8),
     which uses up the null space: the damper, compatible with the box (dq = 0 satisfies
-    both), is then violated. The QP cascade activates only the rows it needs and keeps both.
+    both), is then violated. The QP cascade activates only the rows it needs and keeps both,
+    and so does the tangent-cone rule, which releases the box rows it does not need.
     """
     rng = np.random.default_rng(207)
     bound = rng.uniform(0.1, 1.0, N_DOF)
@@ -232,12 +236,16 @@ def test_difference_activation_can_exhaust_the_null_space() -> None:
     task = Level.equality(rng.standard_normal((6, N_DOF)), 3 * rng.standard_normal(6), name="ee")
     posture = Level.equality(np.eye(N_DOF), rng.standard_normal(N_DOF), name="posture")
     levels = [box, damper, task, posture]
-    recursive = solver("recursive").solve(levels)
+    recursive = PAPER.solve(levels)
     hqp = solver("proxsuite").solve(levels)
     assert recursive.levels[0].active.all() and recursive.levels[0].satisfied
     assert recursive.unmet_level == 1 and recursive.unmet_by > 1.0
     assert hqp.levels[0].satisfied and hqp.levels[1].residual <= FEASIBILITY
     assert hqp.levels[0].active.sum() == 4
+    released = solver("recursive").solve(levels)
+    assert released.success, released.message
+    assert released.levels[0].satisfied and released.levels[1].residual <= FEASIBILITY
+    assert released.levels[0].active.sum() < N_DOF
 
 
 def test_difference_damped_activation_stops_short_of_the_border() -> None:
@@ -259,8 +267,8 @@ def test_infeasible_set_level_gives_least_violation() -> None:
     """Conflicting sets (x >= 1 and x <= -1): both solvers settle at x = 0, violation sqrt(2)."""
     sets = Level(np.array([[1.0, 0.0], [1.0, 0.0]]), [1.0, -INF], [INF, -1.0], name="sets")
     task = Level.equality(np.array([[0.0, 1.0]]), [3.0], name="task")
-    for kind in ("recursive", "proxsuite", "daqp", "quadprog"):
-        result = solver(kind).solve([sets, task])
+    for kind in ("recursive", "paper", "proxsuite", "daqp", "quadprog"):
+        result = (PAPER if kind == "paper" else solver(kind)).solve([sets, task])
         assert result.success, f"{kind}: {result.message}"
         np.testing.assert_allclose(result.dq, [0.0, 3.0], atol=1e-6, err_msg=kind)
         assert result.unmet_level == 0

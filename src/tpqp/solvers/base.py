@@ -24,6 +24,7 @@ __all__ = ["LevelReport", "SolveResult", "Solver", "build_result"]
 
 STATUS_OPTIMAL = "optimal"
 STATUS_FAILED = "failed"
+STATUS_SUBOPTIMAL = "suboptimal"
 
 
 @dataclass(frozen=True, eq=False)
@@ -54,9 +55,12 @@ class SolveResult:
         dq: Velocity, shape ``(n,)``; never NaN (zeros or the last good partial solution when
             the solve failed).
         levels: One :class:`LevelReport` per level, in priority order.
-        status: ``"optimal"`` or ``"failed"`` (numerical failure: QP backend error, iteration
-            cap hit). A level that conflicts with a higher one is a normal outcome: the status
-            stays ``"optimal"`` and ``unmet_level`` tells which level gave way.
+        status: ``"optimal"``, ``"failed"`` (numerical failure: QP backend error, iteration
+            cap hit) or ``"suboptimal"`` (a solution whose unmet level the solver cannot
+            blame on the higher ones, e.g. a set-based row left outside its set although its
+            level could still move along it; ``message`` says which). A level that conflicts
+            with a higher one is a normal outcome: the status stays ``"optimal"`` and
+            ``unmet_level`` tells which level gave way.
         unmet_level: Index of the first level whose residual exceeds the tolerance, or None.
         unmet_by: Residual of that level (0.0 when every level is met).
         iterations: QP iterations summed over the cascade (HQP) or recursion passes (recursive).

@@ -20,7 +20,14 @@ from scipy.linalg import lapack
 
 from tpqp.levels import FloatArray
 
-__all__ = ["full_svd", "null_space_update", "numerical_rank", "prioritized_step", "spectral_norm"]
+__all__ = [
+    "full_svd",
+    "null_space_update",
+    "numerical_rank",
+    "prioritized_step",
+    "row_norms",
+    "spectral_norm",
+]
 
 
 def full_svd(matrix: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -47,6 +54,17 @@ def numerical_rank(singular_values: FloatArray, tolerance: float) -> int:
     while rank and values[rank - 1] <= tolerance:
         rank -= 1
     return rank
+
+
+def row_norms(matrix: FloatArray) -> FloatArray:
+    """Euclidean norm of every row of ``matrix`` without overflow or underflow of the squares
+    (each row is divided by its largest magnitude first; rows scaled from 1e-300 to 1e300)."""
+    if matrix.shape[0] == 0 or matrix.shape[1] == 0:
+        return np.zeros(matrix.shape[0])
+    largest = np.abs(matrix).max(axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        unit = np.divide(matrix, largest[:, None], out=np.zeros_like(matrix), where=largest[:, None] > 0)
+    return largest * np.sqrt(np.einsum("ij,ij->i", unit, unit))
 
 
 def spectral_norm(matrix: FloatArray) -> float:

@@ -9,19 +9,44 @@ For levels :math:`i = 1..N` with active rows :math:`J_i` and targets :math:`\\do
 
 with :math:`\\dot q_0 = 0`, :math:`P_0 = I` and :math:`J_{A,i}` the stack of every active row of
 levels :math:`1..i`. Equality rows are always active. Set-based rows (inequalities) start
-inactive; after each pass the predicted :math:`A \\dot q` is checked and every inactive row that
-would leave its set is activated as an equality at the bound it violates, and the recursion is
-recomputed from the first level that gained a row. Rows stay active within a solve, so the loop
-ends after at most ``m_inequality + 1`` passes.
+inactive; a row whose predicted value :math:`a_r \\dot q` leaves its set is *activated*: it
+becomes an equality at the bound it violates and the recursion is recomputed from its level.
+Two activation rules choose which rows are active (``activation``):
 
-The projectors are kept as orthonormal null-space bases (see :mod:`tpqp.solvers.linalg`), exact
-with an absolute rank tolerance; ``damping > 0`` replaces the pseudo-inverse of the projected
-Jacobian by damped least squares :math:`\\bar J^T(\\bar J \\bar J^T + \\lambda^2 I)^{-1}`.
+``"tangent_cone"`` (default; Moe et al. 2016, the set-based task-priority framework)
+    A row is activated only while the solution without it leaves its set, and an activated row
+    is released as soon as the solution with it released keeps it inside its set or moves it
+    inward (the tangent-cone test). Each pass activates one row: the most violated one (in
+    distance :math:`(a_r \\dot q - b_r) / \\|a_r\\|`) of the highest-priority level that has a
+    violated row and is independent of the rows already fixed. When no row is violated, the
+    activated rows are tested for release from the lowest-priority level up, the most recently
+    activated first; the first one that passes is released and activation resumes. A row is
+    released at most once per solve, so the number of passes is bounded (no search over the
+    :math:`2^k` activation modes).
+``"paper"``
+    The rule of Simoni et al.: every pass activates every violated row at once and rows stay
+    active for the rest of the solve, so the loop ends after at most ``m_inequality + 1``
+    passes. An activated row also forbids moving away from its border.
+
+Both rules activate a consistent set of rows: a candidate whose row lies (within the rank
+tolerance) in the span of the rows already fixed above and on its level is not activated, as
+its value is decided by them; rows with parallel borders that conflict only at their borders
+therefore cannot produce an inconsistent equality system. If such dependent rows are still
+violated once nothing else changes, they are activated together with the others as a last pass
+(least-squares compromise, the least violation of an infeasible level) when that is
+lexicographically better; otherwise the result has status ``"suboptimal"``, which says that a
+set-based row was left outside its set although its level had freedom to move along it.
+
+The projectors are kept as orthonormal null-space bases (see :mod:`tpqp.solvers.linalg`); the
+rank cut-off of each level is relative to the largest norm among its rows, so scaling rows does
+not change the result. ``damping > 0`` replaces the pseudo-inverse of the projected Jacobian by
+damped least squares :math:`\\bar J^T(\\bar J \\bar J^T + \\lambda^2 I)^{-1}`.
 """
 
 from __future__ import annotations
 
 import bisect
+import dataclasses
 import time
 from collections.abc import Sequence
 
@@ -29,11 +54,20 @@ import numpy as np
 
 from tpqp.errors import SolverError
 from tpqp.finite import all_finite
-from tpqp.levels import FloatArray, Level, check_levels
-from tpqp.solvers.base import Solver, SolveResult, build_result, per_level, stack_levels
-from tpqp.solvers.linalg import full_svd, numerical_rank, prioritized_step
+from tpqp.levels import BoolArray, FloatArray, Level, check_levels
+from tpqp.solvers.base import (
+    STATUS_SUBOPTIMAL,
+    Solver,
+    SolveResult,
+    build_result,
+    per_level,
+    stack_levels,
+)
+from tpqp.solvers.linalg import full_svd, numerical_rank, prioritized_step, row_norms
 
-__all__ = ["RecursiveSolver", "SolverSettingsError"]
+__all__ = ["ACTIVATIONS", "RecursiveSolver", "SolverSettingsError"]
+
+ACTIVATIONS: tuple[str, ...] = ("tangent_cone", "paper")
 
 
 class SolverSettingsError(SolverError, ValueError):
@@ -68,22 +102,73 @@ def _identity_step(
     return coordinates, Vt[rank:].T
 
 
+@dataclasses.dataclass
+class _State:
+    """The recursion after every level for one choice of active rows (lists shared on copy)."""
+
+    dq_after: list[FloatArray]
+    basis_after: list[FloatArray | None]  # None stands for the identity (nothing active yet)
+
+    @property
+    def dq(self) -> FloatArray:
+        return self.dq_after[-1]
+
+    def copy(self) -> _State:
+        return _State(list(self.dq_after), list(self.basis_after))
+
+
+class _Problem:
+    """The stacked rows of one solve and the quantities every pass reuses."""
+
+    def __init__(self, levels: list[Level], n: int) -> None:
+        self.n = n
+        self.stacked = stack_levels(levels, n)
+        A, lower, upper, equality, bounds = self.stacked
+        self.A, self.lower, self.upper, self.equality, self.bounds = A, lower, upper, equality, bounds
+        self.count = len(levels)
+        self.slices = [slice(bounds[i], bounds[i + 1]) for i in range(self.count)]
+        self.inequality = ~equality
+        self.any_inequality = bool(self.inequality.any())
+        # levels of equality rows only are always fully active: no per-pass row selection
+        if self.any_inequality:
+            self.mixed = [bool(flag) for flag in per_level(np.logical_or, self.inequality, bounds)]
+        else:
+            self.mixed = [False] * self.count
+        self.norms = row_norms(A)
+        self.level_scale = [float(self.norms[s].max(initial=0.0)) for s in self.slices]
+        if self.any_inequality:
+            self.lower_size = np.where(np.isfinite(lower), np.abs(lower), 0.0)
+            self.upper_size = np.where(np.isfinite(upper), np.abs(upper), 0.0)
+
+    def level_of(self, row: int) -> int:
+        return bisect.bisect_right(self.bounds, row) - 1
+
+
 class RecursiveSolver(Solver):
     """Set-based task-priority recursion with exact null-space projectors.
 
     Args:
         damping: :math:`\\lambda \\ge 0`; 0 gives the exact pseudo-inverse.
-        rank_tolerance: Absolute singular-value cut-off of the projected Jacobians: directions
-            with :math:`\\sigma \\le` tol are treated as exhausted (zero step, kept in the null
-            space).
-        max_passes: Cap on recursion passes; None means ``m_inequality + 1`` (always enough,
-            as activation is monotone). Hitting a smaller cap gives status ``"failed"``.
-        activation_tolerance: A set-based row is activated when the predicted value leaves its
-            set by more than this.
+        rank_tolerance: Relative singular-value cut-off of the projected Jacobians: on a level
+            whose largest row norm is :math:`\\rho`, directions with :math:`\\sigma \\le`
+            ``rank_tolerance`` :math:`\\rho` are treated as exhausted (zero step, kept in the
+            null space). The same cut-off decides whether a set-based row is independent of
+            the rows fixed above it when it is activated.
+        max_passes: Cap on recursion passes; None means the bound that the activation rule
+            guarantees (``m_inequality + 1`` for ``"paper"``; for ``"tangent_cone"`` every row
+            is activated at most twice and released at most once, each release round testing
+            at most every active row). Hitting a smaller cap gives status ``"failed"``.
+        activation_tolerance: A set-based row is activated when its predicted value leaves its
+            set by more than this times :math:`\\max(\\|a_r\\| \\|\\dot q\\|, |b_r|)` (relative,
+            so that scaling a row does not change the result); the release test uses the same
+            margin.
         tolerance: Residual below which a level counts as met (reports).
+        activation: ``"tangent_cone"`` (default: rows are activated and released by the
+            tangent-cone test) or ``"paper"`` (every violated row is activated and stays
+            active); see the module docstring and ``docs/solvers.md``.
 
     Raises:
-        SolverSettingsError: a setting out of range.
+        SolverSettingsError: a setting out of range or an unknown activation rule.
     """
 
     def __init__(
@@ -93,6 +178,7 @@ class RecursiveSolver(Solver):
         max_passes: int | None = None,
         activation_tolerance: float = 1e-9,
         tolerance: float = 1e-6,
+        activation: str = "tangent_cone",
     ) -> None:
         self.damping = check_nonnegative("damping", damping)
         self.rank_tolerance = check_nonnegative("rank_tolerance", rank_tolerance, strict=True)
@@ -101,105 +187,170 @@ class RecursiveSolver(Solver):
         if max_passes is not None and (int(max_passes) != max_passes or max_passes < 1):
             raise SolverSettingsError(f"max_passes must be an integer >= 1, got {max_passes!r}")
         self.max_passes = None if max_passes is None else int(max_passes)
+        if activation not in ACTIVATIONS:
+            raise SolverSettingsError(
+                f"activation must be one of {', '.join(map(repr, ACTIVATIONS))}, "
+                f"got {activation!r}"
+            )
+        self.activation = activation
 
     @property
     def name(self) -> str:
-        return "recursive"
+        return "recursive" if self.activation == "tangent_cone" else "recursive[paper]"
 
+    # -- the recursion for one choice of active rows ------------------------------------------
+    def _recurse(
+        self,
+        problem: _Problem,
+        active: BoolArray,
+        target: FloatArray,
+        start: int,
+        state: _State,
+    ) -> None:
+        """Recompute ``state`` from level ``start`` on (levels above are kept)."""
+        A = problem.A
+        dq = np.zeros(problem.n) if start == 0 else state.dq_after[start - 1]
+        basis = None if start == 0 else state.basis_after[start - 1]
+        count = problem.count
+        for index in range(start, count):
+            if basis is not None and basis.shape[1] == 0:
+                # null space exhausted: no lower level can move dq in this pass
+                state.dq_after[index:] = [dq] * (count - index)
+                state.basis_after[index:] = [basis] * (count - index)
+                return
+            rows = problem.slices[index]
+            selected = active[rows] if problem.mixed[index] else None
+            if selected is None or selected.all():
+                J = A[rows]
+                error = target[rows] - J @ dq
+                scale = problem.level_scale[index]
+            elif selected.any():
+                J = A[rows][selected]
+                error = target[rows][selected] - J @ dq
+                scale = float(problem.norms[rows][selected].max())
+            else:
+                state.dq_after[index], state.basis_after[index] = dq, basis
+                continue
+            tolerance = self.rank_tolerance * scale
+            if basis is None:
+                delta, basis = _identity_step(
+                    J, error, damping=self.damping, rank_tolerance=tolerance
+                )
+            else:
+                delta, basis = prioritized_step(
+                    J, error, basis, damping=self.damping, rank_tolerance=tolerance
+                )
+            dq = dq + delta
+            state.dq_after[index], state.basis_after[index] = dq, basis
+
+    # -- set-based rows ---------------------------------------------------------------------
+    def _outside(
+        self, problem: _Problem, dq: FloatArray, tolerance: float
+    ) -> tuple[BoolArray, BoolArray, FloatArray]:
+        """Set-based rows below / above their sets at ``dq`` beyond the relative margin, and
+        each row's distance outside its set (value over row norm, 0 inside)."""
+        value = problem.A @ dq
+        with np.errstate(invalid="ignore", over="ignore"):
+            size = problem.norms * float(np.linalg.norm(dq))
+            below_by = problem.lower - value
+            above_by = value - problem.upper
+            below = problem.inequality & (
+                below_by > tolerance * np.maximum(size, problem.lower_size)
+            )
+            above = problem.inequality & (
+                above_by > tolerance * np.maximum(size, problem.upper_size)
+            )
+            excess = np.where(below, below_by, np.where(above, above_by, 0.0))
+            distance = np.divide(
+                excess, problem.norms, out=np.zeros_like(excess), where=problem.norms > 0.0
+            )
+        return below, above, distance
+
+    def _independent(
+        self,
+        problem: _Problem,
+        level: int,
+        candidates: list[int],
+        active: BoolArray,
+        state: _State,
+        limit: int,
+    ) -> list[int]:
+        """Up to ``limit`` of ``candidates`` (in their order) whose rows, projected on the null
+        space left by the higher levels, are independent of the level's active rows and of the
+        candidates taken before them (Gram-Schmidt against an SVD basis of the active rows)."""
+        basis = None if level == 0 else state.basis_after[level - 1]
+        A = problem.A
+        if basis is not None and basis.shape[1] == 0:
+            return []
+        rows = problem.slices[level]
+        fixed = np.flatnonzero(active[rows]) + rows.start
+        width = problem.n if basis is None else basis.shape[1]
+        span = np.zeros((0, width))
+        if fixed.size:
+            projected = A[fixed] if basis is None else A[fixed] @ basis
+            _, s, Vt = full_svd(projected)
+            rank = numerical_rank(s, self.rank_tolerance * float(problem.norms[fixed].max()))
+            span = Vt[:rank]
+        chosen: list[int] = []
+        for row in candidates:
+            vector = A[row] if basis is None else A[row] @ basis
+            if span.shape[0]:
+                vector = vector - span.T @ (span @ vector)
+            size = float(np.linalg.norm(vector))
+            if size > self.rank_tolerance * float(problem.norms[row]):
+                chosen.append(row)
+                if len(chosen) >= limit:
+                    break
+                span = np.vstack((span, vector / size))
+        return chosen
+
+    def _level_residuals(self, problem: _Problem, dq: FloatArray) -> list[float]:
+        value = problem.A @ dq
+        with np.errstate(invalid="ignore", over="ignore"):
+            violation = np.minimum(value - problem.lower, 0.0) + np.maximum(
+                value - problem.upper, 0.0
+            )
+            return [float(x) for x in per_level(np.add, violation * violation, problem.bounds)]
+
+    def _better(self, problem: _Problem, first: FloatArray, second: FloatArray) -> bool:
+        """Whether ``first`` has a lexicographically smaller residual vector than ``second``."""
+        for a, b in zip(
+            self._level_residuals(problem, first),
+            self._level_residuals(problem, second),
+            strict=True,
+        ):
+            margin = self.tolerance * self.tolerance * max(1.0, a, b)
+            if abs(a - b) > margin:
+                return a < b
+        return False
+
+    # -- the solve ----------------------------------------------------------------------------
     def solve(self, levels: Sequence[Level]) -> SolveResult:
         """Solve the hierarchy by the set-based recursion (see module docstring)."""
         started = time.perf_counter()
         n = check_levels(levels)
         level_list = list(levels)
-        stacked = stack_levels(level_list, n)
-        A_all, lower_all, upper_all, equality_all, bounds = stacked
-        slices = [slice(bounds[i], bounds[i + 1]) for i in range(len(level_list))]
-        inequality_all = ~equality_all
-        any_inequality = bool(inequality_all.any())
-        # levels of equality rows only are always fully active: no per-pass row selection
-        if any_inequality:
-            mixed = [bool(flag) for flag in per_level(np.logical_or, inequality_all, bounds)]
-        else:
-            mixed = [False] * len(level_list)
-        active = equality_all.copy()
-        target = np.where(equality_all, lower_all, 0.0)
-        # activation is monotone: m_inequality + 1 passes always suffice
-        max_passes = self.max_passes or (int(inequality_all.sum()) + 1 if any_inequality else 1)
-
-        count = len(level_list)
-        # null-space basis after each level; None stands for the identity (nothing active yet),
-        # so that the products with it are skipped (exact: they would reproduce their operand)
-        dq_after: list[FloatArray] = [np.zeros(n)] * count
-        basis_after: list[FloatArray | None] = [None] * count
-        dq = np.zeros(n)
-        start, passes, failure = 0, 0, ""
+        problem = _Problem(level_list, n)
+        active = problem.equality.copy()
+        target = np.where(problem.equality, problem.lower, 0.0)
+        state = _State([np.zeros(n)] * problem.count, [None] * problem.count)
+        passes, failure, stranded = 0, "", np.zeros(0, dtype=np.intp)
         try:
-            while True:
-                dq = np.zeros(n) if start == 0 else dq_after[start - 1]
-                basis = None if start == 0 else basis_after[start - 1]
-                for index in range(start, count):
-                    if basis is not None and basis.shape[1] == 0:
-                        # null space exhausted: no lower level can move dq in this pass
-                        dq_after[index:] = [dq] * (count - index)
-                        basis_after[index:] = [basis] * (count - index)
-                        break
-                    rows = slices[index]
-                    selected = active[rows] if mixed[index] else None
-                    if selected is None or selected.all():
-                        J = A_all[rows]
-                        error = target[rows] - J @ dq
-                    elif selected.any():
-                        J = A_all[rows][selected]
-                        error = target[rows][selected] - J @ dq
-                    else:
-                        dq_after[index], basis_after[index] = dq, basis
-                        continue
-                    if basis is None:
-                        delta, basis = _identity_step(
-                            J, error, damping=self.damping, rank_tolerance=self.rank_tolerance
-                        )
-                    else:
-                        delta, basis = prioritized_step(
-                            J,
-                            error,
-                            basis,
-                            damping=self.damping,
-                            rank_tolerance=self.rank_tolerance,
-                        )
-                    dq = dq + delta
-                    dq_after[index], basis_after[index] = dq, basis
-                passes += 1
-                if not all_finite(dq):
-                    failure = f"non-finite velocity in pass {passes}"
-                    break
-                if not any_inequality:
-                    break
-                candidates = inequality_all & ~active
-                if not candidates.any():
-                    break
-                value = A_all @ dq
-                below = candidates & (value < lower_all - self.activation_tolerance)
-                above = candidates & (value > upper_all + self.activation_tolerance)
-                violated = below | above
-                if not violated.any():
-                    break
-                if passes >= max_passes:
-                    failure = (
-                        f"max_passes = {max_passes} reached with "
-                        f"{int(violated.sum())} set-based rows still leaving their sets"
-                    )
-                    break
-                active |= violated
-                target[below] = lower_all[below]
-                target[above] = upper_all[above]
-                first_row = int(np.flatnonzero(violated)[0])
-                start = bisect.bisect_right(bounds, first_row) - 1
+            self._recurse(problem, active, target, 0, state)
+            passes = 1
+            if not all_finite(state.dq):
+                failure = "non-finite velocity in pass 1"
+            elif problem.any_inequality:
+                passes, failure, stranded = self._activate(
+                    problem, active, target, state, passes
+                )
         except np.linalg.LinAlgError as error:
             failure = f"SVD failed in pass {passes + 1}: {error}"
+        dq = state.dq
         if failure and not np.isfinite(dq).all():
-            finite = [step for step in dq_after if np.isfinite(step).all()]
+            finite = [step for step in state.dq_after if np.isfinite(step).all()]
             dq = finite[-1] if finite else np.zeros(n)
-        return build_result(
+        result = build_result(
             level_list,
             dq,
             solver=self.name,
@@ -207,5 +358,153 @@ class RecursiveSolver(Solver):
             started=started,
             iterations=passes,
             failure=failure,
-            stacked=stacked,
+            stacked=problem.stacked,
+        )
+        if not failure and stranded.size:
+            names = ", ".join(
+                f"row {row - problem.bounds[problem.level_of(row)]} of level "
+                f"{problem.level_of(row)} ({level_list[problem.level_of(row)].name!r})"
+                for row in stranded[:5].tolist()
+            )
+            result = dataclasses.replace(
+                result,
+                status=STATUS_SUBOPTIMAL,
+                message=f"set-based rows left outside their sets with freedom to move: {names}",
+            )
+        return result
+
+    def _activate(
+        self,
+        problem: _Problem,
+        active: BoolArray,
+        target: FloatArray,
+        state: _State,
+        passes: int,
+    ) -> tuple[int, str, np.ndarray]:
+        """Run the activation rule on ``state`` in place; return the passes, a failure message
+        and the set-based rows left outside their sets that their level could still move."""
+        inequality = problem.inequality
+        m_inequality = int(inequality.sum())
+        tangent = self.activation == "tangent_cone"
+        if self.max_passes is not None:
+            max_passes = self.max_passes
+        elif tangent:
+            max_passes = 3 * m_inequality + m_inequality * (m_inequality + 1) + 2
+        else:
+            max_passes = m_inequality + 1
+        side = np.zeros(problem.A.shape[0], dtype=np.int8)  # +1 upper, -1 lower, 0 inactive
+        order = np.zeros(problem.A.shape[0], dtype=np.int64)  # activation counter per row
+        released = np.zeros(problem.A.shape[0], dtype=bool)
+        counter = 0
+        tolerance = self.activation_tolerance
+
+        def fix(rows: list[int], below: BoolArray) -> None:
+            nonlocal counter
+            for row in rows:
+                low = bool(below[row])
+                active[row] = True
+                side[row] = -1 if low else 1
+                target[row] = problem.lower[row] if low else problem.upper[row]
+                counter += 1
+                order[row] = counter
+
+        while True:
+            below, above, distance = self._outside(problem, state.dq, tolerance)
+            candidates = (below | above) & ~active
+            chosen: list[int] = []
+            if candidates.any():
+                for level in sorted({problem.level_of(r) for r in np.flatnonzero(candidates)}):
+                    rows = problem.slices[level]
+                    local = np.flatnonzero(candidates[rows]) + rows.start
+                    ranked = local[np.argsort(-distance[local], kind="stable")].tolist()
+                    picked = self._independent(
+                        problem, level, ranked, active, state, 1 if tangent else len(ranked)
+                    )
+                    chosen.extend(picked)
+                    if tangent and chosen:
+                        break
+            if chosen:
+                if passes >= max_passes:
+                    return passes, self._cap_message(max_passes, len(chosen)), np.zeros(0, np.intp)
+                fix(chosen, below)
+                start = problem.level_of(chosen[0])
+                self._recurse(problem, active, target, start, state)
+                passes += 1
+                if not all_finite(state.dq):
+                    return passes, f"non-finite velocity in pass {passes}", np.zeros(0, np.intp)
+                continue
+            if not tangent:
+                break
+            # tangent-cone test: release the first activated row whose release keeps it inside
+            testable = np.flatnonzero(active & inequality & ~released)
+            if testable.size == 0:
+                break
+            levels_of = np.array([problem.level_of(r) for r in testable.tolist()])
+            ranked = testable[np.lexsort((-order[testable], -levels_of))].tolist()
+            released_one = False
+            for row in ranked:
+                if passes >= max_passes:
+                    return passes, self._cap_message(max_passes, 0), np.zeros(0, np.intp)
+                level = problem.level_of(row)
+                trial = state.copy()
+                active[row] = False
+                self._recurse(problem, active, target, level, trial)
+                passes += 1
+                value = float(problem.A[row] @ trial.dq)
+                bound = float(target[row])
+                margin = tolerance * max(
+                    float(problem.norms[row]) * float(np.linalg.norm(trial.dq)), abs(bound)
+                )
+                inward = value <= bound + margin if side[row] > 0 else value >= bound - margin
+                if inward and all_finite(trial.dq):
+                    side[row], released[row] = 0, True
+                    target[row] = 0.0
+                    state.dq_after, state.basis_after = trial.dq_after, trial.basis_after
+                    released_one = True
+                    break
+                active[row] = True
+            if not released_one:
+                break
+        stranded, extra = self._settle(problem, active, target, state)
+        return passes + extra, "", stranded
+
+    def _settle(
+        self, problem: _Problem, active: BoolArray, target: FloatArray, state: _State
+    ) -> tuple[np.ndarray, int]:
+        """Rows still outside their sets are dependent on the fixed ones: activate them too if
+        that is lexicographically better (an infeasible level's least violation), then return
+        those left outside although their level's null space could move them (and the number
+        of passes this took)."""
+        below, above, _ = self._outside(problem, state.dq, self.activation_tolerance)
+        outside = (below | above) & ~active
+        if not outside.any():
+            return np.zeros(0, dtype=np.intp), 0
+        rows = np.flatnonzero(outside)
+        trial_active = active.copy()
+        trial_target = target.copy()
+        trial_active[rows] = True
+        trial_target[rows] = np.where(below[rows], problem.lower[rows], problem.upper[rows])
+        trial = state.copy()
+        self._recurse(problem, trial_active, trial_target, problem.level_of(int(rows[0])), trial)
+        if all_finite(trial.dq) and self._better(problem, trial.dq, state.dq):
+            active[:] = trial_active
+            target[:] = trial_target
+            state.dq_after, state.basis_after = trial.dq_after, trial.basis_after
+            return np.zeros(0, dtype=np.intp), 1
+        # report only rows beyond the reporting tolerance that their level could still move
+        below, above, _ = self._outside(problem, state.dq, self.tolerance)
+        stranded = []
+        for row in np.flatnonzero((below | above) & ~active).tolist():
+            level = problem.level_of(row)
+            basis = None if level == 0 else state.basis_after[level - 1]
+            vector = problem.A[row] if basis is None else problem.A[row] @ basis
+            if float(np.linalg.norm(vector)) > self.rank_tolerance * float(problem.norms[row]):
+                stranded.append(row)
+        return np.array(stranded, dtype=np.intp), 1
+
+    @staticmethod
+    def _cap_message(max_passes: int, violated: int) -> str:
+        return (
+            f"max_passes = {max_passes} reached with "
+            f"{violated} set-based rows still leaving their sets"
         )
