@@ -93,11 +93,16 @@ class ControllerSettings:
             ``-v_max <= dq <= v_max`` in the top level, which the HQP treats as native
             inequalities), ``"scale"`` (no rows; the solved ``dq`` is scaled uniformly into
             the box, which keeps its direction and so the sign of every task velocity), or
-            ``"auto"``: ``"level"`` for the HQP, ``"scale"`` for the recursive solver. The
-            recursion activates a violated box row as an equality at the bound, so a lower
-            task that asks for more speed pins that dof at full speed and the null space
-            left to the obstacle rows may not be enough to stop (docs/solvers.md); scaling
-            is what the vehicle's own controller does with its thruster setpoints.
+            ``"auto"``: ``"scale"`` for the recursive solver with the paper's activation
+            (``RecursiveSolver(activation="paper")``), ``"level"`` for every other solver.
+            The paper's rule activates a violated box row as an equality at the bound and
+            keeps it, so a lower task that asks for more speed pins that dof at full speed and
+            the null space left to the obstacle rows may not be enough to stop
+            (docs/solvers.md); scaling is what the vehicle's own controller does with its
+            thruster setpoints. The tangent-cone activation releases the box rows that the
+            lower levels do not need at their bound, like the HQP; and uniform scaling slows
+            every dof when one saturates, which on ``bop_corner`` holds both solvers at the
+            corner post (7/11 waypoints) where box rows let them round it (11/11).
     """
 
     pose_gain: float = 1.0
@@ -344,7 +349,8 @@ class Controller:
 
 def _velocity_mode(setting: str, solver: Solver) -> str:
     if setting == "auto":
-        return "scale" if isinstance(solver, RecursiveSolver) else "level"
+        paper = isinstance(solver, RecursiveSolver) and solver.activation == "paper"
+        return "scale" if paper else "level"
     if setting not in ("level", "scale"):
         raise TpqpError(f"velocity_limits must be 'auto', 'level' or 'scale', got {setting!r}")
     return setting

@@ -104,17 +104,31 @@ def _identity_step(
 
 @dataclasses.dataclass
 class _State:
-    """The recursion after every level for one choice of active rows (lists shared on copy)."""
+    """The recursion for one choice of active rows: ``dq`` and the null-space basis after each
+    level, and before each level's own rows (after the rows it holds for higher levels)."""
 
     dq_after: list[FloatArray]
     basis_after: list[FloatArray | None]  # None stands for the identity (nothing active yet)
+    dq_entry: list[FloatArray]
+    basis_entry: list[FloatArray | None]
+
+    @classmethod
+    def start(cls, n: int, count: int) -> _State:
+        zero = np.zeros(n)
+        return cls([zero] * count, [None] * count, [zero] * count, [None] * count)
 
     @property
     def dq(self) -> FloatArray:
         return self.dq_after[-1]
 
     def copy(self) -> _State:
-        return _State(list(self.dq_after), list(self.basis_after))
+        return _State(
+            list(self.dq_after), list(self.basis_after), list(self.dq_entry), list(self.basis_entry)
+        )
+
+    def assign(self, other: _State) -> None:
+        self.dq_after, self.basis_after = other.dq_after, other.basis_after
+        self.dq_entry, self.basis_entry = other.dq_entry, other.basis_entry
 
 
 class _Problem:
@@ -136,12 +150,65 @@ class _Problem:
             self.mixed = [False] * self.count
         self.norms = row_norms(A)
         self.level_scale = [float(self.norms[s].max(initial=0.0)) for s in self.slices]
+        self.row_level = np.repeat(np.arange(self.count), np.diff(bounds))
         if self.any_inequality:
             self.lower_size = np.where(np.isfinite(lower), np.abs(lower), 0.0)
             self.upper_size = np.where(np.isfinite(upper), np.abs(upper), 0.0)
 
     def level_of(self, row: int) -> int:
-        return bisect.bisect_right(self.bounds, row) - 1
+        return int(self.row_level[row])
+
+
+class _Activity:
+    """Which set-based rows are active, where they are held and at which bound.
+
+    A row of level ``j`` activated at stage ``k >= j`` (``stage[r] = k``) is an equality at its
+    bound from stage ``k`` on: among level ``k``'s own rows when ``k == j``, else in the block
+    that level ``k`` holds for the higher levels, solved just before its own rows.
+    Equality rows have ``stage`` = their level; inactive rows -1.
+    """
+
+    def __init__(self, problem: _Problem) -> None:
+        m = problem.A.shape[0]
+        self.stage = np.where(problem.equality, problem.row_level, -1)
+        self.target = np.where(problem.equality, problem.lower, 0.0)
+        self.side = np.zeros(m, dtype=np.int8)  # +1 upper, -1 lower, 0 inactive
+        self.order = np.zeros(m, dtype=np.int64)  # activation counter per row
+        self.tested = np.zeros(m, dtype=bool)  # one release test per row and solve
+        self.held: dict[int, list[int]] = {}
+        self.counter = 0
+
+    def activate(self, problem: _Problem, rows: list[int], below: BoolArray, stage: int) -> None:
+        for row in rows:
+            low = bool(below[row])
+            self.stage[row] = stage
+            self.side[row] = -1 if low else 1
+            self.target[row] = problem.lower[row] if low else problem.upper[row]
+            self.counter += 1
+            self.order[row] = self.counter
+            if problem.row_level[row] < stage:
+                self.held.setdefault(stage, []).append(row)
+                self.held[stage].sort()
+
+    def release(self, problem: _Problem, row: int) -> None:
+        stage = int(self.stage[row])
+        if problem.row_level[row] < stage:
+            self.held[stage].remove(row)
+            if not self.held[stage]:
+                del self.held[stage]
+        self.stage[row], self.side[row], self.target[row] = -1, 0, 0.0
+
+    @property
+    def active(self) -> BoolArray:
+        return self.stage >= 0
+
+    def copy(self) -> _Activity:
+        clone = _Activity.__new__(_Activity)
+        clone.stage, clone.target = self.stage.copy(), self.target.copy()
+        clone.side, clone.order, clone.tested = self.side.copy(), self.order.copy(), self.tested
+        clone.held = {stage: list(rows) for stage, rows in self.held.items()}
+        clone.counter = self.counter
+        return clone
 
 
 class RecursiveSolver(Solver):
@@ -199,27 +266,55 @@ class RecursiveSolver(Solver):
         return "recursive" if self.activation == "tangent_cone" else "recursive[paper]"
 
     # -- the recursion for one choice of active rows ------------------------------------------
+    def _step(
+        self,
+        J: FloatArray,
+        error: FloatArray,
+        basis: FloatArray | None,
+        scale: float,
+    ) -> tuple[FloatArray, FloatArray]:
+        tolerance = self.rank_tolerance * scale
+        if basis is None:
+            return _identity_step(J, error, damping=self.damping, rank_tolerance=tolerance)
+        return prioritized_step(J, error, basis, damping=self.damping, rank_tolerance=tolerance)
+
     def _recurse(
         self,
         problem: _Problem,
-        active: BoolArray,
-        target: FloatArray,
+        activity: _Activity,
         start: int,
         state: _State,
+        stop: int | None = None,
     ) -> None:
-        """Recompute ``state`` from level ``start`` on (levels above are kept)."""
-        A = problem.A
+        """Recompute ``state`` for levels ``start`` to ``stop`` (default: the last level)."""
+        A, target, stage = problem.A, activity.target, activity.stage
         dq = np.zeros(problem.n) if start == 0 else state.dq_after[start - 1]
         basis = None if start == 0 else state.basis_after[start - 1]
-        count = problem.count
+        count = problem.count if stop is None else stop + 1
         for index in range(start, count):
             if basis is not None and basis.shape[1] == 0:
                 # null space exhausted: no lower level can move dq in this pass
-                state.dq_after[index:] = [dq] * (count - index)
-                state.basis_after[index:] = [basis] * (count - index)
+                for states in (state.dq_after, state.dq_entry):
+                    states[index:count] = [dq] * (count - index)
+                for bases in (state.basis_after, state.basis_entry):
+                    bases[index:count] = [basis] * (count - index)
                 return
+            held = activity.held.get(index)
+            if held:
+                # rows held for the higher levels, in their priority order (one step per level)
+                sources = problem.row_level[held]
+                cuts = (np.flatnonzero(np.diff(sources)) + 1).tolist()
+                for group in np.split(np.asarray(held), cuts) if cuts else [held]:
+                    if basis is not None and basis.shape[1] == 0:
+                        break
+                    J = A[group]
+                    delta, basis = self._step(
+                        J, target[group] - J @ dq, basis, float(problem.norms[group].max())
+                    )
+                    dq = dq + delta
+            state.dq_entry[index], state.basis_entry[index] = dq, basis
             rows = problem.slices[index]
-            selected = active[rows] if problem.mixed[index] else None
+            selected = stage[rows] == index if problem.mixed[index] else None
             if selected is None or selected.all():
                 J = A[rows]
                 error = target[rows] - J @ dq
@@ -231,62 +326,49 @@ class RecursiveSolver(Solver):
             else:
                 state.dq_after[index], state.basis_after[index] = dq, basis
                 continue
-            tolerance = self.rank_tolerance * scale
-            if basis is None:
-                delta, basis = _identity_step(
-                    J, error, damping=self.damping, rank_tolerance=tolerance
-                )
-            else:
-                delta, basis = prioritized_step(
-                    J, error, basis, damping=self.damping, rank_tolerance=tolerance
-                )
+            if basis is not None and basis.shape[1] == 0:
+                state.dq_after[index], state.basis_after[index] = dq, basis
+                continue
+            delta, basis = self._step(J, error, basis, scale)
             dq = dq + delta
             state.dq_after[index], state.basis_after[index] = dq, basis
 
     # -- set-based rows ---------------------------------------------------------------------
     def _outside(
-        self, problem: _Problem, dq: FloatArray, tolerance: float
+        self, problem: _Problem, dq: FloatArray, tolerance: float, stop: int | None = None
     ) -> tuple[BoolArray, BoolArray, FloatArray]:
-        """Set-based rows below / above their sets at ``dq`` beyond the relative margin, and
-        each row's distance outside its set (value over row norm, 0 inside)."""
-        value = problem.A @ dq
+        """Set-based rows (of ``[:stop]``) below / above their sets at ``dq`` beyond the
+        relative margin, and each row's distance outside its set (over its norm, 0 inside)."""
+        rows = slice(0, stop)
+        A, norms = problem.A[rows], problem.norms[rows]
+        value = A @ dq
         with np.errstate(invalid="ignore", over="ignore"):
-            size = problem.norms * float(np.linalg.norm(dq))
-            below_by = problem.lower - value
-            above_by = value - problem.upper
-            below = problem.inequality & (
-                below_by > tolerance * np.maximum(size, problem.lower_size)
-            )
-            above = problem.inequality & (
-                above_by > tolerance * np.maximum(size, problem.upper_size)
-            )
+            size = norms * float(np.linalg.norm(dq))
+            below_by = problem.lower[rows] - value
+            above_by = value - problem.upper[rows]
+            inequality = problem.inequality[rows]
+            below = inequality & (below_by > tolerance * np.maximum(size, problem.lower_size[rows]))
+            above = inequality & (above_by > tolerance * np.maximum(size, problem.upper_size[rows]))
             excess = np.where(below, below_by, np.where(above, above_by, 0.0))
-            distance = np.divide(
-                excess, problem.norms, out=np.zeros_like(excess), where=problem.norms > 0.0
-            )
+            distance = np.divide(excess, norms, out=np.zeros_like(excess), where=norms > 0.0)
         return below, above, distance
 
     def _independent(
         self,
         problem: _Problem,
-        level: int,
+        basis: FloatArray | None,
+        fixed: list[int],
         candidates: list[int],
-        active: BoolArray,
-        state: _State,
-        limit: int,
     ) -> list[int]:
-        """Up to ``limit`` of ``candidates`` (in their order) whose rows, projected on the null
-        space left by the higher levels, are independent of the level's active rows and of the
-        candidates taken before them (Gram-Schmidt against an SVD basis of the active rows)."""
-        basis = None if level == 0 else state.basis_after[level - 1]
+        """The ``candidates`` (taken in their order) whose rows, projected on the null space
+        ``basis``, are independent of the ``fixed`` rows and of the candidates taken before them
+        (Gram-Schmidt against an SVD basis of the fixed rows, relative rank tolerance)."""
         A = problem.A
         if basis is not None and basis.shape[1] == 0:
             return []
-        rows = problem.slices[level]
-        fixed = np.flatnonzero(active[rows]) + rows.start
         width = problem.n if basis is None else basis.shape[1]
         span = np.zeros((0, width))
-        if fixed.size:
+        if fixed:
             projected = A[fixed] if basis is None else A[fixed] @ basis
             _, s, Vt = full_svd(projected)
             rank = numerical_rank(s, self.rank_tolerance * float(problem.norms[fixed].max()))
@@ -299,8 +381,6 @@ class RecursiveSolver(Solver):
             size = float(np.linalg.norm(vector))
             if size > self.rank_tolerance * float(problem.norms[row]):
                 chosen.append(row)
-                if len(chosen) >= limit:
-                    break
                 span = np.vstack((span, vector / size))
         return chosen
 
@@ -331,19 +411,16 @@ class RecursiveSolver(Solver):
         n = check_levels(levels)
         level_list = list(levels)
         problem = _Problem(level_list, n)
-        active = problem.equality.copy()
-        target = np.where(problem.equality, problem.lower, 0.0)
-        state = _State([np.zeros(n)] * problem.count, [None] * problem.count)
+        activity = _Activity(problem)
+        state = _State.start(n, problem.count)
         passes, failure, stranded = 0, "", np.zeros(0, dtype=np.intp)
         try:
-            self._recurse(problem, active, target, 0, state)
+            self._recurse(problem, activity, 0, state)
             passes = 1
             if not all_finite(state.dq):
                 failure = "non-finite velocity in pass 1"
             elif problem.any_inequality:
-                passes, failure, stranded = self._activate(
-                    problem, active, target, state, passes
-                )
+                passes, failure, stranded = self._activate(problem, activity, state, passes)
         except np.linalg.LinAlgError as error:
             failure = f"SVD failed in pass {passes + 1}: {error}"
         dq = state.dq
@@ -373,128 +450,157 @@ class RecursiveSolver(Solver):
             )
         return result
 
+    def _candidates(
+        self, problem: _Problem, activity: _Activity, state: _State, skipped: BoolArray
+    ) -> tuple[int, list[int], BoolArray]:
+        """The stage and the rows to activate next (empty: none), and which rows are below
+        their sets. ``"paper"``: every independent row that the final prediction violates, each
+        in its own level. ``"tangent_cone"``: the first stage ``k`` whose solution
+        ``dq_after[k]`` leaves the set of a row of levels ``<= k``; rows of higher levels first
+        (held by level ``k``), then level ``k``'s own."""
+        tolerance = self.activation_tolerance
+        inactive = ~activity.active & ~skipped
+        if self.activation == "paper":
+            below, above, distance = self._outside(problem, state.dq, tolerance)
+            candidates = (below | above) & inactive
+            chosen: list[int] = []
+            for level in np.unique(problem.row_level[candidates]).tolist():
+                rows = problem.slices[level]
+                local = np.flatnonzero(candidates[rows]) + rows.start
+                ranked = local[np.argsort(-distance[local], kind="stable")].tolist()
+                fixed = (np.flatnonzero(activity.stage[rows] == level) + rows.start).tolist()
+                picked = self._independent(problem, state.basis_entry[level], fixed, ranked)
+                skipped[[row for row in ranked if row not in picked]] = True
+                chosen.extend(picked)
+            return (problem.level_of(chosen[0]) if chosen else -1), chosen, below
+        below, above, distance = self._outside(problem, state.dq, tolerance)
+        candidates = (below | above) & inactive
+        if not candidates.any():
+            return -1, [], below
+        rows = np.flatnonzero(candidates)
+        # stage of each row: the level after the last one whose solution keeps it in its set
+        upper_side = above[rows]
+        bound = np.where(upper_side, problem.upper[rows], problem.lower[rows])
+        stages = problem.row_level[rows].copy()
+        for level in range(problem.count - 1):
+            value = problem.A[rows] @ state.dq_after[level]
+            inside = np.where(upper_side, value <= bound, value >= bound)
+            stages = np.where(inside & (stages <= level), level + 1, stages)
+        stage = int(stages.min())
+        ranked_rows = rows[stages == stage]
+        ranked = ranked_rows[np.argsort(-distance[ranked_rows], kind="stable")].tolist()
+        higher = [row for row in ranked if problem.row_level[row] < stage]
+        own = [row for row in ranked if problem.row_level[row] == stage]
+        picked: list[int] = []
+        if higher:
+            # the highest-priority source level first, against the rows held for it and above
+            source = int(problem.row_level[higher[0]])
+            for row in higher:
+                source = min(source, int(problem.row_level[row]))
+            first = [row for row in higher if problem.row_level[row] == source]
+            fixed = [row for row in activity.held.get(stage, []) if problem.row_level[row] <= source]
+            picked = self._independent(problem, state.basis_after[stage - 1], fixed, first)
+            if not picked:
+                skipped[first] = True
+        if not picked and own:
+            level_rows = problem.slices[stage]
+            fixed = (np.flatnonzero(activity.stage[level_rows] == stage) + level_rows.start).tolist()
+            picked = self._independent(problem, state.basis_entry[stage], fixed, own)
+            if not picked:
+                skipped[own] = True
+        if not picked:
+            return self._candidates(problem, activity, state, skipped)
+        return stage, picked, below
+
     def _activate(
-        self,
-        problem: _Problem,
-        active: BoolArray,
-        target: FloatArray,
-        state: _State,
-        passes: int,
+        self, problem: _Problem, activity: _Activity, state: _State, passes: int
     ) -> tuple[int, str, np.ndarray]:
         """Run the activation rule on ``state`` in place; return the passes, a failure message
         and the set-based rows left outside their sets that their level could still move."""
-        inequality = problem.inequality
-        m_inequality = int(inequality.sum())
+        m_inequality = int(problem.inequality.sum())
         tangent = self.activation == "tangent_cone"
         if self.max_passes is not None:
             max_passes = self.max_passes
         elif tangent:
-            max_passes = 3 * m_inequality + m_inequality * (m_inequality + 1) + 2
+            max_passes = 3 * m_inequality + 1
         else:
             max_passes = m_inequality + 1
-        side = np.zeros(problem.A.shape[0], dtype=np.int8)  # +1 upper, -1 lower, 0 inactive
-        order = np.zeros(problem.A.shape[0], dtype=np.int64)  # activation counter per row
-        released = np.zeros(problem.A.shape[0], dtype=bool)
-        counter = 0
         tolerance = self.activation_tolerance
-
-        def fix(rows: list[int], below: BoolArray) -> None:
-            nonlocal counter
-            for row in rows:
-                low = bool(below[row])
-                active[row] = True
-                side[row] = -1 if low else 1
-                target[row] = problem.lower[row] if low else problem.upper[row]
-                counter += 1
-                order[row] = counter
-
+        skipped = np.zeros(problem.A.shape[0], dtype=bool)  # dependent rows, until dq changes
+        none = np.zeros(0, dtype=np.intp)
         while True:
-            below, above, distance = self._outside(problem, state.dq, tolerance)
-            candidates = (below | above) & ~active
-            chosen: list[int] = []
-            if candidates.any():
-                for level in sorted({problem.level_of(r) for r in np.flatnonzero(candidates)}):
-                    rows = problem.slices[level]
-                    local = np.flatnonzero(candidates[rows]) + rows.start
-                    ranked = local[np.argsort(-distance[local], kind="stable")].tolist()
-                    picked = self._independent(
-                        problem, level, ranked, active, state, 1 if tangent else len(ranked)
-                    )
-                    chosen.extend(picked)
-                    if tangent and chosen:
-                        break
+            stage, chosen, below = self._candidates(problem, activity, state, skipped)
             if chosen:
                 if passes >= max_passes:
-                    return passes, self._cap_message(max_passes, len(chosen)), np.zeros(0, np.intp)
-                fix(chosen, below)
-                start = problem.level_of(chosen[0])
-                self._recurse(problem, active, target, start, state)
+                    return passes, self._cap_message(max_passes, len(chosen)), none
+                activity.activate(problem, chosen, below, stage)
+                # rows held by lower stages were chosen in a null space that shrinks now: let
+                # the next scans find them again
+                source = int(problem.row_level[chosen[0]])
+                for later in sorted(activity.held):
+                    for row in list(activity.held.get(later, [])):
+                        if later > stage or problem.row_level[row] > source:
+                            activity.release(problem, row)
+                self._recurse(problem, activity, stage, state)
                 passes += 1
+                skipped[:] = False
                 if not all_finite(state.dq):
-                    return passes, f"non-finite velocity in pass {passes}", np.zeros(0, np.intp)
+                    return passes, f"non-finite velocity in pass {passes}", none
                 continue
             if not tangent:
                 break
-            # tangent-cone test: release the first activated row whose release keeps it inside
-            testable = np.flatnonzero(active & inequality & ~released)
+            # tangent-cone test of one activated row that has not been tested yet, the lowest
+            # stage first and, within it, the most recently activated
+            testable = np.flatnonzero(activity.active & problem.inequality & ~activity.tested)
             if testable.size == 0:
                 break
-            levels_of = np.array([problem.level_of(r) for r in testable.tolist()])
-            ranked = testable[np.lexsort((-order[testable], -levels_of))].tolist()
-            released_one = False
-            for row in ranked:
-                if passes >= max_passes:
-                    return passes, self._cap_message(max_passes, 0), np.zeros(0, np.intp)
-                level = problem.level_of(row)
-                trial = state.copy()
-                active[row] = False
-                self._recurse(problem, active, target, level, trial)
-                passes += 1
-                value = float(problem.A[row] @ trial.dq)
-                bound = float(target[row])
-                margin = tolerance * max(
-                    float(problem.norms[row]) * float(np.linalg.norm(trial.dq)), abs(bound)
-                )
-                inward = value <= bound + margin if side[row] > 0 else value >= bound - margin
-                if inward and all_finite(trial.dq):
-                    side[row], released[row] = 0, True
-                    target[row] = 0.0
-                    state.dq_after, state.basis_after = trial.dq_after, trial.basis_after
-                    released_one = True
-                    break
-                active[row] = True
-            if not released_one:
-                break
-        stranded, extra = self._settle(problem, active, target, state)
+            row = int(testable[np.lexsort((-activity.order[testable], -activity.stage[testable]))[0]])
+            if passes >= max_passes:
+                return passes, self._cap_message(max_passes, 0), none
+            activity.tested[row] = True
+            row_stage = int(activity.stage[row])
+            side, bound = int(activity.side[row]), float(activity.target[row])
+            trial_activity = activity.copy()
+            trial_activity.release(problem, row)
+            trial = state.copy()
+            self._recurse(problem, trial_activity, row_stage, trial)
+            passes += 1
+            dq = trial.dq
+            value = float(problem.A[row] @ dq)
+            margin = tolerance * max(float(problem.norms[row]) * float(np.linalg.norm(dq)), abs(bound))
+            inward = value <= bound + margin if side > 0 else value >= bound - margin
+            if inward and all_finite(dq):
+                activity.release(problem, row)
+                state.assign(trial)
+                skipped[:] = False
+        stranded, extra = self._settle(problem, activity, state)
         return passes + extra, "", stranded
 
     def _settle(
-        self, problem: _Problem, active: BoolArray, target: FloatArray, state: _State
+        self, problem: _Problem, activity: _Activity, state: _State
     ) -> tuple[np.ndarray, int]:
-        """Rows still outside their sets are dependent on the fixed ones: activate them too if
-        that is lexicographically better (an infeasible level's least violation), then return
-        those left outside although their level's null space could move them (and the number
-        of passes this took)."""
+        """Rows still outside their sets are dependent on the fixed ones: activate them too,
+        each in its level, if that is lexicographically better (an infeasible level's least
+        violation); then return those left outside although the higher levels leave them
+        freedom to move (and the number of passes this took)."""
         below, above, _ = self._outside(problem, state.dq, self.activation_tolerance)
-        outside = (below | above) & ~active
+        outside = (below | above) & ~activity.active
         if not outside.any():
             return np.zeros(0, dtype=np.intp), 0
-        rows = np.flatnonzero(outside)
-        trial_active = active.copy()
-        trial_target = target.copy()
-        trial_active[rows] = True
-        trial_target[rows] = np.where(below[rows], problem.lower[rows], problem.upper[rows])
+        rows = np.flatnonzero(outside).tolist()
+        trial_activity = activity.copy()
+        for row in rows:
+            trial_activity.activate(problem, [row], below, problem.level_of(row))
         trial = state.copy()
-        self._recurse(problem, trial_active, trial_target, problem.level_of(int(rows[0])), trial)
+        self._recurse(problem, trial_activity, problem.level_of(rows[0]), trial)
         if all_finite(trial.dq) and self._better(problem, trial.dq, state.dq):
-            active[:] = trial_active
-            target[:] = trial_target
-            state.dq_after, state.basis_after = trial.dq_after, trial.basis_after
+            state.assign(trial)
+            activity.stage[:] = trial_activity.stage
             return np.zeros(0, dtype=np.intp), 1
         # report only rows beyond the reporting tolerance that their level could still move
         below, above, _ = self._outside(problem, state.dq, self.tolerance)
         stranded = []
-        for row in np.flatnonzero((below | above) & ~active).tolist():
+        for row in np.flatnonzero((below | above) & ~activity.active).tolist():
             level = problem.level_of(row)
             basis = None if level == 0 else state.basis_after[level - 1]
             vector = problem.A[row] if basis is None else problem.A[row] @ basis
