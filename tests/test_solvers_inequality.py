@@ -275,7 +275,10 @@ def test_infeasible_set_level_gives_least_violation() -> None:
     task = Level.equality(np.array([[0.0, 1.0]]), [3.0], name="task")
     for kind in ("recursive", "paper", "proxsuite", "daqp", "quadprog"):
         result = (PAPER if kind == "paper" else solver(kind)).solve([sets, task])
-        assert result.success, f"{kind}: {result.message}"
+        if kind in ("recursive", "paper"):  # it cannot prove the level infeasible: it says so
+            assert result.status == "suboptimal" and "level 0" in result.message
+        else:
+            assert result.success, f"{kind}: {result.message}"
         np.testing.assert_allclose(result.dq, [0.0, 3.0], atol=1e-6, err_msg=kind)
         assert result.unmet_level == 0
         assert result.unmet_by == pytest.approx(np.sqrt(2.0), abs=1e-6)

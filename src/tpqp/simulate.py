@@ -350,7 +350,7 @@ class _MissionLoop:
             sphere_active_2=sphere_active[2],
             random_noise=out.random_noise,
             solver_time=out.result.solve_time,
-            solver_ok=out.result.success,
+            solver_ok=out.result.status != "failed",  # "suboptimal" still gives a dq
         )
         if self.other is not None:
             shadow = self.other.solve(out.compiled.nonempty()).dq

@@ -586,7 +586,7 @@ class RecursiveSolver(Solver):
         below, above, _ = self._outside(problem, state.dq, self.activation_tolerance)
         outside = (below | above) & ~activity.active
         if not outside.any():
-            return np.zeros(0, dtype=np.intp), 0
+            return self._stranded(problem, state, np.zeros_like(outside)), 0
         rows = np.flatnonzero(outside).tolist()
         trial_activity = activity.copy()
         for row in rows:
@@ -596,17 +596,23 @@ class RecursiveSolver(Solver):
         if all_finite(trial.dq) and self._better(problem, trial.dq, state.dq):
             state.assign(trial)
             activity.stage[:] = trial_activity.stage
-            return np.zeros(0, dtype=np.intp), 1
-        # report only rows beyond the reporting tolerance that their level could still move
+        # the recursion cannot tell an infeasible level from a missed consistent choice: any
+        # row still outside with freedom to move is reported
+        return self._stranded(problem, state, np.zeros_like(activity.active)), 1
+
+    def _stranded(self, problem: _Problem, state: _State, exempt: BoolArray) -> np.ndarray:
+        """Set-based rows (not ``exempt``) outside their sets beyond the reporting tolerance
+        although the levels above leave them freedom to move. An active row that is still
+        outside is one the recursion could not fix consistently (its block lost rank)."""
         below, above, _ = self._outside(problem, state.dq, self.tolerance)
         stranded = []
-        for row in np.flatnonzero((below | above) & ~activity.active).tolist():
+        for row in np.flatnonzero((below | above) & ~exempt).tolist():
             level = problem.level_of(row)
             basis = None if level == 0 else state.basis_after[level - 1]
             vector = problem.A[row] if basis is None else problem.A[row] @ basis
             if float(np.linalg.norm(vector)) > self.rank_tolerance * float(problem.norms[row]):
                 stranded.append(row)
-        return np.array(stranded, dtype=np.intp), 1
+        return np.array(stranded, dtype=np.intp)
 
     @staticmethod
     def _cap_message(max_passes: int, violated: int) -> str:
