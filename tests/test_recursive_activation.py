@@ -23,7 +23,10 @@ HQP = HQPSolver()
 
 
 def solve_all(levels: list[Level]) -> dict[str, np.ndarray]:
-    return {name: s.solve(levels).dq for name, s in (("tangent", TANGENT), ("paper", PAPER), ("hqp", HQP))}
+    return {
+        name: s.solve(levels).dq
+        for name, s in (("tangent", TANGENT), ("paper", PAPER), ("hqp", HQP))
+    }
 
 
 def test_corner_both_walls_bind() -> None:
@@ -126,9 +129,8 @@ def rank_deficient_set_level(rng: np.random.Generator, kind: str) -> Level:
 def test_rank_deficient_feasible_first_level_is_met_or_flagged(kind: str) -> None:
     """Over 60 random rank-deficient feasible first levels above a 6-D task and a posture: the
     default recursion never reports ``optimal`` while the first level is unmet, and meets it
-    (to 1e-6) in 53 of 60 one-sided and 22 of 60 two-sided (box) cases: its greedy active set
-    misses many feasible box vertices of rank-deficient rows (docs/solvers.md); the floor below
-    guards against regressions."""
+    (to 1e-6) in 58 of 60 two-sided (box) and 60 of 60 one-sided cases, as measured (before the
+    consistent activation: 0 and 30, every miss reported ``optimal``)."""
     rng = np.random.default_rng(11 if kind == "box" else 12)
     met = 0
     for _ in range(60):
@@ -141,7 +143,7 @@ def test_rank_deficient_feasible_first_level_is_met_or_flagged(kind: str) -> Non
             met += 1
         else:
             assert result.status == "suboptimal", result.message
-    assert met >= (20 if kind == "box" else 50)
+    assert met >= (56 if kind == "box" else 58)
 
 
 def test_equality_stacks_are_the_same_under_both_rules() -> None:

@@ -63,7 +63,9 @@ def row_norms(matrix: FloatArray) -> FloatArray:
         return np.zeros(matrix.shape[0])
     largest = np.abs(matrix).max(axis=1)
     with np.errstate(invalid="ignore", divide="ignore"):
-        unit = np.divide(matrix, largest[:, None], out=np.zeros_like(matrix), where=largest[:, None] > 0)
+        unit = np.divide(
+            matrix, largest[:, None], out=np.zeros_like(matrix), where=largest[:, None] > 0
+        )
     return largest * np.sqrt(np.einsum("ij,ij->i", unit, unit))
 
 

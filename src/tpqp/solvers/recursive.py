@@ -13,29 +13,34 @@ inactive; a row whose predicted value :math:`a_r \\dot q` leaves its set is *act
 becomes an equality at the bound it violates and the recursion is recomputed from its level.
 Two activation rules choose which rows are active (``activation``):
 
-``"tangent_cone"`` (default; Moe et al. 2016, the set-based task-priority framework)
+``"tangent_cone"`` (default; Moe, Antonelli, Teel, Pettersen, Schrimpf 2016)
     A row is activated only while the solution without it leaves its set, and an activated row
     is released as soon as the solution with it released keeps it inside its set or moves it
-    inward (the tangent-cone test). Each pass activates one row: the most violated one (in
-    distance :math:`(a_r \\dot q - b_r) / \\|a_r\\|`) of the highest-priority level that has a
-    violated row and is independent of the rows already fixed. When no row is violated, the
-    activated rows are tested for release from the lowest-priority level up, the most recently
-    activated first; the first one that passes is released and activation resumes. A row is
-    released at most once per solve, so the number of passes is bounded (no search over the
-    :math:`2^k` activation modes).
+    inward (the tangent-cone test). A violated row of level ``j`` gets a *stage* ``k >= j``: the
+    level after the last one whose partial solution :math:`\\dot q_{k-1}` still keeps it in its
+    set. It is held from level ``k`` on (in a block solved just before level ``k``'s own rows,
+    one step per source level, in priority order), so the levels between ``j`` and ``k`` keep
+    the freedom they did not use to push it out. Each pass activates the rows of the
+    highest-priority stage, ranked by distance outside their sets
+    :math:`(a_r \\dot q - b_r) / \\|a_r\\|`; activating rows drops the rows held further down,
+    which the next passes find again. When no row is violated, one activated row is tested for
+    release, the lowest stage first and within it the most recently activated; every row is
+    tested at most once per solve.
 ``"paper"``
-    The rule of Simoni et al.: every pass activates every violated row at once and rows stay
-    active for the rest of the solve, so the loop ends after at most ``m_inequality + 1``
-    passes. An activated row also forbids moving away from its border.
+    The rule of Simoni et al.: every pass activates every row that the final prediction
+    violates, in its own level, and rows stay active. An activated row also forbids moving away
+    from its border.
 
 Both rules activate a consistent set of rows: a candidate whose row lies (within the rank
-tolerance) in the span of the rows already fixed above and on its level is not activated, as
-its value is decided by them; rows with parallel borders that conflict only at their borders
-therefore cannot produce an inconsistent equality system. If such dependent rows are still
-violated once nothing else changes, they are activated together with the others as a last pass
-(least-squares compromise, the least violation of an infeasible level) when that is
-lexicographically better; otherwise the result has status ``"suboptimal"``, which says that a
-set-based row was left outside its set although its level had freedom to move along it.
+tolerance) in the span of the rows already fixed in its block, projected on the null space of
+the rows before it, is not activated: its value is decided by them. When such a dependent row
+is still violated, it is exchanged for one of the rows it depends on if that gives a
+lexicographically smaller residual vector (at most ``m_inequality`` exchanges per solve);
+rows still outside after that are activated in their level when that is lexicographically
+better (the least violation of an infeasible level). No search over the :math:`2^k` modes is
+made. A set-based row left outside its set beyond ``tolerance`` although the levels above
+leave it freedom to move gives status ``"suboptimal"``: the recursion could not find a
+consistent active set there (or the level is infeasible, which it cannot prove).
 
 The projectors are kept as orthonormal null-space bases (see :mod:`tpqp.solvers.linalg`); the
 rank cut-off of each level is relative to the largest norm among its rows, so scaling rows does
@@ -45,7 +50,6 @@ damped least squares :math:`\\bar J^T(\\bar J \\bar J^T + \\lambda^2 I)^{-1}`.
 
 from __future__ import annotations
 
-import bisect
 import dataclasses
 import time
 from collections.abc import Sequence
@@ -138,7 +142,13 @@ class _Problem:
         self.n = n
         self.stacked = stack_levels(levels, n)
         A, lower, upper, equality, bounds = self.stacked
-        self.A, self.lower, self.upper, self.equality, self.bounds = A, lower, upper, equality, bounds
+        self.A, self.lower, self.upper, self.equality, self.bounds = (
+            A,
+            lower,
+            upper,
+            equality,
+            bounds,
+        )
         self.count = len(levels)
         self.slices = [slice(bounds[i], bounds[i + 1]) for i in range(self.count)]
         self.inequality = ~equality
@@ -221,10 +231,10 @@ class RecursiveSolver(Solver):
             ``rank_tolerance`` :math:`\\rho` are treated as exhausted (zero step, kept in the
             null space). The same cut-off decides whether a set-based row is independent of
             the rows fixed above it when it is activated.
-        max_passes: Cap on recursion passes; None means the bound that the activation rule
-            guarantees (``m_inequality + 1`` for ``"paper"``; for ``"tangent_cone"`` every row
-            is activated at most twice and released at most once, each release round testing
-            at most every active row). Hitting a smaller cap gives status ``"failed"``.
+        max_passes: Cap on recursion passes; None means ``5 m_inequality + 1`` for
+            ``"tangent_cone"`` and ``3 m_inequality + 1`` for ``"paper"`` (activations, one
+            release test per row and the exchanges). Hitting the cap gives status
+            ``"failed"``.
         activation_tolerance: A set-based row is activated when its predicted value leaves its
             set by more than this times :math:`\\max(\\|a_r\\| \\|\\dot q\\|, |b_r|)` (relative,
             so that scaling a row does not change the result); the release test uses the same
@@ -256,8 +266,7 @@ class RecursiveSolver(Solver):
         self.max_passes = None if max_passes is None else int(max_passes)
         if activation not in ACTIVATIONS:
             raise SolverSettingsError(
-                f"activation must be one of {', '.join(map(repr, ACTIVATIONS))}, "
-                f"got {activation!r}"
+                f"activation must be one of {', '.join(map(repr, ACTIVATIONS))}, got {activation!r}"
             )
         self.activation = activation
 
@@ -469,23 +478,16 @@ class RecursiveSolver(Solver):
                 local = np.flatnonzero(candidates[rows]) + rows.start
                 ranked = local[np.argsort(-distance[local], kind="stable")].tolist()
                 fixed = (np.flatnonzero(activity.stage[rows] == level) + rows.start).tolist()
-                picked = self._independent(problem, state.basis_entry[level], fixed, ranked)
-                skipped[[row for row in ranked if row not in picked]] = True
-                chosen.extend(picked)
+                taken = self._independent(problem, state.basis_entry[level], fixed, ranked)
+                skipped[[row for row in ranked if row not in taken]] = True
+                chosen.extend(taken)
             return (problem.level_of(chosen[0]) if chosen else -1), chosen, below
         below, above, distance = self._outside(problem, state.dq, tolerance)
         candidates = (below | above) & inactive
         if not candidates.any():
             return -1, [], below
         rows = np.flatnonzero(candidates)
-        # stage of each row: the level after the last one whose solution keeps it in its set
-        upper_side = above[rows]
-        bound = np.where(upper_side, problem.upper[rows], problem.lower[rows])
-        stages = problem.row_level[rows].copy()
-        for level in range(problem.count - 1):
-            value = problem.A[rows] @ state.dq_after[level]
-            inside = np.where(upper_side, value <= bound, value >= bound)
-            stages = np.where(inside & (stages <= level), level + 1, stages)
+        stages = self._stages(problem, state, rows, above[rows])
         stage = int(stages.min())
         ranked_rows = rows[stages == stage]
         ranked = ranked_rows[np.argsort(-distance[ranked_rows], kind="stable")].tolist()
@@ -498,19 +500,82 @@ class RecursiveSolver(Solver):
             for row in higher:
                 source = min(source, int(problem.row_level[row]))
             first = [row for row in higher if problem.row_level[row] == source]
-            fixed = [row for row in activity.held.get(stage, []) if problem.row_level[row] <= source]
+            fixed = [
+                row for row in activity.held.get(stage, []) if problem.row_level[row] <= source
+            ]
             picked = self._independent(problem, state.basis_after[stage - 1], fixed, first)
             if not picked:
                 skipped[first] = True
         if not picked and own:
             level_rows = problem.slices[stage]
-            fixed = (np.flatnonzero(activity.stage[level_rows] == stage) + level_rows.start).tolist()
+            fixed = (
+                np.flatnonzero(activity.stage[level_rows] == stage) + level_rows.start
+            ).tolist()
             picked = self._independent(problem, state.basis_entry[stage], fixed, own)
             if not picked:
                 skipped[own] = True
         if not picked:
             return self._candidates(problem, activity, state, skipped)
         return stage, picked, below
+
+    def _stages(
+        self, problem: _Problem, state: _State, rows: np.ndarray, upper_side: BoolArray
+    ) -> np.ndarray:
+        """Stage of each violated row: the level after the last one whose partial solution
+        keeps it in its set, at least its own level (``"paper"``: its own level)."""
+        stages = problem.row_level[rows].copy()
+        if self.activation == "paper":
+            return stages
+        bound = np.where(upper_side, problem.upper[rows], problem.lower[rows])
+        for level in range(problem.count - 1):
+            value = problem.A[rows] @ state.dq_after[level]
+            inside = np.where(upper_side, value <= bound, value >= bound)
+            stages = np.where(inside & (stages <= level), level + 1, stages)
+        return stages
+
+    def _exchange(self, problem: _Problem, activity: _Activity, state: _State) -> tuple[bool, int]:
+        """One exchange for the most violated row left outside because it depends on the rows
+        of the block it would join: activate it instead of one of the set-based rows it depends
+        on (the largest coefficient first), and keep the first exchange that gives a
+        lexicographically smaller residual vector. Returns (exchanged, passes)."""
+        below, above, distance = self._outside(problem, state.dq, self.activation_tolerance)
+        outside = np.flatnonzero((below | above) & ~activity.active)
+        if outside.size == 0:
+            return False, 0
+        row = int(outside[np.argmax(distance[outside])])
+        level = problem.level_of(row)
+        stage = int(self._stages(problem, state, np.array([row]), above[[row]])[0])
+        if level < stage:
+            block = [r for r in activity.held.get(stage, []) if problem.row_level[r] <= level]
+            basis = state.basis_after[stage - 1]
+        else:
+            rows = problem.slices[stage]
+            block = (np.flatnonzero(activity.stage[rows] == stage) + rows.start).tolist()
+            basis = state.basis_entry[stage]
+        if not block or (basis is not None and basis.shape[1] == 0):
+            return False, 0
+        A = problem.A
+        M = A[block] if basis is None else A[block] @ basis
+        vector = A[row] if basis is None else A[row] @ basis
+        coefficients = np.linalg.lstsq(M.T, vector, rcond=None)[0]
+        size = np.abs(coefficients) * problem.norms[block]
+        order = np.argsort(-size, kind="stable").tolist()
+        passes = 0
+        for index in order:
+            drop = block[index]
+            if problem.equality[drop] or size[index] <= self.rank_tolerance * problem.norms[row]:
+                continue
+            trial_activity = activity.copy()
+            trial_activity.release(problem, drop)
+            trial_activity.activate(problem, [row], below, stage)
+            trial = state.copy()
+            self._recurse(problem, trial_activity, min(stage, int(activity.stage[drop])), trial)
+            passes += 1
+            if all_finite(trial.dq) and self._better(problem, trial.dq, state.dq):
+                activity.__dict__.update(trial_activity.__dict__)
+                state.assign(trial)
+                return True, passes
+        return False, passes
 
     def _activate(
         self, problem: _Problem, activity: _Activity, state: _State, passes: int
@@ -522,11 +587,12 @@ class RecursiveSolver(Solver):
         if self.max_passes is not None:
             max_passes = self.max_passes
         elif tangent:
-            max_passes = 3 * m_inequality + 1
+            max_passes = 5 * m_inequality + 1
         else:
-            max_passes = m_inequality + 1
+            max_passes = 3 * m_inequality + 1
         tolerance = self.activation_tolerance
         skipped = np.zeros(problem.A.shape[0], dtype=bool)  # dependent rows, until dq changes
+        exchanges = m_inequality  # budget of exchanges of dependent rows
         none = np.zeros(0, dtype=np.intp)
         while True:
             stage, chosen, below = self._candidates(problem, activity, state, skipped)
@@ -548,13 +614,27 @@ class RecursiveSolver(Solver):
                     return passes, f"non-finite velocity in pass {passes}", none
                 continue
             if not tangent:
+                exchanged, used = self._exchange(problem, activity, state) if exchanges else (0, 0)
+                passes += used
+                if exchanged:
+                    exchanges -= 1
+                    skipped[:] = False
+                    continue
                 break
             # tangent-cone test of one activated row that has not been tested yet, the lowest
             # stage first and, within it, the most recently activated
             testable = np.flatnonzero(activity.active & problem.inequality & ~activity.tested)
             if testable.size == 0:
+                exchanged, used = self._exchange(problem, activity, state) if exchanges else (0, 0)
+                passes += used
+                if exchanged:
+                    exchanges -= 1
+                    skipped[:] = False
+                    continue
                 break
-            row = int(testable[np.lexsort((-activity.order[testable], -activity.stage[testable]))[0]])
+            row = int(
+                testable[np.lexsort((-activity.order[testable], -activity.stage[testable]))[0]]
+            )
             if passes >= max_passes:
                 return passes, self._cap_message(max_passes, 0), none
             activity.tested[row] = True
@@ -567,7 +647,9 @@ class RecursiveSolver(Solver):
             passes += 1
             dq = trial.dq
             value = float(problem.A[row] @ dq)
-            margin = tolerance * max(float(problem.norms[row]) * float(np.linalg.norm(dq)), abs(bound))
+            margin = tolerance * max(
+                float(problem.norms[row]) * float(np.linalg.norm(dq)), abs(bound)
+            )
             inward = value <= bound + margin if side > 0 else value >= bound - margin
             if inward and all_finite(dq):
                 activity.release(problem, row)
