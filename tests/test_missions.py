@@ -200,14 +200,19 @@ def test_cli_reports_bad_input_clearly(tmp_path: Path) -> None:
 
 
 def test_bop_corner_shows_where_the_solvers_differ() -> None:
-    """A leg aimed at a convex corner of the frame: the HQP's native inequalities slide around
-    it; the recursion's activated rows hold the robot against the corner cells. Both stay safe.
-    """
+    """A leg aimed at a convex corner of the frame: the HQP's native inequalities and the
+    default (tangent-cone) recursion slide around it; the paper's activation holds the robot
+    against the corner cells. All stay safe."""
+    from tpqp.solvers import RecursiveSolver
+
     hqp = simulate("bop_corner", solver="hqp", seed=0).summary
     recursive = simulate("bop_corner", solver="recursive", seed=0).summary
+    paper = simulate("bop_corner", solver=RecursiveSolver(activation="paper"), seed=0).summary
     assert hqp["all_reached"] and hqp["collisions"] == 0
-    assert recursive["collisions"] == 0 and recursive["nan_steps"] == 0
-    assert recursive["waypoints_reached"] <= hqp["waypoints_reached"]
+    assert recursive["all_reached"] and recursive["collisions"] == 0
+    assert recursive["nan_steps"] == 0 and recursive["solver_failures"] == 0
+    assert paper["collisions"] == 0 and paper["nan_steps"] == 0
+    assert paper["waypoints_reached"] < hqp["waypoints_reached"]
 
 
 def test_bop_with_exact_cell_boxes() -> None:
