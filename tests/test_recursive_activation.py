@@ -161,3 +161,11 @@ def test_unknown_activation_is_refused() -> None:
         RecursiveSolver(activation="icat")
     assert RecursiveSolver().activation == "tangent_cone"
     assert PAPER.name == "recursive[paper]" and TANGENT.name == "recursive"
+
+
+def test_make_solver_passes_the_activation() -> None:
+    from tpqp.solvers import make_solver
+
+    paper = make_solver("recursive", activation="paper")
+    assert isinstance(paper, RecursiveSolver) and paper.activation == "paper"
+    assert make_solver("recursive").activation == "tangent_cone"

@@ -2,7 +2,9 @@
 
 Two solvers share one interface (:class:`Solver`, :class:`SolveResult`):
 
-- :class:`RecursiveSolver`: the set-based Siciliano-Slotine recursion of the paper (eq. 5);
+- :class:`RecursiveSolver`: the set-based Siciliano-Slotine recursion of the paper (eq. 5),
+  with the tangent-cone activation of Moe et al. 2016 (default) or the paper's
+  (``activation="paper"``);
 - :class:`HQPSolver`: a lexicographic cascade of QPs (proxsuite or any qpsolvers backend).
 
 See ``docs/solvers.md`` for the theory and where the two differ.
@@ -38,7 +40,7 @@ def make_solver(name: str, **settings: Any) -> Solver:
     Args:
         name: ``"recursive"`` or ``"hqp"`` (case-insensitive).
         **settings: Keyword arguments of the solver class (e.g. ``damping=0.05``,
-            ``backend="daqp"`` for ``"hqp"``).
+            ``activation="paper"`` for ``"recursive"``, ``backend="daqp"`` for ``"hqp"``).
 
     Raises:
         UnknownBackendError: ``name`` is not a known solver (the message lists the valid ones),
