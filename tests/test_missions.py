@@ -201,8 +201,9 @@ def test_cli_reports_bad_input_clearly(tmp_path: Path) -> None:
 
 def test_bop_corner_shows_where_the_solvers_differ() -> None:
     """A leg aimed at a convex corner of the frame: the HQP's native inequalities and the
-    default (tangent-cone) recursion slide around it; the paper's activation holds the robot
-    against the corner cells. All stay safe."""
+    default (tangent-cone) recursion slide around it. The paper's activation, with the
+    consistent activation of dependent rows, gets there too (after the random-noise task has
+    freed it from the corner cells); all stay safe."""
     from tpqp.solvers import RecursiveSolver
 
     hqp = simulate("bop_corner", solver="hqp", seed=0).summary
@@ -212,7 +213,7 @@ def test_bop_corner_shows_where_the_solvers_differ() -> None:
     assert recursive["all_reached"] and recursive["collisions"] == 0
     assert recursive["nan_steps"] == 0 and recursive["solver_failures"] == 0
     assert paper["collisions"] == 0 and paper["nan_steps"] == 0
-    assert paper["waypoints_reached"] < hqp["waypoints_reached"]
+    assert paper["random_noise_steps"] > recursive["random_noise_steps"]
 
 
 def test_bop_with_exact_cell_boxes() -> None:

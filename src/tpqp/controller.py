@@ -101,8 +101,8 @@ class ControllerSettings:
             (docs/solvers.md); scaling is what the vehicle's own controller does with its
             thruster setpoints. The tangent-cone activation releases the box rows that the
             lower levels do not need at their bound, like the HQP; and uniform scaling slows
-            every dof when one saturates, which on ``bop_corner`` holds both solvers at the
-            corner post (7/11 waypoints) where box rows let them round it (11/11).
+            every dof when one saturates, which on ``bop_corner`` holds the HQP at the corner
+            post (7/11 waypoints) where box rows let it round it (11/11).
     """
 
     pose_gain: float = 1.0
