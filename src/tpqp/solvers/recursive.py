@@ -35,7 +35,7 @@ Both rules activate a consistent set of rows: a candidate whose row lies (within
 tolerance) in the span of the rows already fixed in its block, projected on the null space of
 the rows before it, is not activated: its value is decided by them. When such a dependent row
 is still violated, it is exchanged for one of the rows it depends on if that gives a
-lexicographically smaller residual vector (at most ``m_inequality`` exchanges per solve);
+lexicographically smaller residual vector (at most ``MAX_EXCHANGES`` per solve);
 rows still outside after that are activated in their level when that is lexicographically
 better (the least violation of an infeasible level). No search over the :math:`2^k` modes is
 made. A set-based row left outside its set beyond ``tolerance`` although the levels above
@@ -72,6 +72,9 @@ from tpqp.solvers.linalg import full_svd, numerical_rank, prioritized_step, row_
 __all__ = ["ACTIVATIONS", "RecursiveSolver", "SolverSettingsError"]
 
 ACTIVATIONS: tuple[str, ...] = ("tangent_cone", "paper")
+# exchanges of a dependent violated row per solve, and rows tried per exchange (bounded time)
+MAX_EXCHANGES = 3
+MAX_EXCHANGE_TRIALS = 3
 
 
 class SolverSettingsError(SolverError, ValueError):
@@ -561,7 +564,7 @@ class RecursiveSolver(Solver):
         size = np.abs(coefficients) * problem.norms[block]
         order = np.argsort(-size, kind="stable").tolist()
         passes = 0
-        for index in order:
+        for index in order[:MAX_EXCHANGE_TRIALS]:
             drop = block[index]
             if problem.equality[drop] or size[index] <= self.rank_tolerance * problem.norms[row]:
                 continue
@@ -592,7 +595,7 @@ class RecursiveSolver(Solver):
             max_passes = 3 * m_inequality + 1
         tolerance = self.activation_tolerance
         skipped = np.zeros(problem.A.shape[0], dtype=bool)  # dependent rows, until dq changes
-        exchanges = m_inequality  # budget of exchanges of dependent rows
+        exchanges = min(m_inequality, MAX_EXCHANGES)  # budget of exchanges of dependent rows
         none = np.zeros(0, dtype=np.intp)
         while True:
             stage, chosen, below = self._candidates(problem, activity, state, skipped)
