@@ -169,3 +169,14 @@ def test_make_solver_passes_the_activation() -> None:
     paper = make_solver("recursive", activation="paper")
     assert isinstance(paper, RecursiveSolver) and paper.activation == "paper"
     assert make_solver("recursive").activation == "tangent_cone"
+
+
+def test_velocity_limits_auto_scales_only_for_the_paper_rule() -> None:
+    """The tangent-cone rule releases box rows it does not need, like the HQP, so it gets the
+    velocity box as rows; the paper's rule, which keeps them, gets uniform scaling."""
+    from tpqp.controller import _velocity_mode
+
+    assert _velocity_mode("auto", TANGENT) == "level"
+    assert _velocity_mode("auto", HQP) == "level"
+    assert _velocity_mode("auto", PAPER) == "scale"
+    assert _velocity_mode("scale", TANGENT) == "scale"
