@@ -26,7 +26,14 @@ STATUS_OPTIMAL = "optimal"
 STATUS_FAILED = "failed"
 STATUS_BUDGET_EXHAUSTED = "budget_exhausted"
 STATUS_INEXACT = "inexact"
-STATUSES = (STATUS_OPTIMAL, STATUS_FAILED, STATUS_BUDGET_EXHAUSTED, STATUS_INEXACT)
+STATUS_SUBOPTIMAL = "suboptimal"
+STATUSES = (
+    STATUS_OPTIMAL,
+    STATUS_FAILED,
+    STATUS_BUDGET_EXHAUSTED,
+    STATUS_INEXACT,
+    STATUS_SUBOPTIMAL,
+)
 
 
 @dataclass(frozen=True, eq=False)
@@ -59,12 +66,15 @@ class SolveResult:
         levels: One :class:`LevelReport` per level, in priority order.
         status: ``"optimal"``; ``"failed"`` (nothing could be computed for some stage: every
             QP backend and fallback broke down, or a per-QP iteration cap was hit; ``dq`` is the
-            solution of the levels above it); or ``"budget_exhausted"`` (the solver's iteration
+            solution of the levels above it); ``"budget_exhausted"`` (the solver's iteration
             budget per solve ran out; ``dq`` is the best point found, optimal for the levels
-            solved before); or ``"inexact"`` (every backend broke down on some stage, which was
+            solved before); ``"inexact"`` (every backend broke down on some stage, which was
             then left where the levels above put ``dq``, and the cascade went on; ``message``
-            names the stage). A level that conflicts with a higher one is a normal outcome: the
-            status stays ``"optimal"`` and ``unmet_level`` tells which level gave way.
+            names the stage); or ``"suboptimal"`` (a solution whose unmet level the solver
+            cannot blame on the higher ones, e.g. a set-based row left outside its set although
+            its level could still move along it; ``message`` says which). A level that
+            conflicts with a higher one is a normal outcome: the status stays ``"optimal"`` and
+            ``unmet_level`` tells which level gave way.
         unmet_level: Index of the first level whose residual exceeds the tolerance, or None.
         unmet_by: Residual of that level (0.0 when every level is met).
         iterations: QP iterations summed over the cascade (HQP) or recursion passes (recursive).

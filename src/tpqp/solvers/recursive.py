@@ -9,19 +9,48 @@ For levels :math:`i = 1..N` with active rows :math:`J_i` and targets :math:`\\do
 
 with :math:`\\dot q_0 = 0`, :math:`P_0 = I` and :math:`J_{A,i}` the stack of every active row of
 levels :math:`1..i`. Equality rows are always active. Set-based rows (inequalities) start
-inactive; after each pass the predicted :math:`A \\dot q` is checked and every inactive row that
-would leave its set is activated as an equality at the bound it violates, and the recursion is
-recomputed from the first level that gained a row. Rows stay active within a solve, so the loop
-ends after at most ``m_inequality + 1`` passes.
+inactive; a row whose predicted value :math:`a_r \\dot q` leaves its set is *activated*: it
+becomes an equality at the bound it violates and the recursion is recomputed from its level.
+Two activation rules choose which rows are active (``activation``):
 
-The projectors are kept as orthonormal null-space bases (see :mod:`tpqp.solvers.linalg`), exact
-with an absolute rank tolerance; ``damping > 0`` replaces the pseudo-inverse of the projected
-Jacobian by damped least squares :math:`\\bar J^T(\\bar J \\bar J^T + \\lambda^2 I)^{-1}`.
+``"tangent_cone"`` (default; Moe, Antonelli, Teel, Pettersen, Schrimpf 2016)
+    A row is activated only while the solution without it leaves its set, and an activated row
+    is released as soon as the solution with it released keeps it inside its set or moves it
+    inward (the tangent-cone test). A violated row of level ``j`` gets a *stage* ``k >= j``: the
+    level after the last one whose partial solution :math:`\\dot q_{k-1}` still keeps it in its
+    set. It is held from level ``k`` on (in a block solved just before level ``k``'s own rows,
+    one step per source level, in priority order), so the levels between ``j`` and ``k`` keep
+    the freedom they did not use to push it out. Each pass activates the rows of the
+    highest-priority stage, ranked by distance outside their sets
+    :math:`(a_r \\dot q - b_r) / \\|a_r\\|`; activating rows drops the rows held further down,
+    which the next passes find again. When no row is violated, one activated row is tested for
+    release, the lowest stage first and within it the most recently activated; every row is
+    tested at most once per solve.
+``"paper"``
+    The rule of Simoni et al.: every pass activates every row that the final prediction
+    violates, in its own level, and rows stay active. An activated row also forbids moving away
+    from its border.
+
+Both rules activate a consistent set of rows: a candidate whose row lies (within the rank
+tolerance) in the span of the rows already fixed in its block, projected on the null space of
+the rows before it, is not activated: its value is decided by them. When such a dependent row
+is still violated, it is exchanged for one of the rows it depends on if that gives a
+lexicographically smaller residual vector (at most ``MAX_EXCHANGES`` per solve);
+rows still outside after that are activated in their level when that is lexicographically
+better (the least violation of an infeasible level). No search over the :math:`2^k` modes is
+made. A set-based row left outside its set beyond ``tolerance`` although the levels above
+leave it freedom to move gives status ``"suboptimal"``: the recursion could not find a
+consistent active set there (or the level is infeasible, which it cannot prove).
+
+The projectors are kept as orthonormal null-space bases (see :mod:`tpqp.solvers.linalg`); the
+rank cut-off of each level is relative to the largest norm among its rows, so scaling rows does
+not change the result. ``damping > 0`` replaces the pseudo-inverse of the projected Jacobian by
+damped least squares :math:`\\bar J^T(\\bar J \\bar J^T + \\lambda^2 I)^{-1}`.
 """
 
 from __future__ import annotations
 
-import bisect
+import dataclasses
 import numbers
 import time
 from collections.abc import Sequence
@@ -30,11 +59,23 @@ import numpy as np
 
 from tpqp.errors import SolverError
 from tpqp.finite import all_finite
-from tpqp.levels import FloatArray, Level, check_levels
-from tpqp.solvers.base import Solver, SolveResult, build_result, per_level, stack_levels
-from tpqp.solvers.linalg import full_svd, numerical_rank, prioritized_step
+from tpqp.levels import BoolArray, FloatArray, Level, check_levels
+from tpqp.solvers.base import (
+    STATUS_SUBOPTIMAL,
+    Solver,
+    SolveResult,
+    build_result,
+    per_level,
+    stack_levels,
+)
+from tpqp.solvers.linalg import full_svd, numerical_rank, prioritized_step, row_norms
 
-__all__ = ["RecursiveSolver", "SolverSettingsError"]
+__all__ = ["ACTIVATIONS", "RecursiveSolver", "SolverSettingsError"]
+
+ACTIVATIONS: tuple[str, ...] = ("tangent_cone", "paper")
+# exchanges of a dependent violated row per solve, and rows tried per exchange (bounded time)
+MAX_EXCHANGES = 3
+MAX_EXCHANGE_TRIALS = 3
 
 
 class SolverSettingsError(SolverError, ValueError):
@@ -71,22 +112,146 @@ def _identity_step(
     return coordinates, Vt[rank:].T
 
 
+@dataclasses.dataclass
+class _State:
+    """The recursion for one choice of active rows: ``dq`` and the null-space basis after each
+    level, and before each level's own rows (after the rows it holds for higher levels)."""
+
+    dq_after: list[FloatArray]
+    basis_after: list[FloatArray | None]  # None stands for the identity (nothing active yet)
+    dq_entry: list[FloatArray]
+    basis_entry: list[FloatArray | None]
+
+    @classmethod
+    def start(cls, n: int, count: int) -> _State:
+        zero = np.zeros(n)
+        return cls([zero] * count, [None] * count, [zero] * count, [None] * count)
+
+    @property
+    def dq(self) -> FloatArray:
+        return self.dq_after[-1]
+
+    def copy(self) -> _State:
+        return _State(
+            list(self.dq_after), list(self.basis_after), list(self.dq_entry), list(self.basis_entry)
+        )
+
+    def assign(self, other: _State) -> None:
+        self.dq_after, self.basis_after = other.dq_after, other.basis_after
+        self.dq_entry, self.basis_entry = other.dq_entry, other.basis_entry
+
+
+class _Problem:
+    """The stacked rows of one solve and the quantities every pass reuses."""
+
+    def __init__(self, levels: list[Level], n: int) -> None:
+        self.n = n
+        self.stacked = stack_levels(levels, n)
+        A, lower, upper, equality, bounds = self.stacked
+        self.A, self.lower, self.upper, self.equality, self.bounds = (
+            A,
+            lower,
+            upper,
+            equality,
+            bounds,
+        )
+        self.count = len(levels)
+        self.slices = [slice(bounds[i], bounds[i + 1]) for i in range(self.count)]
+        self.inequality = ~equality
+        self.any_inequality = bool(self.inequality.any())
+        # levels of equality rows only are always fully active: no per-pass row selection
+        if self.any_inequality:
+            self.mixed = [bool(flag) for flag in per_level(np.logical_or, self.inequality, bounds)]
+        else:
+            self.mixed = [False] * self.count
+        self.norms = row_norms(A)
+        self.level_scale = [float(self.norms[s].max(initial=0.0)) for s in self.slices]
+        self.row_level = np.repeat(np.arange(self.count), np.diff(bounds))
+        if self.any_inequality:
+            self.lower_size = np.where(np.isfinite(lower), np.abs(lower), 0.0)
+            self.upper_size = np.where(np.isfinite(upper), np.abs(upper), 0.0)
+
+    def level_of(self, row: int) -> int:
+        return int(self.row_level[row])
+
+
+class _Activity:
+    """Which set-based rows are active, where they are held and at which bound.
+
+    A row of level ``j`` activated at stage ``k >= j`` (``stage[r] = k``) is an equality at its
+    bound from stage ``k`` on: among level ``k``'s own rows when ``k == j``, else in the block
+    that level ``k`` holds for the higher levels, solved just before its own rows.
+    Equality rows have ``stage`` = their level; inactive rows -1.
+    """
+
+    def __init__(self, problem: _Problem) -> None:
+        m = problem.A.shape[0]
+        self.stage = np.where(problem.equality, problem.row_level, -1)
+        self.target = np.where(problem.equality, problem.lower, 0.0)
+        self.side = np.zeros(m, dtype=np.int8)  # +1 upper, -1 lower, 0 inactive
+        self.order = np.zeros(m, dtype=np.int64)  # activation counter per row
+        self.tested = np.zeros(m, dtype=bool)  # one release test per row and solve
+        self.held: dict[int, list[int]] = {}
+        self.counter = 0
+
+    def activate(self, problem: _Problem, rows: list[int], below: BoolArray, stage: int) -> None:
+        for row in rows:
+            low = bool(below[row])
+            self.stage[row] = stage
+            self.side[row] = -1 if low else 1
+            self.target[row] = problem.lower[row] if low else problem.upper[row]
+            self.counter += 1
+            self.order[row] = self.counter
+            if problem.row_level[row] < stage:
+                self.held.setdefault(stage, []).append(row)
+                self.held[stage].sort()
+
+    def release(self, problem: _Problem, row: int) -> None:
+        stage = int(self.stage[row])
+        if problem.row_level[row] < stage:
+            self.held[stage].remove(row)
+            if not self.held[stage]:
+                del self.held[stage]
+        self.stage[row], self.side[row], self.target[row] = -1, 0, 0.0
+
+    @property
+    def active(self) -> BoolArray:
+        return self.stage >= 0
+
+    def copy(self) -> _Activity:
+        clone = _Activity.__new__(_Activity)
+        clone.stage, clone.target = self.stage.copy(), self.target.copy()
+        clone.side, clone.order, clone.tested = self.side.copy(), self.order.copy(), self.tested
+        clone.held = {stage: list(rows) for stage, rows in self.held.items()}
+        clone.counter = self.counter
+        return clone
+
+
 class RecursiveSolver(Solver):
     """Set-based task-priority recursion with exact null-space projectors.
 
     Args:
         damping: :math:`\\lambda \\ge 0`; 0 gives the exact pseudo-inverse.
-        rank_tolerance: Absolute singular-value cut-off of the projected Jacobians: directions
-            with :math:`\\sigma \\le` tol are treated as exhausted (zero step, kept in the null
-            space).
-        max_passes: Cap on recursion passes; None means ``m_inequality + 1`` (always enough,
-            as activation is monotone). Hitting a smaller cap gives status ``"failed"``.
-        activation_tolerance: A set-based row is activated when the predicted value leaves its
-            set by more than this.
+        rank_tolerance: Relative singular-value cut-off of the projected Jacobians: on a level
+            whose largest row norm is :math:`\\rho`, directions with :math:`\\sigma \\le`
+            ``rank_tolerance`` :math:`\\rho` are treated as exhausted (zero step, kept in the
+            null space). The same cut-off decides whether a set-based row is independent of
+            the rows fixed above it when it is activated.
+        max_passes: Cap on recursion passes; None means ``5 m_inequality + 1`` for
+            ``"tangent_cone"`` and ``3 m_inequality + 1`` for ``"paper"`` (activations, one
+            release test per row and the exchanges). Hitting the cap gives status
+            ``"failed"``.
+        activation_tolerance: A set-based row is activated when its predicted value leaves its
+            set by more than this times :math:`\\max(\\|a_r\\| \\|\\dot q\\|, |b_r|)` (relative,
+            so that scaling a row does not change the result); the release test uses the same
+            margin.
         tolerance: Residual below which a level counts as met (reports).
+        activation: ``"tangent_cone"`` (default: rows are activated and released by the
+            tangent-cone test) or ``"paper"`` (every violated row is activated and stays
+            active); see the module docstring and ``docs/solvers.md``.
 
     Raises:
-        SolverSettingsError: a setting out of range.
+        SolverSettingsError: a setting out of range or an unknown activation rule.
     """
 
     def __init__(
@@ -96,6 +261,7 @@ class RecursiveSolver(Solver):
         max_passes: int | None = None,
         activation_tolerance: float = 1e-9,
         tolerance: float = 1e-6,
+        activation: str = "tangent_cone",
     ) -> None:
         self.damping = check_nonnegative("damping", damping)
         self.rank_tolerance = check_nonnegative("rank_tolerance", rank_tolerance, strict=True)
@@ -104,105 +270,179 @@ class RecursiveSolver(Solver):
         if max_passes is not None and (int(max_passes) != max_passes or max_passes < 1):
             raise SolverSettingsError(f"max_passes must be an integer >= 1, got {max_passes!r}")
         self.max_passes = None if max_passes is None else int(max_passes)
+        if activation not in ACTIVATIONS:
+            raise SolverSettingsError(
+                f"activation must be one of {', '.join(map(repr, ACTIVATIONS))}, got {activation!r}"
+            )
+        self.activation = activation
 
     @property
     def name(self) -> str:
-        return "recursive"
+        return "recursive" if self.activation == "tangent_cone" else "recursive[paper]"
 
+    # -- the recursion for one choice of active rows ------------------------------------------
+    def _step(
+        self,
+        J: FloatArray,
+        error: FloatArray,
+        basis: FloatArray | None,
+        scale: float,
+    ) -> tuple[FloatArray, FloatArray]:
+        tolerance = self.rank_tolerance * scale
+        if basis is None:
+            return _identity_step(J, error, damping=self.damping, rank_tolerance=tolerance)
+        return prioritized_step(J, error, basis, damping=self.damping, rank_tolerance=tolerance)
+
+    def _recurse(
+        self,
+        problem: _Problem,
+        activity: _Activity,
+        start: int,
+        state: _State,
+        stop: int | None = None,
+    ) -> None:
+        """Recompute ``state`` for levels ``start`` to ``stop`` (default: the last level)."""
+        A, target, stage = problem.A, activity.target, activity.stage
+        dq = np.zeros(problem.n) if start == 0 else state.dq_after[start - 1]
+        basis = None if start == 0 else state.basis_after[start - 1]
+        count = problem.count if stop is None else stop + 1
+        for index in range(start, count):
+            if basis is not None and basis.shape[1] == 0:
+                # null space exhausted: no lower level can move dq in this pass
+                for states in (state.dq_after, state.dq_entry):
+                    states[index:count] = [dq] * (count - index)
+                for bases in (state.basis_after, state.basis_entry):
+                    bases[index:count] = [basis] * (count - index)
+                return
+            held = activity.held.get(index)
+            if held:
+                # rows held for the higher levels, in their priority order (one step per level)
+                sources = problem.row_level[held]
+                cuts = (np.flatnonzero(np.diff(sources)) + 1).tolist()
+                for group in np.split(np.asarray(held), cuts) if cuts else [held]:
+                    if basis is not None and basis.shape[1] == 0:
+                        break
+                    J = A[group]
+                    delta, basis = self._step(
+                        J, target[group] - J @ dq, basis, float(problem.norms[group].max())
+                    )
+                    dq = dq + delta
+            state.dq_entry[index], state.basis_entry[index] = dq, basis
+            rows = problem.slices[index]
+            selected = stage[rows] == index if problem.mixed[index] else None
+            if selected is None or selected.all():
+                J = A[rows]
+                error = target[rows] - J @ dq
+                scale = problem.level_scale[index]
+            elif selected.any():
+                J = A[rows][selected]
+                error = target[rows][selected] - J @ dq
+                scale = float(problem.norms[rows][selected].max())
+            else:
+                state.dq_after[index], state.basis_after[index] = dq, basis
+                continue
+            if basis is not None and basis.shape[1] == 0:
+                state.dq_after[index], state.basis_after[index] = dq, basis
+                continue
+            delta, basis = self._step(J, error, basis, scale)
+            dq = dq + delta
+            state.dq_after[index], state.basis_after[index] = dq, basis
+
+    # -- set-based rows ---------------------------------------------------------------------
+    def _outside(
+        self, problem: _Problem, dq: FloatArray, tolerance: float, stop: int | None = None
+    ) -> tuple[BoolArray, BoolArray, FloatArray]:
+        """Set-based rows (of ``[:stop]``) below / above their sets at ``dq`` beyond the
+        relative margin, and each row's distance outside its set (over its norm, 0 inside)."""
+        rows = slice(0, stop)
+        A, norms = problem.A[rows], problem.norms[rows]
+        value = A @ dq
+        with np.errstate(invalid="ignore", over="ignore"):
+            size = norms * float(np.linalg.norm(dq))
+            below_by = problem.lower[rows] - value
+            above_by = value - problem.upper[rows]
+            inequality = problem.inequality[rows]
+            below = inequality & (below_by > tolerance * np.maximum(size, problem.lower_size[rows]))
+            above = inequality & (above_by > tolerance * np.maximum(size, problem.upper_size[rows]))
+            excess = np.where(below, below_by, np.where(above, above_by, 0.0))
+            distance = np.divide(excess, norms, out=np.zeros_like(excess), where=norms > 0.0)
+        return below, above, distance
+
+    def _independent(
+        self,
+        problem: _Problem,
+        basis: FloatArray | None,
+        fixed: list[int],
+        candidates: list[int],
+    ) -> list[int]:
+        """The ``candidates`` (taken in their order) whose rows, projected on the null space
+        ``basis``, are independent of the ``fixed`` rows and of the candidates taken before them
+        (Gram-Schmidt against an SVD basis of the fixed rows, relative rank tolerance)."""
+        A = problem.A
+        if basis is not None and basis.shape[1] == 0:
+            return []
+        width = problem.n if basis is None else basis.shape[1]
+        span = np.zeros((0, width))
+        if fixed:
+            projected = A[fixed] if basis is None else A[fixed] @ basis
+            _, s, Vt = full_svd(projected)
+            rank = numerical_rank(s, self.rank_tolerance * float(problem.norms[fixed].max()))
+            span = Vt[:rank]
+        chosen: list[int] = []
+        for row in candidates:
+            vector = A[row] if basis is None else A[row] @ basis
+            if span.shape[0]:
+                vector = vector - span.T @ (span @ vector)
+            size = float(np.linalg.norm(vector))
+            if size > self.rank_tolerance * float(problem.norms[row]):
+                chosen.append(row)
+                span = np.vstack((span, vector / size))
+        return chosen
+
+    def _level_residuals(self, problem: _Problem, dq: FloatArray) -> list[float]:
+        value = problem.A @ dq
+        with np.errstate(invalid="ignore", over="ignore"):
+            violation = np.minimum(value - problem.lower, 0.0) + np.maximum(
+                value - problem.upper, 0.0
+            )
+            return [float(x) for x in per_level(np.add, violation * violation, problem.bounds)]
+
+    def _better(self, problem: _Problem, first: FloatArray, second: FloatArray) -> bool:
+        """Whether ``first`` has a lexicographically smaller residual vector than ``second``."""
+        for a, b in zip(
+            self._level_residuals(problem, first),
+            self._level_residuals(problem, second),
+            strict=True,
+        ):
+            margin = self.tolerance * self.tolerance * max(1.0, a, b)
+            if abs(a - b) > margin:
+                return a < b
+        return False
+
+    # -- the solve ----------------------------------------------------------------------------
     def solve(self, levels: Sequence[Level]) -> SolveResult:
         """Solve the hierarchy by the set-based recursion (see module docstring)."""
         started = time.perf_counter()
         n = check_levels(levels)
         level_list = list(levels)
-        stacked = stack_levels(level_list, n)
-        A_all, lower_all, upper_all, equality_all, bounds = stacked
-        slices = [slice(bounds[i], bounds[i + 1]) for i in range(len(level_list))]
-        inequality_all = ~equality_all
-        any_inequality = bool(inequality_all.any())
-        # levels of equality rows only are always fully active: no per-pass row selection
-        if any_inequality:
-            mixed = [bool(flag) for flag in per_level(np.logical_or, inequality_all, bounds)]
-        else:
-            mixed = [False] * len(level_list)
-        active = equality_all.copy()
-        target = np.where(equality_all, lower_all, 0.0)
-        # activation is monotone: m_inequality + 1 passes always suffice
-        max_passes = self.max_passes or (int(inequality_all.sum()) + 1 if any_inequality else 1)
-
-        count = len(level_list)
-        # null-space basis after each level; None stands for the identity (nothing active yet),
-        # so that the products with it are skipped (exact: they would reproduce their operand)
-        dq_after: list[FloatArray] = [np.zeros(n)] * count
-        basis_after: list[FloatArray | None] = [None] * count
-        dq = np.zeros(n)
-        start, passes, failure = 0, 0, ""
+        problem = _Problem(level_list, n)
+        activity = _Activity(problem)
+        state = _State.start(n, problem.count)
+        passes, failure, stranded = 0, "", np.zeros(0, dtype=np.intp)
         try:
-            while True:
-                dq = np.zeros(n) if start == 0 else dq_after[start - 1]
-                basis = None if start == 0 else basis_after[start - 1]
-                for index in range(start, count):
-                    if basis is not None and basis.shape[1] == 0:
-                        # null space exhausted: no lower level can move dq in this pass
-                        dq_after[index:] = [dq] * (count - index)
-                        basis_after[index:] = [basis] * (count - index)
-                        break
-                    rows = slices[index]
-                    selected = active[rows] if mixed[index] else None
-                    if selected is None or selected.all():
-                        J = A_all[rows]
-                        error = target[rows] - J @ dq
-                    elif selected.any():
-                        J = A_all[rows][selected]
-                        error = target[rows][selected] - J @ dq
-                    else:
-                        dq_after[index], basis_after[index] = dq, basis
-                        continue
-                    if basis is None:
-                        delta, basis = _identity_step(
-                            J, error, damping=self.damping, rank_tolerance=self.rank_tolerance
-                        )
-                    else:
-                        delta, basis = prioritized_step(
-                            J,
-                            error,
-                            basis,
-                            damping=self.damping,
-                            rank_tolerance=self.rank_tolerance,
-                        )
-                    dq = dq + delta
-                    dq_after[index], basis_after[index] = dq, basis
-                passes += 1
-                if not all_finite(dq):
-                    failure = f"non-finite velocity in pass {passes}"
-                    break
-                if not any_inequality:
-                    break
-                candidates = inequality_all & ~active
-                if not candidates.any():
-                    break
-                value = A_all @ dq
-                below = candidates & (value < lower_all - self.activation_tolerance)
-                above = candidates & (value > upper_all + self.activation_tolerance)
-                violated = below | above
-                if not violated.any():
-                    break
-                if passes >= max_passes:
-                    failure = (
-                        f"max_passes = {max_passes} reached with "
-                        f"{int(violated.sum())} set-based rows still leaving their sets"
-                    )
-                    break
-                active |= violated
-                target[below] = lower_all[below]
-                target[above] = upper_all[above]
-                first_row = int(np.flatnonzero(violated)[0])
-                start = bisect.bisect_right(bounds, first_row) - 1
+            self._recurse(problem, activity, 0, state)
+            passes = 1
+            if not all_finite(state.dq):
+                failure = "non-finite velocity in pass 1"
+            elif problem.any_inequality:
+                passes, failure, stranded = self._activate(problem, activity, state, passes)
         except np.linalg.LinAlgError as error:
             failure = f"SVD failed in pass {passes + 1}: {error}"
+        dq = state.dq
         if failure and not np.isfinite(dq).all():
-            finite = [step for step in dq_after if np.isfinite(step).all()]
+            finite = [step for step in state.dq_after if np.isfinite(step).all()]
             dq = finite[-1] if finite else np.zeros(n)
-        return build_result(
+        result = build_result(
             level_list,
             dq,
             solver=self.name,
@@ -210,5 +450,261 @@ class RecursiveSolver(Solver):
             started=started,
             iterations=passes,
             failure=failure,
-            stacked=stacked,
+            stacked=problem.stacked,
+        )
+        if not failure and stranded.size:
+            names = ", ".join(
+                f"row {row - problem.bounds[problem.level_of(row)]} of level "
+                f"{problem.level_of(row)} ({level_list[problem.level_of(row)].name!r})"
+                for row in stranded[:5].tolist()
+            )
+            result = dataclasses.replace(
+                result,
+                status=STATUS_SUBOPTIMAL,
+                message=f"set-based rows left outside their sets with freedom to move: {names}",
+            )
+        return result
+
+    def _candidates(
+        self, problem: _Problem, activity: _Activity, state: _State, skipped: BoolArray
+    ) -> tuple[int, list[int], BoolArray]:
+        """The stage and the rows to activate next (empty: none), and which rows are below
+        their sets. ``"paper"``: every independent row that the final prediction violates, each
+        in its own level. ``"tangent_cone"``: the first stage ``k`` whose solution
+        ``dq_after[k]`` leaves the set of a row of levels ``<= k``; rows of higher levels first
+        (held by level ``k``), then level ``k``'s own."""
+        tolerance = self.activation_tolerance
+        inactive = ~activity.active & ~skipped
+        if self.activation == "paper":
+            below, above, distance = self._outside(problem, state.dq, tolerance)
+            candidates = (below | above) & inactive
+            chosen: list[int] = []
+            for level in np.unique(problem.row_level[candidates]).tolist():
+                rows = problem.slices[level]
+                local = np.flatnonzero(candidates[rows]) + rows.start
+                ranked = local[np.argsort(-distance[local], kind="stable")].tolist()
+                fixed = (np.flatnonzero(activity.stage[rows] == level) + rows.start).tolist()
+                taken = self._independent(problem, state.basis_entry[level], fixed, ranked)
+                skipped[[row for row in ranked if row not in taken]] = True
+                chosen.extend(taken)
+            return (problem.level_of(chosen[0]) if chosen else -1), chosen, below
+        below, above, distance = self._outside(problem, state.dq, tolerance)
+        candidates = (below | above) & inactive
+        if not candidates.any():
+            return -1, [], below
+        rows = np.flatnonzero(candidates)
+        stages = self._stages(problem, state, rows, above[rows])
+        stage = int(stages.min())
+        ranked_rows = rows[stages == stage]
+        ranked = ranked_rows[np.argsort(-distance[ranked_rows], kind="stable")].tolist()
+        higher = [row for row in ranked if problem.row_level[row] < stage]
+        own = [row for row in ranked if problem.row_level[row] == stage]
+        picked: list[int] = []
+        if higher:
+            # the highest-priority source level first, against the rows held for it and above
+            source = int(problem.row_level[higher[0]])
+            for row in higher:
+                source = min(source, int(problem.row_level[row]))
+            first = [row for row in higher if problem.row_level[row] == source]
+            fixed = [
+                row for row in activity.held.get(stage, []) if problem.row_level[row] <= source
+            ]
+            picked = self._independent(problem, state.basis_after[stage - 1], fixed, first)
+            if not picked:
+                skipped[first] = True
+        if not picked and own:
+            level_rows = problem.slices[stage]
+            fixed = (
+                np.flatnonzero(activity.stage[level_rows] == stage) + level_rows.start
+            ).tolist()
+            picked = self._independent(problem, state.basis_entry[stage], fixed, own)
+            if not picked:
+                skipped[own] = True
+        if not picked:
+            return self._candidates(problem, activity, state, skipped)
+        return stage, picked, below
+
+    def _stages(
+        self, problem: _Problem, state: _State, rows: np.ndarray, upper_side: BoolArray
+    ) -> np.ndarray:
+        """Stage of each violated row: the level after the last one whose partial solution
+        keeps it in its set, at least its own level (``"paper"``: its own level)."""
+        stages = problem.row_level[rows].copy()
+        if self.activation == "paper":
+            return stages
+        bound = np.where(upper_side, problem.upper[rows], problem.lower[rows])
+        for level in range(problem.count - 1):
+            value = problem.A[rows] @ state.dq_after[level]
+            inside = np.where(upper_side, value <= bound, value >= bound)
+            stages = np.where(inside & (stages <= level), level + 1, stages)
+        return stages
+
+    def _exchange(self, problem: _Problem, activity: _Activity, state: _State) -> tuple[bool, int]:
+        """One exchange for the most violated row left outside because it depends on the rows
+        of the block it would join: activate it instead of one of the set-based rows it depends
+        on (the largest coefficient first), and keep the first exchange that gives a
+        lexicographically smaller residual vector. Returns (exchanged, passes)."""
+        below, above, distance = self._outside(problem, state.dq, self.activation_tolerance)
+        outside = np.flatnonzero((below | above) & ~activity.active)
+        if outside.size == 0:
+            return False, 0
+        row = int(outside[np.argmax(distance[outside])])
+        level = problem.level_of(row)
+        stage = int(self._stages(problem, state, np.array([row]), above[[row]])[0])
+        if level < stage:
+            block = [r for r in activity.held.get(stage, []) if problem.row_level[r] <= level]
+            basis = state.basis_after[stage - 1]
+        else:
+            rows = problem.slices[stage]
+            block = (np.flatnonzero(activity.stage[rows] == stage) + rows.start).tolist()
+            basis = state.basis_entry[stage]
+        if not block or (basis is not None and basis.shape[1] == 0):
+            return False, 0
+        A = problem.A
+        M = A[block] if basis is None else A[block] @ basis
+        vector = A[row] if basis is None else A[row] @ basis
+        coefficients = np.linalg.lstsq(M.T, vector, rcond=None)[0]
+        size = np.abs(coefficients) * problem.norms[block]
+        order = np.argsort(-size, kind="stable").tolist()
+        passes = 0
+        for index in order[:MAX_EXCHANGE_TRIALS]:
+            drop = block[index]
+            if problem.equality[drop] or size[index] <= self.rank_tolerance * problem.norms[row]:
+                continue
+            trial_activity = activity.copy()
+            trial_activity.release(problem, drop)
+            trial_activity.activate(problem, [row], below, stage)
+            trial = state.copy()
+            self._recurse(problem, trial_activity, min(stage, int(activity.stage[drop])), trial)
+            passes += 1
+            if all_finite(trial.dq) and self._better(problem, trial.dq, state.dq):
+                activity.__dict__.update(trial_activity.__dict__)
+                state.assign(trial)
+                return True, passes
+        return False, passes
+
+    def _activate(
+        self, problem: _Problem, activity: _Activity, state: _State, passes: int
+    ) -> tuple[int, str, np.ndarray]:
+        """Run the activation rule on ``state`` in place; return the passes, a failure message
+        and the set-based rows left outside their sets that their level could still move."""
+        m_inequality = int(problem.inequality.sum())
+        tangent = self.activation == "tangent_cone"
+        if self.max_passes is not None:
+            max_passes = self.max_passes
+        elif tangent:
+            max_passes = 5 * m_inequality + 1
+        else:
+            max_passes = 3 * m_inequality + 1
+        tolerance = self.activation_tolerance
+        skipped = np.zeros(problem.A.shape[0], dtype=bool)  # dependent rows, until dq changes
+        exchanges = min(m_inequality, MAX_EXCHANGES)  # budget of exchanges of dependent rows
+        none = np.zeros(0, dtype=np.intp)
+        while True:
+            stage, chosen, below = self._candidates(problem, activity, state, skipped)
+            if chosen:
+                if passes >= max_passes:
+                    return passes, self._cap_message(max_passes, len(chosen)), none
+                activity.activate(problem, chosen, below, stage)
+                # rows held by lower stages were chosen in a null space that shrinks now: let
+                # the next scans find them again
+                source = int(problem.row_level[chosen[0]])
+                for later in sorted(activity.held):
+                    for row in list(activity.held.get(later, [])):
+                        if later > stage or problem.row_level[row] > source:
+                            activity.release(problem, row)
+                self._recurse(problem, activity, stage, state)
+                passes += 1
+                skipped[:] = False
+                if not all_finite(state.dq):
+                    return passes, f"non-finite velocity in pass {passes}", none
+                continue
+            if not tangent:
+                exchanged, used = self._exchange(problem, activity, state) if exchanges else (0, 0)
+                passes += used
+                if exchanged:
+                    exchanges -= 1
+                    skipped[:] = False
+                    continue
+                break
+            # tangent-cone test of one activated row that has not been tested yet, the lowest
+            # stage first and, within it, the most recently activated
+            testable = np.flatnonzero(activity.active & problem.inequality & ~activity.tested)
+            if testable.size == 0:
+                exchanged, used = self._exchange(problem, activity, state) if exchanges else (0, 0)
+                passes += used
+                if exchanged:
+                    exchanges -= 1
+                    skipped[:] = False
+                    continue
+                break
+            row = int(
+                testable[np.lexsort((-activity.order[testable], -activity.stage[testable]))[0]]
+            )
+            if passes >= max_passes:
+                return passes, self._cap_message(max_passes, 0), none
+            activity.tested[row] = True
+            row_stage = int(activity.stage[row])
+            side, bound = int(activity.side[row]), float(activity.target[row])
+            trial_activity = activity.copy()
+            trial_activity.release(problem, row)
+            trial = state.copy()
+            self._recurse(problem, trial_activity, row_stage, trial)
+            passes += 1
+            dq = trial.dq
+            value = float(problem.A[row] @ dq)
+            margin = tolerance * max(
+                float(problem.norms[row]) * float(np.linalg.norm(dq)), abs(bound)
+            )
+            inward = value <= bound + margin if side > 0 else value >= bound - margin
+            if inward and all_finite(dq):
+                activity.release(problem, row)
+                state.assign(trial)
+                skipped[:] = False
+        stranded, extra = self._settle(problem, activity, state)
+        return passes + extra, "", stranded
+
+    def _settle(
+        self, problem: _Problem, activity: _Activity, state: _State
+    ) -> tuple[np.ndarray, int]:
+        """Rows still outside their sets are dependent on the fixed ones: activate them too,
+        each in its level, if that is lexicographically better (an infeasible level's least
+        violation); then return those left outside although the higher levels leave them
+        freedom to move (and the number of passes this took)."""
+        below, above, _ = self._outside(problem, state.dq, self.activation_tolerance)
+        outside = (below | above) & ~activity.active
+        if not outside.any():
+            return self._stranded(problem, state, np.zeros_like(outside)), 0
+        rows = np.flatnonzero(outside).tolist()
+        trial_activity = activity.copy()
+        for row in rows:
+            trial_activity.activate(problem, [row], below, problem.level_of(row))
+        trial = state.copy()
+        self._recurse(problem, trial_activity, problem.level_of(rows[0]), trial)
+        if all_finite(trial.dq) and self._better(problem, trial.dq, state.dq):
+            state.assign(trial)
+            activity.stage[:] = trial_activity.stage
+        # the recursion cannot tell an infeasible level from a missed consistent choice: any
+        # row still outside with freedom to move is reported
+        return self._stranded(problem, state, np.zeros_like(activity.active)), 1
+
+    def _stranded(self, problem: _Problem, state: _State, exempt: BoolArray) -> np.ndarray:
+        """Set-based rows (not ``exempt``) outside their sets beyond the reporting tolerance
+        although the levels above leave them freedom to move. An active row that is still
+        outside is one the recursion could not fix consistently (its block lost rank)."""
+        below, above, _ = self._outside(problem, state.dq, self.tolerance)
+        stranded = []
+        for row in np.flatnonzero((below | above) & ~exempt).tolist():
+            level = problem.level_of(row)
+            basis = None if level == 0 else state.basis_after[level - 1]
+            vector = problem.A[row] if basis is None else problem.A[row] @ basis
+            if float(np.linalg.norm(vector)) > self.rank_tolerance * float(problem.norms[row]):
+                stranded.append(row)
+        return np.array(stranded, dtype=np.intp)
+
+    @staticmethod
+    def _cap_message(max_passes: int, violated: int) -> str:
+        return (
+            f"max_passes = {max_passes} reached with "
+            f"{violated} set-based rows still leaving their sets"
         )
