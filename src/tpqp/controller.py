@@ -88,6 +88,9 @@ class ControllerSettings:
             noise can no longer move the robot (measured on the ``trap`` mission: 0 of 6
             seeds escape with the recursive solver when the pose stays on, 6 of 6 when it is
             suspended; the HQP escapes in both cases).
+        avoidance: keep the obstacle tasks in the hierarchy (False removes them: the robot then
+            only tracks its reference, and the run is judged as usual; ``tpqp run
+            --no-avoidance``).
         velocity_scale: fraction of the robot's velocity limits the controller may use [-].
         velocity_limits: how the velocity limits are held: ``"level"`` (box rows
             ``-v_max <= dq <= v_max`` in the top level, which the HQP treats as native
@@ -118,6 +121,7 @@ class ControllerSettings:
     noise_hold: float = 8.0
     noise_frame: str | None = None
     suspend_pose_while_escaping: bool = True
+    avoidance: bool = True
     velocity_scale: float = 1.0
     velocity_limits: str = "auto"
 
@@ -280,11 +284,15 @@ class Controller:
         return self.stack.level_names
 
     def set_mode(self, mode: int) -> None:
-        """Enable the obstacle task of ``mode`` and disable the others."""
+        """Enable the obstacle task of ``mode`` and disable the others.
+
+        Without avoidance (``ControllerSettings.avoidance`` False) every obstacle task stays
+        disabled; the mode still selects the spheres reported in :class:`StepOutput`.
+        """
         if mode not in self.obstacle_tasks:
             raise TpqpError(f"mode {mode} has no obstacle task; known: {sorted(self.modes)}")
         for other, task in self.obstacle_tasks.items():
-            self.stack.set_enabled(task.name, other == mode)
+            self.stack.set_enabled(task.name, self.settings.avoidance and other == mode)
         self._mode = mode
 
     def set_reference(
@@ -320,7 +328,7 @@ class Controller:
         if ratio > 1.0:
             dq = dq / ratio
         task = self.obstacle_tasks[self._mode]
-        rows = task.last_rows
+        rows = task.last_rows if self.stack.is_enabled(task.name) else None
         n_spheres = len(self.modes[self._mode].spheres.radii)
         sphere_active = np.zeros(n_spheres, dtype=bool)
         obstacle_rows = 0

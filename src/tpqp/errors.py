@@ -73,3 +73,7 @@ class SceneError(TpqpError, ValueError):
 # -- missions -----------------------------------------------------------------------------------
 class MissionError(TpqpError, ValueError):
     """A mission file with a missing or invalid field (the message names the field)."""
+
+
+class RouteError(TpqpError, RuntimeError):
+    """No route was found for a planned leg within its time limit (the message names the leg)."""

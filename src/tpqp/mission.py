@@ -8,7 +8,7 @@ A mission is a YAML file (or a bundled one addressed by name, see :func:`bundled
     frame: tool                     # robot frame that tracks the waypoints
     start: [x, y, z, yaw, j1, j2, j3, j4]
     defaults:                       # optional, per kind
-      inspection:   {position_tolerance: 0.05, angle_tolerance_deg: 5, timeout: 120}
+      inspection:   {position_tolerance: 0.05, angle_tolerance_deg: 5, timeout: 120, route: auto}
       intervention: {position_tolerance: 0.01, angle_tolerance_deg: 1, timeout: 120}
     waypoints:
       - name: north
@@ -16,11 +16,17 @@ A mission is a YAML file (or a bundled one addressed by name, see :func:`bundled
         position: [x, y, z]         # [m] NED world
         quaternion: [x, y, z, w]    # unit, orientation of `frame` in the world
         speed: 0.3                  # [m/s] optional reference speed along the leg
+        route: auto                 # optional: direct | planned | auto (inspection legs)
       - name: grasp
         kind: intervention
         position: [...]
         quaternion: [...]
         action: {turn_valve: {angle_deg: 90, valve: valve2}}
+
+``route`` chooses how an inspection (mode-1) leg gets to its waypoint (:mod:`tpqp.routes`):
+``direct`` is the straight leg (the paper's method), ``planned`` a route planned through the
+mode-1 free space, ``auto`` (the default) a planned route only when the straight leg is
+blocked. Intervention legs are always direct (``planned`` is refused there).
 
 Every field is validated on load; an error names the field (``waypoints[3].quaternion``) and
 what is wrong with it. Checks that need the scene (a waypoint inside an obstacle) are done by
@@ -53,6 +59,8 @@ DEFAULT_TOLERANCES: dict[str, dict[str, float]] = {
 QUATERNION_TOLERANCE = 1e-6
 DEFAULT_SPEED = 0.25  # [m/s] reference speed along a leg
 DEFAULT_ANGULAR_SPEED = 0.25  # [rad/s] reference rotation speed along a leg
+ROUTE_CHOICES = ("direct", "planned", "auto")
+DEFAULT_ROUTE = "auto"
 
 
 @dataclass(frozen=True)
@@ -85,6 +93,8 @@ class Waypoint:
         speed: reference speed along the leg [m/s].
         angular_speed: reference rotation speed along the leg [rad/s].
         action: optional action executed once the waypoint is reached.
+        route: how the leg to this waypoint is found: ``"direct"``, ``"planned"`` or
+            ``"auto"`` (see the module docstring; intervention legs are always direct).
     """
 
     name: str
@@ -97,6 +107,7 @@ class Waypoint:
     speed: float = DEFAULT_SPEED
     angular_speed: float = DEFAULT_ANGULAR_SPEED
     action: TurnValve | None = None
+    route: str = DEFAULT_ROUTE
 
     @property
     def mode(self) -> int:
@@ -222,6 +233,7 @@ def _parse_waypoint(raw: Any, index: int, defaults: Mapping[str, Mapping[str, fl
         "speed",
         "angular_speed",
         "action",
+        "route",
     }
     _check_keys(raw, allowed, where)
     kind = _require(raw, "kind", where)
@@ -246,7 +258,16 @@ def _parse_waypoint(raw: Any, index: int, defaults: Mapping[str, Mapping[str, fl
             merged.get("angular_speed", DEFAULT_ANGULAR_SPEED), f"{where}.angular_speed"
         ),
         action=action,
+        route=_route(merged.get("route", DEFAULT_ROUTE), kind, f"{where}.route"),
     )
+
+
+def _route(value: Any, kind: str, where: str) -> str:
+    if value not in ROUTE_CHOICES:
+        raise MissionError(f"{where}: must be one of {list(ROUTE_CHOICES)}, got {value!r}")
+    if kind == "intervention" and value == "planned":
+        raise MissionError(f"{where}: intervention legs are direct; 'planned' is for inspection")
+    return str(value)
 
 
 def mission_from_dict(data: Any, source: Path | None = None, nq: int = 8) -> Mission:
@@ -287,7 +308,14 @@ def mission_from_dict(data: Any, source: Path | None = None, nq: int = 8) -> Mis
                 raise MissionError(f"defaults.{kind}: expected a mapping")
             _check_keys(
                 values,
-                {"position_tolerance", "angle_tolerance_deg", "timeout", "speed", "angular_speed"},
+                {
+                    "position_tolerance",
+                    "angle_tolerance_deg",
+                    "timeout",
+                    "speed",
+                    "angular_speed",
+                    "route",
+                },
                 f"defaults.{kind}",
             )
         raw_waypoints = _require(data, "waypoints", "mission")
@@ -331,6 +359,7 @@ def mission_to_dict(mission: Mission) -> dict[str, Any]:
             "timeout": waypoint.timeout,
             "speed": waypoint.speed,
             "angular_speed": waypoint.angular_speed,
+            "route": waypoint.route,
         }
         if waypoint.action is not None:
             entry["action"] = {

@@ -18,6 +18,8 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from tpqp.errors import TpqpError
+
 
 @dataclass
 class Leg:
@@ -76,6 +78,84 @@ class Leg:
             self.progress = 0.0
             self._plan()
         self.progress = min(1.0, self.progress + dt / self.duration)
+
+
+class PathLeg:
+    """A leg through via-points: one :class:`Leg` per segment, followed in turn.
+
+    The reference runs along each segment at the leg's speeds (line and geodesic, with the
+    feed-forward twist of the segment) and goes on to the next one when it arrives; the
+    ``max_lag`` restart of :class:`Leg` applies within the current segment, so a frame held
+    back by an obstacle is led on to the next via-point from where it is.
+
+    Args:
+        positions: (n, 3) via-points [m] world, n >= 2; the first is where the leg starts, the
+            last its goal.
+        rotations: (n, 3, 3) orientation of the reference at each via-point.
+        speed: [m/s] reference speed along the segments.
+        angular_speed: [rad/s] reference rotation speed.
+        max_lag: as in :class:`Leg` [m].
+    """
+
+    def __init__(
+        self,
+        positions: np.ndarray,
+        rotations: np.ndarray,
+        speed: float,
+        angular_speed: float,
+        max_lag: float = 0.25,
+    ) -> None:
+        positions = np.asarray(positions, dtype=float)
+        rotations = np.asarray(rotations, dtype=float)
+        if positions.ndim != 2 or positions.shape[1] != 3 or positions.shape[0] < 2:
+            raise TpqpError(f"a path leg needs (n >= 2, 3) via-points, got {positions.shape}")
+        if rotations.shape != (positions.shape[0], 3, 3):
+            raise TpqpError(
+                f"a path leg needs one rotation per via-point, got {rotations.shape} for "
+                f"{positions.shape[0]} via-points"
+            )
+        self.positions = positions
+        self.rotations = rotations
+        self.max_lag = max_lag
+        self.segments = [
+            Leg(
+                start_position=positions[i].copy(),
+                goal_position=positions[i + 1].copy(),
+                start_rotation=rotations[i].copy(),
+                goal_rotation=rotations[i + 1].copy(),
+                speed=speed,
+                angular_speed=angular_speed,
+                max_lag=max_lag,
+            )
+            for i in range(positions.shape[0] - 1)
+        ]
+        self.segment = 0
+
+    @property
+    def goal_position(self) -> np.ndarray:
+        """The last via-point [m]."""
+        return self.segments[-1].goal_position
+
+    @property
+    def goal_rotation(self) -> np.ndarray:
+        """The orientation at the last via-point."""
+        return self.segments[-1].goal_rotation
+
+    @property
+    def done(self) -> bool:
+        """Whether the reference has reached the last via-point."""
+        return self.segment == len(self.segments) - 1 and self.segments[-1].done
+
+    def reference(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Reference position, rotation and feed-forward twist (linear; angular) now."""
+        return self.segments[self.segment].reference()
+
+    def advance(self, dt: float, frame_position: np.ndarray) -> None:
+        """Advance the reference by ``dt`` along the current segment, then on to the next."""
+        current = self.segments[self.segment]
+        current.advance(dt, frame_position)
+        if current.done and self.segment + 1 < len(self.segments):
+            self.segment += 1
 
 
 def rotation_about_local_z(rotation: np.ndarray, angle: float) -> np.ndarray:

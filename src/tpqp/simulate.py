@@ -13,6 +13,10 @@ Each tick of ``control_period`` seconds (default 0.1 s: the GIRONA 500's own con
    full-resolution map (not only the spheres),
 6. integrates ``q <- q (+) dq * dt`` with the state's ``integrate``.
 
+An inspection leg is straight (``route: direct``, the paper's method) or follows a route
+planned through the mode-1 free space (:mod:`tpqp.routes`; ``planned``, or ``auto`` when the
+straight leg is blocked); the route is planned when its leg starts, from where the robot is.
+
 A waypoint is reached when its reference has arrived and the tracking frame is within the
 waypoint's position and angle tolerances; a ``turn_valve`` action then rotates the reference
 about the tool's own z axis by the requested angle, the tool staying on the handle.
@@ -43,15 +47,17 @@ from tpqp.controller import (
     pose_error,
 )
 from tpqp.errors import MissionError, SceneError
-from tpqp.mission import Mission, Waypoint, load_mission, mission_to_dict
+from tpqp.mission import ROUTE_CHOICES, Mission, Waypoint, load_mission, mission_to_dict
 from tpqp.obstacles import clearance
 from tpqp.quaternions import quaternion_to_rotation, rotation_to_quaternion
 from tpqp.reference import (
     Leg,
+    PathLeg,
     angle_about_local_z,
     rotation_about_local_z,
 )
 from tpqp.robot import Robot, RobotState
+from tpqp.routes import RoutePlanner, RouteSettings, leg_seed
 from tpqp.scenes import Scene, load_scene
 from tpqp.solvers import Solver, make_solver
 
@@ -187,14 +193,14 @@ class _WaypointProgress:
 
     index: int
     waypoint: Waypoint
-    legs: list[Leg]
+    legs: list[Leg | PathLeg]
     started_at: float
     leg_index: int = 0
     reached_at: float | None = None
     turn_start_rotation: np.ndarray | None = None
 
     @property
-    def leg(self) -> Leg:
+    def leg(self) -> Leg | PathLeg:
         return self.legs[self.leg_index]
 
     @property
@@ -213,8 +219,10 @@ class _MissionLoop:
         controller: Controller,
         other: Solver | None,
         progress: ProgressCallback | None,
+        routes: _Routes | None = None,
     ) -> None:
         self.mission = mission
+        self.routes = routes
         self.scene = scene
         self.robot = robot
         self.controller = controller
@@ -235,7 +243,11 @@ class _MissionLoop:
         obstacle_active = False
         for index, waypoint in enumerate(mission.waypoints):
             self.controller.set_mode(waypoint.mode if waypoint.mode in self.controller.modes else 1)
-            now = _WaypointProgress(index, waypoint, _phases(state, frame, waypoint), step * dt)
+            phases = _phases(state, frame, waypoint)
+            legs: list[Leg | PathLeg] = list(phases)
+            if self.routes is not None:
+                legs[0] = self.routes.leg(index, waypoint, state, phases[0])
+            now = _WaypointProgress(index, waypoint, legs, step * dt)
             while True:
                 t = step * dt
                 leg = now.leg
@@ -298,6 +310,7 @@ class _MissionLoop:
                 "reached_at_s": now.reached_at,
                 "final_position_error_m": position_error,
                 "final_angle_error_deg": math.degrees(angle_error),
+                "route": "planned" if isinstance(now.legs[0], PathLeg) else "direct",
             }
         )
 
@@ -366,18 +379,30 @@ def simulate(
     compare: str | Solver | None = None,
     robot: Robot | None = None,
     progress: ProgressCallback | None = None,
+    route: str | None = None,
+    avoidance: bool | None = None,
+    route_settings: RouteSettings | None = None,
 ) -> MissionRun:
     """Run a mission kinematically.
 
     Args:
         mission: a :class:`Mission`, a bundled mission name or a YAML path.
         solver: ``"recursive"``, ``"hqp"`` or a :class:`Solver` instance.
-        seed: seed of the random-noise task (the only random element of a run).
+        seed: seed of the random-noise task and of the route planner (the only random elements
+            of a run: the same mission and seed give the same run).
         random_noise: include the random-noise escape task.
         settings: controller gains and thresholds (defaults: :class:`ControllerSettings`).
         compare: another solver solved at every state of this run (``dq_other`` in the log).
         robot: the robot (default: the GIRONA 500).
         progress: called as ``progress(t, waypoint_index, waypoints_total)`` each step.
+        route: ``"direct"``, ``"planned"`` or ``"auto"`` for every inspection leg (None: each
+            waypoint's own ``route``, ``auto`` unless the mission says otherwise).
+        avoidance: keep the obstacle tasks in the hierarchy (None: ``settings.avoidance``,
+            True by default); False removes them and the run is judged as usual.
+        route_settings: margins and time limit of the route planner.
+
+    Raises:
+        RouteError: a planned leg for which no route was found (the message names it).
 
     Returns:
         The run (summary and arrays); :meth:`MissionRun.write` saves it.
@@ -390,18 +415,106 @@ def simulate(
     check_against_scene(mission, scene, robot)
     solver_obj = make_solver(solver) if isinstance(solver, str) else solver
     other = make_solver(compare) if isinstance(compare, str) else compare
+    if route is not None and route not in ROUTE_CHOICES:
+        raise MissionError(f"route: must be one of {list(ROUTE_CHOICES)}, got {route!r}")
     settings = replace(
         settings or ControllerSettings(), noise_seed=int(seed), random_noise=bool(random_noise)
     )
+    if avoidance is not None:
+        settings = replace(settings, avoidance=bool(avoidance))
     controller = build_controller(mission, scene, robot, solver_obj, settings)
-    loop = _MissionLoop(mission, scene, robot, controller, other, progress)
+    routes = _Routes(mission, robot, controller, int(seed), route, route_settings)
+    loop = _MissionLoop(mission, scene, robot, controller, other, progress, routes)
     loop.run()
     arrays = loop.log.arrays()
     arrays["level_names"] = np.array(controller.level_names)
+    arrays.update(routes.arrays())
     summary = _summary(loop, solver_obj, seed, random_noise, time.perf_counter() - wall_start)
+    summary["avoidance"] = bool(settings.avoidance)
+    summary["route"] = route
+    summary["route_legs_planned"] = routes.legs_planned
+    summary["planning_time_s"] = routes.planning_time
     if other is not None:
         summary["compare_solver"] = other.name
     return MissionRun(mission, scene, summary, arrays, controller.level_names)
+
+
+class _Routes:
+    """Decides, plans and records the route of every leg of one run (:mod:`tpqp.routes`)."""
+
+    def __init__(
+        self,
+        mission: Mission,
+        robot: Robot,
+        controller: Controller,
+        seed: int,
+        route: str | None,
+        settings: RouteSettings | None,
+    ) -> None:
+        self.mission = mission
+        self.robot = robot
+        self.controller = controller
+        self.seed = seed
+        self.route = route
+        self.settings = settings or RouteSettings()
+        self._planner: RoutePlanner | None = None
+        self.legs_planned = 0
+        self.planning_time = 0.0  # [s] straight-leg checks and planning
+        self.points: list[np.ndarray] = []
+        self.point_waypoint: list[np.ndarray] = []
+
+    @property
+    def planner(self) -> RoutePlanner:
+        if self._planner is None:
+            self._planner = RoutePlanner(
+                self.robot,
+                self.controller.modes[1].obstacles,
+                self.mission.start,
+                frame=self.mission.frame,
+                settings=self.settings,
+            )
+        return self._planner
+
+    def leg(self, index: int, waypoint: Waypoint, state: RobotState, leg: Leg) -> Leg | PathLeg:
+        """The leg to ``waypoint``: the straight ``leg`` or a planned route."""
+        if waypoint.kind != "inspection":
+            return leg  # intervention legs stay direct
+        choice = self.route or waypoint.route
+        if choice == "direct":
+            return leg
+        clock = time.perf_counter()
+        if choice == "auto":
+            straight = self.planner.straight_clearance(state, leg.goal_position, leg.goal_rotation)
+            if straight >= self.settings.blocked_clearance:
+                self.planning_time += time.perf_counter() - clock
+                return leg
+        name = f"waypoint {index} ({waypoint.name})"
+        try:
+            route = self.planner.plan(
+                state, leg.goal_position, leg.goal_rotation, leg_seed(self.seed, index), leg=name
+            )
+        finally:
+            self.planning_time += time.perf_counter() - clock
+        self.legs_planned += 1
+        self.points.append(route.tool_positions)
+        self.point_waypoint.append(np.full(len(route.tool_positions), index, dtype=int))
+        return PathLeg(
+            route.tool_positions,
+            route.tool_rotations,
+            speed=leg.speed,
+            angular_speed=leg.angular_speed,
+            max_lag=leg.max_lag,
+        )
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """``route_points`` (m, 3): via-points of the frame on every planned leg, and
+        ``route_waypoint`` (m,): the waypoint each belongs to."""
+        if not self.points:
+            return {"route_points": np.zeros((0, 3)), "route_waypoint": np.zeros(0, dtype=int)}
+        return {
+            "route_points": np.concatenate(self.points),
+            "route_waypoint": np.concatenate(self.point_waypoint),
+        }
 
 
 def _phases(state: RobotState, frame: str, waypoint: Waypoint) -> list[Leg]:
