@@ -14,6 +14,7 @@ import numpy as np
 from tpqp.errors import TpqpError
 
 SOLVERS = ("recursive", "hqp")
+ROUTES = ("direct", "planned", "auto")
 
 
 class _ProgressBar:
@@ -55,6 +56,9 @@ def _summary_table(summary: dict) -> str:
         ("wall time [s]", f"{summary['wall_s']:.2f}"),
         ("solver time median [ms]", f"{summary['solver_time_ms']['median']:.3f}"),
         ("random-noise steps", summary["random_noise_steps"]),
+        ("obstacle avoidance", summary.get("avoidance", True)),
+        ("route legs planned", summary.get("route_legs_planned", 0)),
+        ("planning time [s]", f"{summary.get('planning_time_s', 0.0):.2f}"),
         ("obstacle cells (mode: n)", summary["obstacle_cells"]),
     ]
     if summary.get("failure"):
@@ -64,6 +68,7 @@ def _summary_table(summary: dict) -> str:
     waypoint_lines = [
         f"  {i:>2} {w['name']:<18} {w['kind']:<12} reached={w['reached']!s:<5} "
         f"err={1e3 * w['final_position_error_m']:.1f} mm / {w['final_angle_error_deg']:.2f} deg"
+        f"{'  (planned route)' if w.get('route') == 'planned' else ''}"
         for i, w in enumerate(summary["waypoints"])
     ]
     return "\n".join(lines + ["waypoints:"] + waypoint_lines)
@@ -87,6 +92,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
         random_noise=not args.no_random_noise,
         compare=compare,
         progress=bar,
+        route=args.route,
+        avoidance=not args.no_avoidance,
     )
     bar.close()
     out = run.write(args.out)
@@ -176,6 +183,18 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--solver", choices=SOLVERS, default="recursive")
     run.add_argument("--seed", type=int, default=0, help="seed of the random-noise task")
     run.add_argument("--no-random-noise", action="store_true", help="disable the escape task")
+    run.add_argument(
+        "--route",
+        choices=ROUTES,
+        default=None,
+        help="inspection legs: straight (direct), planned with OMPL (planned), or planned only "
+        "when the straight leg is blocked (auto); default: the mission's choice (auto)",
+    )
+    run.add_argument(
+        "--no-avoidance",
+        action="store_true",
+        help="remove the obstacle-avoidance tasks from the hierarchy (the run is judged as usual)",
+    )
     run.add_argument("--out", required=True, help="output folder")
     run.add_argument(
         "--compare", action="store_true", help="also solve with the other solver at every state"

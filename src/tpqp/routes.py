@@ -75,7 +75,8 @@ class RouteSettings:
         margin: clearance a route keeps between the swept mode-1 spheres and the mode-1
             obstacles [m] (the motion resolution is half of it).
         blocked_clearance: ``auto`` plans a leg when its straight line brings the mode-1
-            spheres (at the reference's yaw) closer than this to the obstacles [m].
+            spheres (at the reference's yaw) closer than this to the mode-1 cells (exact
+            boxes) [m].
         time_limit: OMPL solve time per leg [s]; no route within it fails the run.
         box_margin: the planning box holds the obstacles and the leg's ends plus this [m].
         ring_samples: spheres per swept circle [-].
@@ -225,13 +226,22 @@ class RoutePlanner:
         # distances above the cap are not needed (they are reported as the cap)
         self._cap = s.margin + max(abs(s.blocked_clearance), s.margin) + 1.0
         self._query = ProximityQuery(obstacles, activation_distance=self._cap, max_per_sphere=1)
+        # the straight-leg test measures against the cells themselves (exact boxes)
+        cells = ObstacleSet(obstacles.centers, obstacles.cell_size, kind="boxes")
+        self._cell_query = ProximityQuery(cells, activation_distance=self._cap, max_per_sphere=1)
         self.resolution = s.margin / 2.0  # [m] motion-check step
 
     # -- distances ---------------------------------------------------------------------------------
-    def _min_distance(self, centers: FloatArray, radii: FloatArray, per_state: int) -> FloatArray:
+    def _min_distance(
+        self,
+        centers: FloatArray,
+        radii: FloatArray,
+        per_state: int,
+        query: ProximityQuery | None = None,
+    ) -> FloatArray:
         """Per state (consecutive blocks of ``per_state`` spheres), the smallest distance."""
         states = centers.shape[0] // per_state
-        pairs = self._query.query(centers, radii)
+        pairs = (query or self._query).query(centers, radii)
         distance = np.full(states, self._cap)
         if pairs.num_pairs:
             np.minimum.at(distance, pairs.sphere_index // per_state, pairs.distance)
@@ -246,11 +256,14 @@ class RoutePlanner:
         return self._min_distance(centers, radii, count)
 
     def _exact_clearance(self, base_positions: FloatArray, yaw: FloatArray) -> FloatArray:
-        """(k,) clearance of the mode-1 spheres at base positions (k, 3) and yaws (k,)."""
+        """(k,) clearance of the mode-1 spheres at base positions (k, 3) and yaws (k,) to the
+        mode-1 cells (as boxes, not their tolerance spheres)."""
         rotations = _yaw_matrices(yaw)
         centers = base_positions[:, None, :] + np.einsum("kij,sj->ksi", rotations, self._centers)
         radii = np.tile(self._radii, base_positions.shape[0])
-        return self._min_distance(centers.reshape(-1, 3), radii, self._centers.shape[0])
+        return self._min_distance(
+            centers.reshape(-1, 3), radii, self._centers.shape[0], self._cell_query
+        )
 
     # -- the rigid robot along a reference --------------------------------------------------
     def _base_of(
@@ -278,7 +291,12 @@ class RoutePlanner:
     def straight_clearance(
         self, start: RobotState, goal_position: npt.ArrayLike, goal_rotation: npt.ArrayLike
     ) -> float:
-        """Smallest clearance of the mode-1 spheres along the straight leg to a goal pose [m].
+        """Smallest clearance of the mode-1 spheres to the mode-1 cells (boxes) along the
+        straight leg to a goal pose [m].
+
+        The controller keeps the spheres out of the cells' tolerance spheres and slides along
+        them; a straight leg that would take the spheres into the cells themselves runs into
+        the structure, not past it: ``auto`` plans it (below ``blocked_clearance``).
 
         The robot is rigid (arm at its posture) and follows the straight reference: the
         frame's position on the line, its orientation on the geodesic, the base where that
@@ -296,9 +314,36 @@ class RoutePlanner:
         count = max(2, math.ceil(length / self.resolution) + 1)
         fractions = np.linspace(0.0, 1.0, count)
         tools, rotations = self._reference(start, goal_position, goal_rotation, fractions)
-        bases, yaw = self._base_of(tools, rotations)
-        bases += (1.0 - fractions)[:, None] * (np.asarray(start.q[:3]) - bases[0])
+        yaw, offsets = self._carried(start, rotations, fractions)
+        bases = tools - np.einsum("kij,kj->ki", _yaw_matrices(yaw), offsets)
         return float(self._exact_clearance(bases, yaw).min())
+
+    def _carried(
+        self, start: RobotState, rotations: FloatArray, fractions: FloatArray
+    ) -> tuple[FloatArray, FloatArray]:
+        """Base yaw and frame offset (base frame) along a reference at ``fractions``.
+
+        The rigid robot (arm at its posture) puts the base at the yaw that the frame's
+        orientation gives; the robot starts from its actual yaw and arm, though (the arm may
+        hold the frame's yaw with its wrist). Both differences fade linearly to zero over the
+        leg: the base starts where it is and ends where the rigid robot would.
+        """
+        yaw = _yaw_of(rotations @ self._tool_rotation.T)
+        actual_offset = start.frame_position(self.frame) - np.asarray(start.q[:3])
+        start_yaw = float(start.q[3])
+        yaw_gap = math.remainder(start_yaw - float(yaw[0]), 2.0 * math.pi)
+        yaw = yaw + (1.0 - fractions) * yaw_gap
+        cos, sin = math.cos(start_yaw), math.sin(start_yaw)
+        start_offset = np.array(
+            [
+                cos * actual_offset[0] + sin * actual_offset[1],
+                -sin * actual_offset[0] + cos * actual_offset[1],
+                actual_offset[2],
+            ]
+        )
+        weights = fractions[:, None]
+        offsets = (1.0 - weights) * start_offset + weights * self._tool_offset
+        return yaw, offsets
 
     # -- planning ----------------------------------------------------------------------------------
     def _box(self, start: FloatArray, goal: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -472,10 +517,9 @@ class RoutePlanner:
         fractions = np.concatenate(part_fractions)
         slerp = Slerp([0.0, 1.0], Rotation.from_matrix(np.stack([r0, goal_rotation])))
         rotations = slerp(fractions).as_matrix()
-        yaw = _yaw_of(rotations @ self._tool_rotation.T)
-        tools = bases + _yaw_matrices(yaw) @ self._tool_offset
-        # start exactly at the frame, end exactly at the goal
-        tools += (1.0 - fractions)[:, None] * (start.frame_position(self.frame) - tools[0])
+        yaw, offsets = self._carried(start, rotations, fractions)
+        tools = bases + np.einsum("kij,kj->ki", _yaw_matrices(yaw), offsets)
+        tools[0] = start.frame_position(self.frame)
         tools[-1] = goal_position
         rotations[-1] = goal_rotation
         return tools, rotations, bases
