@@ -48,6 +48,8 @@ TRAJECTORY_ARRAYS = (
     "solver_time",
 )
 OPTIONAL_ARRAYS = ("dq_other",)
+ROUTE_ARRAYS = ("route_points", "route_waypoint")
+"""Not per step: via-points of the planned routes (m, 3) and the waypoint of each (m,)."""
 RESIDUAL_FLOOR = 1e-12  # [task units] residuals below this are drawn at this value (log axes)
 ERROR_FLOOR = 1e-4  # [m] and [deg]: waypoint errors below this are drawn at this value
 MODE_COLORS = {1: "#2E86C1", 2: "#E67E22"}
@@ -140,7 +142,9 @@ def load_run(run_dir: str | Path) -> RunRecord:
     per_step = {}
     extras = {}
     for name, values in arrays.items():
-        if values.ndim > 0 and len(values) == steps:
+        if name in ROUTE_ARRAYS:
+            extras[name] = values
+        elif values.ndim > 0 and len(values) == steps:
             per_step[name] = values
         elif name in TRAJECTORY_ARRAYS or name in OPTIONAL_ARRAYS:
             raise RunFileError(
@@ -400,6 +404,47 @@ def plot_timeline(run: RunRecord | str | Path, ax: Axes | None = None) -> Figure
     return figure
 
 
+def route_legs(run: RunRecord) -> list[tuple[int, np.ndarray]]:
+    """The planned routes of a run: (waypoint index, (n, 3) via-points of the frame) each."""
+    points = np.asarray(run.extras.get("route_points", np.zeros((0, 3))), dtype=float)
+    owners = np.asarray(run.extras.get("route_waypoint", np.zeros(0, int)), dtype=int)
+    if points.ndim != 2 or points.shape[0] == 0 or owners.shape != (points.shape[0],):
+        return []
+    return [(int(w), points[owners == w]) for w in np.unique(owners)]
+
+
+def plot_route(run: RunRecord | str | Path, ax: Axes | None = None) -> Figure:
+    """Plan view (north up, east right) of the frame's path, the waypoints and every planned
+    route's via-points."""
+    run = _as_run(run)
+    figure, ax = _target(ax, size=(4.5, 4.5))
+    ax.set_title("path (plan view) and planned routes")
+    if not run.has("tool_position"):
+        _missing(ax, ["tool_position"])
+        return figure
+    tool = np.asarray(run.arrays["tool_position"], dtype=float)
+    modes = np.asarray(run.arrays.get("mode", np.ones(run.steps, int)), dtype=int)
+    for mode in sorted(set(modes.tolist())):
+        shown = np.where(modes == mode, tool[:, 0], np.nan)
+        color = MODE_COLORS.get(mode, "0.4")
+        ax.plot(tool[:, 1], shown, lw=1.0, color=color, label=f"frame, mode {mode}")
+    for number, (waypoint, points) in enumerate(route_legs(run)):
+        label = "planned route (via-points)" if number == 0 else None
+        ax.plot(points[:, 1], points[:, 0], "o--", color="#8E44AD", ms=3, lw=0.9, label=label)
+        ax.annotate(str(waypoint), (points[-1, 1], points[-1, 0]), fontsize="x-small")
+    described = run.summary.get("waypoints") or []
+    positions = [w["position"] for w in described if isinstance(w, Mapping) and "position" in w]
+    if positions:
+        marks = np.asarray(positions, dtype=float)
+        ax.plot(marks[:, 1], marks[:, 0], "k+", ms=7, label="waypoints")
+    ax.set_xlabel("east y [m]")
+    ax.set_ylabel("north x [m]")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.legend(fontsize="x-small", loc="best")
+    ax.grid(True, alpha=0.3)
+    return figure
+
+
 def plot_solver_time(run: RunRecord | str | Path, ax: Axes | None = None) -> Figure:
     """Histogram of the per-step solve time [ms] with its median and 95th percentile."""
     run = _as_run(run)
@@ -436,6 +481,7 @@ def summary_lines(run: RunRecord) -> list[str]:
         f"mission: {summary.get('mission', '?')}   scene: {summary.get('scene', '?')}",
         *([f"failure: {summary['failure']}"] if summary.get("failure") else []),
         f"solver: {summary.get('solver', '?')}   seed: {summary.get('seed', '?')}",
+        *([] if summary.get("avoidance", True) else ["obstacle avoidance: OFF"]),
         f"waypoints reached: {summary.get('waypoints_reached', '?')}"
         f" / {summary.get('waypoints_total', '?')}",
         f"collisions (steps): {summary.get('collisions', '?')}",
@@ -450,6 +496,11 @@ def summary_lines(run: RunRecord) -> list[str]:
             "solve [ms]: median {:.2f}  p95 {:.2f}  max {:.2f}".format(
                 *(float(timing.get(k, float("nan"))) for k in ("median", "p95", "max"))
             )
+        )
+    if "route_legs_planned" in summary:
+        lines.append(
+            f"route legs planned: {summary['route_legs_planned']}"
+            f"   planning: {float(summary.get('planning_time_s', 0.0)):.2f} s"
         )
     for key in ("nan_steps", "solver_failures", "random_noise_steps"):
         if key in summary:
@@ -476,7 +527,8 @@ def plot_summary_text(run: RunRecord | str | Path, ax: Axes | None = None) -> Fi
 
 
 def report_figure(run: RunRecord | str | Path) -> Figure:
-    """The full report: five time panels sharing the time axis, solver time and summary."""
+    """The full report: five time panels sharing the time axis, solver time, the plan view
+    with the planned routes, and the summary."""
     run = _as_run(run)
     figure = Figure(figsize=(16.0, 15.0), layout="constrained")
     title = f"tpqp run: {run.summary.get('mission', run.directory.name)}"
@@ -493,8 +545,9 @@ def report_figure(run: RunRecord | str | Path) -> Figure:
         ax.tick_params(labelbottom=False)
     for ax in (time_axes[0], time_axes[1], time_axes[3]):
         _shade_modes(ax, run)
-    plot_solver_time(run, figure.add_subplot(grid[0:2, 1]))
-    plot_summary_text(run, figure.add_subplot(grid[2:5, 1]))
+    plot_solver_time(run, figure.add_subplot(grid[0, 1]))
+    plot_route(run, figure.add_subplot(grid[1:3, 1]))
+    plot_summary_text(run, figure.add_subplot(grid[3:5, 1]))
     return figure
 
 

@@ -34,11 +34,12 @@ from meshcat.animation import Animation
 from scipy.spatial.transform import Rotation
 
 from tpqp.errors import ConfigurationError, MissionError, OctreeError
-from tpqp.report import RunRecord, load_run, summary_lines
+from tpqp.report import RunRecord, load_run, route_legs, summary_lines
 from tpqp.viz.viewer import (
     CELL_COLOR,
     CELL_OPACITY,
     PATH_COLOR,
+    ROUTE_COLOR,
     ArrayTrack,
     Viewer,
     ViewerError,
@@ -333,6 +334,10 @@ def build_replay(
         target = np.asarray(run.arrays["target_position"], float)[keys]
         tracks.append(("target", ArrayTrack("position", "vector3", times, target)))
     _add_path(viewer, tracks, tool, times, mode, path_mode)
+    for waypoint, points in route_legs(run):
+        viewer.add_path(
+            points, f"routes/waypoint{waypoint:03d}", np.tile(ROUTE_COLOR, (len(points), 1))
+        )
 
     # camera and floor
     all_cells = [c for c, _ in cells.values()]
