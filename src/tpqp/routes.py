@@ -78,7 +78,8 @@ class RouteSettings:
             spheres (at the reference's yaw) closer than this to the mode-1 cells (exact
             boxes) [m].
         time_limit: OMPL solve time per leg [s]; no route within it fails the run.
-        box_margin: the planning box holds the obstacles and the leg's ends plus this [m].
+        box_margin: the planning box holds the obstacles and the leg's ends, the room the
+            swept robot needs beside them, and this much more on every side [m].
         ring_samples: spheres per swept circle [-].
         slope: relaxation of the margin near a leg end that is closer than it [m/m].
         max_segment_angle: via-points are added so that the reference turns by at most this
@@ -88,7 +89,7 @@ class RouteSettings:
     margin: float = 0.3
     blocked_clearance: float = 0.0
     time_limit: float = 2.0
-    box_margin: float = 3.0
+    box_margin: float = 2.0
     ring_samples: int = 16
     slope: float = 0.5
     max_segment_angle: float = math.radians(15.0)
@@ -351,8 +352,10 @@ class RoutePlanner:
         points = np.vstack([start, goal])
         if len(self.obstacles):
             points = np.vstack([points, self.obstacles.centers])
-        lower = points.min(axis=0) - s.box_margin
-        upper = points.max(axis=0) + s.box_margin
+        # room for the swept robot beside the outermost obstacles, plus box_margin of free space
+        room = s.box_margin + s.margin + self._reach + self.obstacles.radius
+        lower = points.min(axis=0) - room
+        upper = points.max(axis=0) + room
         upper[2] = max(start[2], goal[2]) + self.resolution  # never deeper than the deeper end
         workspace_lower = np.asarray(self.robot.position_lower[:3], dtype=float)
         workspace_upper = np.asarray(self.robot.position_upper[:3], dtype=float)

@@ -1,0 +1,81 @@
+"""Seeded random inspection missions around the BOP, and their success with each route choice.
+
+A mission has ``viewpoints`` viewpoints of the tool (arm stowed, vehicle facing the stack) at
+random azimuths, 4.3 to 6.5 m from the stack axis and 0 to 2 m deep; consecutive viewpoints
+lie at least 90 degrees apart around the stack, so most legs cross it.
+
+    python scripts/random_bop_missions.py --missions 20 --routes direct auto
+
+prints, per solver and route choice, how many missions completed with no collision.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import time
+
+import numpy as np
+
+from tpqp.mission import Mission, mission_from_dict
+
+START = [9.0, 0.0, 0.3, math.pi, 0.0, 0.0, 0.0, 0.0]
+
+
+def random_bop_mission(seed: int, viewpoints: int = 4) -> Mission:
+    """A seeded random inspection mission around the BOP (see the module docstring)."""
+    rng = np.random.default_rng(seed)
+    azimuth = 0.0
+    waypoints = []
+    for index in range(viewpoints):
+        azimuth += rng.choice([-1.0, 1.0]) * rng.uniform(math.pi / 2.0, math.pi)
+        radius = rng.uniform(4.3, 6.5)
+        depth = rng.uniform(0.0, 2.0)
+        yaw = azimuth + math.pi  # facing the stack
+        waypoints.append(
+            {
+                "name": f"view{index}",
+                "kind": "inspection",
+                "position": [radius * math.cos(azimuth), radius * math.sin(azimuth), depth],
+                "quaternion": [0.0, 0.0, math.sin(yaw / 2.0), math.cos(yaw / 2.0)],
+            }
+        )
+    document = {
+        "name": f"random_bop_{seed}",
+        "scene": "bop",
+        "start": START,
+        "defaults": {"inspection": {"timeout": 120.0, "speed": 0.3}},
+        "waypoints": waypoints,
+    }
+    return mission_from_dict(document)
+
+
+def main() -> None:
+    from tpqp.simulate import simulate
+
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--missions", type=int, default=20)
+    parser.add_argument("--first-seed", type=int, default=0)
+    parser.add_argument("--solvers", nargs="+", default=["recursive", "hqp"])
+    parser.add_argument("--routes", nargs="+", default=["direct", "auto"])
+    args = parser.parse_args()
+    for solver in args.solvers:
+        for route in args.routes:
+            completed, collided, clock = 0, 0, time.perf_counter()
+            failures = []
+            for seed in range(args.first_seed, args.first_seed + args.missions):
+                summary = simulate(random_bop_mission(seed), solver=solver, route=route).summary
+                ok = summary["all_reached"] and summary["collisions"] == 0
+                completed += ok
+                collided += summary["collisions"] > 0
+                if not ok:
+                    failures.append((seed, summary["failure"], summary["collisions"]))
+            print(
+                f"{solver:9s} route={route:6s} completed {completed}/{args.missions} "
+                f"collided {collided}  ({time.perf_counter() - clock:.0f} s)  failures: {failures}",
+                flush=True,
+            )
+
+
+if __name__ == "__main__":
+    main()
