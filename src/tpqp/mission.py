@@ -26,7 +26,9 @@ A mission is a YAML file (or a bundled one addressed by name, see :func:`bundled
 ``route`` chooses how an inspection (mode-1) leg gets to its waypoint (:mod:`tpqp.routes`):
 ``direct`` is the straight leg (the paper's method), ``planned`` a route planned through the
 mode-1 free space, ``auto`` (the default) a planned route only when the straight leg is
-blocked. Intervention legs are always direct (``planned`` is refused there).
+blocked. Intervention legs are always direct (``planned`` is refused there). A planned route
+longer than the straight line gets that extra length, at the leg's speed, on top of the
+waypoint's ``timeout``.
 
 Every field is validated on load; an error names the field (``waypoints[3].quaternion``) and
 what is wrong with it. Checks that need the scene (a waypoint inside an obstacle) are done by

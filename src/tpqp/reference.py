@@ -116,6 +116,7 @@ class PathLeg:
             )
         self.positions = positions
         self.rotations = rotations
+        self.speed = speed
         self.max_lag = max_lag
         self.segments = [
             Leg(

@@ -61,6 +61,8 @@ planned route only when the straight leg is blocked."""
 SIMPLIFY_ROUNDS = 6
 """Most rounds of OMPL's vertex reduction, partial shortcut and collapse of close vertices
 (each a bounded number of random tries)."""
+SIMPLIFY_SPACING = 1.0
+"""[m] Each simplification round first puts a vertex about every this much along the path."""
 SIMPLIFY_GAIN = 0.02
 """Simplification stops after a round that shortens the route by less than this fraction."""
 
@@ -73,7 +75,10 @@ class RouteSettings:
 
     Attributes:
         margin: clearance a route keeps between the swept mode-1 spheres and the mode-1
-            obstacles [m] (the motion resolution is half of it).
+            obstacles [m] (the motion resolution is half of it). The default is the mode-1
+            activation distance of the obstacle task: along the route the robot stays out of
+            the obstacle rows, which the recursion would otherwise activate as equalities and
+            stop on (measured: 3 of 20 random BOP missions timed out with 0.3 m).
         blocked_clearance: ``auto`` plans a leg when its straight line brings the mode-1
             spheres (at the reference's yaw) closer than this to the mode-1 cells (exact
             boxes) [m].
@@ -86,7 +91,7 @@ class RouteSettings:
             between two of them [rad].
     """
 
-    margin: float = 0.3
+    margin: float = 0.6
     blocked_clearance: float = 0.0
     time_limit: float = 2.0
     box_margin: float = 2.0
@@ -465,8 +470,11 @@ class RoutePlanner:
         simplifier = og.PathSimplifier(information)
         for _ in range(SIMPLIFY_ROUNDS):
             length = path.length()
-            simplifier.reduceVertices(path)
-            simplifier.partialShortcutPath(path)
+            # vertices every metre give the shortcuts somewhere to land
+            path.interpolate(max(2, math.ceil(length / SIMPLIFY_SPACING)))
+            tries = 4 * path.getStateCount()
+            simplifier.reduceVertices(path, tries)
+            simplifier.partialShortcutPath(path, tries)
             simplifier.collapseCloseVertices(path)
             if path.length() > (1.0 - SIMPLIFY_GAIN) * length:
                 break

@@ -286,7 +286,7 @@ class _MissionLoop:
                     now.leg_index += 1
                     now.turn_start_rotation = state.frame_rotation(frame)
                     continue
-                if t - now.started_at > waypoint.timeout:
+                if t - now.started_at > waypoint.timeout + _detour_time(now.legs[0]):
                     self.failure = f"waypoint {index} ({waypoint.name}) timed out"
                     break
             self._finish_waypoint(now, state)
@@ -437,6 +437,16 @@ def simulate(
     if other is not None:
         summary["compare_solver"] = other.name
     return MissionRun(mission, scene, summary, arrays, controller.level_names)
+
+
+def _detour_time(leg: Leg | PathLeg) -> float:
+    """Extra time a planned route gets beyond the waypoint's timeout: its extra length (over
+    the straight line from its start to its goal) at the leg's speed [s]."""
+    if not isinstance(leg, PathLeg):
+        return 0.0
+    length = float(np.sum(np.linalg.norm(np.diff(leg.positions, axis=0), axis=1)))
+    straight = float(np.linalg.norm(leg.positions[-1] - leg.positions[0]))
+    return max(0.0, length - straight) / leg.speed
 
 
 class _Routes:

@@ -2,7 +2,9 @@
 # stand-off runs straight at the north-west corner post of the frame, so obstacle avoidance has
 # to take the robot around it (a convex corner of mode-1 cells). Measured: the HQP slides
 # around the corner; the recursion, whose activated rows freeze the robot against the corner
-# cells, does not get past it within the waypoint's timeout (docs/solvers.md).
+# cells, does not get past it within the waypoint's timeout (docs/solvers.md). The inspection
+# legs are therefore straight (`route: direct`, the paper's method) to keep this comparison;
+# `tpqp run bop_corner --route auto` plans the blocked leg around the corner instead.
 #
 # Frames: NED world (x north, y east, z down); the BOP stands on the seabed (z = +5) with its
 # frame faces at |x|, |y| ~ 2.3 m and its top at z = -1. Waypoints are poses of the `tool`
@@ -20,7 +22,7 @@ intervention_radius: 2.0
 # yaw range of the base joint), arm stowed
 start: [9.0, 0.0, 0.3, -3.141592653589793, 0.0, 0.0, 0.0, 0.0]
 defaults:
-  inspection: {position_tolerance: 0.05, angle_tolerance_deg: 5.0, timeout: 120.0, speed: 0.3}
+  inspection: {position_tolerance: 0.05, angle_tolerance_deg: 5.0, timeout: 120.0, speed: 0.3, route: direct}
   intervention: {position_tolerance: 0.01, angle_tolerance_deg: 1.0, timeout: 90.0, speed: 0.1}
 waypoints:
   - {name: north, kind: inspection, position: [5.05, 0.0, 1.0], quaternion: [0.0, 0.0, 1.0, 0.0]}
