@@ -248,8 +248,15 @@ def test_write_report_without_dq_other(run_dir_no_compare: Path) -> None:
 def test_report_figure_panels(run_dir: Path) -> None:
     figure = report_figure(run_dir)
     titles = [ax.get_title() for ax in figure.axes]
-    assert len(figure.axes) == 7  # five time panels, solver time, summary text
-    for expected in ("task residual", "set-based rows", "safety spheres", "clearance", "waypoints"):
+    assert len(figure.axes) == 8  # five time panels, solver time, plan view, summary text
+    for expected in (
+        "task residual",
+        "set-based rows",
+        "safety spheres",
+        "clearance",
+        "waypoints",
+        "planned routes",
+    ):
         assert any(expected in title for title in titles), (expected, titles)
     residual_axis = figure.axes[0]
     assert residual_axis.get_yscale() == "log"
@@ -323,3 +330,20 @@ def test_compare_difference_matches(run_dir: Path) -> None:
     drawn = figure.axes[0].get_lines()[0].get_ydata()
     expected = np.linalg.norm(run.arrays["dq"] - run.arrays["dq_other"], axis=1)
     np.testing.assert_allclose(drawn, expected, rtol=1e-12)
+
+
+def test_the_plan_view_draws_the_planned_routes(run_dir: Path) -> None:
+    from tpqp.report import plot_route, route_legs
+
+    trajectory = dict(np.load(run_dir / "trajectory.npz", allow_pickle=False))
+    trajectory["route_points"] = np.array([[6.0, 0.0, 1.0], [4.0, 4.0, 0.0], [0.0, 6.0, 1.0]])
+    trajectory["route_waypoint"] = np.array([2, 2, 2])
+    np.savez(run_dir / "trajectory.npz", **trajectory)
+    run = load_run(run_dir)
+    legs = route_legs(run)
+    assert [w for w, _ in legs] == [2] and legs[0][1].shape == (3, 3)
+    ax = plot_route(run).axes[0]
+    route_lines = [line for line in ax.get_lines() if line.get_label().startswith("planned")]
+    assert len(route_lines) == 1
+    np.testing.assert_allclose(route_lines[0].get_xdata(), [0.0, 4.0, 6.0])  # east
+    np.testing.assert_allclose(route_lines[0].get_ydata(), [6.0, 4.0, 0.0])  # north
