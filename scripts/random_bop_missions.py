@@ -58,6 +58,7 @@ def main() -> None:
     parser.add_argument("--first-seed", type=int, default=0)
     parser.add_argument("--solvers", nargs="+", default=["recursive", "hqp"])
     parser.add_argument("--routes", nargs="+", default=["direct", "auto"])
+    parser.add_argument("--verbose", action="store_true", help="one line per mission")
     args = parser.parse_args()
     for solver in args.solvers:
         for route in args.routes:
@@ -70,6 +71,12 @@ def main() -> None:
                 collided += summary["collisions"] > 0
                 if not ok:
                     failures.append((seed, summary["failure"], summary["collisions"]))
+                if args.verbose:
+                    print(
+                        f"  seed {seed}: ok={ok} planned={summary['route_legs_planned']} "
+                        f"collisions={summary['collisions']} sim={summary['sim_time_s']:.0f} s",
+                        flush=True,
+                    )
             print(
                 f"{solver:9s} route={route:6s} completed {completed}/{args.missions} "
                 f"collided {collided}  ({time.perf_counter() - clock:.0f} s)  failures: {failures}",

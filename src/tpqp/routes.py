@@ -525,7 +525,7 @@ class RoutePlanner:
             parts.append(bases[i] + t[:, None] * (bases[i + 1] - bases[i]))
             part_fractions.append(fractions[i] + t * (fractions[i + 1] - fractions[i]))
         bases = np.concatenate(parts)
-        fractions = np.concatenate(part_fractions)
+        fractions = np.clip(np.concatenate(part_fractions), 0.0, 1.0)  # round-off at the end
         slerp = Slerp([0.0, 1.0], Rotation.from_matrix(np.stack([r0, goal_rotation])))
         rotations = slerp(fractions).as_matrix()
         yaw, offsets = self._carried(start, rotations, fractions)
