@@ -93,7 +93,7 @@ class RouteSettings:
 
     margin: float = 0.6
     blocked_clearance: float = 0.0
-    time_limit: float = 2.0
+    time_limit: float = 5.0
     box_margin: float = 2.0
     ring_samples: int = 16
     slope: float = 0.5
