@@ -20,8 +20,9 @@ Validity of a base position: the smallest signed distance between the swept sphe
 mode-1 obstacle model (one :class:`~tpqp.obstacles.ProximityQuery` call for all spheres, or
 for all states of a segment at once) must be at least the margin. At a leg's ends the robot
 may already be closer than the margin (a viewpoint near the structure, the end of an
-intervention); within ``slope`` times the distance to such an end the requirement relaxes to
-that end's own clearance, so the route can leave it. The signed distance is 1-Lipschitz in
+intervention, or deep in the structure after a run without avoidance); near such an end the
+requirement relaxes to that end's own clearance less one motion step, growing by ``slope``
+per metre away from it, so the route can leave it. The signed distance is 1-Lipschitz in
 :math:`b`, so checking motions every ``margin / 2`` keeps every point of the path within
 ``margin / 4`` of the requirement.
 
@@ -96,7 +97,7 @@ class RouteSettings:
     time_limit: float = 5.0
     box_margin: float = 2.0
     ring_samples: int = 16
-    slope: float = 0.5
+    slope: float = 0.25
     max_segment_angle: float = math.radians(15.0)
 
     def __post_init__(self) -> None:
@@ -373,7 +374,8 @@ class RoutePlanner:
     ) -> FloatArray:
         s = self.settings
         gap = np.linalg.norm(bases[:, None, :] - ends[None, :, :], axis=2)
-        relaxed = np.min(end_clearance[None, :] + s.slope * gap, axis=1)
+        # an end's own clearance, less one motion step, growing at ``slope`` away from it
+        relaxed = np.min(end_clearance[None, :] - self.resolution + s.slope * gap, axis=1)
         return np.minimum(s.margin, relaxed)
 
     def _segment_points(self, path: FloatArray) -> FloatArray:
