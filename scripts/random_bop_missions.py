@@ -2,7 +2,10 @@
 
 A mission has ``viewpoints`` viewpoints of the tool (arm stowed, vehicle facing the stack) at
 random azimuths, 4.3 to 6.5 m from the stack axis and 0 to 2 m deep; consecutive viewpoints
-lie at least 90 degrees apart around the stack, so most legs cross it.
+lie 90 to 170 degrees apart around the stack, so most legs cross it. The steps alternate their
+sense of turn: the vehicle's yaw joint stops at +-2 pi, and a mission that winds further round
+the stack than that cannot be followed on any route (measured: 2 of 20 missions with random
+senses timed out at the yaw limit).
 
     python scripts/random_bop_missions.py --missions 20 --routes direct auto
 
@@ -27,8 +30,10 @@ def random_bop_mission(seed: int, viewpoints: int = 4) -> Mission:
     rng = np.random.default_rng(seed)
     azimuth = 0.0
     waypoints = []
+    sense = rng.choice([-1.0, 1.0])
     for index in range(viewpoints):
-        azimuth += rng.choice([-1.0, 1.0]) * rng.uniform(math.pi / 2.0, math.pi)
+        azimuth += sense * rng.uniform(math.pi / 2.0, math.radians(170.0))
+        sense = -sense
         radius = rng.uniform(4.3, 6.5)
         depth = rng.uniform(0.0, 2.0)
         yaw = azimuth + math.pi  # facing the stack
