@@ -256,7 +256,8 @@ def test_route_is_read_from_defaults_and_waypoints() -> None:
     assert [w.route for w in mission.waypoints] == ["direct", "planned"]
     again = mission_from_dict(mission_to_dict(mission))
     assert [w.route for w in again.waypoints] == ["direct", "planned"]
-    assert load_mission("trap").waypoints[0].route == "auto"
+    assert {w.route for w in load_mission("bop").waypoints} == {"auto"}
+    assert load_mission("trap").waypoints[0].route == "direct"  # the random-noise escape demo
 
 
 @pytest.mark.parametrize(

@@ -16,3 +16,6 @@ waypoints:
     quaternion: [0.0, 0.0, 0.0, 1.0]
     speed: 0.3
     timeout: 400.0
+    # the straight leg into the cup is the point of this mission (the random-noise escape); a
+    # planned route (`--route auto`) would go around the cup instead
+    route: direct
