@@ -7,9 +7,9 @@ while the robot there (arm stowed) would have its mode-1 spheres within ``VIEWPO
 of the mode-1 obstacle model: the obstacle task's velocity dampers slow the final approach to
 such a viewpoint to a crawl or hold the robot out, whatever the route (measured: 1 of 20
 missions timed out 0.17 m short of one, 4.4 m from the axis towards a frame corner). The steps
-alternate their sense of turn: the vehicle's yaw joint stops at +-2 pi, and a mission that winds further round
-the stack than that cannot be followed on any route (measured: 2 of 20 missions with random
-senses timed out at the yaw limit).
+alternate their sense of turn: the vehicle's yaw joint stops at +-2 pi, and a mission that
+winds further round the stack than that cannot be followed on any route (measured: 2 of 20
+missions with random senses timed out at the yaw limit).
 
     python scripts/random_bop_missions.py --missions 20 --routes direct auto
 
