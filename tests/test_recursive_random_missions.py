@@ -27,7 +27,7 @@ def load_script():
 @pytest.mark.parametrize("seed", [0, 7])
 def test_random_viewpoints_face_the_stack_at_the_drawn_distance(seed: int) -> None:
     script = load_script()
-    mission = script.random_mission(seed, intervention=False)
+    mission = script.random_bop_mission(seed)
     assert [w.name for w in mission.waypoints] == [f"view{i}" for i in range(4)]
     for waypoint in mission.waypoints:
         position = np.asarray(waypoint.position)
@@ -35,14 +35,15 @@ def test_random_viewpoints_face_the_stack_at_the_drawn_distance(seed: int) -> No
         heading = quaternion_to_rotation(waypoint.quaternion)[:, 0]  # body x: forward
         inward = -position[:2] / np.linalg.norm(position[:2])
         np.testing.assert_allclose(heading[:2], inward, atol=1e-9)
-    again = script.random_mission(seed, intervention=False).waypoints
+    again = script.random_bop_mission(seed).waypoints
     for first, second in zip(again, mission.waypoints, strict=True):  # seeded: the same draw
         np.testing.assert_array_equal(first.position, second.position)
     check_against_scene(mission, load_scene(mission.scene), default_robot())
 
 
-def test_intervention_is_appended_from_bop() -> None:
-    mission = load_script().random_mission(3, intervention=True)
-    names = [w.name for w in mission.waypoints]
-    assert names[:4] == [f"view{i}" for i in range(4)]
-    assert names[4:] == ["panel_standoff", "pre_grasp", "grasp", "retreat"]
+def test_solver_names_of_the_script() -> None:
+    script = load_script()
+    assert script.make_solver("paper").name == "recursive[paper]"
+    assert script.make_solver("recursive").name == "recursive"
+    with pytest.raises(SystemExit, match="unknown solver"):
+        script.make_solver("nope")

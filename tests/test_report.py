@@ -420,3 +420,24 @@ def test_top_view_draws_the_cells_and_the_paths(run_dir: Path) -> None:
         [line.get_xdata() for line in ax.get_lines()[1:] if line.get_xdata().size > 1]
     )
     assert np.allclose(np.sort(drawn)[[0, -1]], [tool[:, 1].min(), tool[:, 1].max()])
+
+
+def test_the_plan_view_draws_the_planned_routes(run_dir: Path) -> None:
+    from tpqp.report import plot_route, route_legs
+
+    trajectory = dict(np.load(run_dir / "trajectory.npz", allow_pickle=False))
+    trajectory["route_points"] = np.array([[6.0, 0.0, 1.0], [4.0, 4.0, 0.0], [0.0, 6.0, 1.0]])
+    trajectory["route_waypoint"] = np.array([2, 2, 2])
+    np.savez(run_dir / "trajectory.npz", **trajectory)
+    run = load_run(run_dir)
+    legs = route_legs(run)
+    assert [w for w, _ in legs] == [2] and legs[0][1].shape == (3, 3)
+    ax = plot_route(run).axes[0]
+    route_lines = [line for line in ax.get_lines() if line.get_label().startswith("planned")]
+    assert len(route_lines) == 1
+    np.testing.assert_allclose(route_lines[0].get_xdata(), [0.0, 4.0, 6.0])  # east
+    np.testing.assert_allclose(route_lines[0].get_ydata(), [6.0, 4.0, 0.0])  # north
+
+    top = plot_top_view(run).axes[0]
+    assert "planned routes" in top.get_title()
+    assert any(line.get_label().startswith("planned") for line in top.get_lines())

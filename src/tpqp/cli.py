@@ -24,6 +24,7 @@ from tpqp.errors import TpqpError
 SOLVERS = ("recursive", "hqp")
 EXIT_INTERNAL = 3
 """Exit code of an unexpected error (a bug); 1 is a mission not completed, 2 bad input."""
+ROUTES = ("direct", "planned", "auto")
 
 
 class _Progress:
@@ -87,6 +88,9 @@ def _summary_table(summary: dict) -> str:
         ("solver time median [ms]", f"{summary['solver_time_ms']['median']:.3f}"),
         ("random-noise steps", summary["random_noise_steps"]),
         ("activation toggles [1/s]", _fmt(summary.get("activation_toggles_per_s"))),
+        ("obstacle avoidance", summary.get("avoidance", True)),
+        ("route legs planned", summary.get("route_legs_planned", 0)),
+        ("planning time [s]", f"{summary.get('planning_time_s', 0.0):.2f}"),
         ("obstacle cells (mode: n)", summary["obstacle_cells"]),
     ]
     if summary.get("failure"):
@@ -96,6 +100,7 @@ def _summary_table(summary: dict) -> str:
     waypoint_lines = [
         f"  {i:>2} {w['name']:<18} {w['kind']:<12} reached={w['reached']!s:<5} "
         f"err={1e3 * w['final_position_error_m']:.1f} mm / {w['final_angle_error_deg']:.2f} deg"
+        f"{'  (planned route)' if w.get('route') == 'planned' else ''}"
         for i, w in enumerate(summary["waypoints"])
     ]
     return "\n".join(lines + ["waypoints:"] + waypoint_lines)
@@ -137,6 +142,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
             compare=compare,
             progress=bar,
             scene=args.scene,
+            route=args.route,
+            avoidance=not args.no_avoidance,
         )
     finally:
         bar.close()
@@ -376,6 +383,18 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument(
         "--scene",
         help="replace the mission's scene: a bundled scene name or an OctoMap .bt file",
+    )
+    run.add_argument(
+        "--route",
+        choices=ROUTES,
+        default=None,
+        help="inspection legs: straight (direct), planned with OMPL (planned), or planned only "
+        "when the straight leg is blocked (auto); default: the mission's choice (auto)",
+    )
+    run.add_argument(
+        "--no-avoidance",
+        action="store_true",
+        help="remove the obstacle-avoidance tasks from the hierarchy (the run is judged as usual)",
     )
     run.add_argument("--out", required=True, help="output folder")
     run.add_argument(

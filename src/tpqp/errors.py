@@ -91,3 +91,7 @@ class RunError(TpqpError, ValueError):
 
 class TpqpWarning(UserWarning):
     """Something tpqp accepted after correcting it (a nearly-unit quaternion, normalised)."""
+
+
+class RouteError(TpqpError, RuntimeError):
+    """No route was found for a planned leg within its time limit (the message names the leg)."""

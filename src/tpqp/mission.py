@@ -16,7 +16,7 @@ A mission is a YAML file (or a bundled one addressed by name, see :func:`bundled
     frame: tool                     # robot frame that tracks the waypoints
     start: [x, y, z, yaw, j1, j2, j3, j4]
     defaults:                       # optional, per kind (these are the built-in defaults)
-      inspection:   {position_tolerance: 0.05, angle_tolerance_deg: 5, timeout: 150}
+      inspection:   {position_tolerance: 0.05, angle_tolerance_deg: 5, timeout: 150, route: auto}
       intervention: {position_tolerance: 0.01, angle_tolerance_deg: 1, timeout: 90}
     waypoints:
       - name: north
@@ -24,6 +24,7 @@ A mission is a YAML file (or a bundled one addressed by name, see :func:`bundled
         position: [x, y, z]         # [m] NED world
         quaternion: [x, y, z, w]    # orientation of `frame` in the world
         speed: 0.3                  # [m/s] optional reference speed along the leg
+        route: auto                 # optional: direct | planned | auto (inspection legs)
       - name: east
         kind: inspection
         position: [...]
@@ -42,6 +43,13 @@ Each waypoint gives its orientation exactly once, as ``quaternion``, ``yaw_deg``
 ``rpy_deg``. A quaternion whose norm is within :data:`QUATERNION_NORMALISE_TOLERANCE` of 1 (one
 written with 4 decimals, say) is normalised, with a :class:`~tpqp.errors.TpqpWarning` when its
 norm differed from 1 by more than :data:`QUATERNION_TOLERANCE`.
+
+``route`` chooses how an inspection (mode-1) leg gets to its waypoint (:mod:`tpqp.routes`):
+``direct`` is the straight leg (the paper's method), ``planned`` a route planned through the
+mode-1 free space, ``auto`` (the default) a planned route only when the straight leg is
+blocked. Intervention legs are always direct (``planned`` is refused there). A planned route
+longer than the straight line gets that extra length, at the leg's speed, on top of the
+waypoint's ``timeout``.
 
 Every field is validated on load; an error names the field (``waypoints[3].quaternion``) and
 what is wrong with it. Numbers have ranges (:data:`CONTROL_PERIOD_RANGE`, :data:`MAX_TIMEOUT`,
@@ -106,6 +114,8 @@ MAX_STEPS = 400_000
 """Most control steps of a whole mission (sum of timeouts / control period)."""
 DEFAULT_SPEED = 0.25  # [m/s] reference speed along a leg
 DEFAULT_ANGULAR_SPEED = 0.25  # [rad/s] reference rotation speed along a leg
+ROUTE_CHOICES = ("direct", "planned", "auto")
+DEFAULT_ROUTE = "auto"
 
 
 @dataclass(frozen=True)
@@ -159,6 +169,8 @@ class Waypoint:
         speed: reference speed along the leg [m/s].
         angular_speed: reference rotation speed along the leg [rad/s].
         action: optional action executed once the waypoint is reached.
+        route: how the leg to this waypoint is found: ``"direct"``, ``"planned"`` or
+            ``"auto"`` (see the module docstring; intervention legs are always direct).
     """
 
     name: str
@@ -171,6 +183,7 @@ class Waypoint:
     speed: float = DEFAULT_SPEED
     angular_speed: float = DEFAULT_ANGULAR_SPEED
     action: TurnValve | None = None
+    route: str = DEFAULT_ROUTE
 
     @property
     def mode(self) -> int:
@@ -356,6 +369,7 @@ def _parse_waypoint(raw: Any, index: int, defaults: Mapping[str, Mapping[str, fl
         "speed",
         "angular_speed",
         "action",
+        "route",
     }
     _check_keys(raw, allowed, where)
     kind = _require(raw, "kind", where)
@@ -393,6 +407,7 @@ def _parse_waypoint(raw: Any, index: int, defaults: Mapping[str, Mapping[str, fl
             " rad/s",
         ),
         action=action,
+        route=_route(merged.get("route", DEFAULT_ROUTE), kind, f"{where}.route"),
     )
 
 
@@ -483,6 +498,14 @@ def check_run_budget(mission: Mission) -> None:
     _check_budget(mission, RunError)
 
 
+def _route(value: Any, kind: str, where: str) -> str:
+    if value not in ROUTE_CHOICES:
+        raise MissionError(f"{where}: must be one of {list(ROUTE_CHOICES)}, got {value!r}")
+    if kind == "intervention" and value == "planned":
+        raise MissionError(f"{where}: intervention legs are direct; 'planned' is for inspection")
+    return str(value)
+
+
 def mission_from_dict(data: Any, source: Path | None = None, nq: int = 8) -> Mission:
     """Validate a parsed mission document.
 
@@ -524,7 +547,14 @@ def mission_from_dict(data: Any, source: Path | None = None, nq: int = 8) -> Mis
                 raise MissionError(f"defaults.{kind}: expected a mapping")
             _check_keys(
                 values,
-                {"position_tolerance", "angle_tolerance_deg", "timeout", "speed", "angular_speed"},
+                {
+                    "position_tolerance",
+                    "angle_tolerance_deg",
+                    "timeout",
+                    "speed",
+                    "angular_speed",
+                    "route",
+                },
                 f"defaults.{kind}",
             )
         raw_waypoints = _require(data, "waypoints", "mission")
@@ -578,6 +608,7 @@ def mission_to_dict(mission: Mission) -> dict[str, Any]:
             "timeout": waypoint.timeout,
             "speed": waypoint.speed,
             "angular_speed": waypoint.angular_speed,
+            "route": waypoint.route,
         }
         if waypoint.action is not None:
             entry["action"] = {

@@ -50,6 +50,8 @@ TRAJECTORY_ARRAYS = (
     "solver_time",
 )
 OPTIONAL_ARRAYS = ("dq_other", "active_row_keys", "clearance_exact")
+ROUTE_ARRAYS = ("route_points", "route_waypoint")
+"""Not per step: via-points of the planned routes (m, 3) and the waypoint of each (m,)."""
 RESIDUAL_FLOOR = 1e-12  # [task units] residuals below this are drawn at this value (log axes)
 ERROR_FLOOR = 1e-4  # [m] and [deg]: waypoint errors below this are drawn at this value
 MODE_COLORS = {1: "#2E86C1", 2: "#E67E22"}
@@ -217,7 +219,9 @@ def load_run(run_dir: str | Path) -> RunRecord:
     per_step = {}
     extras = {}
     for name, values in arrays.items():
-        if values.ndim > 0 and len(values) == steps:
+        if name in ROUTE_ARRAYS:
+            extras[name] = values
+        elif values.ndim > 0 and len(values) == steps:
             per_step[name] = values
         elif name in TRAJECTORY_ARRAYS or name in OPTIONAL_ARRAYS:
             raise RunFileError(
@@ -570,6 +574,54 @@ def plot_timeline(run: RunRecord | str | Path, ax: Axes | None = None) -> Figure
     return figure
 
 
+def route_legs(run: RunRecord) -> list[tuple[int, np.ndarray]]:
+    """The planned routes of a run: (waypoint index, (n, 3) via-points of the frame) each."""
+    points = np.asarray(run.extras.get("route_points", np.zeros((0, 3))), dtype=float)
+    owners = np.asarray(run.extras.get("route_waypoint", np.zeros(0, int)), dtype=int)
+    if points.ndim != 2 or points.shape[0] == 0 or owners.shape != (points.shape[0],):
+        return []
+    return [(int(w), points[owners == w]) for w in np.unique(owners)]
+
+
+def _draw_routes(ax: Axes, run: RunRecord) -> bool:
+    """Draw every planned route's via-points in plan view (east right, north up); True if any."""
+    legs = route_legs(run)
+    for number, (waypoint, points) in enumerate(legs):
+        label = "planned route (via-points)" if number == 0 else None
+        ax.plot(points[:, 1], points[:, 0], "o--", color="#8E44AD", ms=3, lw=0.9, label=label)
+        ax.annotate(str(waypoint), (points[-1, 1], points[-1, 0]), fontsize="x-small")
+    return bool(legs)
+
+
+def plot_route(run: RunRecord | str | Path, ax: Axes | None = None) -> Figure:
+    """Plan view (north up, east right) of the frame's path, the waypoints and every planned
+    route's via-points."""
+    run = _as_run(run)
+    figure, ax = _target(ax, size=(4.5, 4.5))
+    ax.set_title("path (plan view) and planned routes")
+    if not run.has("tool_position"):
+        _missing(ax, ["tool_position"])
+        return figure
+    tool = np.asarray(run.arrays["tool_position"], dtype=float)
+    modes = np.asarray(run.arrays.get("mode", np.ones(run.steps, int)), dtype=int)
+    for mode in sorted(set(modes.tolist())):
+        shown = np.where(modes == mode, tool[:, 0], np.nan)
+        color = MODE_COLORS.get(mode, "0.4")
+        ax.plot(tool[:, 1], shown, lw=1.0, color=color, label=f"frame, mode {mode}")
+    _draw_routes(ax, run)
+    described = run.summary.get("waypoints") or []
+    positions = [w["position"] for w in described if isinstance(w, Mapping) and "position" in w]
+    if positions:
+        marks = np.asarray(positions, dtype=float)
+        ax.plot(marks[:, 1], marks[:, 0], "k+", ms=7, label="waypoints")
+    ax.set_xlabel("east y [m]")
+    ax.set_ylabel("north x [m]")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.legend(fontsize="x-small", loc="best")
+    ax.grid(True, alpha=0.3)
+    return figure
+
+
 def plot_solver_time(run: RunRecord | str | Path, ax: Axes | None = None) -> Figure:
     """Histogram of the per-step solve time [ms] with its median and 95th percentile."""
     run = _as_run(run)
@@ -664,6 +716,9 @@ def plot_top_view(run: RunRecord | str | Path, ax: Axes | None = None) -> Figure
         if np.any(mode == 2):
             ax.plot([], [], color=MODE_COLORS[2], label="tool, mode 2")
         drawn = True
+    if _draw_routes(ax, run):
+        ax.set_title("top view: path over the scene and planned routes")
+        drawn = True
     for entry in run.summary.get("waypoints", []):
         position = entry.get("position")
         if isinstance(position, list) and len(position) == 3:
@@ -686,6 +741,7 @@ def summary_lines(run: RunRecord) -> list[str]:
         f"mission: {summary.get('mission', '?')}   scene: {summary.get('scene', '?')}",
         *([f"failure: {summary['failure']}"] if summary.get("failure") else []),
         f"solver: {summary.get('solver', '?')}   seed: {summary.get('seed', '?')}",
+        *([] if summary.get("avoidance", True) else ["obstacle avoidance: OFF"]),
         f"waypoints reached: {summary.get('waypoints_reached', '?')}"
         f" / {summary.get('waypoints_total', '?')}",
         f"collisions (steps): {summary.get('collisions', '?')}",
@@ -718,6 +774,11 @@ def summary_lines(run: RunRecord) -> list[str]:
     toggle_rate = summary.get("activation_toggles_per_s")
     if isinstance(toggle_rate, (int, float)):
         lines.append(f"activation toggles: {float(toggle_rate):.2f} /s")
+    if "route_legs_planned" in summary:
+        lines.append(
+            f"route legs planned: {summary['route_legs_planned']}"
+            f"   planning: {float(summary.get('planning_time_s', 0.0)):.2f} s"
+        )
     for key in ("nan_steps", "solver_failures", "random_noise_steps"):
         if key in summary:
             lines.append(f"{key.replace('_', ' ')}: {summary[key]}")
@@ -743,8 +804,8 @@ def plot_summary_text(run: RunRecord | str | Path, ax: Axes | None = None) -> Fi
 
 
 def report_figure(run: RunRecord | str | Path) -> Figure:
-    """The full report: five time panels sharing the time axis; solver time, top view of the
-    path over the scene, and summary."""
+    """The full report: six time panels sharing the time axis; solver time, top view of the
+    path over the scene with the planned routes, and summary."""
     run = _as_run(run)
     figure = Figure(figsize=(16.0, 17.5), layout="constrained")
     title = f"tpqp run: {run.summary.get('mission', run.directory.name)}"

@@ -22,6 +22,10 @@ workspace box is the map's bounds grown by the mission's ``workspace_margin``
 (:func:`tpqp.controller.workspace_box`); the obstacle depths follow from the map's resolution
 and the mission's ``mode_cell_size`` (:func:`tpqp.octree.mode_depths`).
 
+An inspection leg is straight (``route: direct``, the paper's method) or follows a route
+planned through the mode-1 free space (:mod:`tpqp.routes`; ``planned``, or ``auto`` when the
+straight leg is blocked); the route is planned when its leg starts, from where the robot is.
+
 A waypoint is reached when its reference has arrived and the tracking frame is within the
 waypoint's position and angle tolerances; a ``turn_valve`` action then rotates the reference
 about the tool's own z axis by the requested angle, the tool staying on the handle.
@@ -54,16 +58,25 @@ from tpqp.controller import (
     workspace_box,
 )
 from tpqp.errors import MissionError, RunError, SceneError
-from tpqp.mission import Mission, Waypoint, check_run_budget, load_mission, mission_to_dict
+from tpqp.mission import (
+    ROUTE_CHOICES,
+    Mission,
+    Waypoint,
+    check_run_budget,
+    load_mission,
+    mission_to_dict,
+)
 from tpqp.obstacles import clearance, placement_displacement
 from tpqp.octree import mode_depths
 from tpqp.quaternions import quaternion_to_rotation, rotation_to_quaternion
 from tpqp.reference import (
     Leg,
+    PathLeg,
     angle_about_local_z,
     rotation_about_local_z,
 )
 from tpqp.robot import Robot, RobotState, WorkspaceBox
+from tpqp.routes import RoutePlanner, RouteSettings, leg_seed
 from tpqp.scenes import MapLayout, Scene, resolve_scene
 from tpqp.solvers import Solver, make_solver
 
@@ -460,14 +473,14 @@ class _WaypointProgress:
 
     index: int
     waypoint: Waypoint
-    legs: list[Leg]
+    legs: list[Leg | PathLeg]
     started_at: float
     leg_index: int = 0
     reached_at: float | None = None
     turn_start_rotation: np.ndarray | None = None
 
     @property
-    def leg(self) -> Leg:
+    def leg(self) -> Leg | PathLeg:
         return self.legs[self.leg_index]
 
     @property
@@ -487,12 +500,14 @@ class _MissionLoop:
         other: Solver | None,
         progress: ProgressCallback | None,
         clearance_cap: float = DEFAULT_CLEARANCE_CAP,
+        routes: _Routes | None = None,
     ) -> None:
         self.clearance_cap = float(clearance_cap)
         self.smallest_clearance = math.inf  # smallest exact clearance of the run so far [m]
         # the last step queried: its placements and a lower bound of its clearance [m]
         self.queried: tuple[list[Any], float] | None = None
         self.mission = mission
+        self.routes = routes
         self.scene = scene
         self.robot = robot
         self.controller = controller
@@ -514,7 +529,11 @@ class _MissionLoop:
         obstacle_active = False
         for index, waypoint in enumerate(mission.waypoints):
             self.controller.set_mode(waypoint.mode if waypoint.mode in self.controller.modes else 1)
-            now = _WaypointProgress(index, waypoint, _phases(state, frame, waypoint), step * dt)
+            phases = _phases(state, frame, waypoint)
+            legs: list[Leg | PathLeg] = list(phases)
+            if self.routes is not None:
+                legs[0] = self.routes.leg(index, waypoint, state, phases[0])
+            now = _WaypointProgress(index, waypoint, legs, step * dt)
             while True:
                 t = step * dt
                 leg = now.leg
@@ -553,7 +572,7 @@ class _MissionLoop:
                     now.leg_index += 1
                     now.turn_start_rotation = state.frame_rotation(frame)
                     continue
-                if t - now.started_at > waypoint.timeout:
+                if t - now.started_at > waypoint.timeout + _detour_time(now.legs[0]):
                     self.failure = f"waypoint {index} ({waypoint.name}) timed out"
                     break
             self._finish_waypoint(now, state)
@@ -608,6 +627,7 @@ class _MissionLoop:
                 "reached_at_s": now.reached_at,
                 "final_position_error_m": position_error,
                 "final_angle_error_deg": math.degrees(angle_error),
+                "route": "planned" if isinstance(now.legs[0], PathLeg) else "direct",
             }
         )
 
@@ -680,13 +700,16 @@ def simulate(
     scene: str | Path | Scene | None = None,
     clearance_cap: float = DEFAULT_CLEARANCE_CAP,
     route: str | None = None,
+    avoidance: bool | None = None,
+    route_settings: RouteSettings | None = None,
 ) -> MissionRun:
     """Run a mission kinematically.
 
     Args:
         mission: a :class:`Mission`, a bundled mission name or a YAML path.
         solver: ``"recursive"``, ``"hqp"`` or a :class:`Solver` instance.
-        seed: seed of the random-noise task (the only random element of a run).
+        seed: seed of the random-noise task and of the route planner (the only random elements
+            of a run: the same mission and seed give the same run).
         random_noise: include the random-noise escape task.
         settings: controller gains and thresholds (defaults: :class:`ControllerSettings`).
         compare: another solver solved at every state of this run (``dq_other`` in the log).
@@ -697,25 +720,25 @@ def simulate(
             (relative to the working directory), or a :class:`Scene` already built (lets a
             caller that runs many missions build it once).
         clearance_cap: the true clearance is exact wherever it is below this [m] (>= 0).
-        route: how the legs between waypoints are laid: ``None`` or ``"direct"`` (straight
-            legs).
-
-    Raises:
-        MissionError: the mission is invalid, or invalid in its scene (see
-            :func:`check_against_scene`), or ``clearance_cap`` is negative.
-        SceneError, OctreeError: the scene is unknown or its map file cannot be used.
+        route: ``"direct"``, ``"planned"`` or ``"auto"`` for every inspection leg (None: each
+            waypoint's own ``route``, ``auto`` unless the mission says otherwise).
+        avoidance: keep the obstacle tasks in the hierarchy (None: ``settings.avoidance``,
+            True by default); False removes them and the run is judged as usual.
+        route_settings: margins and time limit of the route planner.
 
     Returns:
         The run (summary and arrays); :meth:`MissionRun.write` saves it.
 
     Raises:
         MissionError: an invalid mission file, or a mission that the scene or the robot's
-            workspace rules out (:func:`check_against_scene`).
+            workspace rules out (:func:`check_against_scene`), an unknown ``route``, or a
+            negative ``clearance_cap``.
         RunError: a bad seed, or a mission whose run would not be bounded
             (:func:`tpqp.mission.check_run_budget`).
+        SceneError, OctreeError: the scene is unknown or its map file cannot be used.
+        RouteError: a planned leg for which no route was found (the message names it).
     """
     wall_start = time.perf_counter()
-    check_route(route)
     seed = check_seed(seed)
     if not (math.isfinite(clearance_cap) and clearance_cap >= 0.0):
         raise MissionError(f"clearance_cap must be a finite number >= 0 m, got {clearance_cap!r}")
@@ -727,20 +750,32 @@ def simulate(
     check_against_scene(mission, scene_obj, robot)
     solver_obj = make_solver(solver) if isinstance(solver, str) else solver
     other = make_solver(compare) if isinstance(compare, str) else compare
+    if route is not None and route not in ROUTE_CHOICES:
+        raise MissionError(f"route: must be one of {list(ROUTE_CHOICES)}, got {route!r}")
     settings = replace(
         settings or ControllerSettings(), noise_seed=int(seed), random_noise=bool(random_noise)
     )
+    if avoidance is not None:
+        settings = replace(settings, avoidance=bool(avoidance))
     controller = build_controller(mission, scene_obj, robot, solver_obj, settings)
-    loop = _MissionLoop(mission, scene_obj, robot, controller, other, progress, clearance_cap)
+    routes = _Routes(mission, robot, controller, int(seed), route, route_settings)
+    loop = _MissionLoop(
+        mission, scene_obj, robot, controller, other, progress, clearance_cap, routes
+    )
     loop.run()
     arrays = loop.log.arrays()
     arrays["level_names"] = np.array(controller.level_names)
     arrays["active_row_keys"] = pad_keys(loop.active_rows)
+    arrays.update(routes.arrays())
     summary = _summary(loop, solver_obj, seed, random_noise, time.perf_counter() - wall_start)
     summary["activation_toggles_per_s"] = toggles_per_s(arrays["active_row_keys"], arrays["t"])
     summary["velocity_limits"] = controller.velocity_mode
     summary["dof_names"] = list(robot.dof_names)
     summary["dof_units"] = dof_units(robot)
+    summary["avoidance"] = bool(settings.avoidance)
+    summary["route"] = route
+    summary["route_legs_planned"] = routes.legs_planned
+    summary["planning_time_s"] = routes.planning_time
     if other is not None:
         summary["compare_solver"] = other.name
     return MissionRun(mission, scene_obj, summary, arrays, controller.level_names)
@@ -756,25 +791,6 @@ def dof_units(robot: Robot) -> list[str]:
     return ["rad/s" if flag else "m/s" for flag in rotates]
 
 
-ROUTES = ("direct", "planned", "auto")
-"""Route names: straight legs, planned legs, planned only where the straight leg is blocked."""
-
-
-def check_route(route: str | None) -> None:
-    """Accept the routes this build can run: ``None`` and ``"direct"`` (straight legs).
-
-    Raises:
-        MissionError: an unknown route name, or a planned route (not available in this build).
-    """
-    if route is None or route == "direct":
-        return
-    if route in ROUTES:
-        raise MissionError(
-            f"route {route!r}: route planning is not available in this build; use 'direct'"
-        )
-    raise MissionError(f"unknown route {route!r}; known routes: {', '.join(ROUTES)}")
-
-
 def check_seed(seed: Any) -> int:
     """The seed of a run as an int: a non-negative integer (what numpy's generators accept).
 
@@ -786,6 +802,94 @@ def check_seed(seed: Any) -> int:
     if seed < 0:
         raise RunError(f"seed must be a non-negative integer, got {seed}")
     return int(seed)
+
+
+def _detour_time(leg: Leg | PathLeg) -> float:
+    """Extra time a planned route gets beyond the waypoint's timeout: its extra length (over
+    the straight line from its start to its goal) at the leg's speed [s]."""
+    if not isinstance(leg, PathLeg):
+        return 0.0
+    length = float(np.sum(np.linalg.norm(np.diff(leg.positions, axis=0), axis=1)))
+    straight = float(np.linalg.norm(leg.positions[-1] - leg.positions[0]))
+    return max(0.0, length - straight) / leg.speed
+
+
+class _Routes:
+    """Decides, plans and records the route of every leg of one run (:mod:`tpqp.routes`)."""
+
+    def __init__(
+        self,
+        mission: Mission,
+        robot: Robot,
+        controller: Controller,
+        seed: int,
+        route: str | None,
+        settings: RouteSettings | None,
+    ) -> None:
+        self.mission = mission
+        self.robot = robot
+        self.controller = controller
+        self.seed = seed
+        self.route = route
+        self.settings = settings or RouteSettings()
+        self._planner: RoutePlanner | None = None
+        self.legs_planned = 0
+        self.planning_time = 0.0  # [s] straight-leg checks and planning
+        self.points: list[np.ndarray] = []
+        self.point_waypoint: list[np.ndarray] = []
+
+    @property
+    def planner(self) -> RoutePlanner:
+        if self._planner is None:
+            self._planner = RoutePlanner(
+                self.robot,
+                self.controller.modes[1].obstacles,
+                self.mission.start,
+                frame=self.mission.frame,
+                settings=self.settings,
+            )
+        return self._planner
+
+    def leg(self, index: int, waypoint: Waypoint, state: RobotState, leg: Leg) -> Leg | PathLeg:
+        """The leg to ``waypoint``: the straight ``leg`` or a planned route."""
+        if waypoint.kind != "inspection":
+            return leg  # intervention legs stay direct
+        choice = self.route or waypoint.route
+        if choice == "direct":
+            return leg
+        clock = time.perf_counter()
+        if choice == "auto":
+            straight = self.planner.straight_clearance(state, leg.goal_position, leg.goal_rotation)
+            if straight >= self.settings.blocked_clearance:
+                self.planning_time += time.perf_counter() - clock
+                return leg
+        name = f"waypoint {index} ({waypoint.name})"
+        try:
+            route = self.planner.plan(
+                state, leg.goal_position, leg.goal_rotation, leg_seed(self.seed, index), leg=name
+            )
+        finally:
+            self.planning_time += time.perf_counter() - clock
+        self.legs_planned += 1
+        self.points.append(route.tool_positions)
+        self.point_waypoint.append(np.full(len(route.tool_positions), index, dtype=int))
+        return PathLeg(
+            route.tool_positions,
+            route.tool_rotations,
+            speed=leg.speed,
+            angular_speed=leg.angular_speed,
+            max_lag=leg.max_lag,
+        )
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """``route_points`` (m, 3): via-points of the frame on every planned leg, and
+        ``route_waypoint`` (m,): the waypoint each belongs to."""
+        if not self.points:
+            return {"route_points": np.zeros((0, 3)), "route_waypoint": np.zeros(0, dtype=int)}
+        return {
+            "route_points": np.concatenate(self.points),
+            "route_waypoint": np.concatenate(self.point_waypoint),
+        }
 
 
 def _phases(state: RobotState, frame: str, waypoint: Waypoint) -> list[Leg]:

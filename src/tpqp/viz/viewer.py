@@ -53,6 +53,7 @@ CELL_COLOR = {1: 0x7F8C8D, 2: 0xE67E22}
 CELL_OPACITY = {1: 0.22, 2: 0.65}
 STRUCTURE_COLOR = 0xB3B6B7  # the full-resolution map, drawn under the cells of the modes
 PATH_COLOR = {1: (1.0, 0.85, 0.0), 2: (1.0, 0.3, 0.1)}
+ROUTE_COLOR = (0.56, 0.27, 0.68)  # planned routes: via-points of the frame
 WAYPOINT_MARKER_COLOR = 0xFF00FF
 TARGET_MARKER_COLOR = 0xC0392B
 
