@@ -35,6 +35,7 @@ from tpqp.errors import TaskError, TpqpError
 from tpqp.report import compare_verdict, load_run, solver_difference
 from tpqp.robot import Robot
 from tpqp.simulate import default_robot, simulate
+from tpqp.solvers import RecursiveSolver
 from tpqp.spheres import SafetySphere, SphereSet
 from tpqp.tasks import ObstacleAvoidance
 
@@ -129,15 +130,15 @@ def test_logged_active_rows_are_the_solver_reports_by_identity(trap_run) -> None
     names = run.level_names
     limits, obstacles = names.index("limits"), names.index("obstacles")
     level_active = run.arrays["level_active"]
-    # the recursion scales into the velocity box: no velocity rows, every active row of
-    # "limits" is a joint-limit row and every active row of "obstacles" an obstacle row
-    assert run.summary["velocity_limits"] == "scale"
+    # the default recursion holds the velocity box as rows of "limits": every active row of
+    # "obstacles" is an obstacle row; "limits" holds the joint-limit rows and the velocity
+    # rows, which are not set-based and carry no identity
+    assert run.summary["velocity_limits"] == "level"
     np.testing.assert_array_equal(
         np.count_nonzero(identity.kind == KIND_OBSTACLE, axis=1), level_active[:, obstacles]
     )
-    np.testing.assert_array_equal(
-        np.count_nonzero(identity.kind == KIND_JOINT_LIMIT, axis=1), level_active[:, limits]
-    )
+    joint_rows = np.count_nonzero(identity.kind == KIND_JOINT_LIMIT, axis=1)
+    assert np.all(joint_rows <= level_active[:, limits])
     obstacle = valid & (identity.kind == KIND_OBSTACLE)
     assert set(identity.group[obstacle].tolist()) == {1}  # trap: inspection only
     assert identity.a[obstacle].max() < len(default_robot().safety_spheres(1).radii)
@@ -249,10 +250,10 @@ def test_run_rejects_a_negative_hysteresis_band(
 
 
 def test_on_bop_the_recursion_and_the_hqp_give_the_same_command() -> None:
-    """With the same velocity handling, the two commands on ``bop`` agree to round-off (about
-    3e-9) at every step; an unscaled HQP command against the recursion's scaled one would show
-    the scaling, not the solvers."""
-    run = simulate("bop", solver="recursive", compare="hqp")
+    """With the same velocity handling (uniform scaling, as the paper's activation runs), the two
+    commands on ``bop`` agree to round-off (about 3e-9) at every step; an unscaled HQP command
+    against the recursion's scaled one would show the scaling, not the solvers."""
+    run = simulate("bop", solver=RecursiveSolver(activation="paper"), compare="hqp")
     difference = np.abs(run.arrays["dq"] - run.arrays["dq_other"])
     assert run.summary["all_reached"]
     assert difference.max() < 1e-7
