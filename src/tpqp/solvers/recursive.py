@@ -171,6 +171,13 @@ class _Problem:
             self.lower_size = np.where(np.isfinite(lower), np.abs(lower), 0.0)
             self.upper_size = np.where(np.isfinite(upper), np.abs(upper), 0.0)
 
+        # states already computed in this solve, keyed on the activity that determines them
+        # (see RecursiveSolver._recurse)
+        self.memo: dict[bytes, _State] = {}
+        # the last sets test per tolerance, with the velocity it was made at (kept alive, so
+        # that an identity check is exact)
+        self.outside: dict[float, tuple[FloatArray, tuple[BoolArray, BoolArray, FloatArray]]] = {}
+
     def level_of(self, row: int) -> int:
         return int(self.row_level[row])
 
@@ -275,6 +282,8 @@ class RecursiveSolver(Solver):
                 f"activation must be one of {', '.join(map(repr, ACTIVATIONS))}, got {activation!r}"
             )
         self.activation = activation
+        # private switch: False recomputes every pass (the reference path of the tests)
+        self._memoize = True
 
     @property
     def name(self) -> str:
@@ -301,7 +310,31 @@ class RecursiveSolver(Solver):
         state: _State,
         stop: int | None = None,
     ) -> None:
-        """Recompute ``state`` for levels ``start`` to ``stop`` (default: the last level)."""
+        """Recompute ``state`` for levels ``start`` to ``stop`` (default: the last level).
+
+        The state of every level is a function of the activity alone (the stage and target of
+        each row; the held blocks follow from the stages), so a full recursion whose activity
+        was met before in the solve takes that state again: the same numbers, bitwise.
+        """
+        key = b""
+        if stop is None and self._memoize:
+            key = activity.stage.tobytes() + activity.target.tobytes()
+            known = problem.memo.get(key)
+            if known is not None:
+                state.assign(known.copy())
+                return
+        self._recurse_levels(problem, activity, start, state, stop)
+        if key:
+            problem.memo[key] = state.copy()
+
+    def _recurse_levels(
+        self,
+        problem: _Problem,
+        activity: _Activity,
+        start: int,
+        state: _State,
+        stop: int | None = None,
+    ) -> None:
         A, target, stage = problem.A, activity.target, activity.stage
         dq = np.zeros(problem.n) if start == 0 else state.dq_after[start - 1]
         basis = None if start == 0 else state.basis_after[start - 1]
@@ -353,7 +386,13 @@ class RecursiveSolver(Solver):
         self, problem: _Problem, dq: FloatArray, tolerance: float, stop: int | None = None
     ) -> tuple[BoolArray, BoolArray, FloatArray]:
         """Set-based rows (of ``[:stop]``) below / above their sets at ``dq`` beyond the
-        relative margin, and each row's distance outside its set (over its norm, 0 inside)."""
+        relative margin, and each row's distance outside its set (over its norm, 0 inside).
+        The answer for the velocity last tested (the same array) is reused: callers only read
+        it."""
+        if stop is None:
+            known = problem.outside.get(tolerance)
+            if known is not None and known[0] is dq:
+                return known[1]
         rows = slice(0, stop)
         A, norms = problem.A[rows], problem.norms[rows]
         value = A @ dq
@@ -366,6 +405,8 @@ class RecursiveSolver(Solver):
             above = inequality & (above_by > tolerance * np.maximum(size, problem.upper_size[rows]))
             excess = np.where(below, below_by, np.where(above, above_by, 0.0))
             distance = np.divide(excess, norms, out=np.zeros_like(excess), where=norms > 0.0)
+        if stop is None:
+            problem.outside[tolerance] = (dq, (below, above, distance))
         return below, above, distance
 
     def _independent(
