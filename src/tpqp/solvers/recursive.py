@@ -165,8 +165,12 @@ class _Problem:
         else:
             self.mixed = [False] * self.count
         self.norms = row_norms(A)
-        self.level_scale = [float(self.norms[s].max(initial=0.0)) for s in self.slices]
+        if self.count and all(bounds[i] < bounds[i + 1] for i in range(self.count)):
+            self.level_scale = np.maximum.reduceat(self.norms, bounds[:-1]).tolist()
+        else:
+            self.level_scale = [float(self.norms[s].max(initial=0.0)) for s in self.slices]
         self.row_level = np.repeat(np.arange(self.count), np.diff(bounds))
+        self.row_level_list: list[int] = self.row_level.tolist()
         if self.any_inequality:
             self.lower_size = np.where(np.isfinite(lower), np.abs(lower), 0.0)
             self.upper_size = np.where(np.isfinite(upper), np.abs(upper), 0.0)
@@ -179,7 +183,18 @@ class _Problem:
         self.outside: dict[float, tuple[FloatArray, tuple[BoolArray, BoolArray, FloatArray]]] = {}
 
     def level_of(self, row: int) -> int:
-        return int(self.row_level[row])
+        return self.row_level_list[row]
+
+    def groups(self, rows: list[int]) -> list[list[int]]:
+        """``rows`` (sorted) cut into runs of one source level each, in order."""
+        level = self.row_level_list
+        runs: list[list[int]] = []
+        for row in rows:
+            if runs and level[runs[-1][0]] == level[row]:
+                runs[-1].append(row)
+            else:
+                runs.append([row])
+        return runs
 
 
 class _Activity:
@@ -350,9 +365,7 @@ class RecursiveSolver(Solver):
             held = activity.held.get(index)
             if held:
                 # rows held for the higher levels, in their priority order (one step per level)
-                sources = problem.row_level[held]
-                cuts = (np.flatnonzero(np.diff(sources)) + 1).tolist()
-                for group in np.split(np.asarray(held), cuts) if cuts else [held]:
+                for group in problem.groups(held):
                     if basis is not None and basis.shape[1] == 0:
                         break
                     J = A[group]
@@ -574,10 +587,18 @@ class RecursiveSolver(Solver):
         if self.activation == "paper":
             return stages
         bound = np.where(upper_side, problem.upper[rows], problem.lower[rows])
-        for level in range(problem.count - 1):
-            value = problem.A[rows] @ state.dq_after[level]
-            inside = np.where(upper_side, value <= bound, value >= bound)
-            stages = np.where(inside & (stages <= level), level + 1, stages)
+        lower_side = ~upper_side
+        A = problem.A[rows]
+        previous: FloatArray | None = None
+        inside = np.zeros(0, dtype=bool)
+        # levels above every row's own level cannot move a stage (``stages <= level`` fails)
+        for level in range(int(stages.min(initial=problem.count)), problem.count - 1):
+            dq = state.dq_after[level]
+            if dq is not previous:  # an exhausted null space repeats the same velocity
+                value = A @ dq
+                inside = ((value <= bound) & upper_side) | ((value >= bound) & lower_side)
+                previous = dq
+            stages[inside & (stages <= level)] = level + 1
         return stages
 
     def _exchange(self, problem: _Problem, activity: _Activity, state: _State) -> tuple[bool, int]:
