@@ -177,7 +177,7 @@ class _Problem:
 
         # states already computed in this solve, keyed on the activity that determines them
         # (see RecursiveSolver._recurse)
-        self.memo: dict[bytes, _State] = {}
+        self.memo: dict[bytes, _State] | None = {}
         # the last sets test per tolerance, with the velocity it was made at (kept alive, so
         # that an identity check is exact)
         self.outside: dict[float, tuple[FloatArray, tuple[BoolArray, BoolArray, FloatArray]]] = {}
@@ -297,8 +297,9 @@ class RecursiveSolver(Solver):
                 f"activation must be one of {', '.join(map(repr, ACTIVATIONS))}, got {activation!r}"
             )
         self.activation = activation
-        # private switch: False recomputes every pass (the reference path of the tests)
-        self._memoize = True
+        # private switch: True recomputes every pass and every sets test (the straightforward
+        # path the tests compare the reuse with)
+        self._reference = False
 
     @property
     def name(self) -> str:
@@ -329,17 +330,19 @@ class RecursiveSolver(Solver):
 
         The state of every level is a function of the activity alone (the stage and target of
         each row; the held blocks follow from the stages), so a full recursion whose activity
-        was met before in the solve takes that state again: the same numbers, bitwise.
+        was met before in the solve takes that state again: the same numbers, bitwise. (Until
+        an activation drops a row held above the level it recomputes from: see ``_activate``.)
         """
         key = b""
-        if stop is None and self._memoize:
+        memo = problem.memo
+        if memo is not None and stop is None and not self._reference:
             key = activity.stage.tobytes() + activity.target.tobytes()
-            known = problem.memo.get(key)
+            known = memo.get(key)
             if known is not None:
                 state.assign(known.copy())
                 return
         self._recurse_levels(problem, activity, start, state, stop)
-        if key:
+        if key and problem.memo is not None:
             problem.memo[key] = state.copy()
 
     def _recurse_levels(
@@ -402,7 +405,7 @@ class RecursiveSolver(Solver):
         relative margin, and each row's distance outside its set (over its norm, 0 inside).
         The answer for the velocity last tested (the same array) is reused: callers only read
         it."""
-        if stop is None:
+        if stop is None and not self._reference:
             known = problem.outside.get(tolerance)
             if known is not None and known[0] is dq:
                 return known[1]
@@ -675,6 +678,11 @@ class RecursiveSolver(Solver):
                     for row in list(activity.held.get(later, [])):
                         if later > stage or problem.row_level[row] > source:
                             activity.release(problem, row)
+                            if later < stage:
+                                # the pass below starts at ``stage`` and keeps levels ``later``
+                                # to ``stage - 1`` as they were: the state now depends on the
+                                # history, not on the activity alone, so nothing more is memoized
+                                problem.memo = None
                 self._recurse(problem, activity, stage, state)
                 passes += 1
                 skipped[:] = False
