@@ -153,7 +153,8 @@ def test_no_nan_inf_or_exception(seed: int) -> None:
         result = solver.solve(stack.levels)
         assert np.isfinite(result.dq).all(), solver.name
         assert np.isfinite(result.residuals).all(), solver.name
-        assert result.status in ("optimal", "failed", "budget_exhausted", "inexact")
+        # "suboptimal": the recursion left a set-based row outside its set with freedom to move
+        assert result.status in ("optimal", "failed", "budget_exhausted", "inexact", "suboptimal")
 
 
 _SHARED = {"hqp": HQPSolver(), "recursive": RecursiveSolver()}
