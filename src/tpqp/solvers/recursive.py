@@ -51,6 +51,7 @@ damped least squares :math:`\\bar J^T(\\bar J \\bar J^T + \\lambda^2 I)^{-1}`.
 from __future__ import annotations
 
 import dataclasses
+import math
 import numbers
 import time
 from collections.abc import Sequence
@@ -91,6 +92,12 @@ def check_nonnegative(name: str, value: float, *, strict: bool = False) -> float
         relation = "> 0" if strict else ">= 0"
         raise SolverSettingsError(f"{name} must be finite and {relation}, got {value!r}")
     return number
+
+
+def _norm(vector: FloatArray) -> float:
+    """:func:`numpy.linalg.norm` of a contiguous 1-D float array (the same ``sqrt(x . x)``)
+    without its dispatch."""
+    return math.sqrt(float(vector.dot(vector)))
 
 
 def _identity_step(
@@ -169,8 +176,12 @@ class _Problem:
             self.level_scale = np.maximum.reduceat(self.norms, bounds[:-1]).tolist()
         else:
             self.level_scale = [float(self.norms[s].max(initial=0.0)) for s in self.slices]
-        self.row_level = np.repeat(np.arange(self.count), np.diff(bounds))
-        self.row_level_list: list[int] = self.row_level.tolist()
+        self.row_level_list: list[int] = [
+            index for index in range(self.count) for _ in range(bounds[index + 1] - bounds[index])
+        ]
+        self.row_level = np.array(self.row_level_list, dtype=np.int64)
+        self.normed = self.norms > 0.0
+        self.all_normed = bool(self.normed.all())
         if self.any_inequality:
             self.lower_size = np.where(np.isfinite(lower), np.abs(lower), 0.0)
             self.upper_size = np.where(np.isfinite(upper), np.abs(upper), 0.0)
@@ -399,30 +410,35 @@ class RecursiveSolver(Solver):
 
     # -- set-based rows ---------------------------------------------------------------------
     def _outside(
-        self, problem: _Problem, dq: FloatArray, tolerance: float, stop: int | None = None
+        self, problem: _Problem, dq: FloatArray, tolerance: float
     ) -> tuple[BoolArray, BoolArray, FloatArray]:
-        """Set-based rows (of ``[:stop]``) below / above their sets at ``dq`` beyond the
-        relative margin, and each row's distance outside its set (over its norm, 0 inside).
-        The answer for the velocity last tested (the same array) is reused: callers only read
-        it."""
-        if stop is None and not self._reference:
+        """Set-based rows below / above their sets at ``dq`` beyond the relative margin, and
+        each row's distance outside its set (over its norm, 0 inside). The answer for the
+        velocity last tested (the same array) is reused: callers only read it."""
+        if not self._reference:
             known = problem.outside.get(tolerance)
             if known is not None and known[0] is dq:
                 return known[1]
-        rows = slice(0, stop)
-        A, norms = problem.A[rows], problem.norms[rows]
-        value = A @ dq
+        value = problem.A @ dq
+        size = problem.norms * _norm(dq)
+        inequality = problem.inequality
         with np.errstate(invalid="ignore", over="ignore"):
-            size = norms * float(np.linalg.norm(dq))
-            below_by = problem.lower[rows] - value
-            above_by = value - problem.upper[rows]
-            inequality = problem.inequality[rows]
-            below = inequality & (below_by > tolerance * np.maximum(size, problem.lower_size[rows]))
-            above = inequality & (above_by > tolerance * np.maximum(size, problem.upper_size[rows]))
-            excess = np.where(below, below_by, np.where(above, above_by, 0.0))
-            distance = np.divide(excess, norms, out=np.zeros_like(excess), where=norms > 0.0)
-        if stop is None:
-            problem.outside[tolerance] = (dq, (below, above, distance))
+            below_by = problem.lower - value
+            above_by = value - problem.upper
+            below = below_by > tolerance * np.maximum(size, problem.lower_size)
+            below &= inequality
+            above = above_by > tolerance * np.maximum(size, problem.upper_size)
+            above &= inequality
+            # below_by where below, else above_by where above, else 0
+            excess = np.where(above, above_by, 0.0)
+            np.copyto(excess, below_by, where=below)
+            if problem.all_normed:
+                distance = excess / problem.norms
+            else:
+                distance = np.divide(
+                    excess, problem.norms, out=np.zeros_like(excess), where=problem.normed
+                )
+        problem.outside[tolerance] = (dq, (below, above, distance))
         return below, above, distance
 
     def _independent(
@@ -450,7 +466,7 @@ class RecursiveSolver(Solver):
             vector = A[row] if basis is None else A[row] @ basis
             if span.shape[0]:
                 vector = vector - span.T @ (span @ vector)
-            size = float(np.linalg.norm(vector))
+            size = _norm(vector)
             if size > self.rank_tolerance * float(problem.norms[row]):
                 chosen.append(row)
                 span = np.vstack((span, vector / size))
@@ -724,7 +740,7 @@ class RecursiveSolver(Solver):
             dq = trial.dq
             value = float(problem.A[row] @ dq)
             margin = tolerance * max(
-                float(problem.norms[row]) * float(np.linalg.norm(dq)), abs(bound)
+                float(problem.norms[row]) * _norm(dq), abs(bound)
             )
             inward = value <= bound + margin if side > 0 else value >= bound - margin
             if inward and all_finite(dq):
@@ -768,7 +784,7 @@ class RecursiveSolver(Solver):
             level = problem.level_of(row)
             basis = None if level == 0 else state.basis_after[level - 1]
             vector = problem.A[row] if basis is None else problem.A[row] @ basis
-            if float(np.linalg.norm(vector)) > self.rank_tolerance * float(problem.norms[row]):
+            if _norm(vector) > self.rank_tolerance * float(problem.norms[row]):
                 stranded.append(row)
         return np.array(stranded, dtype=np.intp)
 
