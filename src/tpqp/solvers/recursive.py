@@ -681,8 +681,12 @@ class RecursiveSolver(Solver):
         skipped = np.zeros(problem.A.shape[0], dtype=bool)  # dependent rows, until dq changes
         exchanges = min(m_inequality, MAX_EXCHANGES)  # budget of exchanges of dependent rows
         none = np.zeros(0, dtype=np.intp)
+        kept = False  # the last release test kept its row: nothing the scan reads changed
         while True:
-            stage, chosen, below = self._candidates(problem, activity, state, skipped)
+            chosen: list[int] = []
+            if not kept:
+                stage, chosen, below = self._candidates(problem, activity, state, skipped)
+            kept = False
             if chosen:
                 if passes >= max_passes:
                     return passes, self._cap_message(max_passes, len(chosen)), none
@@ -739,14 +743,14 @@ class RecursiveSolver(Solver):
             passes += 1
             dq = trial.dq
             value = float(problem.A[row] @ dq)
-            margin = tolerance * max(
-                float(problem.norms[row]) * _norm(dq), abs(bound)
-            )
+            margin = tolerance * max(float(problem.norms[row]) * _norm(dq), abs(bound))
             inward = value <= bound + margin if side > 0 else value >= bound - margin
             if inward and all_finite(dq):
                 activity.release(problem, row)
                 state.assign(trial)
                 skipped[:] = False
+            else:
+                kept = True
         stranded, extra = self._settle(problem, activity, state)
         return passes + extra, "", stranded
 
@@ -778,6 +782,12 @@ class RecursiveSolver(Solver):
         """Set-based rows (not ``exempt``) outside their sets beyond the reporting tolerance
         although the levels above leave them freedom to move. An active row that is still
         outside is one the recursion could not fix consistently (its block lost rank)."""
+        if self.tolerance >= self.activation_tolerance:
+            # a row outside beyond the larger margin is outside beyond the smaller one (the
+            # products round monotonically): none outside at the activation margin, none here
+            below, above, _ = self._outside(problem, state.dq, self.activation_tolerance)
+            if not (below.any() or above.any()):
+                return np.zeros(0, dtype=np.intp)
         below, above, _ = self._outside(problem, state.dq, self.tolerance)
         stranded = []
         for row in np.flatnonzero((below | above) & ~exempt).tolist():
