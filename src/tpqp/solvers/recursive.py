@@ -235,13 +235,13 @@ class _Activity:
             self.target[row] = problem.lower[row] if low else problem.upper[row]
             self.counter += 1
             self.order[row] = self.counter
-            if problem.row_level[row] < stage:
+            if problem.row_level_list[row] < stage:
                 self.held.setdefault(stage, []).append(row)
                 self.held[stage].sort()
 
     def release(self, problem: _Problem, row: int) -> None:
         stage = int(self.stage[row])
-        if problem.row_level[row] < stage:
+        if problem.row_level_list[row] < stage:
             self.held[stage].remove(row)
             if not self.held[stage]:
                 del self.held[stage]
@@ -570,17 +570,17 @@ class RecursiveSolver(Solver):
         stage = int(stages.min())
         ranked_rows = rows[stages == stage]
         ranked = ranked_rows[np.argsort(-distance[ranked_rows], kind="stable")].tolist()
-        higher = [row for row in ranked if problem.row_level[row] < stage]
-        own = [row for row in ranked if problem.row_level[row] == stage]
+        higher = [row for row in ranked if problem.row_level_list[row] < stage]
+        own = [row for row in ranked if problem.row_level_list[row] == stage]
         picked: list[int] = []
         if higher:
             # the highest-priority source level first, against the rows held for it and above
-            source = int(problem.row_level[higher[0]])
+            source = int(problem.row_level_list[higher[0]])
             for row in higher:
-                source = min(source, int(problem.row_level[row]))
-            first = [row for row in higher if problem.row_level[row] == source]
+                source = min(source, problem.row_level_list[row])
+            first = [row for row in higher if problem.row_level_list[row] == source]
             fixed = [
-                row for row in activity.held.get(stage, []) if problem.row_level[row] <= source
+                row for row in activity.held.get(stage, []) if problem.row_level_list[row] <= source
             ]
             picked = self._independent(problem, state.basis_after[stage - 1], fixed, first)
             if not picked:
@@ -633,7 +633,7 @@ class RecursiveSolver(Solver):
         level = problem.level_of(row)
         stage = int(self._stages(problem, state, np.array([row]), above[[row]])[0])
         if level < stage:
-            block = [r for r in activity.held.get(stage, []) if problem.row_level[r] <= level]
+            block = [r for r in activity.held.get(stage, []) if problem.row_level_list[r] <= level]
             basis = state.basis_after[stage - 1]
         else:
             rows = problem.slices[stage]
@@ -693,10 +693,10 @@ class RecursiveSolver(Solver):
                 activity.activate(problem, chosen, below, stage)
                 # rows held by lower stages were chosen in a null space that shrinks now: let
                 # the next scans find them again
-                source = int(problem.row_level[chosen[0]])
+                source = int(problem.row_level_list[chosen[0]])
                 for later in sorted(activity.held):
                     for row in list(activity.held.get(later, [])):
-                        if later > stage or problem.row_level[row] > source:
+                        if later > stage or problem.row_level_list[row] > source:
                             activity.release(problem, row)
                             if later < stage:
                                 # the pass below starts at ``stage`` and keeps levels ``later``
