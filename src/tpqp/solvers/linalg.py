@@ -63,9 +63,12 @@ def row_norms(matrix: FloatArray) -> FloatArray:
         return np.zeros(matrix.shape[0])
     largest = np.abs(matrix).max(axis=1)
     with np.errstate(invalid="ignore", divide="ignore"):
-        unit = np.divide(
-            matrix, largest[:, None], out=np.zeros_like(matrix), where=largest[:, None] > 0
-        )
+        if (largest > 0).all():  # the usual case: the same quotients without the mask
+            unit = matrix / largest[:, None]
+        else:
+            unit = np.divide(
+                matrix, largest[:, None], out=np.zeros_like(matrix), where=largest[:, None] > 0
+            )
     return largest * np.sqrt(np.einsum("ij,ij->i", unit, unit))
 
 
