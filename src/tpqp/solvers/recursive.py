@@ -51,6 +51,7 @@ damped least squares :math:`\\bar J^T(\\bar J \\bar J^T + \\lambda^2 I)^{-1}`.
 from __future__ import annotations
 
 import dataclasses
+import math
 import numbers
 import time
 from collections.abc import Sequence
@@ -91,6 +92,12 @@ def check_nonnegative(name: str, value: float, *, strict: bool = False) -> float
         relation = "> 0" if strict else ">= 0"
         raise SolverSettingsError(f"{name} must be finite and {relation}, got {value!r}")
     return number
+
+
+def _norm(vector: FloatArray) -> float:
+    """:func:`numpy.linalg.norm` of a contiguous 1-D float array (the same ``sqrt(x . x)``)
+    without its dispatch."""
+    return math.sqrt(float(vector.dot(vector)))
 
 
 def _identity_step(
@@ -165,14 +172,40 @@ class _Problem:
         else:
             self.mixed = [False] * self.count
         self.norms = row_norms(A)
-        self.level_scale = [float(self.norms[s].max(initial=0.0)) for s in self.slices]
-        self.row_level = np.repeat(np.arange(self.count), np.diff(bounds))
+        if self.count and all(bounds[i] < bounds[i + 1] for i in range(self.count)):
+            self.level_scale = np.maximum.reduceat(self.norms, bounds[:-1]).tolist()
+        else:
+            self.level_scale = [float(self.norms[s].max(initial=0.0)) for s in self.slices]
+        self.row_level_list: list[int] = [
+            index for index in range(self.count) for _ in range(bounds[index + 1] - bounds[index])
+        ]
+        self.row_level = np.array(self.row_level_list, dtype=np.int64)
+        self.normed = self.norms > 0.0
+        self.all_normed = bool(self.normed.all())
         if self.any_inequality:
             self.lower_size = np.where(np.isfinite(lower), np.abs(lower), 0.0)
             self.upper_size = np.where(np.isfinite(upper), np.abs(upper), 0.0)
 
+        # states already computed in this solve, keyed on the activity that determines them
+        # (see RecursiveSolver._recurse)
+        self.memo: dict[bytes, _State] | None = {}
+        # the last sets test per tolerance, with the velocity it was made at (kept alive, so
+        # that an identity check is exact)
+        self.outside: dict[float, tuple[FloatArray, tuple[BoolArray, BoolArray, FloatArray]]] = {}
+
     def level_of(self, row: int) -> int:
-        return int(self.row_level[row])
+        return self.row_level_list[row]
+
+    def groups(self, rows: list[int]) -> list[list[int]]:
+        """``rows`` (sorted) cut into runs of one source level each, in order."""
+        level = self.row_level_list
+        runs: list[list[int]] = []
+        for row in rows:
+            if runs and level[runs[-1][0]] == level[row]:
+                runs[-1].append(row)
+            else:
+                runs.append([row])
+        return runs
 
 
 class _Activity:
@@ -202,13 +235,13 @@ class _Activity:
             self.target[row] = problem.lower[row] if low else problem.upper[row]
             self.counter += 1
             self.order[row] = self.counter
-            if problem.row_level[row] < stage:
+            if problem.row_level_list[row] < stage:
                 self.held.setdefault(stage, []).append(row)
                 self.held[stage].sort()
 
     def release(self, problem: _Problem, row: int) -> None:
         stage = int(self.stage[row])
-        if problem.row_level[row] < stage:
+        if problem.row_level_list[row] < stage:
             self.held[stage].remove(row)
             if not self.held[stage]:
                 del self.held[stage]
@@ -275,6 +308,9 @@ class RecursiveSolver(Solver):
                 f"activation must be one of {', '.join(map(repr, ACTIVATIONS))}, got {activation!r}"
             )
         self.activation = activation
+        # private switch: True recomputes every pass and every sets test (the straightforward
+        # path the tests compare the reuse with)
+        self._reference = False
 
     @property
     def name(self) -> str:
@@ -301,7 +337,33 @@ class RecursiveSolver(Solver):
         state: _State,
         stop: int | None = None,
     ) -> None:
-        """Recompute ``state`` for levels ``start`` to ``stop`` (default: the last level)."""
+        """Recompute ``state`` for levels ``start`` to ``stop`` (default: the last level).
+
+        The state of every level is a function of the activity alone (the stage and target of
+        each row; the held blocks follow from the stages), so a full recursion whose activity
+        was met before in the solve takes that state again: the same numbers, bitwise. (Until
+        an activation drops a row held above the level it recomputes from: see ``_activate``.)
+        """
+        key = b""
+        memo = problem.memo
+        if memo is not None and stop is None and not self._reference:
+            key = activity.stage.tobytes() + activity.target.tobytes()
+            known = memo.get(key)
+            if known is not None:
+                state.assign(known.copy())
+                return
+        self._recurse_levels(problem, activity, start, state, stop)
+        if key and problem.memo is not None:
+            problem.memo[key] = state.copy()
+
+    def _recurse_levels(
+        self,
+        problem: _Problem,
+        activity: _Activity,
+        start: int,
+        state: _State,
+        stop: int | None = None,
+    ) -> None:
         A, target, stage = problem.A, activity.target, activity.stage
         dq = np.zeros(problem.n) if start == 0 else state.dq_after[start - 1]
         basis = None if start == 0 else state.basis_after[start - 1]
@@ -317,9 +379,7 @@ class RecursiveSolver(Solver):
             held = activity.held.get(index)
             if held:
                 # rows held for the higher levels, in their priority order (one step per level)
-                sources = problem.row_level[held]
-                cuts = (np.flatnonzero(np.diff(sources)) + 1).tolist()
-                for group in np.split(np.asarray(held), cuts) if cuts else [held]:
+                for group in problem.groups(held):
                     if basis is not None and basis.shape[1] == 0:
                         break
                     J = A[group]
@@ -350,22 +410,35 @@ class RecursiveSolver(Solver):
 
     # -- set-based rows ---------------------------------------------------------------------
     def _outside(
-        self, problem: _Problem, dq: FloatArray, tolerance: float, stop: int | None = None
+        self, problem: _Problem, dq: FloatArray, tolerance: float
     ) -> tuple[BoolArray, BoolArray, FloatArray]:
-        """Set-based rows (of ``[:stop]``) below / above their sets at ``dq`` beyond the
-        relative margin, and each row's distance outside its set (over its norm, 0 inside)."""
-        rows = slice(0, stop)
-        A, norms = problem.A[rows], problem.norms[rows]
-        value = A @ dq
+        """Set-based rows below / above their sets at ``dq`` beyond the relative margin, and
+        each row's distance outside its set (over its norm, 0 inside). The answer for the
+        velocity last tested (the same array) is reused: callers only read it."""
+        if not self._reference:
+            known = problem.outside.get(tolerance)
+            if known is not None and known[0] is dq:
+                return known[1]
+        value = problem.A @ dq
+        size = problem.norms * _norm(dq)
+        inequality = problem.inequality
         with np.errstate(invalid="ignore", over="ignore"):
-            size = norms * float(np.linalg.norm(dq))
-            below_by = problem.lower[rows] - value
-            above_by = value - problem.upper[rows]
-            inequality = problem.inequality[rows]
-            below = inequality & (below_by > tolerance * np.maximum(size, problem.lower_size[rows]))
-            above = inequality & (above_by > tolerance * np.maximum(size, problem.upper_size[rows]))
-            excess = np.where(below, below_by, np.where(above, above_by, 0.0))
-            distance = np.divide(excess, norms, out=np.zeros_like(excess), where=norms > 0.0)
+            below_by = problem.lower - value
+            above_by = value - problem.upper
+            below = below_by > tolerance * np.maximum(size, problem.lower_size)
+            below &= inequality
+            above = above_by > tolerance * np.maximum(size, problem.upper_size)
+            above &= inequality
+            # below_by where below, else above_by where above, else 0
+            excess = np.where(above, above_by, 0.0)
+            np.copyto(excess, below_by, where=below)
+            if problem.all_normed:
+                distance = excess / problem.norms
+            else:
+                distance = np.divide(
+                    excess, problem.norms, out=np.zeros_like(excess), where=problem.normed
+                )
+        problem.outside[tolerance] = (dq, (below, above, distance))
         return below, above, distance
 
     def _independent(
@@ -393,7 +466,7 @@ class RecursiveSolver(Solver):
             vector = A[row] if basis is None else A[row] @ basis
             if span.shape[0]:
                 vector = vector - span.T @ (span @ vector)
-            size = float(np.linalg.norm(vector))
+            size = _norm(vector)
             if size > self.rank_tolerance * float(problem.norms[row]):
                 chosen.append(row)
                 span = np.vstack((span, vector / size))
@@ -497,17 +570,17 @@ class RecursiveSolver(Solver):
         stage = int(stages.min())
         ranked_rows = rows[stages == stage]
         ranked = ranked_rows[np.argsort(-distance[ranked_rows], kind="stable")].tolist()
-        higher = [row for row in ranked if problem.row_level[row] < stage]
-        own = [row for row in ranked if problem.row_level[row] == stage]
+        higher = [row for row in ranked if problem.row_level_list[row] < stage]
+        own = [row for row in ranked if problem.row_level_list[row] == stage]
         picked: list[int] = []
         if higher:
             # the highest-priority source level first, against the rows held for it and above
-            source = int(problem.row_level[higher[0]])
+            source = int(problem.row_level_list[higher[0]])
             for row in higher:
-                source = min(source, int(problem.row_level[row]))
-            first = [row for row in higher if problem.row_level[row] == source]
+                source = min(source, problem.row_level_list[row])
+            first = [row for row in higher if problem.row_level_list[row] == source]
             fixed = [
-                row for row in activity.held.get(stage, []) if problem.row_level[row] <= source
+                row for row in activity.held.get(stage, []) if problem.row_level_list[row] <= source
             ]
             picked = self._independent(problem, state.basis_after[stage - 1], fixed, first)
             if not picked:
@@ -533,10 +606,18 @@ class RecursiveSolver(Solver):
         if self.activation == "paper":
             return stages
         bound = np.where(upper_side, problem.upper[rows], problem.lower[rows])
-        for level in range(problem.count - 1):
-            value = problem.A[rows] @ state.dq_after[level]
-            inside = np.where(upper_side, value <= bound, value >= bound)
-            stages = np.where(inside & (stages <= level), level + 1, stages)
+        lower_side = ~upper_side
+        A = problem.A[rows]
+        previous: FloatArray | None = None
+        inside = np.zeros(0, dtype=bool)
+        # levels above every row's own level cannot move a stage (``stages <= level`` fails)
+        for level in range(int(stages.min(initial=problem.count)), problem.count - 1):
+            dq = state.dq_after[level]
+            if dq is not previous:  # an exhausted null space repeats the same velocity
+                value = A @ dq
+                inside = ((value <= bound) & upper_side) | ((value >= bound) & lower_side)
+                previous = dq
+            stages[inside & (stages <= level)] = level + 1
         return stages
 
     def _exchange(self, problem: _Problem, activity: _Activity, state: _State) -> tuple[bool, int]:
@@ -552,7 +633,7 @@ class RecursiveSolver(Solver):
         level = problem.level_of(row)
         stage = int(self._stages(problem, state, np.array([row]), above[[row]])[0])
         if level < stage:
-            block = [r for r in activity.held.get(stage, []) if problem.row_level[r] <= level]
+            block = [r for r in activity.held.get(stage, []) if problem.row_level_list[r] <= level]
             basis = state.basis_after[stage - 1]
         else:
             rows = problem.slices[stage]
@@ -600,19 +681,28 @@ class RecursiveSolver(Solver):
         skipped = np.zeros(problem.A.shape[0], dtype=bool)  # dependent rows, until dq changes
         exchanges = min(m_inequality, MAX_EXCHANGES)  # budget of exchanges of dependent rows
         none = np.zeros(0, dtype=np.intp)
+        kept = False  # the last release test kept its row: nothing the scan reads changed
         while True:
-            stage, chosen, below = self._candidates(problem, activity, state, skipped)
+            chosen: list[int] = []
+            if not kept:
+                stage, chosen, below = self._candidates(problem, activity, state, skipped)
+            kept = False
             if chosen:
                 if passes >= max_passes:
                     return passes, self._cap_message(max_passes, len(chosen)), none
                 activity.activate(problem, chosen, below, stage)
                 # rows held by lower stages were chosen in a null space that shrinks now: let
                 # the next scans find them again
-                source = int(problem.row_level[chosen[0]])
+                source = int(problem.row_level_list[chosen[0]])
                 for later in sorted(activity.held):
                     for row in list(activity.held.get(later, [])):
-                        if later > stage or problem.row_level[row] > source:
+                        if later > stage or problem.row_level_list[row] > source:
                             activity.release(problem, row)
+                            if later < stage:
+                                # the pass below starts at ``stage`` and keeps levels ``later``
+                                # to ``stage - 1`` as they were: the state now depends on the
+                                # history, not on the activity alone, so nothing more is memoized
+                                problem.memo = None
                 self._recurse(problem, activity, stage, state)
                 passes += 1
                 skipped[:] = False
@@ -653,14 +743,14 @@ class RecursiveSolver(Solver):
             passes += 1
             dq = trial.dq
             value = float(problem.A[row] @ dq)
-            margin = tolerance * max(
-                float(problem.norms[row]) * float(np.linalg.norm(dq)), abs(bound)
-            )
+            margin = tolerance * max(float(problem.norms[row]) * _norm(dq), abs(bound))
             inward = value <= bound + margin if side > 0 else value >= bound - margin
             if inward and all_finite(dq):
                 activity.release(problem, row)
                 state.assign(trial)
                 skipped[:] = False
+            else:
+                kept = True
         stranded, extra = self._settle(problem, activity, state)
         return passes + extra, "", stranded
 
@@ -692,13 +782,19 @@ class RecursiveSolver(Solver):
         """Set-based rows (not ``exempt``) outside their sets beyond the reporting tolerance
         although the levels above leave them freedom to move. An active row that is still
         outside is one the recursion could not fix consistently (its block lost rank)."""
+        if self.tolerance >= self.activation_tolerance:
+            # a row outside beyond the larger margin is outside beyond the smaller one (the
+            # products round monotonically): none outside at the activation margin, none here
+            below, above, _ = self._outside(problem, state.dq, self.activation_tolerance)
+            if not (below.any() or above.any()):
+                return np.zeros(0, dtype=np.intp)
         below, above, _ = self._outside(problem, state.dq, self.tolerance)
         stranded = []
         for row in np.flatnonzero((below | above) & ~exempt).tolist():
             level = problem.level_of(row)
             basis = None if level == 0 else state.basis_after[level - 1]
             vector = problem.A[row] if basis is None else problem.A[row] @ basis
-            if float(np.linalg.norm(vector)) > self.rank_tolerance * float(problem.norms[row]):
+            if _norm(vector) > self.rank_tolerance * float(problem.norms[row]):
                 stranded.append(row)
         return np.array(stranded, dtype=np.intp)
 
