@@ -197,7 +197,7 @@ def test_workers_build_robot_and_scene_once(pool_campaign: dict) -> None:
 def test_a_row_equals_what_tpqp_run_gives(pool_campaign: dict, tmp_path: Path) -> None:
     rows = read_results(pool_campaign["out"] / "results.csv")
     row = next(r for r in rows if (r["mission"], r["solver"], r["seed"]) == ("short_b", "hqp", 1))
-    args = ["run", row["mission_file"], "--solver", "hqp", "--seed", "1"]
+    args = ["run", row["mission_file"], "--solver", "hqp", "--seed", "1", "--route", row["route"]]
     args += ["--out", str(tmp_path / "run"), "--no-replay", "--no-report", "--quiet"]
     assert main(args) == 0
     summary = json.loads((tmp_path / "run" / "summary.json").read_text())
@@ -353,8 +353,6 @@ def test_progress_prints_lines_when_not_a_terminal(capsys: pytest.CaptureFixture
     assert "5/5" in lines[1] and "running=0, failed=1" in lines[1]
 
 
-def test_simulate_accepts_direct_routes_only_in_this_build() -> None:
-    with pytest.raises(MissionError, match="route planning is not available"):
-        simulate("trap", route="auto")
-    with pytest.raises(MissionError, match="unknown route"):
+def test_simulate_names_an_unknown_route() -> None:
+    with pytest.raises(MissionError, match=r"route: must be one of .*'scenic'"):
         simulate("trap", route="scenic")

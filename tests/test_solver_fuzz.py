@@ -116,7 +116,9 @@ def test_hqp_keeps_a_feasible_first_level(seed: int) -> None:
 
 
 @pytest.mark.xfail(
-    reason="the recursion breaks rank-deficient set-based first levels (fixed on another branch)",
+    reason="the recursion's greedy activation of dependent set-based rows still misses a "
+    "feasible first level on about 2 % of moderate stacks (3 of 176 in benchmarks/fuzz_solvers.py "
+    "--count 400); it reports them 'suboptimal', never 'optimal'",
     strict=False,
 )
 @FUZZ
