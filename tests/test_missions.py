@@ -3,6 +3,8 @@
 * ``bop``: every waypoint reached within its tolerances, the valve turned by 90 degrees, zero
   collisions of the true URDF geometry with the full 0.03 m map at every step, no NaN, modes
   switched where the mission says, the same file and seed giving the same trajectory.
+* ``bop`` needs its avoidance: without the obstacle tasks (``avoidance=False``) the robot
+  collides with the structure, with both solvers, on legs the avoiding run clears.
 * ``trap``: the random-noise task gets the robot to the goal for at least 18 of 20 seeds; without
   it the robot stays trapped in front of the cup.
 """
@@ -32,6 +34,11 @@ SOLVERS = ("recursive", "hqp")
 @cache
 def bop_run(solver: str) -> MissionRun:
     return simulate("bop", solver=solver, seed=0)
+
+
+@cache
+def bop_run_without_avoidance(solver: str) -> MissionRun:
+    return simulate("bop", solver=solver, seed=0, avoidance=False)
 
 
 @pytest.mark.parametrize("solver", SOLVERS)
@@ -74,6 +81,23 @@ def test_bop_modes_follow_the_waypoint_kinds(solver: str) -> None:
     outside = np.linalg.norm(cells_2.centers - handle_center, axis=1) > handle_radius
     assert run.summary["obstacle_cells"]["2"] == int(outside.sum())
     assert 0 < int(outside.sum()) < len(cells_2.centers)  # the handle's cells are excluded
+
+
+@pytest.mark.parametrize("solver", SOLVERS)
+def test_bop_without_avoidance_collides(solver: str) -> None:
+    run = bop_run_without_avoidance(solver)
+    summary, arrays = run.summary, run.arrays
+    assert summary["avoidance"] is False
+    assert not arrays["obstacle_rows"].any()
+    assert summary["collisions"] > 0
+    assert summary["min_clearance_m"] < 0.0
+    assert not summary["all_reached"]
+    # the legs on which it collides are cleared by the run with the obstacle tasks
+    avoiding = bop_run(solver).arrays
+    colliding_legs = np.unique(arrays["waypoint"][arrays["clearance"] < 0.0])
+    assert colliding_legs.size > 0
+    for leg in colliding_legs:
+        assert avoiding["clearance"][avoiding["waypoint"] == leg].min() > 0.0
 
 
 def test_bop_is_deterministic_and_solvers_agree_on_the_outcome() -> None:
