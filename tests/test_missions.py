@@ -4,7 +4,8 @@
   collisions of the true URDF geometry with the full 0.03 m map at every step, no NaN, modes
   switched where the mission says, the same file and seed giving the same trajectory.
 * ``bop`` needs its avoidance: without the obstacle tasks (``avoidance=False``) the robot
-  collides with the structure, with both solvers, on legs the avoiding run clears.
+  collides with the structure, with both solvers, on legs the avoiding run clears; in particular
+  the lateral approach to the panel clips the north-west frame post.
 * ``trap``: the random-noise task gets the robot to the goal for at least 18 of 20 seeds; without
   it the robot stays trapped in front of the cup.
 """
@@ -98,6 +99,33 @@ def test_bop_without_avoidance_collides(solver: str) -> None:
     assert colliding_legs.size > 0
     for leg in colliding_legs:
         assert avoiding["clearance"][avoiding["waypoint"] == leg].min() > 0.0
+
+
+def bop_approach(solver: str) -> dict:
+    """``bop`` from the state in which its avoiding run starts the approach (panel_standoff
+    reached): the approach, pre-grasp, grasp with the turn, and the retreat."""
+    data = _bop_dict()
+    names = [w["name"] for w in data["waypoints"]]
+    first = names.index("pre_grasp")
+    arrays = bop_run(solver).arrays
+    step = int(np.flatnonzero(arrays["waypoint"] == first)[0])
+    data["start"] = arrays["q"][step].tolist()
+    data["waypoints"] = data["waypoints"][first:]
+    return data
+
+
+@pytest.mark.parametrize("solver", SOLVERS)
+def test_bop_approach_needs_its_avoidance(solver: str) -> None:
+    data = bop_approach(solver)
+    without = simulate(mission_from_dict(data), solver=solver, seed=0, avoidance=False)
+    # the straight approach clips the north-west frame post
+    on_approach = without.arrays["waypoint"] == 0
+    assert without.summary["collisions"] > 0
+    assert (without.arrays["clearance"][on_approach] < 0.0).any()
+    avoiding = simulate(mission_from_dict(data), solver=solver, seed=0)
+    assert avoiding.summary["all_reached"], avoiding.summary["failure"]
+    assert avoiding.summary["collisions"] == 0
+    assert avoiding.arrays["obstacle_rows"][avoiding.arrays["waypoint"] == 0].any()
 
 
 def test_bop_is_deterministic_and_solvers_agree_on_the_outcome() -> None:
