@@ -14,9 +14,9 @@ description: Eight inspection viewpoints around the BOP, then a lateral approach
 scene: bop
 control_period: 0.1
 frame: tool
-# mode-2 obstacles within 3 m of pre_grasp (the paper uses 2 m): the north-west post, which the
+# mode-2 obstacles within 2.5 m of pre_grasp (the paper uses 2 m): the north-west post, which the
 # approach passes, lies 2.2 m from it
-intervention_radius: 3.0
+intervention_radius: 2.5
 # vehicle north of the stack facing it (yaw -pi, so that a full lap ends at +pi, inside the
 # yaw range of the base joint), arm stowed
 start: [9.0, 0.0, 0.3, -3.141592653589793, 0.0, 0.0, 0.0, 0.0]
