@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 from test_obstacle_task import RHO, BruteForceSphereQuery
 from test_report import write_synthetic_run
 
@@ -32,6 +33,7 @@ from tpqp.activity import (
 from tpqp.cli import main
 from tpqp.compare import summary_table
 from tpqp.errors import TaskError, TpqpError
+from tpqp.mission import load_mission, mission_from_dict
 from tpqp.report import compare_verdict, load_run, solver_difference
 from tpqp.robot import Robot
 from tpqp.simulate import default_robot, simulate
@@ -251,9 +253,15 @@ def test_run_rejects_a_negative_hysteresis_band(
 
 def test_on_bop_the_recursion_and_the_hqp_give_the_same_command() -> None:
     """With the same velocity handling (uniform scaling, as the paper's activation runs), the two
-    commands on ``bop`` agree to round-off (about 3e-9) at every step; an unscaled HQP command
-    against the recursion's scaled one would show the scaling, not the solvers."""
-    run = simulate("bop", solver=RecursiveSolver(activation="paper"), compare="hqp")
+    commands on ``bop``'s inspection lap agree to round-off (about 3e-9) at every step; an
+    unscaled HQP command against the recursion's scaled one would show the scaling, not the
+    solvers. (On the approach past the north-west post the paper's rule holds the jaw at the
+    post where the HQP slides along it, as on ``bop_corner``.)"""
+    document = yaml.safe_load(Path(str(load_mission("bop").source)).read_text())
+    names = [w["name"] for w in document["waypoints"]]
+    document["waypoints"] = document["waypoints"][: names.index("panel_standoff")]
+    lap = mission_from_dict(document)
+    run = simulate(lap, solver=RecursiveSolver(activation="paper"), compare="hqp")
     difference = np.abs(run.arrays["dq"] - run.arrays["dq_other"])
     assert run.summary["all_reached"]
     assert difference.max() < 1e-7
