@@ -92,6 +92,20 @@ def _points_array(values: object, what: str, error: type[OctreeError]) -> FloatA
         raise error(f"{what} must be an array of numbers, got {values!r}") from None
 
 
+def _query_points(points: object, method: str) -> tuple[FloatArray, bool]:
+    """``points`` of a point query as an (n, 3) finite array, and whether one point was given.
+
+    Raises:
+        OctreeError: naming ``method``: a bad shape, NaN or inf, or not numbers.
+    """
+    array = _points_array(points, "points", OctreeError)
+    single = array.shape == (3,)
+    array = array.reshape(-1, 3) if single else array
+    if array.ndim != 2 or array.shape[1] != 3 or not np.all(np.isfinite(array)):
+        raise OctreeError(f"{method}(): points must be finite (3,) or (n, 3), got {points!r}")
+    return array, single
+
+
 def _check_depth(depth: int) -> int:
     if isinstance(depth, bool) or not isinstance(depth, (int, np.integer)):
         raise DepthError(f"octree depth must be an integer in 1..{TREE_DEPTH}, got {depth!r}")
@@ -460,13 +474,7 @@ class OctreeMap:
         Raises:
             OctreeError: bad shape or NaN.
         """
-        array = _points_array(points, "points", OctreeError)
-        single = array.shape == (3,)
-        array = array.reshape(-1, 3) if single else array
-        if array.ndim != 2 or array.shape[1] != 3 or not np.all(np.isfinite(array)):
-            raise OctreeError(
-                f"is_occupied(): points must be finite (3,) or (n, 3), got {points!r}"
-            )
+        array, single = _query_points(points, "is_occupied")
         keys = np.floor(array * (1.0 / self._resolution)).astype(np.int64) + _KEY_CENTER
         in_range = np.all((keys >= 0) & (keys < 2 * _KEY_CENTER), axis=1)
         keys = np.where(in_range[:, None], keys, 0)
@@ -576,11 +584,7 @@ class OctreeMap:
         Raises:
             OctreeError: bad shape or NaN.
         """
-        array = _points_array(points, "points", OctreeError)
-        single = array.shape == (3,)
-        array = array.reshape(-1, 3) if single else array
-        if array.ndim != 2 or array.shape[1] != 3 or not np.all(np.isfinite(array)):
-            raise OctreeError(f"encloses(): points must be finite (3,) or (n, 3), got {points!r}")
+        array, single = _query_points(points, "encloses")
         low, high = self.bounds
         tree = self._tree
         end = np.zeros(3)
