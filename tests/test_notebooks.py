@@ -50,6 +50,7 @@ def test_notebook_matches_generator(name: str) -> None:
             )
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", NOTEBOOKS)
 def test_notebook_executes(name: str, tmp_path: Path) -> None:
     """Every cell runs without error in a fresh kernel started in an empty folder."""
