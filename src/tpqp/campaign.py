@@ -51,7 +51,7 @@ from tpqp.executors import (
     RunOutcome,
     RunTask,
 )
-from tpqp.mission import Mission, load_mission
+from tpqp.mission import ROUTE_CHOICES, Mission, load_mission
 from tpqp.scenes import Scene, load_scene
 
 COLUMNS: tuple[str, ...] = (
@@ -78,8 +78,9 @@ _INT_COLUMNS = {"seed", "waypoints_reached", "waypoints_total", "collisions", "r
 _FLOAT_COLUMNS = {"min_clearance_m", "sim_time_s", "wall_s", "valve_turned_deg"}
 _BOOL_COLUMNS = {"completed"}
 
-ROUTES = ("direct", "planned", "auto")
-"""Route names a campaign accepts; :func:`tpqp.simulate.simulate` decides what each one does."""
+ROUTES = ROUTE_CHOICES
+"""Route names a campaign accepts (:data:`tpqp.mission.ROUTE_CHOICES`); :func:`tpqp.simulate.
+simulate` decides what each one does."""
 
 SOLVERS = ("recursive", "hqp")
 """Solver names a campaign accepts."""

@@ -20,11 +20,11 @@ from typing import Any
 import numpy as np
 
 from tpqp.errors import TpqpError
+from tpqp.mission import ROUTE_CHOICES
 
 SOLVERS = ("recursive", "hqp")
 EXIT_INTERNAL = 3
 """Exit code of an unexpected error (a bug); 1 is a mission not completed, 2 bad input."""
-ROUTES = ("direct", "planned", "auto")
 
 
 class _Progress:
@@ -386,7 +386,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     run.add_argument(
         "--route",
-        choices=ROUTES,
+        choices=ROUTE_CHOICES,
         default=None,
         help="inspection legs: straight (direct), planned with OMPL (planned), or planned only "
         "when the straight leg is blocked (auto); default: the mission's choice (auto)",

@@ -50,14 +50,15 @@ import numpy.typing as npt
 from scipy.spatial.transform import Rotation, Slerp
 
 from tpqp.errors import RouteError, TpqpError
+from tpqp.mission import ROUTE_CHOICES
 from tpqp.obstacles import ObstacleSet, ProximityQuery
 from tpqp.robot import Robot, RobotState
 
 FloatArray = npt.NDArray[np.float64]
 
-ROUTES = ("direct", "planned", "auto")
-"""Route choices of a leg: the straight leg (the paper's method), a planned route, or a
-planned route only when the straight leg is blocked."""
+ROUTES = ROUTE_CHOICES
+"""Route choices of a leg (:data:`tpqp.mission.ROUTE_CHOICES`): the straight leg (the paper's
+method), a planned route, or a planned route only when the straight leg is blocked."""
 
 SIMPLIFY_ROUNDS = 6
 """Most rounds of OMPL's vertex reduction, partial shortcut and collapse of close vertices
