@@ -131,3 +131,19 @@ def test_generator_works_on_a_scene_read_from_a_bt_file(tmp_path: Path) -> None:
             assert lo[2] <= waypoint.position[2] <= hi[2]
     with pytest.raises(MissionError, match="no valves"):
         generate_missions(scene, 1, 0, tmp_path, RandomMissionSpec(intervention=1.0))
+
+
+def test_command_line_generates_runnable_missions_from_a_bt_path(tmp_path: Path) -> None:
+    """``--scene`` may be a ``.bt`` path: the missions name that file, and a run of one reaches
+    its viewpoints without collision on the real test map."""
+    from tpqp.simulate import simulate
+
+    bt = Path(__file__).parent / "data" / "iauv_testmap.bt"
+    out = tmp_path / "missions"
+    args = ["missions", "random", "--scene", str(bt), "--count", "1", "--seed", "1"]
+    assert main([*args, "--viewpoints", "1,1", "--out", str(out)]) == 0
+    (path,) = sorted(out.glob("*.yaml"))
+    mission = load_mission(path)
+    assert mission.scene == str(bt.resolve())
+    summary = simulate(mission).summary
+    assert summary["all_reached"] and summary["collisions"] == 0

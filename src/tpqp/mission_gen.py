@@ -38,11 +38,11 @@ import numpy as np
 import yaml
 
 from tpqp.errors import MissionError
-from tpqp.mission import load_mission, mission_from_dict
+from tpqp.mission import DEFAULT_WORKSPACE_MARGIN, load_mission, mission_from_dict
 from tpqp.quaternions import rotation_to_quaternion
 from tpqp.reference import rotation_about_local_z
 from tpqp.robot import Robot
-from tpqp.scenes import SCENES, Scene, load_scene
+from tpqp.scenes import SCENES, Scene, resolve_scene
 
 Range = tuple[float, float]
 
@@ -244,7 +244,8 @@ def generate_missions(
 ) -> GeneratedMissions:
     """Write ``count`` valid random missions on ``scene`` to ``out_dir``.
 
-    ``scene`` is a scene name (or file) for :func:`tpqp.scenes.load_scene`, or a built
+    ``scene`` is a registered scene name or an OctoMap ``.bt`` path
+    (:func:`tpqp.scenes.resolve_scene`), or a built
     :class:`Scene` (for instance one read from an OctoMap ``.bt`` file); the missions' ``scene``
     field is its registered name, else the absolute path of its map file. Files are
     ``<scene>_s<seed>_<index>.yaml``; the mission names are the file stems.
@@ -253,12 +254,14 @@ def generate_missions(
         MissionError: bad count or spec, or ranges in which no valid viewpoint can be drawn.
         SceneError: unknown scene.
     """
-    from tpqp.simulate import check_against_scene, default_robot
+    from tpqp.controller import workspace_box
+    from tpqp.simulate import check_against_scene, robot_in_workspace
 
     if count < 1:
         raise MissionError(f"random missions: count must be >= 1, got {count}")
-    robot = robot or default_robot()
-    built = scene if isinstance(scene, Scene) else load_scene(scene)
+    built = scene if isinstance(scene, Scene) else resolve_scene(scene)
+    # the robot a run of these missions gets: its base box is the map's bounds + the margin
+    robot = robot or robot_in_workspace(workspace_box(built.bounds, DEFAULT_WORKSPACE_MARGIN))
     spec = (spec or RandomMissionSpec()).resolved(built)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
