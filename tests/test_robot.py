@@ -77,9 +77,6 @@ def test_sphere_centers_match_frame_placements(girona: Robot) -> None:
         for sphere, center in zip(spheres.spheres, centers, strict=True):
             expected = state.frame_placement(sphere.frame).act(np.array(sphere.offset))
             np.testing.assert_allclose(center, expected, atol=1e-12)
-        spheres.update_collision_objects(state)
-        for obj, center in zip(spheres.collision_objects, centers, strict=True):
-            np.testing.assert_allclose(obj.getTranslation(), center, atol=1e-12)
 
 
 @pytest.mark.parametrize("frame", ["panda_hand", "panda_link4", "panda_leftfinger"])

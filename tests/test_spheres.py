@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import coal
 import numpy as np
 import pytest
@@ -85,9 +87,7 @@ def test_sphere_counts(robot: Robot) -> None:
         assert spheres.mode == mode
         assert spheres.radii.shape == (len(spheres),)
         assert spheres.offsets.shape == (len(spheres), 3)
-        assert len(spheres.collision_objects) == len(spheres)
-        for obj, radius in zip(spheres.collision_objects, spheres.radii, strict=True):
-            assert obj.collisionGeometry().radius == pytest.approx(radius)
+        assert [s.radius for s in spheres] == spheres.radii.tolist()
         assert robot.safety_spheres(mode) is spheres  # cached
 
 
@@ -164,3 +164,21 @@ def test_sphere_definition_errors() -> None:
     spheres = SphereSet(5, [sphere, SafetySphere("b", "tool", (0, 0, 1), 0.5)])
     assert spheres.volume == pytest.approx(4 / 3 * np.pi * (1 + 0.125))
     assert spheres.unique_frames == ("base_link", "tool")
+
+
+@pytest.mark.parametrize("mode", [1, 2])
+def test_sphere_set_is_a_sequence_of_spheres(robot: Robot, mode: int) -> None:
+    spheres = robot.safety_spheres(mode)
+    assert isinstance(spheres, Sequence)
+    listed = list(spheres)
+    assert len(listed) == len(spheres) == {1: 3, 2: 11}[mode]
+    assert all(isinstance(sphere, SafetySphere) for sphere in listed)
+    assert [sphere.name for sphere in listed] == list(spheres.names)
+    assert spheres[0] is listed[0] and spheres[-1] is listed[-1]
+    assert spheres[1:] == tuple(listed[1:])
+    assert spheres[::-1][0].name == listed[-1].name
+    assert listed[0] in spheres
+    assert spheres.index(listed[-1]) == len(spheres) - 1
+    assert [s.radius for s in reversed(spheres)] == spheres.radii[::-1].tolist()
+    with pytest.raises(IndexError):
+        spheres[len(spheres)]

@@ -32,6 +32,10 @@ class SphereModeError(TpqpError, ValueError):
     """An unknown safety-sphere mode (the paper defines modes 1 and 2)."""
 
 
+class SphereDefinitionError(TpqpError, ValueError):
+    """A safety sphere with a non-positive radius, a bad offset or an empty set."""
+
+
 # -- levels, tasks and solvers ---------------------------------------------------------------
 class LevelError(TpqpError, ValueError):
     """A priority level with inconsistent shapes, NaN entries or lower > upper."""

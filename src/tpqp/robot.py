@@ -37,11 +37,10 @@ import pinocchio as pin
 
 from tpqp.errors import ConfigurationError, ModelFileError, SphereModeError, UnknownFrameError
 from tpqp.finite import all_finite, is_real
+from tpqp.spheres import SphereSet, sphere_definitions
 
 if TYPE_CHECKING:
     import coal
-
-    from tpqp.spheres import SphereSet
 
 __all__ = [
     "BaseKind",
@@ -621,8 +620,6 @@ class Robot:
         Raises:
             SphereModeError: Unknown mode, or no sphere set is defined for this robot.
         """
-        from tpqp.spheres import SphereSet, sphere_definitions
-
         definitions = sphere_definitions(self.name)
         if definitions is None:
             raise SphereModeError(

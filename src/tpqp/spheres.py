@@ -30,17 +30,13 @@ not the volume of their union.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import overload
 
-import coal
 import numpy as np
 
-from tpqp.errors import TpqpError
-
-if TYPE_CHECKING:
-    from tpqp.robot import RobotState
+from tpqp.errors import SphereDefinitionError
 
 __all__ = [
     "SafetySphere",
@@ -50,10 +46,6 @@ __all__ = [
     "GIRONA500_JAW_FRAME",
     "sphere_definitions",
 ]
-
-
-class SphereDefinitionError(TpqpError, ValueError):
-    """A safety sphere with a non-positive radius, a bad offset or an empty set."""
 
 
 @dataclass(frozen=True)
@@ -91,8 +83,14 @@ class SafetySphere:
         return 4.0 / 3.0 * math.pi * self.radius**3
 
 
-class SphereSet:
-    """The safety spheres of one mode, as arrays, with Coal objects for proximity queries.
+class SphereSet(Sequence[SafetySphere]):
+    """The safety spheres of one mode: a read-only sequence of :class:`SafetySphere`, plus the
+    same data as arrays for the vectorised queries of the control step.
+
+    ``len``, indexing, slicing (a tuple of spheres) and iteration work as on a tuple. The set is
+    plain data: it knows nothing of a robot or a collision library; world centres and their
+    Jacobians come from :meth:`tpqp.robot.RobotState.sphere_centers` and
+    :meth:`~tpqp.robot.RobotState.sphere_jacobians`.
 
     Args:
         mode: Mode number (1 or 2 for the paper's sets).
@@ -120,7 +118,6 @@ class SphereSet:
         self._frame_index = np.array([self._unique_frames.index(f) for f in frames])
         for array in (self._radii, self._offsets, self._frame_index):
             array.flags.writeable = False
-        self._collision_objects = [coal.CollisionObject(coal.Sphere(r)) for r in self._radii]
 
     @property
     def mode(self) -> int:
@@ -172,19 +169,21 @@ class SphereSet:
         mask = np.isin(np.array(self.frames), list(frames))
         return float(np.sum(4.0 / 3.0 * np.pi * self._radii[mask] ** 3))
 
-    @property
-    def collision_objects(self) -> list[coal.CollisionObject]:
-        """One ``coal.CollisionObject(coal.Sphere(r))`` per sphere (placed by
-        :meth:`update_collision_objects`)."""
-        return self._collision_objects
-
-    def update_collision_objects(self, state: RobotState) -> None:
-        """Move every collision object to its sphere centre at ``state`` (in place)."""
-        for obj, center in zip(self._collision_objects, state.sphere_centers(self), strict=True):
-            obj.setTranslation(center)
-
     def __len__(self) -> int:
         return len(self._spheres)
+
+    @overload
+    def __getitem__(self, index: int) -> SafetySphere: ...
+
+    @overload
+    def __getitem__(self, index: slice) -> tuple[SafetySphere, ...]: ...
+
+    def __getitem__(self, index: int | slice) -> SafetySphere | tuple[SafetySphere, ...]:
+        """The sphere at ``index``, or a tuple of spheres for a slice."""
+        return self._spheres[index]
+
+    def __iter__(self) -> Iterator[SafetySphere]:
+        return iter(self._spheres)
 
     def __repr__(self) -> str:
         return f"SphereSet(mode={self._mode}, k={len(self)}, volume={self.volume:.4f} m^3)"
