@@ -57,6 +57,10 @@ class UnknownBackendError(SolverError, ValueError):
     """A QP backend name that is neither proxsuite nor an installed qpsolvers backend."""
 
 
+class SolverSettingsError(SolverError, ValueError):
+    """A solver setting out of range (negative damping, non-positive tolerance...)."""
+
+
 # -- scenes -------------------------------------------------------------------------------------
 class OctreeError(TpqpError, ValueError):
     """A missing, empty, truncated or non-OctoMap file, or an empty map."""
@@ -72,6 +76,10 @@ class DepthError(OctreeError):
 
 class SceneError(TpqpError, ValueError):
     """An unknown scene name or an inconsistent scene description."""
+
+
+class ObstacleError(TpqpError, ValueError):
+    """Bad obstacle-set or proximity-query input (shape, kind, NaN, negative distance)."""
 
 
 # -- missions -----------------------------------------------------------------------------------
@@ -93,6 +101,20 @@ class RunError(TpqpError, ValueError):
     would exceed the bounded simulated time."""
 
 
+# -- run records, reports and viewers -----------------------------------------------------------
+class RunFileError(TpqpError, ValueError):
+    """A run folder with a missing or unreadable file, or arrays of inconsistent length."""
+
+
+class ViewerError(TpqpError, RuntimeError):
+    """The MeshCat server could not be started, or a scene input has the wrong shape."""
+
+
+class RecorderError(TpqpError, RuntimeError):
+    """A request that only a live MeshCat server can answer, or an unknown command type."""
+
+
+# -- warnings -----------------------------------------------------------------------------------
 class TpqpWarning(UserWarning):
     """Something tpqp accepted after correcting it (a nearly-unit quaternion, normalised)."""
 

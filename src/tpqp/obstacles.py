@@ -36,7 +36,7 @@ import numpy.typing as npt
 import pinocchio as pin
 from scipy.spatial import cKDTree
 
-from tpqp.errors import OctreeError, TpqpError
+from tpqp.errors import ObstacleError, OctreeError
 from tpqp.finite import all_finite
 from tpqp.octree import Cells, OctreeMap
 
@@ -49,10 +49,6 @@ PairFunction = Callable[[FloatArray, FloatArray, FloatArray, float], PairGeometr
 
 _DEGENERATE_NORMAL = np.array([0.0, 0.0, -1.0])  # used when p_S == p_O: world up (NED)
 _LARGE_SEARCH = 1.0  # [m] clearance caps above this are first tightened with a k-NN bound
-
-
-class ObstacleError(TpqpError, ValueError):
-    """Bad obstacle-set or proximity-query input (shape, kind, NaN, negative distance)."""
 
 
 # ================================================================================================

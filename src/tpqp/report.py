@@ -26,7 +26,7 @@ from matplotlib.colors import ListedColormap
 from matplotlib.figure import Figure
 
 from tpqp.activity import KIND_NAMES, active_counts, decode_keys, toggles
-from tpqp.errors import TpqpError
+from tpqp.errors import RunFileError, TpqpError
 
 #: Arrays of ``trajectory.npz`` documented in docs/run_format.md (``dq_other`` is optional).
 TRAJECTORY_ARRAYS = (
@@ -57,10 +57,6 @@ ERROR_FLOOR = 1e-4  # [m] and [deg]: waypoint errors below this are drawn at thi
 MODE_COLORS = {1: "#2E86C1", 2: "#E67E22"}
 DOF_NAMES = ("x", "y", "z", "yaw", "j1", "j2", "j3", "j4")
 TOP_VIEW_CELL = 0.1  # [m] smallest cell of the top view (coarser than 3 cm: fewer pixels)
-
-
-class RunFileError(TpqpError, ValueError):
-    """A run folder with a missing or unreadable file, or arrays of inconsistent length."""
 
 
 @dataclass(frozen=True)

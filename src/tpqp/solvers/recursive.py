@@ -58,7 +58,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from tpqp.errors import SolverError
+from tpqp.errors import SolverSettingsError
 from tpqp.finite import all_finite
 from tpqp.levels import BoolArray, FloatArray, Level, check_levels
 from tpqp.solvers.base import (
@@ -77,10 +77,6 @@ ACTIVATIONS: tuple[str, ...] = ("tangent_cone", "paper")
 # exchanges of a dependent violated row per solve, and rows tried per exchange (bounded time)
 MAX_EXCHANGES = 3
 MAX_EXCHANGE_TRIALS = 3
-
-
-class SolverSettingsError(SolverError, ValueError):
-    """A solver setting out of range (negative damping, non-positive tolerance...)."""
 
 
 def check_nonnegative(name: str, value: float, *, strict: bool = False) -> float:

@@ -34,7 +34,7 @@ import numpy as np
 import umsgpack
 from meshcat.servers.tree import SceneTree, find_node, walk
 
-from tpqp.errors import TpqpError
+from tpqp.errors import RecorderError
 
 VIEWER_BUNDLE = Path(meshcat.__file__).resolve().parent / "viewer" / "dist" / "main.min.js"
 COMMAND_TYPES = ("set_object", "set_transform", "set_property", "set_animation", "delete")
@@ -47,10 +47,6 @@ _EXT_DTYPES: dict[int, Any] = {
     0x16: np.uint32,
     0x17: np.float32,
 }
-
-
-class RecorderError(TpqpError, RuntimeError):
-    """A request that only a live MeshCat server can answer, or an unknown command type."""
 
 
 def _split_path(path: str) -> list[str]:

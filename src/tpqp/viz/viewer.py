@@ -40,7 +40,7 @@ from meshcat.animation import Animation, AnimationClip
 from meshcat.path import Path as MeshcatPath
 from scipy.spatial.transform import Rotation
 
-from tpqp.errors import TpqpError
+from tpqp.errors import ViewerError
 from tpqp.viz.recorder import Recorder
 
 # NED world -> MeshCat's z-up display frame: rotation of pi about x.
@@ -56,10 +56,6 @@ PATH_COLOR = {1: (1.0, 0.85, 0.0), 2: (1.0, 0.3, 0.1)}
 ROUTE_COLOR = (0.56, 0.27, 0.68)  # planned routes: via-points of the frame
 WAYPOINT_MARKER_COLOR = 0xFF00FF
 TARGET_MARKER_COLOR = 0xC0392B
-
-
-class ViewerError(TpqpError, RuntimeError):
-    """The MeshCat server could not be started, or a scene input has the wrong shape."""
 
 
 # -- geometry helpers ---------------------------------------------------------------------------
