@@ -1,4 +1,5 @@
-"""Tests of tpqp.obstacles: brute force (numpy over all cells) and Coal primitive distances."""
+"""Tests of tpqp.obstacle_sets, tpqp.proximity and tpqp.map_clearance (through tpqp.obstacles):
+brute force (numpy over all cells) and Coal primitive distances."""
 
 from __future__ import annotations
 
@@ -9,7 +10,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-import tpqp.obstacles as obstacles_module
+import tpqp.map_clearance as map_clearance_module
 from tpqp.errors import OctreeError
 from tpqp.obstacles import (
     Clearance,
@@ -466,9 +467,9 @@ def test_clearance_bad_input(small_map: OctreeMap) -> None:
 
 def test_clearance_query_is_reused(small_map: OctreeMap) -> None:
     clearance(small_map, [])
-    first = obstacles_module._CLEARANCE_QUERIES[small_map]
+    first = map_clearance_module._CLEARANCE_QUERIES[small_map]
     clearance(small_map, [])
-    assert obstacles_module._CLEARANCE_QUERIES[small_map] is first
+    assert map_clearance_module._CLEARANCE_QUERIES[small_map] is first
 
 
 def test_box_nearest_beyond_the_k_nearest_centres() -> None:

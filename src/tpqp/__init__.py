@@ -32,9 +32,11 @@ from tpqp.errors import (
     ViewerError,
 )
 from tpqp.levels import Level
+from tpqp.map_clearance import clearance
 from tpqp.mission import Mission, Waypoint, load_mission
-from tpqp.obstacles import ObstacleSet, Proximity, ProximityQuery, clearance
+from tpqp.obstacle_sets import ObstacleSet
 from tpqp.octree import Cells, OctreeMap
+from tpqp.proximity import Proximity, ProximityQuery
 from tpqp.robot import Robot, RobotState
 from tpqp.simulate import MissionRun, simulate
 from tpqp.solvers import HQPSolver, LevelReport, RecursiveSolver, Solver, SolveResult, make_solver

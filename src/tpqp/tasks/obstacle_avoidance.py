@@ -52,7 +52,7 @@ from tpqp.tasks.base import (
 
 
 class ProximityLike(Protocol):
-    """Sphere-obstacle pairs (see :class:`tpqp.obstacles.Proximity`), arrays over ``p`` pairs."""
+    """Sphere-obstacle pairs (see :class:`tpqp.proximity.Proximity`), arrays over ``p`` pairs."""
 
     @property
     def sphere_index(self) -> np.ndarray: ...
@@ -74,7 +74,7 @@ class ProximityLike(Protocol):
 
 
 class ProximityQueryLike(Protocol):
-    """Anything with the :meth:`tpqp.obstacles.ProximityQuery.query` signature."""
+    """Anything with the :meth:`tpqp.proximity.ProximityQuery.query` signature."""
 
     def query(self, sphere_centers: FloatArray, sphere_radii: FloatArray) -> ProximityLike: ...
 

@@ -1,0 +1,344 @@
+"""Proximity queries of the control step: the obstacles near each safety sphere.
+
+:class:`ProximityQuery` answers, for a set of safety spheres (centres :math:`p_S`, radii
+:math:`\\varrho`), every (sphere, obstacle) pair of an :class:`~tpqp.obstacle_sets.ObstacleSet`
+whose signed distance is within the activation distance, keeping the nearest few per sphere.
+
+Signed distances (negative = overlap), for a sphere :math:`(p_S, \\varrho)`:
+
+.. math::
+
+    d_{sphere} = \\|p_S - p_O\\| - \\rho - \\varrho, \\qquad
+    d_{box} = \\operatorname{sd}_{box}(p_S) - \\varrho,
+
+with :math:`\\operatorname{sd}_{box}(p) = \\|\\max(|p - p_O| - s/2, 0)\\|` outside the cube and
+minus the distance to the nearest face inside it.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from typing import NamedTuple
+
+import numpy as np
+import numpy.typing as npt
+from scipy.spatial import cKDTree
+
+from tpqp.errors import ObstacleError
+from tpqp.finite import all_finite
+from tpqp.obstacle_sets import ObstacleSet
+
+__all__ = ["Proximity", "ProximityQuery", "sphere_box_pairs", "sphere_sphere_pairs"]
+
+FloatArray = npt.NDArray[np.float64]
+IntArray = npt.NDArray[np.intp]
+PairGeometry = tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]
+PairFunction = Callable[[FloatArray, FloatArray, FloatArray, float], PairGeometry]
+
+_DEGENERATE_NORMAL = np.array([0.0, 0.0, -1.0])  # used when p_S == p_O: world up (NED)
+
+
+class Proximity(NamedTuple):
+    """(safety sphere, obstacle) pairs within the activation distance; p pairs.
+
+    Pairs are grouped by sphere (ascending) and sorted by distance within a sphere.
+
+    Attributes:
+        sphere_index: (p,) index of the safety sphere.
+        obstacle_index: (p,) index of the obstacle in the query's :class:`ObstacleSet`.
+        distance: (p,) signed distance between sphere and obstacle [m] (negative = overlap).
+        center_distance: (p,) :math:`\\sigma = \\|p_S - p_O\\|` [m] (the paper's task value).
+        point_on_sphere: (p, 3) closest point on the safety sphere's surface [m].
+        point_on_obstacle: (p, 3) closest point on the obstacle's surface [m].
+        normal: (p, 3) unit vector from the obstacle towards the sphere, the gradient of
+            ``distance`` with respect to :math:`p_S`.
+        threshold: (p,) :math:`\\sigma_{min}` with ``distance = center_distance - threshold``;
+            :math:`\\rho + \\varrho` for spheres (the set :math:`[\\rho + \\varrho, \\infty)`),
+            the local equivalent for boxes.
+    """
+
+    sphere_index: IntArray
+    obstacle_index: IntArray
+    distance: FloatArray
+    center_distance: FloatArray
+    point_on_sphere: FloatArray
+    point_on_obstacle: FloatArray
+    normal: FloatArray
+    threshold: FloatArray
+
+    def __len__(self) -> int:  # type: ignore[override]
+        """Number of pairs (not the number of fields)."""
+        return int(self.sphere_index.shape[0])
+
+    @property
+    def num_pairs(self) -> int:
+        """Number of pairs p."""
+        return int(self.sphere_index.shape[0])
+
+
+def _empty_proximity() -> Proximity:
+    empty_index = np.zeros(0, dtype=np.intp)
+    empty = np.zeros(0)
+    return Proximity(
+        empty_index, empty_index, empty, empty, np.zeros((0, 3)), np.zeros((0, 3)),
+        np.zeros((0, 3)), empty,
+    )  # fmt: skip
+
+
+def sphere_sphere_pairs(
+    sphere_centers: FloatArray,
+    sphere_radii: FloatArray,
+    obstacle_centers: FloatArray,
+    obstacle_radius: float,
+) -> PairGeometry:
+    """Distances of paired spheres (row i of each input is one pair).
+
+    Returns:
+        distance, center_distance, normal, point_on_sphere, point_on_obstacle.
+    """
+    offset = sphere_centers - obstacle_centers
+    center_distance = np.sqrt(np.einsum("ij,ij->i", offset, offset))
+    degenerate = center_distance == 0.0
+    normal = offset / np.where(degenerate, 1.0, center_distance)[:, None]
+    normal[degenerate] = _DEGENERATE_NORMAL
+    distance = center_distance - obstacle_radius - sphere_radii
+    point_on_sphere = sphere_centers - sphere_radii[:, None] * normal
+    point_on_obstacle = obstacle_centers + obstacle_radius * normal
+    return distance, center_distance, normal, point_on_sphere, point_on_obstacle
+
+
+def sphere_box_pairs(
+    sphere_centers: FloatArray,
+    sphere_radii: FloatArray,
+    box_centers: FloatArray,
+    half_size: float,
+) -> PairGeometry:
+    """Exact distances of paired spheres and axis-aligned cubes of half side ``half_size``.
+
+    Outside the cube the closest point is the clamp :math:`q = p_O + \\mathrm{clip}(p_S - p_O,
+    -h, h)`; inside, it is the projection on the nearest face and the distance is negative.
+
+    Returns:
+        distance, center_distance, normal, point_on_sphere, point_on_obstacle.
+    """
+    offset = sphere_centers - box_centers
+    center_distance = np.sqrt(np.einsum("ij,ij->i", offset, offset))
+    clamped = np.clip(offset, -half_size, half_size)
+    outside_vector = offset - clamped
+    outside_distance = np.sqrt(np.einsum("ij,ij->i", outside_vector, outside_vector))
+    inside = outside_distance == 0.0
+    gaps = half_size - np.abs(offset)  # >= 0 on every axis when inside
+    face_axis = np.argmin(gaps, axis=1)
+    rows = np.arange(offset.shape[0])
+    face_sign = np.where(offset[rows, face_axis] < 0.0, -1.0, 1.0)
+    normal = outside_vector / np.where(inside, 1.0, outside_distance)[:, None]
+    point_on_obstacle = box_centers + clamped
+    if np.any(inside):
+        inner = np.flatnonzero(inside)
+        normal[inner] = 0.0
+        normal[inner, face_axis[inner]] = face_sign[inner]
+        point_on_obstacle[inner, face_axis[inner]] = (
+            box_centers[inner, face_axis[inner]] + face_sign[inner] * half_size
+        )
+    point_distance = np.where(inside, -gaps[rows, face_axis], outside_distance)
+    distance = point_distance - sphere_radii
+    point_on_sphere = sphere_centers - sphere_radii[:, None] * normal
+    return distance, center_distance, normal, point_on_sphere, point_on_obstacle
+
+
+class ProximityQuery:
+    """Nearby obstacles of a set of safety spheres; built once per obstacle set.
+
+    Method: a ``scipy.spatial.cKDTree`` over the obstacle centres, built here once; a query
+    is one k-nearest-neighbour call for all spheres (k = ``max_per_sphere``, 4x that for
+    boxes) bounded by the search radius :math:`\\varrho_j + a + \\rho` (a = activation
+    distance; both obstacle kinds fit in their tolerance sphere, so nothing beyond it can be
+    within a), then exact distances of the (s, k) candidates in numpy. Measured on the BOP
+    (2 cores, medians): 3 spheres vs the 200 mode-1 cells 60 us, 11 spheres vs 914 mode-2
+    cells 75 us (spheres) / 110-140 us (boxes). Alternatives measured and rejected: a ball
+    query returning index lists (250-300 us in mode 2, Python lists of hundreds of
+    candidates), numpy brute force over all cells (about 300 us in mode 2, grows with the
+    map); a Coal broad-phase manager or a Coal ``OcTree`` costs a Python call per pair or
+    per sphere and Coal's OcTree distance is wrong on overlap (see :func:`clearance`).
+
+    Args:
+        obstacles: the obstacle set (may be empty).
+        activation_distance: a pair is reported when its signed distance is <= this [m].
+        max_per_sphere: at most this many pairs per sphere (the nearest ones; ties broken by
+            obstacle index). A sphere beside a wall of 0.12 m cells sees hundreds within the
+            margin; the nearest few carry the constraint.
+
+    Raises:
+        ObstacleError: negative activation distance or max_per_sphere < 1.
+    """
+
+    def __init__(
+        self,
+        obstacles: ObstacleSet,
+        activation_distance: float = 0.5,
+        max_per_sphere: int = 8,
+    ) -> None:
+        if not (math.isfinite(activation_distance) and activation_distance >= 0):
+            raise ObstacleError(f"activation distance must be >= 0, got {activation_distance}")
+        if isinstance(max_per_sphere, bool) or int(max_per_sphere) != max_per_sphere:
+            raise ObstacleError(f"max_per_sphere must be an integer, got {max_per_sphere!r}")
+        if max_per_sphere < 1:
+            raise ObstacleError(f"max_per_sphere must be >= 1, got {max_per_sphere}")
+        self._obstacles = obstacles
+        self._activation = float(activation_distance)
+        self._max_per_sphere = int(max_per_sphere)
+        self._tree = cKDTree(obstacles.centers) if len(obstacles) else None
+        # k of the k-nearest-neighbour search (see _candidates)
+        factor = 1 if obstacles.kind == "spheres" else 4
+        self._neighbours = factor * self._max_per_sphere
+        self._pairs: PairFunction
+        if obstacles.kind == "spheres":
+            self._pairs = sphere_sphere_pairs
+            self._size_parameter = obstacles.radius
+        else:
+            self._pairs = sphere_box_pairs
+            self._size_parameter = obstacles.half_size
+
+    @property
+    def obstacles(self) -> ObstacleSet:
+        """The obstacle set queried."""
+        return self._obstacles
+
+    @property
+    def activation_distance(self) -> float:
+        """Largest signed distance of a reported pair [m]."""
+        return self._activation
+
+    @property
+    def max_per_sphere(self) -> int:
+        """Most pairs kept per sphere."""
+        return self._max_per_sphere
+
+    def query(self, sphere_centers: npt.ArrayLike, sphere_radii: npt.ArrayLike) -> Proximity:
+        """Pairs of the spheres with the obstacles within the activation distance.
+
+        Args:
+            sphere_centers: (s, 3) safety-sphere centres in the world [m].
+            sphere_radii: (s,) radii :math:`\\varrho` [m].
+
+        Raises:
+            ObstacleError: bad shapes, NaN, or non-positive radii.
+        """
+        centers = np.asarray(sphere_centers, dtype=np.float64)
+        radii = np.asarray(sphere_radii, dtype=np.float64)
+        if centers.ndim != 2 or centers.shape[1] != 3 or radii.shape != (centers.shape[0],):
+            raise ObstacleError(
+                f"sphere centres must be (s, 3) and radii (s,), got {centers.shape} and "
+                f"{radii.shape}"
+            )
+        if not (all_finite(centers) and all_finite(radii) and radii.min(initial=1.0) > 0.0):
+            if not (np.isfinite(centers).all() and np.isfinite(radii).all()):
+                raise ObstacleError("sphere centres or radii contain NaN or inf")
+            if (radii <= 0.0).any():
+                raise ObstacleError(f"sphere radii must be > 0, got {radii}")
+        if self._tree is None or centers.shape[0] == 0:
+            return _empty_proximity()
+        sphere_index, obstacle_index = self._nearest_pairs(centers, radii)
+        if sphere_index.size == 0:
+            return _empty_proximity()
+        distance, center_distance, normal, on_sphere, on_obstacle = self._pairs(
+            centers[sphere_index],
+            radii[sphere_index],
+            self._obstacles.centers[obstacle_index],
+            self._size_parameter,
+        )
+        return Proximity(
+            sphere_index=sphere_index,
+            obstacle_index=obstacle_index,
+            distance=distance,
+            center_distance=center_distance,
+            point_on_sphere=on_sphere,
+            point_on_obstacle=on_obstacle,
+            normal=normal,
+            threshold=center_distance - distance,
+        )
+
+    def _pair_distance(self, offset: FloatArray, sphere_radii: FloatArray) -> FloatArray:
+        """Signed distances from centre offsets :math:`p_S - p_O` (shape (..., 3))."""
+        if self._obstacles.kind == "spheres":
+            center_distance = np.sqrt(np.einsum("...i,...i->...", offset, offset))
+            return center_distance - self._obstacles.radius - sphere_radii
+        excess = np.abs(offset) - self._obstacles.half_size
+        positive = np.maximum(excess, 0.0)
+        outside = np.sqrt(np.einsum("...i,...i->...", positive, positive))
+        return outside + np.minimum(excess.max(axis=-1), 0.0) - sphere_radii
+
+    def _nearest_pairs(self, centers: FloatArray, radii: FloatArray) -> tuple[IntArray, IntArray]:
+        """(sphere, obstacle) index pairs: the max_per_sphere nearest within the activation.
+
+        One k-nearest-neighbour call for all spheres, within the search radius
+        :math:`r_j = \\varrho_j + a + \\rho` of sphere j (no obstacle beyond it is within the
+        activation distance a). For spheres the k = max_per_sphere nearest centres are the
+        nearest obstacles. For boxes k = 4 max_per_sphere; since the box distance lies in
+        :math:`[\\sigma - \\rho, \\sigma - s/2] - \\varrho_j` (:math:`\\sigma` the centre
+        distance), an obstacle beyond the k-th neighbour (centre distance :math:`\\sigma_k`) is
+        at least :math:`\\sigma_k - \\rho - \\varrho_j` away; when that is not more than the
+        max_per_sphere-th best distance found (capped by a), the sphere falls back to an
+        exhaustive ball query.
+        """
+        assert self._tree is not None
+        num_spheres = centers.shape[0]
+        search_radii = radii + (self._activation + self._obstacles.radius)
+        count = min(self._neighbours, len(self._obstacles))
+        center_distance, index = self._tree.query(
+            centers, k=count, distance_upper_bound=float(search_radii.max())
+        )
+        center_distance = center_distance.reshape(num_spheres, count)
+        index = index.reshape(num_spheres, count)
+        valid = center_distance <= search_radii[:, None]
+        if not valid.any():
+            # no obstacle centre within any search radius: no pair, and no unsure sphere
+            # (unsure needs a valid last neighbour)
+            empty = np.zeros(0, dtype=np.intp)
+            return empty, empty.copy()
+        kept = min(self._max_per_sphere, count)
+        if self._obstacles.kind == "spheres":
+            # equal obstacle radii: the signed distance is the centre distance minus a constant
+            # per sphere, so the neighbours come ranked already (ties in tree order, as the
+            # stable sort below would keep them); keep those within the activation distance
+            ranked = center_distance[:, :kept] - (self._obstacles.radius + radii[:, None])
+            rows, columns = np.nonzero(valid[:, :kept] & (ranked <= self._activation))
+            return rows.astype(np.intp), index[rows, columns].astype(np.intp)
+        index = np.where(valid, index, 0)
+        offset = centers[:, None, :] - self._obstacles.centers[index]
+        distance = self._pair_distance(offset, radii[:, None])
+        distance[~valid] = np.inf
+        if count == len(self._obstacles):
+            unsure = np.zeros(num_spheres, dtype=bool)
+        else:
+            cutoff = np.minimum(
+                np.partition(distance, kept - 1, axis=1)[:, kept - 1], self._activation
+            )
+            beyond = center_distance[:, -1] - self._obstacles.radius - radii
+            unsure = valid[:, -1] & (beyond <= cutoff)
+        distance[distance > self._activation] = np.inf
+        best = np.argsort(distance, axis=1, kind="stable")[:, :kept]
+        best_distance = distance[np.arange(num_spheres)[:, None], best]
+        best_distance[unsure] = np.inf
+        rows, columns = np.nonzero(np.isfinite(best_distance))
+        sphere_index = rows.astype(np.intp)
+        obstacle_index = index[rows, best[rows, columns]].astype(np.intp)
+        if not np.any(unsure):
+            return sphere_index, obstacle_index
+        parts = [(sphere_index, obstacle_index)]
+        for sphere in np.flatnonzero(unsure):
+            ball = np.asarray(
+                self._tree.query_ball_point(centers[sphere], search_radii[sphere]), dtype=np.intp
+            )
+            ball_distance = self._pair_distance(
+                centers[sphere] - self._obstacles.centers[ball], radii[sphere]
+            )
+            inside = ball_distance <= self._activation
+            ball, ball_distance = ball[inside], ball_distance[inside]
+            nearest = ball[np.lexsort((ball, ball_distance))[: self._max_per_sphere]]
+            parts.append((np.full(nearest.size, sphere, dtype=np.intp), nearest))
+        sphere_index = np.concatenate([part[0] for part in parts])
+        obstacle_index = np.concatenate([part[1] for part in parts])
+        order = np.argsort(sphere_index, kind="stable")
+        return sphere_index[order], obstacle_index[order]
