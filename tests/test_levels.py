@@ -124,3 +124,83 @@ def test_check_levels() -> None:
         check_levels([])
     with pytest.raises(LevelError, match="not a Level"):
         check_levels([make_level(), np.eye(3)])
+
+
+def random_level(rng: np.random.Generator, m: int, n: int, name: str) -> Level:
+    A = rng.normal(size=(m, n))
+    lower = rng.normal(size=m)
+    upper = lower + rng.uniform(0.0, 1.0, size=m) * rng.integers(0, 2, size=m)
+    lower[rng.uniform(size=m) < 0.2] = -INF
+    return Level(A, lower, upper, name)
+
+
+def test_stack_equals_the_validating_constructor_on_stacked_rows() -> None:
+    rng = np.random.default_rng(0)
+    parts = [random_level(rng, m, 5, f"part{m}") for m in (3, 0, 4, 1)]
+    stacked = Level.stack(parts, "joined")
+    expected = Level(
+        np.vstack([p.A for p in parts]),
+        np.concatenate([p.lower for p in parts]),
+        np.concatenate([p.upper for p in parts]),
+        "joined",
+    )
+    assert (stacked.name, stacked.m, stacked.n) == ("joined", 8, 5)
+    for field in ("A", "lower", "upper", "equality_mask"):
+        np.testing.assert_array_equal(getattr(stacked, field), getattr(expected, field))
+        assert not getattr(stacked, field).flags.writeable
+    single = Level.stack(parts[:1], "alone")
+    assert single.name == "alone" and single.A is parts[0].A  # shared, not copied
+
+
+def test_stack_rejects_bad_parts() -> None:
+    level = make_level()
+    with pytest.raises(LevelError, match="nothing to stack"):
+        Level.stack([], "joined")
+    with pytest.raises(LevelError, match="part 1 .* n = 2 columns"):
+        Level.stack([level, Level(np.zeros((1, 2)), [0.0], [1.0])], "joined")
+    with pytest.raises(LevelError, match="part 0 is a ndarray"):
+        Level.stack([np.zeros((1, 3))], "joined")  # type: ignore[list-item]
+    with pytest.raises(LevelError, match="name must be a string"):
+        Level.stack([level], 3)  # type: ignore[arg-type]
+
+
+def test_from_finite_rows_equals_the_constructor_and_shares_fresh_bounds() -> None:
+    rng = np.random.default_rng(1)
+    A = rng.normal(size=(4, 3))
+    lower = rng.normal(size=4)
+    upper = lower + 0.5
+    level = Level.from_finite_rows(A, lower, upper, "task", fresh=True)
+    expected = Level(A, lower, upper, "task")
+    for field in ("A", "lower", "upper", "equality_mask"):
+        np.testing.assert_array_equal(getattr(level, field), getattr(expected, field))
+        assert not getattr(level, field).flags.writeable
+    assert level.lower is lower and level.upper is upper  # fresh: frozen in place
+    assert level.A is not A and A.flags.writeable  # the caller's matrix is copied
+    target = rng.normal(size=4)
+    equality = Level.from_finite_rows(A, target, target, "eq")
+    assert equality.is_equality and equality.lower is equality.upper
+
+
+@pytest.mark.parametrize(
+    ("A", "lower", "upper", "match"),
+    [
+        (np.array([[1.0, np.nan]]), np.zeros(1), np.ones(1), "A has NaN in row 0"),
+        (np.array([[1.0, 0.0], [0.0, np.inf]]), np.zeros(2), np.ones(2), "A has inf in row 1"),
+        (np.eye(2), np.array([0.0, 2.0]), np.array([1.0, 1.0]), "row 1 has lower 2.0 > upper"),
+        (np.eye(2), np.array([0.0, np.nan]), np.ones(2), "lower is NaN in row 1"),
+        (np.eye(2), np.zeros(3), np.ones(3), r"lower must have shape \(2,\)"),
+        (np.ones(3), np.zeros(3), np.ones(3), "A must be 2-D"),
+        ([[1.0, "a"]], np.zeros(1), np.ones(1), "not a rectangular array of numbers"),
+    ],
+)
+def test_from_finite_rows_rejects_what_the_constructor_rejects(
+    A: object, lower: np.ndarray, upper: np.ndarray, match: str
+) -> None:
+    with pytest.raises(LevelError, match=match):
+        Level.from_finite_rows(A, lower, upper, "task")  # type: ignore[arg-type]
+
+
+def test_from_finite_rows_infinite_equality_target() -> None:
+    target = np.array([1.0, np.inf])
+    with pytest.raises(LevelError, match="infinite target"):
+        Level.from_finite_rows(np.eye(2), target, target, "task")

@@ -149,52 +149,100 @@ class Level:
 
     # -- constructors -------------------------------------------------------------------------
     @classmethod
-    def _stacked(cls, parts: Sequence[Level], name: str) -> Level:
-        """Internal: the rows of already validated levels stacked in order, without re-checks.
-
-        Every check of a level is row-wise (plus the common width, which the caller checks), so
-        stacked valid levels are valid; one part is shared as is (its arrays are read-only).
-        """
-        if len(parts) == 1:
-            A, lower, upper = parts[0].A, parts[0].lower, parts[0].upper
-            equality_mask = parts[0].equality_mask
-        else:
-            A = np.concatenate([part.A for part in parts], axis=0)
-            lower = np.concatenate([part.lower for part in parts])
-            upper = np.concatenate([part.upper for part in parts])
-            equality_mask = np.concatenate([part.equality_mask for part in parts])
-            for array in (A, lower, upper, equality_mask):
-                array.setflags(write=False)
+    def _assemble(
+        cls, A: FloatArray, lower: FloatArray, upper: FloatArray, name: str, equality: BoolArray
+    ) -> Level:
+        """A level from read-only arrays known valid, bypassing :meth:`__post_init__`."""
         level = object.__new__(cls)
         object.__setattr__(level, "A", A)
         object.__setattr__(level, "lower", lower)
         object.__setattr__(level, "upper", upper)
         object.__setattr__(level, "name", name)
-        object.__setattr__(level, "_equality_mask", equality_mask)
+        object.__setattr__(level, "_equality_mask", equality)
         return level
 
     @classmethod
-    def _from_finite_rows(
+    def stack(cls, parts: Sequence[Level], name: str = "") -> Level:
+        """The rows of ``parts`` stacked in order, as one level called ``name``.
+
+        Every check of a level is row-wise, so stacked levels are valid once they share their
+        number of columns: the rows are not checked again (a task stack builds its levels this
+        way every control step). A single part's read-only arrays are shared, not copied.
+
+        .. math:: A = \\begin{bmatrix} A_1 \\\\ \\vdots \\\\ A_k \\end{bmatrix}, \\quad
+            l = [l_1; \\dots; l_k], \\quad u = [u_1; \\dots; u_k].
+
+        Raises:
+            LevelError: no parts, a part that is not a :class:`Level`, parts of different
+                widths, or a name that is not a string.
+        """
+        if not isinstance(name, str):
+            raise LevelError(f"level name must be a string, got {name!r}")
+        if not parts:
+            raise LevelError(f"level {name!r}: nothing to stack (the number of columns is unknown)")
+        n = -1
+        for index, part in enumerate(parts):
+            if not isinstance(part, Level):
+                raise LevelError(
+                    f"level {name!r}: part {index} is a {type(part).__name__}, not a Level"
+                )
+            if n < 0:
+                n = part.A.shape[1]
+            elif part.A.shape[1] != n:
+                raise LevelError(
+                    f"level {name!r}: part {index} ({part.name!r}) has n = {part.A.shape[1]} "
+                    f"columns, part 0 ({parts[0].name!r}) has n = {n}"
+                )
+        if len(parts) == 1:
+            part = parts[0]
+            return cls._assemble(part.A, part.lower, part.upper, name, part.equality_mask)
+        A = np.concatenate([part.A for part in parts], axis=0)
+        lower = np.concatenate([part.lower for part in parts])
+        upper = np.concatenate([part.upper for part in parts])
+        equality_mask = np.concatenate([part.equality_mask for part in parts])
+        for array in (A, lower, upper, equality_mask):
+            array.setflags(write=False)
+        return cls._assemble(A, lower, upper, name, equality_mask)
+
+    @classmethod
+    def from_finite_rows(
         cls,
         A: FloatArray,
         lower: FloatArray,
         upper: FloatArray,
-        name: str,
+        name: str = "",
+        *,
         fresh: bool = False,
     ) -> Level:
-        """Internal: a level from rows whose matrix the caller has checked.
+        """A level from the float64 arrays a task has just computed, with the fewest copies.
 
-        ``A`` must be a 2-D float64 array with only finite entries and ``lower``/``upper``
-        float64 arrays of shape ``(m,)``. The bounds get the one vectorised check of
-        :meth:`_values_valid`; bounds that fail it go through the validating constructor, which
-        raises the usual :class:`LevelError`. Read-only arrays owning their data are shared,
-        others are copied and frozen, as the constructor does; with ``fresh`` the caller
-        guarantees that nobody else holds ``lower`` and ``upper`` (temporaries of the
-        compile), which are then frozen without a copy. ``lower is upper`` (an equality task's
-        target) is checked as one finite vector.
+        What a task compiles every control step: ``A`` a 2-D float64 array (its Jacobian rows,
+        usually checked finite already), ``lower`` and ``upper`` float64 arrays of shape
+        ``(m,)``. One vectorised check each (:func:`~tpqp.finite.all_finite` for ``A``, the
+        bound order for ``lower``/``upper``) accepts them; anything else goes through the
+        validating constructor, which raises the usual :class:`LevelError` naming the row, so
+        the level is as valid as one built by ``Level(A, lower, upper, name)``.
+
+        Read-only arrays owning their data are shared, others copied and frozen. With
+        ``fresh`` the caller guarantees that nobody else holds ``lower`` and ``upper``
+        (temporaries of the compile): they are frozen in place without a copy. ``lower is
+        upper`` (an equality task's target) is checked as one finite vector.
+
+        Raises:
+            LevelError: as the constructor, for anything that fails these checks.
         """
-        m = A.shape[0]
-        if A.ndim != 2 or lower.shape != (m,) or upper.shape != (m,):
+        if not (
+            isinstance(A, np.ndarray)
+            and isinstance(lower, np.ndarray)
+            and isinstance(upper, np.ndarray)
+            and A.dtype == np.float64
+            and lower.dtype == np.float64
+            and upper.dtype == np.float64
+            and isinstance(name, str)
+        ):
+            return cls(A, lower, upper, name)
+        m = A.shape[0] if A.ndim else 0
+        if A.ndim != 2 or lower.shape != (m,) or upper.shape != (m,) or not all_finite(A):
             return cls(A, lower, upper, name)
         if lower is upper:
             # equality rows: valid exactly when every target is finite
@@ -210,13 +258,7 @@ class Level:
             lower, upper = _read_only(lower, fresh), _read_only(upper, fresh)
             equality_mask = lower == upper
         equality_mask.setflags(write=False)
-        level = object.__new__(cls)
-        object.__setattr__(level, "A", A)
-        object.__setattr__(level, "lower", lower)
-        object.__setattr__(level, "upper", upper)
-        object.__setattr__(level, "name", name)
-        object.__setattr__(level, "_equality_mask", equality_mask)
-        return level
+        return cls._assemble(A, lower, upper, name, equality_mask)
 
     @classmethod
     def empty(cls, n: int, name: str = "") -> Level:

@@ -217,7 +217,7 @@ class TaskStack:
                 level = parts[0]  # a task named after its level: its level as it is
             else:
                 # the parts are validated Levels of the same width: stack them without re-checks
-                level = Level._stacked(parts, level_name)
+                level = Level.stack(parts, level_name)
             levels.append(level)
             rows.append(tuple(ranges))
         return CompiledStack(tuple(levels), self._level_names, tuple(rows))

@@ -224,8 +224,8 @@ class ObstacleAvoidance(SetBasedTask):
         if self._hysteresis > 0.0 and self._held.size:
             held = np.isin(_pair_keys(pairs.sphere_index, pairs.obstacle_index), self._held)
             damper_border = border + self._hysteresis * held
-        # the Jacobian is checked finite above; the level checks only the bounds
-        level = Level._from_finite_rows(
+        # the Jacobian is checked finite above (naming the task); the level checks the bounds
+        level = Level.from_finite_rows(
             np.asarray(jacobian, dtype=np.float64),
             np.asarray(self._gain * (damper_border - value), dtype=np.float64),
             upper,
