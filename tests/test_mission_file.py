@@ -12,6 +12,7 @@ import yaml
 
 from tpqp.errors import MissionError
 from tpqp.mission import bundled_missions, load_mission, mission_from_dict
+from tpqp.octree import DEFAULT_INTERVENTION_RADIUS
 
 GOOD = {
     "name": "t",
@@ -158,3 +159,13 @@ def test_mission_round_trips_through_a_document(name: str, tmp_path: Path) -> No
             b.timeout,
             b.speed,
         )
+
+
+def test_intervention_radius_defaults_to_the_one_constant() -> None:
+    """A mission without ``intervention_radius`` gets :data:`DEFAULT_INTERVENTION_RADIUS`."""
+    assert "intervention_radius" not in GOOD
+    assert mission_from_dict(copy.deepcopy(GOOD)).intervention_radius == (
+        DEFAULT_INTERVENTION_RADIUS
+    )
+    given = mission_from_dict({**copy.deepcopy(GOOD), "intervention_radius": 3.5})
+    assert given.intervention_radius == 3.5

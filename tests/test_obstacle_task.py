@@ -7,6 +7,7 @@ from typing import NamedTuple
 import numpy as np
 import pinocchio as pin
 import pytest
+from conftest import finite_difference
 
 from tpqp.errors import TaskError
 from tpqp.robot import Robot, RobotState
@@ -109,21 +110,13 @@ def test_rows_match_finite_differences_of_sigma(robot: Robot, spheres: SphereSet
     pairs = task.last_rows.pairs
     assert level.m == pairs.sphere_index.size >= 3
     for row, (j, i) in enumerate(zip(pairs.sphere_index, pairs.obstacle_index, strict=True)):
-        jacobian_fd = np.zeros(robot.nv)
-        for k in range(robot.nv):
-            step = np.zeros(robot.nv)
-            step[k] = STEP
-            sigma = [
-                np.linalg.norm(
-                    robot.state(pin.integrate(robot.model, state.q, sign * step)).sphere_centers(
-                        spheres
-                    )[j]
-                    - obstacles[i]
-                )
-                for sign in (1.0, -1.0)
-            ]
-            jacobian_fd[k] = (sigma[0] - sigma[1]) / (2 * STEP)
-        np.testing.assert_allclose(level.A[row], jacobian_fd, atol=FD_TOLERANCE)
+        jacobian_fd = finite_difference(
+            robot,
+            state.q,
+            lambda s, j=j, i=i: np.linalg.norm(s.sphere_centers(spheres)[j] - obstacles[i]),
+            STEP,
+        )
+        np.testing.assert_allclose(level.A[row], jacobian_fd[0], atol=FD_TOLERANCE)
         sigma_now = np.linalg.norm(state.sphere_centers(spheres)[j] - obstacles[i])
         assert level.lower[row] == pytest.approx(spheres.radii[j] + RHO - sigma_now)
         assert level.upper[row] == np.inf

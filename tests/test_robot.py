@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 import pytest
+from conftest import finite_difference, finite_difference_rotation
 
 from tpqp.errors import ConfigurationError, ModelFileError, UnknownFrameError
 from tpqp.robot import Robot, RobotState, WorkspaceBox, example_robot_urdf
@@ -29,16 +30,8 @@ def panda_free() -> Robot:
 
 def finite_difference_jacobian(robot: Robot, q: np.ndarray, frame: str) -> np.ndarray:
     """(6, nv) world-aligned Jacobian by central differences along pin.integrate."""
-    columns = []
-    for i in range(robot.nv):
-        step = np.zeros(robot.nv)
-        step[i] = EPS
-        plus = robot.state(pin.integrate(robot.model, q, step)).frame_placement(frame)
-        minus = robot.state(pin.integrate(robot.model, q, -step)).frame_placement(frame)
-        linear = (plus.translation - minus.translation) / (2 * EPS)
-        angular = pin.log3(plus.rotation @ minus.rotation.T) / (2 * EPS)
-        columns.append(np.concatenate([linear, angular]))
-    return np.array(columns).T
+    linear = finite_difference(robot, q, lambda state: state.frame_position(frame), EPS)
+    return np.vstack([linear, finite_difference_rotation(robot, q, frame, EPS)])
 
 
 @pytest.mark.parametrize("frame", ["end_effector", "tool", "base_link", "link2", "link3", "jaw"])
@@ -59,13 +52,7 @@ def test_sphere_jacobians_finite_differences(girona: Robot, mode: int, seed: int
     q = girona.random_configuration(np.random.default_rng(seed))
     jacobians = girona.state(q).sphere_jacobians(spheres)
     assert jacobians.shape == (len(spheres), 3, 8)
-    expected = np.zeros_like(jacobians)
-    for i in range(8):
-        step = np.zeros(8)
-        step[i] = EPS
-        plus = girona.state(pin.integrate(girona.model, q, step)).sphere_centers(spheres)
-        minus = girona.state(pin.integrate(girona.model, q, -step)).sphere_centers(spheres)
-        expected[:, :, i] = (plus - minus) / (2 * EPS)
+    expected = finite_difference(girona, q, lambda state: state.sphere_centers(spheres), EPS)
     np.testing.assert_allclose(jacobians, expected, atol=TOL)
 
 

@@ -2,11 +2,10 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
-
 import numpy as np
 import pinocchio as pin
 import pytest
+from conftest import finite_difference, finite_difference_rotation
 
 from tpqp.errors import QuaternionError, TaskError
 from tpqp.quaternions import as_unit_quaternion, quaternion_to_rotation, rotation_to_quaternion
@@ -18,7 +17,6 @@ from tpqp.tasks.posture import Posture
 from tpqp.tasks.vehicle import VehicleDepth, VehiclePosition, VehicleYaw, wrap_angle
 from tpqp.tasks.velocity_limits import VelocityLimits
 
-STEP = 1e-6  # finite-difference step [rad or m]
 FD_TOLERANCE = 1e-6  # absolute tolerance on Jacobian entries
 SEEDS = [0, 1, 2, 3]
 
@@ -30,32 +28,6 @@ def robot() -> Robot:
 
 def random_state(robot: Robot, seed: int) -> RobotState:
     return robot.state(robot.random_configuration(np.random.default_rng(seed)))
-
-
-def finite_difference(
-    robot: Robot, q: np.ndarray, value: Callable[[RobotState], np.ndarray]
-) -> np.ndarray:
-    """Central differences of ``value`` along each velocity direction, via pin.integrate."""
-    columns = []
-    for i in range(robot.nv):
-        step = np.zeros(robot.nv)
-        step[i] = STEP
-        plus = robot.state(pin.integrate(robot.model, q, step))
-        minus = robot.state(pin.integrate(robot.model, q, -step))
-        columns.append((np.atleast_1d(value(plus)) - np.atleast_1d(value(minus))) / (2 * STEP))
-    return np.column_stack(columns)
-
-
-def finite_difference_rotation(robot: Robot, q: np.ndarray, frame: str) -> np.ndarray:
-    """World angular-velocity Jacobian: log3(R(q+) R(q-)^T) / 2h per direction."""
-    columns = []
-    for i in range(robot.nv):
-        step = np.zeros(robot.nv)
-        step[i] = STEP
-        plus = robot.state(pin.integrate(robot.model, q, step)).frame_rotation(frame)
-        minus = robot.state(pin.integrate(robot.model, q, -step)).frame_rotation(frame)
-        columns.append(pin.log3(plus @ minus.T) / (2 * STEP))
-    return np.column_stack(columns)
 
 
 class NaNJacobianState:

@@ -118,6 +118,11 @@ MODE_CELL_SIZES = (0.96, 0.12)
 """[m] Obstacle cell sides the paper reads its 0.03 m map at: mode 1 (navigation,
 inspection) 0.96 m, mode 2 (intervention) 0.12 m."""
 
+DEFAULT_INTERVENTION_RADIUS = 2.0
+"""[m] Default radius of the intervention region: mode-2 obstacles are the mode-2 cells
+centred within this distance of the intervention waypoint (a mission's
+``intervention_radius``; the mission, the simulation and the replay all default to it)."""
+
 
 def depth_for_cell_size(resolution: float, cell_size: float) -> int:
     """The octree depth whose cells are nearest to ``cell_size`` (ratio, not difference).
