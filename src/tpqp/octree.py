@@ -23,6 +23,12 @@ answer has the same size.
 The OctoMap library itself (through ``octomap-python``) builds, reads and writes the ``.bt``
 files; this module only extracts the occupied leaves once, as integer keys, and answers depth
 queries with vectorised numpy on those keys.
+
+The module stays one piece of about 550 lines: most of it is :class:`OctreeMap`, and the key
+arithmetic above the class (packing, expanding pruned leaves) serves only its depth queries.
+The checks of the ``.bt`` header live in :mod:`tpqp.bt_files`. :func:`mode_depths` (with
+:data:`MODE_CELL_SIZES` and :data:`DEFAULT_INTERVENTION_RADIUS`) is the single place where
+the control modes' reading of a map is decided, next to the depth arithmetic it uses.
 """
 
 from __future__ import annotations
@@ -34,6 +40,7 @@ from typing import NamedTuple
 import numpy as np
 import numpy.typing as npt
 
+from tpqp.bt_files import check_bt_file
 from tpqp.errors import DepthError, OctreeError, PointCloudError
 from tpqp.finite import is_real
 
@@ -49,7 +56,6 @@ ENCLOSURE_DIRECTIONS = 64
 """Rays cast by :meth:`OctreeMap.encloses` (a Fibonacci sphere of directions)."""
 
 _KEY_CENTER = 1 << (TREE_DEPTH - 1)  # 32768: the key of coordinate 0
-_BT_HEADER = b"# Octomap OcTree binary file"
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
@@ -195,69 +201,6 @@ def _node_indices_at_depth(keys: IntArray, leaf_depths: IntArray, depth: int) ->
     return _unpack(np.unique(np.concatenate(parts)))
 
 
-def _check_bt_file(path: Path) -> None:
-    """Raise :class:`OctreeError` unless ``path`` is a readable file with the OctoMap header."""
-    if not path.exists():
-        raise OctreeError(f"octomap file {path} not found")
-    if not path.is_file():
-        raise OctreeError(f"octomap path {path} is not a file")
-    with path.open("rb") as stream:
-        first_line = stream.readline(256)
-    if not first_line:
-        raise OctreeError(f"octomap file {path} is empty")
-    if first_line.rstrip(b"\r\n") != _BT_HEADER:
-        shown = first_line[:60].rstrip(b"\r\n").decode("utf-8", errors="replace")
-        raise OctreeError(
-            f"{path} is not an OctoMap binary file: first line is {shown!r}, "
-            f"expected {_BT_HEADER.decode()!r}"
-        )
-    _check_bt_fields(path)
-
-
-def _check_bt_fields(path: Path) -> None:
-    """Name the bad field of a ``.bt`` header (``id``, ``size``, ``res``) before OctoMap reads it.
-
-    OctoMap reports every header problem as one failed read; the header is text lines
-    ``id OcTree``, ``size N``, ``res R`` up to the line ``data``.
-    """
-    fields: dict[str, str] = {}
-    with path.open("rb") as stream:
-        stream.readline(256)
-        for _ in range(64):  # comment lines, fields, then "data"
-            line = stream.readline(256)
-            if not line:
-                raise OctreeError(f"octomap file {path}: header ends before its 'data' line")
-            text = line.decode("ascii", errors="replace").strip()
-            if text == "data":
-                break
-            if not text or text.startswith("#"):
-                continue
-            name, _, value = text.partition(" ")
-            fields[name] = value.strip()
-        else:
-            raise OctreeError(f"octomap file {path}: no 'data' line in its header")
-    if fields.get("id", "OcTree") != "OcTree":
-        raise OctreeError(f"octomap file {path}: header field id is {fields['id']!r}, not OcTree")
-    if "res" not in fields:
-        raise OctreeError(f"octomap file {path}: header has no 'res' (resolution) field")
-    try:
-        resolution = float(fields["res"])
-    except ValueError:
-        raise OctreeError(
-            f"octomap file {path}: header field res (resolution) is {fields['res']!r}, not a number"
-        ) from None
-    if not (np.isfinite(resolution) and resolution > 0.0):
-        raise OctreeError(
-            f"octomap file {path}: header field res (resolution) is {fields['res']}; "
-            "it must be a positive finite number of metres"
-        )
-    size = fields.get("size", "0")
-    if not size.isdigit():
-        raise OctreeError(
-            f"octomap file {path}: header field size is {size!r}, not a non-negative integer"
-        )
-
-
 class OctreeMap:
     """An occupancy octree (OctoMap) with vectorised depth queries.
 
@@ -372,7 +315,7 @@ class OctreeMap:
         import octomap
 
         file_path = Path(path)
-        _check_bt_file(file_path)
+        check_bt_file(file_path)
         tree = octomap.OcTree(0.1)
         if not tree.readBinary(str(file_path).encode()):
             raise OctreeError(
