@@ -87,6 +87,11 @@ class MissionError(TpqpError, ValueError):
     """A mission file with a missing or invalid field (the message names the field)."""
 
 
+class PathError(TpqpError, ValueError):
+    """A reference leg with bad via-points or rotations, or a speed or lag that is not a
+    positive finite number."""
+
+
 # -- campaigns ----------------------------------------------------------------------------------
 class CampaignError(TpqpError, ValueError):
     """A campaign that cannot start: a bad mission file (named), solver, seed list or executor."""

@@ -18,7 +18,8 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from tpqp.errors import TpqpError
+from tpqp.errors import PathError
+from tpqp.finite import is_real
 
 
 @dataclass
@@ -44,6 +45,20 @@ class Leg:
     progress: float = 0.0
 
     def __post_init__(self) -> None:
+        for name in ("speed", "angular_speed", "max_lag"):
+            value = getattr(self, name)
+            if not (is_real(value) and math.isfinite(value) and value > 0.0):
+                raise PathError(f"a leg needs a positive finite {name}, got {value!r}")
+        for name in ("start_position", "goal_position", "start_rotation", "goal_rotation"):
+            given = getattr(self, name)
+            shape = (3,) if name.endswith("position") else (3, 3)
+            try:
+                value = np.asarray(given, dtype=float)
+            except (TypeError, ValueError):
+                value = np.full(0, np.nan)
+            if value.shape != shape or not np.all(np.isfinite(value)):
+                raise PathError(f"a leg needs a finite {shape} array as {name}, got {given!r}")
+            setattr(self, name, value)
         self._plan()
 
     def _plan(self) -> None:
@@ -105,12 +120,18 @@ class PathLeg:
         angular_speed: float,
         max_lag: float = 0.25,
     ) -> None:
-        positions = np.asarray(positions, dtype=float)
-        rotations = np.asarray(rotations, dtype=float)
+        try:
+            positions = np.asarray(positions, dtype=float)
+            rotations = np.asarray(rotations, dtype=float)
+        except (TypeError, ValueError):
+            raise PathError(
+                "a path leg needs numeric via-points and rotations, got "
+                f"{positions!r} and {rotations!r}"
+            ) from None
         if positions.ndim != 2 or positions.shape[1] != 3 or positions.shape[0] < 2:
-            raise TpqpError(f"a path leg needs (n >= 2, 3) via-points, got {positions.shape}")
+            raise PathError(f"a path leg needs (n >= 2, 3) via-points, got {positions.shape}")
         if rotations.shape != (positions.shape[0], 3, 3):
-            raise TpqpError(
+            raise PathError(
                 f"a path leg needs one rotation per via-point, got {rotations.shape} for "
                 f"{positions.shape[0]} via-points"
             )
