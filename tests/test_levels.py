@@ -179,6 +179,12 @@ def test_from_finite_rows_equals_the_constructor_and_shares_fresh_bounds() -> No
     target = rng.normal(size=4)
     equality = Level.from_finite_rows(A, target, target, "eq")
     assert equality.is_equality and equality.lower is equality.upper
+    checked = Level.from_finite_rows(A, lower.copy(), upper.copy(), "task", matrix_checked=True)
+    np.testing.assert_array_equal(checked.A, expected.A)
+    with pytest.raises(LevelError, match="row 1 has lower"):  # the bounds are still checked
+        Level.from_finite_rows(
+            A[:2], np.array([0.0, 2.0]), np.array([1.0, 1.0]), matrix_checked=True
+        )
 
 
 @pytest.mark.parametrize(

@@ -27,6 +27,7 @@ from tpqp.finite import all_finite
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
+_FLOAT64 = np.dtype(np.float64)  # native float64; other byte orders take the validating path
 
 __all__ = ["Level", "check_levels"]
 
@@ -213,6 +214,7 @@ class Level:
         name: str = "",
         *,
         fresh: bool = False,
+        matrix_checked: bool = False,
     ) -> Level:
         """A level from the float64 arrays a task has just computed, with the fewest copies.
 
@@ -226,7 +228,10 @@ class Level:
         Read-only arrays owning their data are shared, others copied and frozen. With
         ``fresh`` the caller guarantees that nobody else holds ``lower`` and ``upper``
         (temporaries of the compile): they are frozen in place without a copy. ``lower is
-        upper`` (an equality task's target) is checked as one finite vector.
+        upper`` (an equality task's target) is checked as one finite vector. With
+        ``matrix_checked`` the caller guarantees that it has found every entry of ``A`` finite
+        itself (a task checks its Jacobian to name itself in the error), and that check is not
+        repeated.
 
         Raises:
             LevelError: as the constructor, for anything that fails these checks.
@@ -235,14 +240,16 @@ class Level:
             isinstance(A, np.ndarray)
             and isinstance(lower, np.ndarray)
             and isinstance(upper, np.ndarray)
-            and A.dtype == np.float64
-            and lower.dtype == np.float64
-            and upper.dtype == np.float64
+            and A.dtype is _FLOAT64
+            and lower.dtype is _FLOAT64
+            and upper.dtype is _FLOAT64
             and isinstance(name, str)
         ):
             return cls(A, lower, upper, name)
         m = A.shape[0] if A.ndim else 0
-        if A.ndim != 2 or lower.shape != (m,) or upper.shape != (m,) or not all_finite(A):
+        if A.ndim != 2 or lower.shape != (m,) or upper.shape != (m,):
+            return cls(A, lower, upper, name)
+        if not (matrix_checked or all_finite(A)):
             return cls(A, lower, upper, name)
         if lower is upper:
             # equality rows: valid exactly when every target is finite

@@ -217,10 +217,10 @@ class Task(ABC):
             check_jacobian(jacobian, error.shape[0], state.robot.nv, self._name)
             if feedforward is not None:
                 check_finite(feedforward, self._name, "feed-forward velocity")
-        # the Jacobian is checked finite above (naming the task); the level checks it once
-        # more with one dot product, and the (shared) bounds, a temporary of this call
+        # the Jacobian is checked finite above (naming the task); the level checks only the
+        # (shared) bounds, a temporary of this call
         return Level.from_finite_rows(
-            jacobian, target_velocity, target_velocity, self._name, fresh=True
+            jacobian, target_velocity, target_velocity, self._name, fresh=True, matrix_checked=True
         )
 
     def __repr__(self) -> str:
@@ -270,7 +270,12 @@ def velocity_damper_level(
     upper = np.asarray(gain * (value_max[rows] - kept_value), dtype=np.float64)
     # the Jacobian is checked finite above (naming the task); the bounds are temporaries
     return Level.from_finite_rows(
-        np.asarray(jacobian[rows], dtype=np.float64), lower, upper, name, fresh=True
+        np.asarray(jacobian[rows], dtype=np.float64),
+        lower,
+        upper,
+        name,
+        fresh=True,
+        matrix_checked=True,
     )
 
 

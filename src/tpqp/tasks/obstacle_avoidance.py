@@ -230,6 +230,7 @@ class ObstacleAvoidance(SetBasedTask):
             np.asarray(self._gain * (damper_border - value), dtype=np.float64),
             upper,
             self._name,
+            matrix_checked=True,
         )
         return level, ObstacleRows(pairs, value, border)
 
