@@ -115,12 +115,6 @@ def test_hqp_keeps_a_feasible_first_level(seed: int) -> None:
     assert not first_level_violated(stack, result.dq), result.levels[0]
 
 
-@pytest.mark.xfail(
-    reason="the recursion's greedy activation of dependent set-based rows still misses a "
-    "feasible first level on about 2 % of moderate stacks (3 of 176 in benchmarks/fuzz_solvers.py "
-    "--count 400); it reports them 'suboptimal', never 'optimal'",
-    strict=False,
-)
 @FUZZ
 @given(seed=SEEDS)
 def test_recursion_keeps_a_feasible_first_level(seed: int) -> None:

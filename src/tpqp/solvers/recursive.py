@@ -69,6 +69,8 @@ from tpqp.solvers.base import (
     per_level,
     stack_levels,
 )
+from tpqp.solvers.backends import QPProblem, QPSettings
+from tpqp.solvers.backends import daqp as daqp_backend
 from tpqp.solvers.linalg import full_svd, numerical_rank, prioritized_step, row_norms
 
 __all__ = ["ACTIVATIONS", "RecursiveSolver", "SolverSettingsError"]
@@ -77,6 +79,8 @@ ACTIVATIONS: tuple[str, ...] = ("tangent_cone", "paper")
 # exchanges of a dependent violated row per solve, and rows tried per exchange (bounded time)
 MAX_EXCHANGES = 3
 MAX_EXCHANGE_TRIALS = 3
+# iteration cap of the exact active-set solve of a stranded level (DAQP: one per change of set)
+REPAIR_ITERATIONS = 200
 
 
 class SolverSettingsError(SolverError, ValueError):
@@ -502,6 +506,7 @@ class RecursiveSolver(Solver):
         activity = _Activity(problem)
         state = _State.start(n, problem.count)
         passes, failure, stranded = 0, "", np.zeros(0, dtype=np.intp)
+        projected = -1  # the deepest level met by the last-resort projection
         try:
             self._recurse(problem, activity, 0, state)
             passes = 1
@@ -509,6 +514,12 @@ class RecursiveSolver(Solver):
                 failure = "non-finite velocity in pass 1"
             elif problem.any_inequality:
                 passes, failure, stranded = self._activate(problem, activity, state, passes)
+                if not failure and stranded.size and self.activation == "tangent_cone":
+                    passes, activity, stranded = self._repair(
+                        problem, activity, state, passes, stranded
+                    )
+                    if stranded.size:
+                        stranded, projected = self._project(problem, state, stranded)
         except np.linalg.LinAlgError as error:
             failure = f"SVD failed in pass {passes + 1}: {error}"
         dq = state.dq
@@ -525,6 +536,13 @@ class RecursiveSolver(Solver):
             failure=failure,
             stacked=problem.stacked,
         )
+        if not failure and projected >= 0 and not stranded.size:
+            result = dataclasses.replace(
+                result,
+                status=STATUS_SUBOPTIMAL,
+                message=f"levels 0 to {projected} were met by projecting the recursion's "
+                "velocity on their sets; the levels below are what is left of their solution",
+            )
         if not failure and stranded.size:
             names = ", ".join(
                 f"row {row - problem.bounds[problem.level_of(row)]} of level "
@@ -753,6 +771,138 @@ class RecursiveSolver(Solver):
                 kept = True
         stranded, extra = self._settle(problem, activity, state)
         return passes + extra, "", stranded
+
+    def _repair(
+        self,
+        problem: _Problem,
+        activity: _Activity,
+        state: _State,
+        passes: int,
+        stranded: np.ndarray,
+    ) -> tuple[int, _Activity, np.ndarray]:
+        """When rows of a level are stranded (the greedy choice found no consistent active set
+        there), take that level's active set from an exact dual active-set solve (DAQP) of
+
+        .. math::  \\min_x \\tfrac12 \\|x\\|^2 \\;\\text{s.t.}\\;
+                   l \\le A (\\dot q_{entry} + Z x) \\le u
+
+        in the null space ``Z`` of the rows above it, then run the activation rule again for
+        the levels below. The velocity is still the recursion's: with the QP's active rows
+        held at their bounds, the pseudo-inverse step is the QP's minimiser. The highest
+        stranded level first, each level once; the result is kept only when it is
+        lexicographically better (``state`` is updated in place)."""
+        repaired: set[int] = set()
+        while stranded.size:
+            level = int(min(problem.level_of(int(row)) for row in stranded))
+            if level in repaired:
+                break
+            repaired.add(level)
+            trial_activity = activity.copy()
+            trial_activity.tested = activity.tested.copy()
+            trial = state.copy()
+            if not self._adopt_exact_active_set(problem, trial_activity, trial, level):
+                break
+            used, failure, trial_stranded = self._activate(
+                problem, trial_activity, trial, passes + 1
+            )
+            if failure or not all_finite(trial.dq):
+                break
+            if not self._better(problem, trial.dq, state.dq):
+                break
+            passes, activity, stranded = used, trial_activity, trial_stranded
+            state.assign(trial)
+        return passes, activity, stranded
+
+    def _project(
+        self, problem: _Problem, state: _State, stranded: np.ndarray
+    ) -> tuple[np.ndarray, int]:
+        """Last resort for levels whose rows are still stranded, highest first: replace the
+        final velocity by its nearest point at which that level's and every higher level's
+        rows are inside their sets (one DAQP solve), when such a point exists and is
+        lexicographically better. The higher levels were met, so only a level that is
+        feasible together with them is reached; the levels below get what is left of their
+        solution. Returns the rows still stranded and the deepest level so met (-1: none)."""
+        projected = -1
+        while stranded.size:
+            level = int(min(problem.level_of(int(row)) for row in stranded))
+            if any(
+                residual > self.tolerance * self.tolerance
+                for residual in self._level_residuals(problem, state.dq)[:level]
+            ):
+                break
+            rows = slice(0, problem.bounds[level + 1])
+            dq = state.dq
+            n = problem.n
+            outcome = daqp_backend.solve(
+                QPProblem(np.eye(n), -dq, problem.A[rows], problem.lower[rows], problem.upper[rows]),
+                QPSettings(
+                    eps_abs=1e-12, duality_gap=1e-12, max_iter=REPAIR_ITERATIONS, regularization=0.0
+                ),
+            )
+            if not outcome.found or not all_finite(outcome.x):
+                break
+            velocity = np.asarray(outcome.x, dtype=np.float64)
+            if not self._better(problem, velocity, dq):
+                break
+            state.dq_after[-1] = velocity
+            projected = level
+            stranded = self._stranded(problem, state, np.zeros_like(problem.equality))
+            if stranded.size and int(problem.level_of(int(stranded.min()))) <= level:
+                break
+        return stranded, projected
+
+    def _adopt_exact_active_set(
+        self, problem: _Problem, activity: _Activity, state: _State, level: int
+    ) -> bool:
+        """Activate exactly the rows of ``level`` that the QP of :meth:`_repair` holds at a
+        bound (and release its other set-based rows and every row held further down), then
+        recompute ``state`` from ``level``. False when the QP has no solution (an infeasible
+        level) or the null space is exhausted."""
+        basis = state.basis_entry[level]
+        if basis is not None and basis.shape[1] == 0:
+            return False
+        rows = problem.slices[level]
+        A = problem.A[rows]
+        C = A if basis is None else A @ basis
+        value = A @ state.dq_entry[level]
+        width = C.shape[1]
+        outcome = daqp_backend.solve(
+            QPProblem(
+                np.eye(width),
+                np.zeros(width),
+                C,
+                problem.lower[rows] - value,
+                problem.upper[rows] - value,
+            ),
+            QPSettings(
+                eps_abs=1e-12, duality_gap=1e-12, max_iter=REPAIR_ITERATIONS, regularization=0.0
+            ),
+        )
+        if not outcome.found or not all_finite(outcome.x):
+            return False
+        multipliers = outcome.z
+        size = np.abs(multipliers) * problem.norms[rows]
+        inequality = problem.inequality[rows]
+        candidates = np.flatnonzero(
+            inequality & (size > self.rank_tolerance * max(float(size.max(initial=0.0)), 1e-300))
+        )
+        ranked = (candidates[np.argsort(-size[candidates], kind="stable")] + rows.start).tolist()
+        # release this level's set-based rows and every row held below it
+        for row in (np.flatnonzero(inequality & (activity.stage[rows] >= 0)) + rows.start).tolist():
+            activity.release(problem, row)
+        for later in sorted(activity.held):
+            if later > level:
+                for row in list(activity.held.get(later, [])):
+                    activity.release(problem, row)
+        equalities = (np.flatnonzero(problem.equality[rows]) + rows.start).tolist()
+        chosen = self._independent(problem, basis, equalities, ranked)
+        below = np.zeros(problem.A.shape[0], dtype=bool)
+        below[rows] = multipliers < 0.0
+        activity.activate(problem, chosen, below, level)
+        activity.tested[chosen] = True  # the exact choice is not tested for release again
+        problem.memo = None  # the state depends on this choice, not on the stages alone
+        self._recurse(problem, activity, level, state)
+        return True
 
     def _settle(
         self, problem: _Problem, activity: _Activity, state: _State
