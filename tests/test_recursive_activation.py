@@ -127,23 +127,19 @@ def rank_deficient_set_level(rng: np.random.Generator, kind: str) -> Level:
 
 @pytest.mark.parametrize("kind", ["box", "one-sided"])
 def test_rank_deficient_feasible_first_level_is_met_or_flagged(kind: str) -> None:
-    """Over 60 random rank-deficient feasible first levels above a 6-D task and a posture: the
-    default recursion never reports ``optimal`` while the first level is unmet, and meets it
-    (to 1e-6) in 56 of 60 two-sided (box) and 59 of 60 one-sided cases, as measured (before the
-    consistent activation: 0 and 30, every miss reported ``optimal``)."""
+    """Over 60 random rank-deficient feasible first levels above a 6-D task and a posture, the
+    default recursion meets every one (to 1e-6). Its greedy activation alone met 56 of 60
+    two-sided (box) and 59 of 60 one-sided ones; the exact active set of a stranded level
+    (and the last-resort projection) does the rest. The paper's rule is not held to this."""
     rng = np.random.default_rng(11 if kind == "box" else 12)
-    met = 0
-    for _ in range(60):
+    for index in range(60):
         top = rank_deficient_set_level(rng, kind)
         task = Level.equality(rng.standard_normal((6, 8)), 3 * rng.standard_normal(6))
         posture = Level.equality(np.eye(8), rng.standard_normal(8))
         result = TANGENT.solve([top, task, posture])
         assert np.isfinite(result.dq).all()
-        if result.levels[0].residual <= 1e-6:
-            met += 1
-        else:
-            assert result.status == "suboptimal", result.message
-    assert met >= (54 if kind == "box" else 57)
+        assert result.levels[0].residual <= 1e-6, (index, result.message)
+        assert result.status in ("optimal", "suboptimal"), result.message
 
 
 def test_equality_stacks_are_the_same_under_both_rules() -> None:

@@ -124,6 +124,18 @@ def test_recursion_keeps_a_feasible_first_level(seed: int) -> None:
     assert not first_level_violated(stack, result.dq), result.levels[0]
 
 
+@pytest.mark.parametrize("seed", [4, 18, 22, 24, 33, 130, 146, 350, 587, 737])
+def test_recursion_meets_first_levels_its_greedy_activation_missed(seed: int) -> None:
+    """Moderate stacks whose feasible first level the greedy activation alone left (status
+    ``suboptimal``): the exact active set of the stranded level, or the last-resort projection,
+    meets it."""
+    stack = stack_from_seed(seed, moderate=True)
+    assert stack.first_feasible
+    result = RecursiveSolver().solve(stack.levels)
+    assert not first_level_violated(stack, result.dq), result.message
+    assert np.isfinite(result.dq).all()
+
+
 @SHORT
 @given(seed=SEEDS)
 def test_hqp_residuals_match_a_lexicographic_reference(seed: int) -> None:

@@ -42,6 +42,16 @@ made. A set-based row left outside its set beyond ``tolerance`` although the lev
 leave it freedom to move gives status ``"suboptimal"``: the recursion could not find a
 consistent active set there (or the level is infeasible, which it cannot prove).
 
+Before it says so (``"tangent_cone"`` only), the highest level with such rows takes its active
+set from an exact dual active-set solve (DAQP) of its own rows in the null space of the rows
+above it: with those rows held at their bounds, the recursion's pseudo-inverse step is that
+QP's minimiser, and the activation rule then runs again for the levels below. If rows of a
+level that is feasible together with the levels above are still left outside, the final
+velocity is replaced by its nearest point inside the sets of that level and of every level
+above (one DAQP solve; status ``"suboptimal"``, the levels below keep what is left of their
+solution). Each is kept only when it gives a lexicographically smaller residual vector, so a
+feasible first level is met.
+
 The projectors are kept as orthonormal null-space bases (see :mod:`tpqp.solvers.linalg`); the
 rank cut-off of each level is relative to the largest norm among its rows, so scaling rows does
 not change the result. ``damping > 0`` replaces the pseudo-inverse of the projected Jacobian by
