@@ -71,6 +71,8 @@ import numpy as np
 from tpqp.errors import SolverError
 from tpqp.finite import all_finite
 from tpqp.levels import BoolArray, FloatArray, Level, check_levels
+from tpqp.solvers.backends import QPProblem, QPSettings
+from tpqp.solvers.backends import daqp as daqp_backend
 from tpqp.solvers.base import (
     STATUS_SUBOPTIMAL,
     Solver,
@@ -79,8 +81,6 @@ from tpqp.solvers.base import (
     per_level,
     stack_levels,
 )
-from tpqp.solvers.backends import QPProblem, QPSettings
-from tpqp.solvers.backends import daqp as daqp_backend
 from tpqp.solvers.linalg import full_svd, numerical_rank, prioritized_step, row_norms
 
 __all__ = ["ACTIVATIONS", "RecursiveSolver", "SolverSettingsError"]
@@ -844,7 +844,9 @@ class RecursiveSolver(Solver):
             dq = state.dq
             n = problem.n
             outcome = daqp_backend.solve(
-                QPProblem(np.eye(n), -dq, problem.A[rows], problem.lower[rows], problem.upper[rows]),
+                QPProblem(
+                    np.eye(n), -dq, problem.A[rows], problem.lower[rows], problem.upper[rows]
+                ),
                 QPSettings(
                     eps_abs=1e-12, duality_gap=1e-12, max_iter=REPAIR_ITERATIONS, regularization=0.0
                 ),
