@@ -91,6 +91,9 @@ MAX_EXCHANGES = 3
 MAX_EXCHANGE_TRIALS = 3
 # iteration cap of the exact active-set solve of a stranded level (DAQP: one per change of set)
 REPAIR_ITERATIONS = 200
+EXACT_QP = QPSettings(
+    eps_abs=1e-12, duality_gap=1e-12, max_iter=REPAIR_ITERATIONS, regularization=0.0
+)
 
 
 class SolverSettingsError(SolverError, ValueError):
@@ -847,9 +850,7 @@ class RecursiveSolver(Solver):
                 QPProblem(
                     np.eye(n), -dq, problem.A[rows], problem.lower[rows], problem.upper[rows]
                 ),
-                QPSettings(
-                    eps_abs=1e-12, duality_gap=1e-12, max_iter=REPAIR_ITERATIONS, regularization=0.0
-                ),
+                EXACT_QP,
             )
             if not outcome.found or not all_finite(outcome.x):
                 break
@@ -886,9 +887,7 @@ class RecursiveSolver(Solver):
                 problem.lower[rows] - value,
                 problem.upper[rows] - value,
             ),
-            QPSettings(
-                eps_abs=1e-12, duality_gap=1e-12, max_iter=REPAIR_ITERATIONS, regularization=0.0
-            ),
+            EXACT_QP,
         )
         if not outcome.found or not all_finite(outcome.x):
             return False
