@@ -38,6 +38,11 @@ __all__ = ["Certified", "ClosedForm", "Stage", "guess_from_qp"]
 
 MAX_GUESSES = 4  # active-set guesses tried per stage before the QP is solved
 MAX_FEASIBLE = 6  # guesses for a point inside every row (set-based level, no damping)
+# linear solves the closed form may spend per solve() before every further stage goes straight
+# to the QP (a guess costs about as much as a whole DAQP solve of a small stage; the bundled
+# missions spend at most 12 and random stacks up to 35: over 1,200 of those, CPU p99 / max
+# went from 2.4 / 3.2 ms to 1.8 / 2.4 ms with 8; the bop mission's solve times did not move)
+SOLVE_GUESSES = 8
 CONDITION_LIMIT = 1e6  # active rows whose singular values spread more than this: solve the QP
 PRIMAL_CHECK = 0.1  # rows may exceed their (widened) bounds by PRIMAL_CHECK * eps_abs
 DUAL_CHECK = 0.1  # multipliers may have the wrong sign by DUAL_CHECK * eps_abs (reduced gradient)
@@ -136,6 +141,11 @@ class ClosedForm:
         self._tol_primal = PRIMAL_CHECK * eps_abs
         self._tol_dual = DUAL_CHECK * eps_abs
         self._last_tries = 0
+        self.allowance = SOLVE_GUESSES  # linear solves left in this solve(): see start()
+
+    def start(self) -> None:
+        """A new solve(): the allowance of closed-form guesses is full again."""
+        self.allowance = SOLVE_GUESSES
 
     def problem(
         self, index: int, rows: LevelRows, held: HeldRows, dq: FloatArray, basis: FloatArray
@@ -188,8 +198,16 @@ class ClosedForm:
         """The stage's optimum without a QP, when a closed-form KKT point is certified.
 
         Returns ``(stage, tries)``: ``stage`` is None when nothing was certified (the QP is
-        solved), ``tries`` the number of linear solves spent.
+        solved), ``tries`` the number of linear solves spent (taken from the allowance of the
+        solve: once it is spent, only the one-solve closed forms are tried).
         """
+        stage, tries = self._level(index, rows, held, dq, basis)
+        self.allowance -= tries
+        return stage, tries
+
+    def _level(
+        self, index: int, rows: LevelRows, held: HeldRows, dq: FloatArray, basis: FloatArray
+    ) -> tuple[Stage | None, int]:
         r = basis.shape[1]
         A_set = rows.A_set
         n_set, n_eq = A_set.shape[0], rows.A_eq.shape[0]
@@ -206,7 +224,7 @@ class ClosedForm:
         problem = self.problem(index, rows, held, dq, basis)
         n_held = held.count
         stage_tries = 0
-        if not n_eq and self.damping == 0.0:
+        if not n_eq and self.damping == 0.0 and self.allowance > 0:
             # set-based level, some rows violated at dq: objective 0 (the optimum) at any point
             # inside every row, held and own; look for one as the least-norm point of
             # that polytope (active-set guesses, own rows as hard constraints)
@@ -251,6 +269,8 @@ class ClosedForm:
             if start is None:
                 self.stage_counts["closed_form"] += 1
                 return Stage(step, None, None, 1, basis @ Vt[rank:].T), 1 + stage_tries
+        if self.allowance <= problem.tries + stage_tries:
+            return None, problem.tries + stage_tries  # the allowance is spent: solve the QP
         found = self.certify(problem, basis, start)
         if found is not None:
             found.iterations += stage_tries

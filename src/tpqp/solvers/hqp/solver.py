@@ -220,6 +220,7 @@ class HQPSolver(Solver):
         dq = np.zeros(n)
         basis = np.eye(n)
         budget = _Budget(self.iteration_budget)
+        self._closed.start()
         notes: list[str] = []
         skipped: list[str] = []
         failure, status = "", ""
@@ -344,9 +345,10 @@ class HQPSolver(Solver):
         label = _stage_label(None)
         self._check_budget(budget, label)
         r = basis.shape[1]
-        if self._shortcuts:
+        if self._shortcuts and self._closed.allowance > 0:
             problem = self._closed.least_norm_problem(stage, held, dq, basis)
             found = self._closed.certify(problem, basis, None)
+            self._closed.allowance -= problem.tries
             budget.spend(problem.tries)
             if found is not None:
                 return dq + basis @ found.y
