@@ -45,12 +45,11 @@ consistent active set there (or the level is infeasible, which it cannot prove).
 Before it says so (``"tangent_cone"`` only), the highest level with such rows takes its active
 set from an exact dual active-set solve (DAQP) of its own rows in the null space of the rows
 above it: with those rows held at their bounds, the recursion's pseudo-inverse step is that
-QP's minimiser, and the activation rule then runs again for the levels below. If rows of a
-level that is feasible together with the levels above are still left outside, the final
-velocity is replaced by its nearest point inside the sets of that level and of every level
-above (one DAQP solve; status ``"suboptimal"``, the levels below keep what is left of their
-solution). Each is kept only when it gives a lexicographically smaller residual vector, so a
-feasible first level is met.
+QP's minimiser, and the activation rule then runs again for the levels below. If rows of the
+first level are still left outside, the final velocity is replaced by its nearest point inside
+the first level's sets (one DAQP solve; status ``"suboptimal"``, the levels below keep what is
+left of their solution). Each is kept only when it gives a lexicographically smaller residual
+vector, so a feasible first level is met.
 
 The projectors are kept as orthonormal null-space bases (see :mod:`tpqp.solvers.linalg`); the
 rank cut-off of each level is relative to the largest norm among its rows, so scaling rows does
@@ -519,7 +518,7 @@ class RecursiveSolver(Solver):
         activity = _Activity(problem)
         state = _State.start(n, problem.count)
         passes, failure, stranded = 0, "", np.zeros(0, dtype=np.intp)
-        projected = -1  # the deepest level met by the last-resort projection
+        projected = -1  # 0 when the first level was met by the last-resort projection
         try:
             self._recurse(problem, activity, 0, state)
             passes = 1
@@ -553,8 +552,8 @@ class RecursiveSolver(Solver):
             result = dataclasses.replace(
                 result,
                 status=STATUS_SUBOPTIMAL,
-                message=f"levels 0 to {projected} were met by projecting the recursion's "
-                "velocity on their sets; the levels below are what is left of their solution",
+                message="the first level was met by projecting the recursion's velocity on its "
+                "sets; the levels below are what is left of their solution",
             )
         if not failure and stranded.size:
             names = ", ".join(
@@ -829,40 +828,30 @@ class RecursiveSolver(Solver):
     def _project(
         self, problem: _Problem, state: _State, stranded: np.ndarray
     ) -> tuple[np.ndarray, int]:
-        """Last resort for levels whose rows are still stranded, highest first: replace the
-        final velocity by its nearest point at which that level's and every higher level's
-        rows are inside their sets (one DAQP solve), when such a point exists and is
-        lexicographically better. The higher levels were met, so only a level that is
-        feasible together with them is reached; the levels below get what is left of their
-        solution. Returns the rows still stranded and the deepest level so met (-1: none)."""
-        projected = -1
-        while stranded.size:
-            level = int(min(problem.level_of(int(row)) for row in stranded))
-            if any(
-                residual > self.tolerance * self.tolerance
-                for residual in self._level_residuals(problem, state.dq)[:level]
-            ):
-                break
-            rows = slice(0, problem.bounds[level + 1])
-            dq = state.dq
-            n = problem.n
-            outcome = daqp_backend.solve(
-                QPProblem(
-                    np.eye(n), -dq, problem.A[rows], problem.lower[rows], problem.upper[rows]
-                ),
-                EXACT_QP,
-            )
-            if not outcome.found or not all_finite(outcome.x):
-                break
-            velocity = np.asarray(outcome.x, dtype=np.float64)
-            if not self._better(problem, velocity, dq):
-                break
-            state.dq_after[-1] = velocity
-            projected = level
-            stranded = self._stranded(problem, state, np.zeros_like(problem.equality))
-            if stranded.size and int(problem.level_of(int(stranded.min()))) <= level:
-                break
-        return stranded, projected
+        """Last resort for a first level whose rows are still stranded: replace the final
+        velocity by its nearest point inside the first level's sets (one DAQP solve), when
+        such a point exists and it is lexicographically better; the levels below get what is
+        left of their solution. Only the first level: doing the same for a deeper level (the
+        obstacle rows under the joint limits) held the robot at the corner post of
+        ``bop_corner`` (7 of 11 waypoints instead of 11). Returns the rows still stranded and
+        0 when the projection was made (-1: not made)."""
+        if not stranded.size or int(problem.level_of(int(stranded.min()))) != 0:
+            return stranded, -1
+        rows = problem.slices[0]
+        dq = state.dq
+        outcome = daqp_backend.solve(
+            QPProblem(
+                np.eye(problem.n), -dq, problem.A[rows], problem.lower[rows], problem.upper[rows]
+            ),
+            EXACT_QP,
+        )
+        if not outcome.found or not all_finite(outcome.x):
+            return stranded, -1
+        velocity = np.asarray(outcome.x, dtype=np.float64)
+        if not self._better(problem, velocity, dq):
+            return stranded, -1
+        state.dq_after[-1] = velocity
+        return self._stranded(problem, state, np.zeros_like(problem.equality)), 0
 
     def _adopt_exact_active_set(
         self, problem: _Problem, activity: _Activity, state: _State, level: int
