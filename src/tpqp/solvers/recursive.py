@@ -88,6 +88,10 @@ ACTIVATIONS: tuple[str, ...] = ("tangent_cone", "paper")
 # exchanges of a dependent violated row per solve, and rows tried per exchange (bounded time)
 MAX_EXCHANGES = 3
 MAX_EXCHANGE_TRIALS = 3
+# a held row is let go when its multiplier is wrong-signed by more than this (relative to the
+# gradient of its stage's level)
+MULTIPLIER_TOLERANCE = 1e-6
+MAX_LET_GO = 3  # times per solve a held row may be let go by its multiplier (bounded time)
 # iteration cap of the exact active-set solve of a stranded level (DAQP: one per change of set)
 REPAIR_ITERATIONS = 200
 EXACT_QP = QPSettings(
@@ -708,6 +712,7 @@ class RecursiveSolver(Solver):
         exchanges = min(m_inequality, MAX_EXCHANGES)  # budget of exchanges of dependent rows
         none = np.zeros(0, dtype=np.intp)
         kept = False  # the last release test kept its row: nothing the scan reads changed
+        let_go = np.zeros(problem.A.shape[0], dtype=np.int64)  # times each held row was let go
         while True:
             chosen: list[int] = []
             if not kept:
@@ -743,6 +748,25 @@ class RecursiveSolver(Solver):
                     skipped[:] = False
                     continue
                 break
+            # a held row that its stage's level pulls inward (wrong-signed multiplier) is let go
+            # first, the highest-priority stage first and each row once per solve
+            # (only in the first half of the pass budget: the rest is left to the activations
+            # and release tests that follow, so that letting go never exhausts it)
+            row = (
+                self._wrong_signed_held_row(problem, activity, state, let_go)
+                if 2 * passes < max_passes
+                else -1
+            )
+            if row >= 0:
+                let_go[row] += 1
+                row_stage = int(activity.stage[row])
+                activity.release(problem, row)
+                self._recurse(problem, activity, row_stage, state)
+                passes += 1
+                skipped[:] = False
+                if not all_finite(state.dq):
+                    return passes, f"non-finite velocity in pass {passes}", none
+                continue
             # tangent-cone test of one activated row that has not been tested yet, the lowest
             # stage first and, within it, the most recently activated
             testable = np.flatnonzero(activity.active & problem.inequality & ~activity.tested)
@@ -779,6 +803,48 @@ class RecursiveSolver(Solver):
                 kept = True
         stranded, extra = self._settle(problem, activity, state)
         return passes + extra, "", stranded
+
+    def _wrong_signed_held_row(
+        self, problem: _Problem, activity: _Activity, state: _State, let_go: np.ndarray
+    ) -> int:
+        """A row held for a higher level at stage ``k`` whose multiplier in level ``k``'s
+        least-squares step has the wrong sign: level ``k`` would move it back inside its set,
+        so holding it only costs level ``k`` residual (-1: none). With ``g`` the gradient of
+        level ``k``'s squared residual in the null space ``Z`` before the held block, the
+        multipliers solve ``(H Z)^T lambda = -g``; a row held on its upper bound needs
+        ``lambda >= 0``, on its lower bound ``lambda <= 0``. The most wrong-signed row of the
+        highest-priority stage that has one, relative to ``|g|``; each row at most ``MAX_LET_GO``
+        times per solve.
+        The tangent-cone test, which releases one row at a time and judges it by the final
+        velocity, cannot swap several rows at once (activate one, release two); this can."""
+        A = problem.A
+        for stage in sorted(activity.held):
+            held = [row for row in activity.held[stage] if let_go[row] < MAX_LET_GO]
+            if not held:
+                continue
+            basis = state.basis_after[stage - 1]
+            if basis is not None and basis.shape[1] == 0:
+                continue
+            rows = problem.slices[stage]
+            own = activity.stage[rows] == stage
+            if not own.any():
+                continue
+            J = A[rows][own]
+            residual = J @ state.dq_after[stage] - activity.target[rows][own]
+            gradient = J.T @ residual
+            H = A[held]
+            if basis is not None:
+                gradient = basis.T @ gradient
+                H = H @ basis
+            size = _norm(gradient)
+            if size == 0.0 or not math.isfinite(size):
+                continue
+            multipliers = np.linalg.lstsq(H.T, -gradient, rcond=None)[0]
+            signed = activity.side[held] * multipliers * problem.norms[held] / size
+            worst = int(np.argmin(signed))
+            if signed[worst] < -MULTIPLIER_TOLERANCE:
+                return held[worst]
+        return -1
 
     def _repair(
         self,
