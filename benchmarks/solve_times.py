@@ -3,7 +3,7 @@
 Run ``python benchmarks/solve_times.py [--quick] [--json FILE]``. Every figure is a median and a
 95th percentile of ``time.perf_counter_ns`` samples after warm-up, in microseconds (mission wall
 times in seconds). States are those logged by the ``bop`` mission: the controller of a run is
-captured (``tpqp.simulate.build_controller`` is wrapped for that run only) and its
+captured (``tpqp.simulation.build_controller`` is wrapped for that run only) and its
 ``Controller.step`` records, per tick, the state, the mode, the pose reference and which tasks
 were enabled, so that every later measurement sets the controller up as the mission had it.
 
@@ -44,8 +44,8 @@ from tpqp.solvers import HQPSolver, RecursiveSolver, Solver
 from tpqp.tasks import EndEffectorPose, JointLimits, Posture, VehicleYaw
 from tpqp.tasks.vehicle import VehicleDepth
 
-# the module, not the function tpqp.simulate that the package exports under the same name
-simulate_module = importlib.import_module("tpqp.simulate")
+# the module that holds the function tpqp.simulate
+simulate_module = importlib.import_module("tpqp.simulation")
 
 PACKAGES = ("numpy", "pin", "coal", "proxsuite", "qpsolvers", "pin-pink", "scipy")
 OBSTACLE_ROWS = (0, 10, 50, 200)

@@ -398,7 +398,7 @@ dampers of the active mode), random noise, pose, posture.
     (
         "code",
         """
-from tpqp.simulate import simulate
+from tpqp import simulate
 
 
 class Recording:
@@ -537,7 +537,7 @@ from tpqp import report
 from tpqp.mission import load_mission
 from tpqp.robot import Robot
 from tpqp.scenes import bop_layout, bop_structure, trap_layout, trap_structure
-from tpqp.simulate import simulate
+from tpqp import simulate
 from tpqp.viz import robot_scene_html, write_replay
 """
         + TABLE_HELPER
@@ -833,7 +833,7 @@ for path in generated.paths:
         r"""
 ## 2. The campaign
 
-Every mission x solver x seed x route runs through `tpqp.simulate.simulate`, the function
+Every mission x solver x seed x route runs through `tpqp.simulate`, the function
 behind `tpqp run`, on a pool of worker processes that build the robot and the scene once each.
 `results.csv` is rewritten atomically after each run, so rerunning the same call resumes.
 """,

@@ -18,7 +18,7 @@ from matplotlib.figure import Figure
 
 from tpqp.activity import toggles
 from tpqp.controller import ControllerSettings
-from tpqp.simulate import simulate
+from tpqp import simulate
 
 MISSIONS = ("bop", "bop_corner", "trap")
 SOLVERS = ("recursive", "hqp")

@@ -42,7 +42,7 @@ def _mode1_clearance():
     viewpoint facing the stack."""
     from tpqp.controller import ControllerSettings, mode_obstacles
     from tpqp.scenes import load_scene
-    from tpqp.simulate import default_robot
+    from tpqp.simulation import default_robot
 
     robot = default_robot()
     data = mode_obstacles(robot, load_scene("bop").octree, 1, ControllerSettings())
@@ -108,7 +108,7 @@ def make_solver(name: str) -> Solver:
 
 
 def main() -> None:
-    from tpqp.simulate import simulate
+    from tpqp import simulate
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--missions", type=int, default=20)

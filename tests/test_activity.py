@@ -36,7 +36,7 @@ from tpqp.errors import TaskError, TpqpError
 from tpqp.mission import load_mission, mission_from_dict
 from tpqp.report import compare_verdict, load_run, solver_difference
 from tpqp.robot import Robot
-from tpqp.simulate import default_robot, simulate
+from tpqp.simulation import default_robot, simulate
 from tpqp.solvers import RecursiveSolver
 from tpqp.spheres import SafetySphere, SphereSet
 from tpqp.tasks import ObstacleAvoidance

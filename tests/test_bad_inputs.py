@@ -40,7 +40,7 @@ from tpqp.mission import MAX_STEPS, bundled_missions, load_mission, mission_from
 from tpqp.octree import MAX_CELLS, OctreeMap
 from tpqp.resources import girona500_urdf
 from tpqp.scenes import load_scene
-from tpqp.simulate import (
+from tpqp.simulation import (
     check_against_scene,
     default_robot,
     prepare_run_dir,
@@ -157,7 +157,7 @@ def test_out_that_is_a_file_fails_before_the_run(
     def no_run(*args: object, **kwargs: object) -> None:
         raise AssertionError("the mission must not be simulated")
 
-    monkeypatch.setattr(sys.modules["tpqp.simulate"], "simulate", no_run)
+    monkeypatch.setattr(sys.modules["tpqp.simulation"], "simulate", no_run)
     code, err = _cli(["run", "bop", "--out", str(existing)], capsys)
     assert code == 2
     assert "exists and is not a folder" in err

@@ -32,7 +32,7 @@ from tpqp.campaign import (
 )
 from tpqp.cli import main
 from tpqp.errors import CampaignError, MissionError
-from tpqp.simulate import default_robot, simulate
+from tpqp.simulation import default_robot, simulate
 
 SOLVERS = ("recursive", "hqp")
 SEEDS = (0, 1)
@@ -246,7 +246,7 @@ def test_a_run_that_raises_is_recorded_and_the_campaign_goes_on(
     missions: list[Path], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     pytest.importorskip("distributed")
-    module = importlib.import_module("tpqp.simulate")  # the package exports a function too
+    module = importlib.import_module("tpqp.simulation")
     real = module.simulate
 
     def flaky(mission, **kwargs):  # type: ignore[no-untyped-def]

@@ -14,7 +14,7 @@ from tpqp.mission import load_mission
 from tpqp.mission_gen import RandomMissionSpec, generate_missions, load_spec, spec_from_mapping
 from tpqp.octree import OctreeMap
 from tpqp.scenes import Scene, load_scene, trap_layout
-from tpqp.simulate import check_against_scene, default_robot
+from tpqp.simulation import check_against_scene, default_robot
 
 
 def _texts(paths: list[Path]) -> list[str]:
@@ -136,7 +136,7 @@ def test_generator_works_on_a_scene_read_from_a_bt_file(tmp_path: Path) -> None:
 def test_command_line_generates_runnable_missions_from_a_bt_path(tmp_path: Path) -> None:
     """``--scene`` may be a ``.bt`` path: the missions name that file, and a run of one reaches
     its viewpoints without collision on the real test map."""
-    from tpqp.simulate import simulate
+    from tpqp import simulate
 
     bt = Path(__file__).parent / "data" / "iauv_testmap.bt"
     out = tmp_path / "missions"

@@ -27,7 +27,7 @@ import yaml
 from tpqp.errors import MissionError, SceneError, SolverError
 from tpqp.mission import load_mission, mission_from_dict
 from tpqp.scenes import load_scene
-from tpqp.simulate import MissionRun, simulate
+from tpqp.simulation import MissionRun, simulate
 
 SOLVERS = ("recursive", "hqp")
 

@@ -50,7 +50,7 @@ def test_wheel_holds_the_urdf_and_the_missions(tmp_path: Path) -> None:
     probe = (
         "import tpqp, tpqp.resources as r; "
         "print(tpqp.__file__); print(r.girona500_urdf()); print(tpqp.Robot.girona500().nq); "
-        "from tpqp.mission import load_mission; from tpqp.simulate import mission_scene; "
+        "from tpqp.mission import load_mission; from tpqp.simulation import mission_scene; "
         "print(mission_scene(load_mission('iauv_testmap')).name)"
     )
     env_path = f"{target}"

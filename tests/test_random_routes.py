@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from tpqp.simulate import simulate
+from tpqp import simulate
 
 SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "random_bop_missions.py"
 MISSIONS = 20

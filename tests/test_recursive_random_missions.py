@@ -11,7 +11,7 @@ import pytest
 
 from tpqp.quaternions import quaternion_to_rotation
 from tpqp.scenes import load_scene
-from tpqp.simulate import check_against_scene, default_robot
+from tpqp.simulation import check_against_scene, default_robot
 
 SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "random_bop_missions.py"
 

@@ -28,7 +28,7 @@ from tpqp.quaternions import quaternion_to_rotation
 from tpqp.reference import PathLeg
 from tpqp.routes import RoutePlanner, RouteSettings, leg_seed
 from tpqp.scenes import load_scene
-from tpqp.simulate import default_robot, simulate
+from tpqp.simulation import default_robot, simulate
 
 SOLVERS = ("recursive", "hqp")
 NORTH_START = np.array([9.0, 0.0, 0.3, math.pi, 0.0, 0.0, 0.0, 0.0])
@@ -114,7 +114,7 @@ def test_the_same_seed_gives_the_same_route_and_another_seed_may_not() -> None:
 _SUBPROCESS = """
 import json, sys
 import numpy as np
-from tpqp.simulate import simulate
+from tpqp import simulate
 from tpqp.mission import mission_from_dict
 document = json.loads(sys.argv[1])
 run = simulate(mission_from_dict(document), solver="recursive", seed=5, route="planned")

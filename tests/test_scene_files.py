@@ -21,7 +21,7 @@ from tpqp.obstacles import ObstacleError, clearance, placement_displacement
 from tpqp.octree import depth_for_cell_size, mode_depths
 from tpqp.report import load_run, plot_clearance, summary_lines
 from tpqp.scenes import MapLayout, resolve_scene
-from tpqp.simulate import (
+from tpqp.simulation import (
     CLEARANCE_TOLERANCE,
     build_controller,
     default_robot,

@@ -27,7 +27,7 @@ from tpqp.mission import Mission, Waypoint, load_mission
 from tpqp.obstacles import ObstacleSet, Proximity, ProximityQuery, clearance
 from tpqp.octree import Cells, OctreeMap
 from tpqp.robot import Robot, RobotState
-from tpqp.simulate import MissionRun, simulate
+from tpqp.simulation import MissionRun, simulate
 from tpqp.solvers import HQPSolver, LevelReport, RecursiveSolver, Solver, SolveResult, make_solver
 from tpqp.spheres import SafetySphere, SphereSet
 from tpqp.stack import TaskStack

@@ -1,6 +1,6 @@
 """Campaigns: every mission x solver x seed x route, on a process pool or a Dask cluster.
 
-A campaign answers "how often does it work": it runs :func:`tpqp.simulate.simulate` (the
+A campaign answers "how often does it work": it runs :func:`tpqp.simulate` (the
 function behind ``tpqp run``, nothing else) for every combination and writes, in ``DIR``:
 
 * ``runs/<mission>/<solver>_<route>_seed<seed>/``: what :meth:`MissionRun.write` writes, reduced
@@ -79,8 +79,8 @@ _FLOAT_COLUMNS = {"min_clearance_m", "sim_time_s", "wall_s", "valve_turned_deg"}
 _BOOL_COLUMNS = {"completed"}
 
 ROUTES = ROUTE_CHOICES
-"""Route names a campaign accepts (:data:`tpqp.mission.ROUTE_CHOICES`); :func:`tpqp.simulate.
-simulate` decides what each one does."""
+"""Route names a campaign accepts (:data:`tpqp.mission.ROUTE_CHOICES`); :func:`tpqp.simulate`
+decides what each one does."""
 
 SOLVERS = ("recursive", "hqp")
 """Solver names a campaign accepts."""
@@ -432,7 +432,7 @@ def load_campaign_missions(paths: Sequence[str | Path]) -> list[_Mission]:
         CampaignError: no mission, two missions with one name, or a bad mission (the message
             names its file).
     """
-    from tpqp.simulate import check_against_scene, default_robot
+    from tpqp.simulation import check_against_scene, default_robot
 
     if not paths:
         raise CampaignError("a campaign needs at least one mission")
@@ -489,7 +489,7 @@ def _remove_leftovers(out: Path) -> None:
 
 def _write_run(out: Path, outcome: RunOutcome, entry: _Mission, keep_runs: bool) -> None:
     """Write a run folder next to its final place, then move it there (never half a folder)."""
-    from tpqp.simulate import MissionRun
+    from tpqp.simulation import MissionRun
 
     assert outcome.summary is not None
     final = out / "runs" / outcome.key.folder

@@ -18,7 +18,7 @@ the tool can reach the handle), and the mode-2 cells whose centre lies in the va
 ``handle_region`` (a ball around the handle, ``BopLayout.handle_region``, or the
 ``handle_radius`` ball of a valve the mission declares) are removed from the
 mode-2 obstacles of a mission that turns that valve. The same ball is left out of the true
-clearance that judges the run (``tpqp.simulate``): touching the handle is the job, not a
+clearance that judges the run (``tpqp.simulation``): touching the handle is the job, not a
 collision. The ball (radius about 0.15 m around the middle of the stem) also takes in the
 patch of panel face around the stem base, about 0.13 m across; the rest of the panel, the other
 valves and the beams stay obstacles.
@@ -27,7 +27,7 @@ The base's position limits (the ``limits`` level) are a workspace box around the
 (:func:`workspace_box`): the map's bounds grown by a margin, wherever the map lies.
 
 The controller owns no time: :meth:`Controller.step` maps a state and a reference pose to a
-command; the mission loop (:mod:`tpqp.simulate`) advances time and switches modes.
+command; the mission loop (:mod:`tpqp.simulation`) advances time and switches modes.
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """Where the runs of a campaign execute: the worker side and the executors.
 
-:func:`execute_run` is what every worker calls: :func:`tpqp.simulate.simulate` on the worker's
+:func:`execute_run` is what every worker calls: :func:`tpqp.simulate` on the worker's
 own robot and scene (:func:`worker_context`: built on first use, once per worker process or
 Dask worker thread, then reused), returning the summary and arrays (:class:`RunOutcome`).
 :class:`PoolExecutor` runs it on a local process pool, :class:`DaskExecutor` on a Dask
@@ -85,7 +85,7 @@ class WorkerContext:
 
     A scene is keyed by what the mission names, resolved against the mission file's folder
     (so two ``.bt`` files with the same relative name stay apart); a robot is keyed by its
-    base workspace box, which :func:`tpqp.simulate.mission_workspace` derives from the scene.
+    base workspace box, which :func:`tpqp.simulation.mission_workspace` derives from the scene.
     """
 
     def __init__(self) -> None:
@@ -117,7 +117,7 @@ class WorkerContext:
 
     def mission_inputs(self, mission: Mission) -> tuple[Robot, Scene]:
         """The robot (in the mission's workspace box) and the scene of ``mission``."""
-        from tpqp.simulate import mission_workspace
+        from tpqp.simulation import mission_workspace
 
         scene = self.scene(mission.scene, mission.scene_dir)
         return self.robot_for(mission_workspace(mission, scene)), scene
@@ -143,11 +143,11 @@ def warm_worker(missions: Sequence[Mission]) -> None:
 
 
 def execute_run(task: RunTask) -> RunOutcome:
-    """Run one task with :func:`tpqp.simulate.simulate` on this worker's robot and scene.
+    """Run one task with :func:`tpqp.simulate` on this worker's robot and scene.
 
     An exception of the run is returned as ``error`` (the campaign records it and goes on).
     """
-    from tpqp.simulate import simulate
+    from tpqp.simulation import simulate
 
     context = worker_context()
     key = task.key
@@ -202,7 +202,7 @@ def _pool_context() -> Any:
     from this possibly multi-threaded process), else spawn."""
     if "forkserver" in multiprocessing.get_all_start_methods():
         context = multiprocessing.get_context("forkserver")
-        context.set_forkserver_preload(["tpqp.executors", "tpqp.simulate"])
+        context.set_forkserver_preload(["tpqp.executors", "tpqp.simulation"])
         return context
     return multiprocessing.get_context("spawn")
 

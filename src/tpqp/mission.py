@@ -56,7 +56,7 @@ what is wrong with it. Numbers have ranges (:data:`CONTROL_PERIOD_RANGE`, :data:
 :data:`MAX_SPEED`, ...), and the whole mission is bounded in simulated time and in control
 steps (:func:`check_run_budget`), so that no mission file can make a run last forever. A
 mapping key written twice is an error naming the key and its line. Checks that need the scene
-are done by :func:`tpqp.simulate.check_against_scene` before a run starts: a map file that
+are done by :func:`tpqp.simulation.check_against_scene` before a run starts: a map file that
 cannot be read, is empty or has no occupied cell (the error names the file), a start or a
 waypoint outside the workspace box, a waypoint inside an obstacle, an unknown valve.
 """

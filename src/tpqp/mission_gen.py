@@ -19,7 +19,7 @@ box of its occupied cells):
   pre-grasp, the grasp with the turn, and the retreat (as in the bundled ``bop`` mission). Only
   scenes with valves accept ``intervention > 0``.
 
-A viewpoint (or start) that the validator (:func:`tpqp.simulate.check_against_scene`) rejects
+A viewpoint (or start) that the validator (:func:`tpqp.simulation.check_against_scene`) rejects
 is drawn again; :class:`GeneratedMissions` counts the redraws. Mission ``index`` of seed ``seed``
 is drawn from its own stream ``numpy.random.default_rng([seed, index])``: the same seed gives
 the same files, and mission ``k`` does not depend on how many are generated. Every file
@@ -255,7 +255,7 @@ def generate_missions(
         SceneError: unknown scene.
     """
     from tpqp.controller import workspace_box
-    from tpqp.simulate import check_against_scene, robot_in_workspace
+    from tpqp.simulation import check_against_scene, robot_in_workspace
 
     if count < 1:
         raise MissionError(f"random missions: count must be >= 1, got {count}")
@@ -301,7 +301,7 @@ def _draw_mission(
     robot: Robot,
     counts: GeneratedMissions,
 ) -> dict[str, Any]:
-    from tpqp.simulate import check_against_scene
+    from tpqp.simulation import check_against_scene
 
     assert spec.radius and spec.depth and spec.start_radius and spec.start_depth
     lo, hi = (np.asarray(b, dtype=float) for b in scene.octree.bounds)
