@@ -3,7 +3,7 @@
 Run ``python benchmarks/solve_times.py [--quick] [--json FILE]``. Every figure is a median and a
 95th percentile of ``time.perf_counter_ns`` samples after warm-up, in microseconds (mission wall
 times in seconds). States are those logged by the ``bop`` mission: the controller of a run is
-captured (``tpqp.simulation.build_controller`` is wrapped for that run only) and its
+captured (``tpqp.simulation.run.build_controller`` is wrapped for that run only) and its
 ``Controller.step`` records, per tick, the state, the mode, the pose reference and which tasks
 were enabled, so that every later measurement sets the controller up as the mission had it.
 
@@ -45,7 +45,8 @@ from tpqp.tasks import EndEffectorPose, JointLimits, Posture, VehicleYaw
 from tpqp.tasks.vehicle import VehicleDepth
 
 # the module that holds the function tpqp.simulate
-simulate_module = importlib.import_module("tpqp.simulation")
+simulate_module = importlib.import_module("tpqp.simulation.run")
+monitor_module = importlib.import_module("tpqp.simulation.clearance_monitor")
 
 PACKAGES = ("numpy", "pin", "coal", "proxsuite", "qpsolvers", "pin-pink", "scipy")
 OBSTACLE_ROWS = (0, 10, 50, 200)
@@ -552,8 +553,8 @@ def clearance_cap_figures(
     the mission loop on a run whose minimum lies beyond the band (``iauv_testmap``, 0.1 m map),
     which measures exactly up to the smallest clearance of the run so far.
     """
-    band = simulate_module.CLEARANCE_EXACT_BAND
-    cap = simulate_module.DEFAULT_CLEARANCE_CAP
+    band = monitor_module.CLEARANCE_EXACT_BAND
+    cap = monitor_module.DEFAULT_CLEARANCE_CAP
     ticks = runs["recursive"].ticks[:: budget.state_stride]
     count = min(budget.repeat, 400)
     fresh = [robot.state(ticks[i % len(ticks)].q) for i in range(count)]
@@ -572,7 +573,7 @@ def clearance_cap_figures(
         "band_m": band,
         "cap_m": cap,
     }
-    measured = simulate_module.clearance
+    measured = monitor_module.clearance
     samples: list[float] = []
 
     def timed(*args: Any, **kwargs: Any) -> Any:
@@ -581,11 +582,11 @@ def clearance_cap_figures(
         samples.append((time.perf_counter_ns() - begin) / 1e3)
         return result
 
-    simulate_module.clearance = timed  # type: ignore[assignment]
+    monitor_module.clearance = timed  # type: ignore[assignment]
     try:
         run = simulate_module.simulate("iauv_testmap", solver="recursive")
     finally:
-        simulate_module.clearance = measured  # type: ignore[assignment]
+        monitor_module.clearance = measured  # type: ignore[assignment]
     exact = np.asarray(run.arrays["clearance_exact"], dtype=bool)
     figures["mission_iauv_testmap"] = {
         "median_us": float(np.median(samples)),

@@ -16,9 +16,9 @@ from dataclasses import replace
 import numpy as np
 from matplotlib.figure import Figure
 
+from tpqp import simulate
 from tpqp.activity import toggles
 from tpqp.controller import ControllerSettings
-from tpqp import simulate
 
 MISSIONS = ("bop", "bop_corner", "trap")
 SOLVERS = ("recursive", "hqp")

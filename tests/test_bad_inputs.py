@@ -39,14 +39,9 @@ from tpqp.errors import (
 from tpqp.mission import MAX_STEPS, bundled_missions, load_mission, mission_from_dict
 from tpqp.octree import MAX_CELLS, OctreeMap
 from tpqp.resources import girona500_urdf
+from tpqp.runs import prepare_run_dir, summary_json
 from tpqp.scenes import load_scene
-from tpqp.simulation import (
-    check_against_scene,
-    default_robot,
-    prepare_run_dir,
-    simulate,
-    summary_json,
-)
+from tpqp.simulation import check_against_scene, default_robot, simulate
 from tpqp.solvers import SolverSettingsError
 
 BOP = yaml.safe_load(bundled_missions()["bop"].read_text())

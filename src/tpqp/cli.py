@@ -118,7 +118,8 @@ def _fmt(value: float | None) -> str:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from tpqp.simulation import check_run_dir, simulate
+    from tpqp.runs import check_run_dir
+    from tpqp.simulation import simulate
 
     check_run_dir(args.out)  # before the run: an unusable --out fails at once
     bar = _Progress(not args.quiet)

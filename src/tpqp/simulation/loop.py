@@ -1,0 +1,236 @@
+"""The loop of one run: waypoint after waypoint, leg after leg, tick after tick.
+
+Each tick builds the state (kinematics once), advances the moving reference of the current leg,
+feeds the trap detector, asks the controller for a command, logs the step (with the true
+clearance of :class:`~tpqp.simulation.clearance_monitor.ClearanceMonitor`) and integrates
+``q <- q (+) dq * dt``. A waypoint ends when it is reached (its reference has arrived and the
+frame is within its tolerances) or when it times out; a time-out ends the run.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from tpqp.controller import Controller, StepOutput, pose_error
+from tpqp.mission import Mission, Waypoint
+from tpqp.quaternions import rotation_to_quaternion
+from tpqp.reference import Leg, PathLeg, angle_about_local_z
+from tpqp.robot import Robot, RobotState
+from tpqp.scenes import Scene
+from tpqp.simulation.checks import intended_contact
+from tpqp.simulation.clearance_monitor import DEFAULT_CLEARANCE_CAP, ClearanceMonitor
+from tpqp.simulation.legs import LegRoutes, detour_time, waypoint_legs
+from tpqp.solvers import Solver
+
+ProgressCallback = Callable[[float, int, int], None]
+
+TRAP_LAG = 0.1
+"""The trap detector counts a step only when the frame lags its reference by more than this
+fraction of the leg's ``max_lag``: the obstacles hold the robot back."""
+
+
+class StepLog:
+    """Per-step records, stacked into arrays at the end."""
+
+    def __init__(self) -> None:
+        self.rows: dict[str, list[Any]] = {}
+
+    def add(self, **values: Any) -> None:
+        for key, value in values.items():
+            self.rows.setdefault(key, []).append(value)
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        return {key: np.asarray(values) for key, values in self.rows.items()}
+
+
+@dataclass
+class WaypointProgress:
+    """Where the loop is within one waypoint: its legs (reach, then the optional turn)."""
+
+    index: int
+    waypoint: Waypoint
+    legs: list[Leg | PathLeg]
+    started_at: float
+    leg_index: int = 0
+    reached_at: float | None = None
+    turn_start_rotation: np.ndarray | None = None
+
+    @property
+    def leg(self) -> Leg | PathLeg:
+        return self.legs[self.leg_index]
+
+    @property
+    def turning(self) -> bool:
+        return self.leg_index > 0
+
+
+class MissionLoop:
+    """The state machine of one run: waypoint after waypoint, leg after leg, tick after tick."""
+
+    def __init__(
+        self,
+        mission: Mission,
+        scene: Scene,
+        robot: Robot,
+        controller: Controller,
+        other: Solver | None,
+        progress: ProgressCallback | None,
+        clearance_cap: float = DEFAULT_CLEARANCE_CAP,
+        routes: LegRoutes | None = None,
+    ) -> None:
+        self.mission = mission
+        self.routes = routes
+        self.scene = scene
+        self.robot = robot
+        self.controller = controller
+        self.other = other
+        self.progress = progress
+        self.clearance = ClearanceMonitor(
+            scene.octree, intended_contact(mission, scene), clearance_cap
+        )
+        self.log = StepLog()
+        self.waypoint_results: list[dict[str, Any]] = []
+        self.valve_turned_deg: float | None = None
+        self.failure = ""
+        self.sphere_counts = [(mode, len(robot.safety_spheres(mode).radii)) for mode in (1, 2)]
+        self.active_rows: list[np.ndarray] = []  # per step, keys of the active set-based rows
+
+    def run(self) -> None:
+        mission, frame = self.mission, self.mission.frame
+        dt = mission.control_period
+        state = self.robot.state(mission.start)
+        step = 0
+        obstacle_active = False
+        for index, waypoint in enumerate(mission.waypoints):
+            self.controller.set_mode(waypoint.mode if waypoint.mode in self.controller.modes else 1)
+            phases = waypoint_legs(state, frame, waypoint)
+            legs: list[Leg | PathLeg] = list(phases)
+            if self.routes is not None:
+                legs[0] = self.routes.leg(index, waypoint, state, phases[0])
+            now = WaypointProgress(index, waypoint, legs, step * dt)
+            while True:
+                t = step * dt
+                leg = now.leg
+                frame_position = state.frame_position(frame)
+                leg.advance(dt, frame_position)
+                ref_position, ref_rotation, twist = leg.reference()
+                self.controller.set_reference(
+                    ref_position, rotation_to_quaternion(ref_rotation), twist
+                )
+                position_error, angle_error = pose_error(
+                    state, frame, leg.goal_position, leg.goal_rotation
+                )
+                # The trap detector only listens while the robot is held back: its frame lags
+                # the reference (which restarts from the robot when the lag exceeds max_lag).
+                # Holding still or creeping on purpose (turning a valve, a slow final approach,
+                # sitting on a reached goal) is no trap.
+                lag = float(np.linalg.norm(ref_position - frame_position))
+                blocked = not now.turning and lag > TRAP_LAG * leg.max_lag
+                self.controller.update_random_noise(t, state, obstacle_active and blocked)
+                out = self.controller.step(state)
+                self._record(t, state, out, index, ref_position, position_error, angle_error)
+                obstacle_active = out.obstacle_rows > 0
+                if self.progress is not None:
+                    self.progress(t, index, len(mission.waypoints))
+                state = state.integrate(out.dq, dt)
+                step += 1
+                if (
+                    leg.done
+                    and position_error <= waypoint.position_tolerance
+                    and angle_error <= waypoint.angle_tolerance
+                ):
+                    if not now.turning:
+                        now.reached_at = t
+                    if now.leg_index + 1 == len(now.legs):
+                        break
+                    now.leg_index += 1
+                    now.turn_start_rotation = state.frame_rotation(frame)
+                    continue
+                if t - now.started_at > waypoint.timeout + detour_time(now.legs[0]):
+                    self.failure = f"waypoint {index} ({waypoint.name}) timed out"
+                    break
+            self._finish_waypoint(now, state)
+            if self.failure:
+                return
+
+    def _finish_waypoint(self, now: WaypointProgress, state: RobotState) -> None:
+        frame, waypoint, leg = self.mission.frame, now.waypoint, now.leg
+        if now.turn_start_rotation is not None and not self.failure:
+            angle, _ = angle_about_local_z(now.turn_start_rotation, state.frame_rotation(frame))
+            self.valve_turned_deg = math.degrees(angle)
+        position_error, angle_error = pose_error(state, frame, leg.goal_position, leg.goal_rotation)
+        self.waypoint_results.append(
+            {
+                "name": waypoint.name,
+                "kind": waypoint.kind,
+                "mode": waypoint.mode,
+                "position": waypoint.position.tolist(),
+                "quaternion": waypoint.quaternion.tolist(),
+                "reached": now.reached_at is not None and not self.failure,
+                "reached_at_s": now.reached_at,
+                "final_position_error_m": position_error,
+                "final_angle_error_deg": math.degrees(angle_error),
+                "route": "planned" if isinstance(now.legs[0], PathLeg) else "direct",
+            }
+        )
+
+    def _record(
+        self,
+        t: float,
+        state: RobotState,
+        out: StepOutput,
+        waypoint_index: int,
+        ref_position: np.ndarray,
+        position_error: float,
+        angle_error: float,
+    ) -> None:
+        controller = self.controller
+        n_levels = len(controller.level_names)
+        residual = np.zeros(n_levels)
+        rows = np.zeros(n_levels, dtype=int)
+        active = np.zeros(n_levels, dtype=int)
+        reports = iter(out.result.levels)
+        for level_index, level in enumerate(out.compiled.levels):
+            rows[level_index] = level.m
+            if level.m == 0:
+                continue
+            report = next(reports, None)
+            if report is None:
+                continue
+            residual[level_index] = report.residual
+            active[level_index] = int(np.count_nonzero(report.active))
+        sphere_active = {mode: np.zeros(count, dtype=bool) for mode, count in self.sphere_counts}
+        sphere_active[controller.mode] = out.sphere_active
+        logged, exact = self.clearance.measure(state)
+        self.log.add(
+            t=t,
+            q=np.array(state.q),
+            dq=out.dq,
+            mode=controller.mode,
+            waypoint=waypoint_index,
+            tool_position=state.frame_position(controller.frame),
+            target_position=ref_position,
+            position_error=position_error,
+            angle_error=angle_error,
+            clearance=logged,
+            clearance_exact=exact,
+            level_residual=residual,
+            level_rows=rows,
+            level_active=active,
+            obstacle_rows=out.obstacle_rows,
+            sphere_active_1=sphere_active[1],
+            sphere_active_2=sphere_active[2],
+            random_noise=out.random_noise,
+            solver_time=out.result.solve_time,
+            solver_ok=out.result.status != "failed",  # "suboptimal" still gives a dq
+        )
+        self.active_rows.append(out.active_rows)
+        if self.other is not None:
+            # the same levels, and the same velocity handling as the run's own command
+            shadow = controller.limit_velocity(self.other.solve(out.compiled.nonempty()).dq)
+            self.log.add(dq_other=np.asarray(shadow, dtype=float).reshape(self.robot.nv))
