@@ -159,7 +159,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
         write_report(out)
     print(_summary_table(run.summary))
     if compare is not None:
-        from tpqp.report import compare_verdict, load_run
+        from tpqp.report import compare_verdict
+        from tpqp.runs import load_run
 
         print(compare_verdict(load_run(out)))
     print(f"written to {out}/")

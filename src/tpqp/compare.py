@@ -1,6 +1,6 @@
 """Two saved runs side by side (``tpqp compare DIR_A DIR_B [--out FILE.png]``).
 
-The runs are read with :func:`tpqp.report.load_run` (``trajectory.npz`` and ``summary.json``
+The runs are read with :func:`tpqp.runs.load_run` (``trajectory.npz`` and ``summary.json``
 are required here: the table needs the summaries) and drawn in one figure:
 
 * the paths of the tracking frame from the top (x-y) and from the side (x-z), over the
@@ -16,7 +16,7 @@ are required here: the table needs the summaries) and drawn in one figure:
 
 A run that lacks an array is drawn without it (a note in the panel); a missing run folder or a
 missing or unreadable ``trajectory.npz``, ``summary.json`` or ``scene.bt`` raises
-:class:`~tpqp.report.RunFileError`.
+:class:`~tpqp.runs.RunFileError`.
 """
 
 from __future__ import annotations
@@ -33,7 +33,7 @@ from matplotlib.figure import Figure
 from tpqp.activity import active_counts, toggles_per_s
 from tpqp.errors import TpqpError
 from tpqp.octree import OctreeMap
-from tpqp.report import RunFileError, RunRecord, load_run
+from tpqp.runs import RunFileError, RunRecord, load_run
 
 __all__ = ["SCENE_DEPTH", "compare_figure", "load_compared_run", "summary_table", "write_compare"]
 

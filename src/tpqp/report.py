@@ -12,13 +12,10 @@ Arrays missing from a run are shown as a note inside their panel rather than fai
 
 from __future__ import annotations
 
-import json
 import math
-import zipfile
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import NamedTuple
 
 import numpy as np
 from matplotlib.axes import Axes
@@ -27,222 +24,16 @@ from matplotlib.figure import Figure
 
 from tpqp.activity import KIND_NAMES, active_counts, decode_keys, toggles
 from tpqp.errors import TpqpError
+from tpqp.runs import OPTIONAL_ARRAYS as OPTIONAL_ARRAYS
+from tpqp.runs import ROUTE_ARRAYS as ROUTE_ARRAYS
+from tpqp.runs import TRAJECTORY_ARRAYS as TRAJECTORY_ARRAYS
+from tpqp.runs import RunFileError, RunRecord, load_run
 
-#: Arrays of ``trajectory.npz`` documented in docs/run_format.md (``dq_other`` is optional).
-TRAJECTORY_ARRAYS = (
-    "t",
-    "q",
-    "dq",
-    "mode",
-    "waypoint",
-    "tool_position",
-    "target_position",
-    "position_error",
-    "angle_error",
-    "clearance",
-    "level_residual",
-    "level_rows",
-    "level_active",
-    "obstacle_rows",
-    "sphere_active_1",
-    "sphere_active_2",
-    "random_noise",
-    "solver_time",
-)
-OPTIONAL_ARRAYS = ("dq_other", "active_row_keys", "clearance_exact")
-ROUTE_ARRAYS = ("route_points", "route_waypoint")
-"""Not per step: via-points of the planned routes (m, 3) and the waypoint of each (m,)."""
 RESIDUAL_FLOOR = 1e-12  # [task units] residuals below this are drawn at this value (log axes)
 ERROR_FLOOR = 1e-4  # [m] and [deg]: waypoint errors below this are drawn at this value
 MODE_COLORS = {1: "#2E86C1", 2: "#E67E22"}
 DOF_NAMES = ("x", "y", "z", "yaw", "j1", "j2", "j3", "j4")
 TOP_VIEW_CELL = 0.1  # [m] smallest cell of the top view (coarser than 3 cm: fewer pixels)
-
-
-class RunFileError(TpqpError, ValueError):
-    """A run folder with a missing or unreadable file, or arrays of inconsistent length."""
-
-
-@dataclass(frozen=True)
-class RunRecord:
-    """The files of one run folder, read once.
-
-    Attributes:
-        directory: the run folder.
-        summary: the content of ``summary.json`` (empty if the file is absent).
-        arrays: the per-step arrays of ``trajectory.npz``, each with ``len(t)`` rows.
-        extras: other arrays of ``trajectory.npz`` that are not per step (e.g. names).
-    """
-
-    directory: Path
-    summary: Mapping[str, Any]
-    arrays: Mapping[str, np.ndarray] = field(repr=False)
-    extras: Mapping[str, np.ndarray] = field(default_factory=dict, repr=False)
-
-    @property
-    def t(self) -> np.ndarray:
-        """Time of each step [s]."""
-        return self.arrays["t"]
-
-    @property
-    def steps(self) -> int:
-        """Number of recorded steps."""
-        return len(self.t)
-
-    @property
-    def level_names(self) -> list[str]:
-        """Names of the priority levels (``summary.json``), ``level i`` when not given."""
-        count = self.arrays["level_residual"].shape[1] if "level_residual" in self.arrays else 0
-        names = [
-            str(n) for n in self.summary.get("level_names", self.extras.get("level_names", []))
-        ]
-        return names[:count] + [f"level {i}" for i in range(len(names), count)]
-
-    @property
-    def has_compare(self) -> bool:
-        """Whether the run holds the other solver's ``dq_other``."""
-        return "dq_other" in self.arrays
-
-    def has(self, *names: str) -> bool:
-        """Whether every named array is present."""
-        return all(name in self.arrays for name in names)
-
-    def array(self, name: str) -> np.ndarray:
-        """One array by name.
-
-        Raises:
-            RunFileError: the run has no such array.
-        """
-        if name not in self.arrays:
-            raise RunFileError(
-                f"{self.directory / 'trajectory.npz'}: no array '{name}' "
-                f"(present: {sorted(self.arrays)})"
-            )
-        return self.arrays[name]
-
-
-def _read_trajectory(path: Path) -> dict[str, np.ndarray]:
-    """The arrays of ``trajectory.npz``; a zero-byte, truncated or non-npz file is named."""
-    if path.stat().st_size == 0:
-        raise RunFileError(f"{path}: empty file (zero bytes), not a trajectory archive")
-    try:
-        loaded = np.load(path, allow_pickle=False)
-        if not isinstance(loaded, np.lib.npyio.NpzFile):
-            raise RunFileError(f"{path}: a single .npy array, not an .npz archive of arrays")
-        with loaded as archive:
-            return {name: np.asarray(archive[name]) for name in archive.files}
-    except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile) as exc:
-        raise RunFileError(f"{path}: cannot be read (truncated or not an .npz): {exc}") from None
-
-
-def _check_run_values(path: Path, arrays: dict[str, np.ndarray]) -> None:
-    """Reject values no run writes: non-finite or unordered ``t``, a ``mode`` other than 1 or 2,
-    a negative ``waypoint`` index, a ``q`` that is not one row per step."""
-    t = arrays["t"]
-    if t.ndim != 1 or not np.issubdtype(t.dtype, np.number):
-        raise RunFileError(f"{path}: 't' must be a 1-D numeric array, got shape {t.shape}")
-    if not np.all(np.isfinite(t)) or np.any(np.diff(t) < 0.0):
-        raise RunFileError(f"{path}: 't' must be finite and non-decreasing")
-    if "mode" in arrays:
-        mode = arrays["mode"]
-        bad = ~np.isin(mode, (1, 2))
-        if np.any(bad):
-            step = int(np.flatnonzero(bad.reshape(-1))[0])
-            raise RunFileError(
-                f"{path}: 'mode' = {mode.reshape(-1)[step].item()!r} at step {step}; modes are 1 "
-                "(inspection) and 2 (intervention)"
-            )
-    if "waypoint" in arrays:
-        waypoint = arrays["waypoint"]
-        if not np.issubdtype(waypoint.dtype, np.integer) or np.any(waypoint < 0):
-            raise RunFileError(f"{path}: 'waypoint' must hold non-negative integer indices")
-    if "q" in arrays:
-        q = arrays["q"]
-        if q.ndim != 2 or not np.issubdtype(q.dtype, np.number) or not np.all(np.isfinite(q)):
-            raise RunFileError(f"{path}: 'q' must be a finite (steps, nq) array, got {q.shape}")
-
-
-def _is_number(value: Any) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool)
-
-
-def _check_summary(path: Path, summary: dict[str, Any]) -> None:
-    """Reject ``summary.json`` fields of a type no run writes (the plots read them)."""
-
-    def bad(field: str, expected: str) -> RunFileError:
-        return RunFileError(f"{path}: field {field} must be {expected}")
-
-    waypoints = summary.get("waypoints", [])
-    if not isinstance(waypoints, list) or not all(isinstance(w, dict) for w in waypoints):
-        raise bad("waypoints", "a list of objects")
-    for index, entry in enumerate(waypoints):
-        for key, size in (("position", 3), ("quaternion", 4)):
-            value = entry.get(key)
-            if value is not None and not (
-                isinstance(value, list) and len(value) == size and all(map(_is_number, value))
-            ):
-                raise bad(f"waypoints[{index}].{key}", f"a list of {size} numbers")
-        if "mode" in entry and entry["mode"] not in (1, 2):
-            raise bad(f"waypoints[{index}].mode", "1 or 2")
-    for key in ("level_names",):
-        if key in summary and not isinstance(summary[key], list):
-            raise bad(key, "a list of names")
-    names = summary.get("sphere_names", {})
-    if not isinstance(names, dict) or not all(isinstance(v, list) for v in names.values()):
-        raise bad("sphere_names", "an object of name lists")
-    timing = summary.get("solver_time_ms", {})
-    if not isinstance(timing, dict) or not all(v is None or _is_number(v) for v in timing.values()):
-        raise bad("solver_time_ms", "an object of numbers")
-    for key in ("valve_turned_deg", "min_clearance_m"):
-        if summary.get(key) is not None and not _is_number(summary[key]):
-            raise bad(key, "a number or null")
-
-
-def load_run(run_dir: str | Path) -> RunRecord:
-    """Read ``trajectory.npz`` (required) and ``summary.json`` (optional) of a run folder.
-
-    Raises:
-        RunFileError: the folder or ``trajectory.npz`` is missing or unreadable, ``t`` is
-            missing, a documented array has a first dimension other than ``len(t)``, or
-            ``summary.json`` is not a JSON object. Undocumented arrays that are not per step
-            are kept in :attr:`RunRecord.extras`.
-    """
-    directory = Path(run_dir)
-    trajectory_path = directory / "trajectory.npz"
-    if not trajectory_path.is_file():
-        raise RunFileError(f"{trajectory_path}: missing (is '{directory}' a run folder?)")
-    arrays = _read_trajectory(trajectory_path)
-    if "t" not in arrays:
-        raise RunFileError(f"{trajectory_path}: no time array 't'")
-    _check_run_values(trajectory_path, arrays)
-    steps = len(arrays["t"])
-    per_step = {}
-    extras = {}
-    for name, values in arrays.items():
-        if name in ROUTE_ARRAYS:
-            extras[name] = values
-        elif values.ndim > 0 and len(values) == steps:
-            per_step[name] = values
-        elif name in TRAJECTORY_ARRAYS or name in OPTIONAL_ARRAYS:
-            raise RunFileError(
-                f"{trajectory_path}: array '{name}' has shape {values.shape}, expected "
-                f"{steps} rows (one per step of 't')"
-            )
-        else:
-            extras[name] = values
-    summary: dict[str, Any] = {}
-    summary_path = directory / "summary.json"
-    if summary_path.is_file():
-        try:
-            summary = json.loads(summary_path.read_text())
-        except (OSError, json.JSONDecodeError) as exc:
-            raise RunFileError(f"{summary_path}: not valid JSON: {exc}") from None
-        except UnicodeDecodeError as exc:
-            raise RunFileError(f"{summary_path}: not UTF-8 text: {exc}") from None
-        if not isinstance(summary, dict):
-            raise RunFileError(f"{summary_path}: expected a JSON object")
-        _check_summary(summary_path, summary)
-    return RunRecord(directory=directory, summary=summary, arrays=per_step, extras=extras)
 
 
 # -- helpers ------------------------------------------------------------------------------------

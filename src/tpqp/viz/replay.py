@@ -35,7 +35,8 @@ from scipy.spatial.transform import Rotation
 
 from tpqp.errors import ConfigurationError, DepthError, MissionError, OctreeError
 from tpqp.octree import mode_depths
-from tpqp.report import RunRecord, load_run, route_legs, summary_lines
+from tpqp.report import route_legs, summary_lines
+from tpqp.runs import RunRecord, json_safe, load_run
 from tpqp.viz.viewer import (
     CELL_COLOR,
     CELL_OPACITY,
@@ -437,7 +438,7 @@ def _status_script(
         ].tolist(),
         "names": list(marks.names),
     }
-    payload = json.dumps(data).replace("NaN", "null")
+    payload = json.dumps(json_safe(data)[0], allow_nan=False)  # NaN and inf: null
     return f"""
 (function () {{
   var d = {payload};

@@ -521,7 +521,7 @@ class Viewer:
             options: ``max_fps``, ``max_keyframes``, ``path_mode`` of
                 :func:`tpqp.viz.replay.build_replay`.
         """
-        from tpqp.report import load_run
+        from tpqp.runs import load_run
         from tpqp.viz.replay import build_replay
 
         build_replay(load_run(run_dir), self.robot, viewer=self, **options)
