@@ -56,6 +56,7 @@ from tpqp.tasks import (
     Posture,
     RandomNoise,
     Task,
+    TrapDetector,
     VelocityLimits,
 )
 
@@ -305,11 +306,14 @@ class Controller:
             rand_min=s.noise_rand_min,
             rand_max=s.noise_rand_max,
             seed=s.noise_seed,
+            name="random_noise",
+        )
+        self.trap = TrapDetector(
             window=s.noise_window,
             trap_distance=s.noise_trap_distance,
             escape_distance=s.noise_escape_distance,
             hold=s.noise_hold,
-            name="random_noise",
+            name=self.noise.name,
         )
         nominal = robot.neutral() if q_posture is None else np.asarray(q_posture, dtype=float)
         limits: list[Task] = [
@@ -367,10 +371,13 @@ class Controller:
         self.pose.set_target(position, quaternion, twist)
 
     def update_random_noise(self, t: float, state: RobotState, obstacle_active: bool) -> bool:
-        """Feed the trap detector; enable or disable the random-noise task accordingly."""
+        """Feed the trap detector (:attr:`trap`); enable or disable the random-noise task
+        accordingly, and draw its next direction and speed when the detector asks."""
         if not self.settings.random_noise:
             return False
-        enabled = self.noise.update(t, state.frame_position(self.frame), obstacle_active)
+        enabled = self.trap.update(t, state.frame_position(self.frame), obstacle_active)
+        if self.trap.redraw_due:
+            self.noise.draw()
         self.stack.set_enabled(self.noise.name, enabled)
         if self.settings.suspend_pose_while_escaping:
             self.stack.set_enabled(self.pose.name, not enabled)

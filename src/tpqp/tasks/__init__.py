@@ -10,7 +10,7 @@ from tpqp.tasks.end_effector import EndEffectorOrientation, EndEffectorPose, End
 from tpqp.tasks.joint_limits import JointLimits
 from tpqp.tasks.obstacle_avoidance import ObstacleAvoidance, ObstacleRows
 from tpqp.tasks.posture import Posture
-from tpqp.tasks.random_noise import RandomNoise, TrapDetectorState
+from tpqp.tasks.random_noise import RandomNoise, TrapDetector, TrapDetectorState
 from tpqp.tasks.vehicle import VehicleDepth, VehiclePosition, VehicleYaw
 from tpqp.tasks.velocity_limits import VelocityLimits
 
@@ -25,6 +25,7 @@ __all__ = [
     "RandomNoise",
     "SetBasedTask",
     "Task",
+    "TrapDetector",
     "TrapDetectorState",
     "VehicleDepth",
     "VehiclePosition",
