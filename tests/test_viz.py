@@ -31,17 +31,16 @@ from tpqp.viz.replay import (
     keyframe_indices,
     pooled_any,
     replay_html,
+    show_run,
     write_replay,
 )
-from tpqp.viz.viewer import (
+from tpqp.viz.scene_geometry import (
     ArrayTrack,
-    MeshcatServer,
-    Viewer,
     ViewerError,
     boolean_change_track,
     merged_box_mesh,
-    robot_scene_html,
 )
+from tpqp.viz.viewer import MeshcatServer, Viewer, robot_scene_html
 
 
 @pytest.fixture(scope="module")
@@ -377,12 +376,12 @@ def test_robot_scene_html_has_both_sphere_sets(robot: Robot) -> None:
 # -- live server --------------------------------------------------------------------------------
 def test_offline_viewer_show_run(robot: Robot, run_dir: Path) -> None:
     viewer = Viewer(robot)
-    viewer.show_run(run_dir, max_keyframes=50)
+    show_run(viewer, run_dir, max_keyframes=50)
     tracks = _animation(list(iter_page_commands(viewer.static_html())))
     base = next(p for p in tracks if "/robot/visuals/" in p)
     assert len(tracks[base][".position"]["times"]) <= 50
     with pytest.raises(ViewerError, match="path_mode"):
-        viewer.show_run(run_dir, path_mode="sideways")
+        show_run(viewer, run_dir, path_mode="sideways")
 
 
 def test_live_viewer_starts_and_stops_a_local_server(robot: Robot, run_dir: Path) -> None:
@@ -397,7 +396,7 @@ def test_live_viewer_starts_and_stops_a_local_server(robot: Robot, run_dir: Path
         assert viewer.url is not None and viewer.url.startswith("http://127.0.0.1:")
         viewer.add_cells("obstacles/test", np.zeros((1, 3)), 0.5)
         viewer.display(robot.neutral())
-        viewer.show_run(run_dir, max_keyframes=100)  # every command answered by the server
+        show_run(viewer, run_dir, max_keyframes=100)  # every command answered by the server
         process = viewer.server.process
         assert process.poll() is None
     assert process.poll() is not None, "closing the viewer stops its server"

@@ -37,18 +37,18 @@ from tpqp.errors import ConfigurationError, DepthError, MissionError, OctreeErro
 from tpqp.octree import mode_depths
 from tpqp.report import route_legs, summary_lines
 from tpqp.runs import RunRecord, json_safe, load_run
-from tpqp.viz.viewer import (
+from tpqp.viz.scene_geometry import (
     CELL_COLOR,
     CELL_OPACITY,
     PATH_COLOR,
     ROUTE_COLOR,
     STRUCTURE_COLOR,
     ArrayTrack,
-    Viewer,
     ViewerError,
     boolean_change_track,
     new_clip,
 )
+from tpqp.viz.viewer import Viewer
 
 DEFAULT_INTERVENTION_RADIUS = 2.0  # [m] mode-2 cells are within this radius of the centre
 MAX_PATH_CHUNKS = 120
@@ -538,3 +538,17 @@ def write_replay(
     )
     target.write_text(page, encoding="utf-8")
     return target
+
+
+def show_run(viewer: Viewer, run_dir: str | Path, **options: Any) -> None:
+    """Draw a run folder and play its animation in ``viewer`` (live or offline).
+
+    Args:
+        viewer: the viewer to draw into (its robot must be the run's robot).
+        run_dir: folder written by ``tpqp run ... --out DIR``.
+        options: ``max_fps``, ``max_keyframes``, ``path_mode`` of :func:`build_replay`.
+
+    Raises:
+        RunFileError: the run folder cannot be read.
+    """
+    build_replay(load_run(run_dir), viewer.robot, viewer=viewer, **options)
