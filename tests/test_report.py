@@ -12,13 +12,16 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
 from tpqp.activity import KIND_JOINT_LIMIT, KIND_OBSTACLE, row_keys
 from tpqp.report import (
     TRAJECTORY_ARRAYS,
     RunFileError,
+    RunRecord,
     load_run,
+    panel,
     plot_activation,
     plot_clearance,
     plot_compare,
@@ -441,3 +444,26 @@ def test_the_plan_view_draws_the_planned_routes(run_dir: Path) -> None:
     top = plot_top_view(run).axes[0]
     assert "planned routes" in top.get_title()
     assert any(line.get_label().startswith("planned") for line in top.get_lines())
+
+
+def test_panel_helper_reads_the_run_titles_and_notes_missing_arrays(run_dir: Path) -> None:
+    drawn: list[int] = []
+
+    @panel("a test panel", needs=("clearance",))
+    def plot_test(run: RunRecord, ax: Axes) -> None:
+        drawn.append(run.steps)
+        ax.plot(run.t, run.arrays["clearance"])
+
+    figure = plot_test(run_dir)  # a folder is read; a figure of its own is made
+    assert isinstance(figure, Figure)
+    ax = figure.axes[0]
+    assert ax.get_title() == "a test panel" and drawn == [load_run(run_dir).steps]
+    assert len(ax.lines) == 1
+
+    @panel("needs more", needs=("clearance", "no_such_array"))
+    def plot_more(run: RunRecord, ax: Axes) -> None:
+        raise AssertionError("not drawn without its arrays")
+
+    target = Figure().add_subplot()
+    assert plot_more(load_run(run_dir), ax=target) is target.get_figure()
+    assert [t.get_text() for t in target.texts] == ["not in this run: no_such_array"]
