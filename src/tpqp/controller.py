@@ -28,6 +28,11 @@ The base's position limits (the ``limits`` level) are a workspace box around the
 
 The controller owns no time: :meth:`Controller.step` maps a state and a reference pose to a
 command; the mission loop (:mod:`tpqp.simulation`) advances time and switches modes.
+
+Why one module (about 520 lines): it is the control step. :class:`ControllerSettings`,
+the obstacles of each mode, :class:`Controller` and the :class:`StepOutput` it returns are one
+interface to the mission loop; the tasks, levels and solvers it composes live in their own
+modules.
 """
 
 from __future__ import annotations

@@ -59,6 +59,11 @@ mapping key written twice is an error naming the key and its line. Checks that n
 are done by :func:`tpqp.simulation.check_against_scene` before a run starts: a map file that
 cannot be read, is empty or has no occupied cell (the error names the file), a start or a
 waypoint outside the workspace box, a waypoint inside an obstacle, an unknown valve.
+
+Why one module (about 700 lines): it is the mission file format and nothing else. Each field's
+type, range, default and error message sit next to the data class that holds it and next to
+:func:`mission_to_dict`, which writes it back; a field added or changed is changed in one
+place, and splitting the classes from their parsing would put every field in two files.
 """
 
 from __future__ import annotations

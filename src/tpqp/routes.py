@@ -34,6 +34,11 @@ collapse of close vertices (a bounded number). Motions are checked by one vector
 query each (an OMPL ``MotionValidator``). The result is checked again at the motion
 resolution before it is used. OMPL's rope shortcut was tried and dropped: it subdivides the
 path and took 26 s on a BOP crossing that RRT-Connect solved in 0.06 s.
+
+Why one module (about 540 lines): it is one planner. Most of it is :class:`RoutePlanner`,
+whose state space, validity checker, motion validator, simplification and time-out all serve
+the one OMPL problem it sets up; the settings and the :class:`Route` it returns are its
+interface. No part of it is used without the others.
 """
 
 from __future__ import annotations
