@@ -35,3 +35,17 @@ def test_another_robot_example_reaches_its_target(capsys: pytest.CaptureFixture[
     angle = np.degrees(np.arccos(np.clip((np.trace(start.T @ rotation) - 1.0) / 2.0, -1.0, 1.0)))
     assert angle < 0.1
     assert "mm from the target" in capsys.readouterr().out
+
+
+def test_run_a_mission_example_writes_and_reads_back_a_run(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    monkeypatch.chdir(tmp_path)
+    namespace: dict[str, object] = {}
+    exec(compile(_example("run-a-mission"), "README.md", "exec"), namespace)  # noqa: S102
+    run, record = namespace["run"], namespace["record"]
+    assert run.summary["all_reached"]  # type: ignore[attr-defined]
+    assert record.steps == run.summary["steps"]  # type: ignore[attr-defined]
+    for name in ("summary.json", "trajectory.npz", "scene.bt", "mission.yaml", "report.png"):
+        assert (tmp_path / "out" / "bop-hqp" / name).is_file(), name
+    assert capsys.readouterr().out.startswith("True 0 ")
