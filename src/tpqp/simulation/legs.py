@@ -79,6 +79,7 @@ class LegRoutes:
 
     @property
     def planner(self) -> RoutePlanner:
+        """The route planner of the run, built on the first leg that needs it."""
         if self._planner is None:
             self._planner = RoutePlanner(
                 self.robot,

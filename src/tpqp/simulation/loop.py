@@ -41,10 +41,12 @@ class StepLog:
         self.rows: dict[str, list[Any]] = {}
 
     def add(self, **values: Any) -> None:
+        """Append one step's value of each named array."""
         for key, value in values.items():
             self.rows.setdefault(key, []).append(value)
 
     def arrays(self) -> dict[str, np.ndarray]:
+        """Every named array, one row per step (``trajectory.npz``, :mod:`tpqp.runs`)."""
         return {key: np.asarray(values) for key, values in self.rows.items()}
 
 
@@ -62,10 +64,12 @@ class WaypointProgress:
 
     @property
     def leg(self) -> Leg | PathLeg:
+        """The leg being followed."""
         return self.legs[self.leg_index]
 
     @property
     def turning(self) -> bool:
+        """Whether the waypoint is reached and its valve is being turned."""
         return self.leg_index > 0
 
 
