@@ -118,7 +118,8 @@ def _fmt(value: float | None) -> str:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from tpqp.simulate import check_run_dir, simulate
+    from tpqp.runs import check_run_dir
+    from tpqp.simulation import simulate
 
     check_run_dir(args.out)  # before the run: an unusable --out fails at once
     bar = _Progress(not args.quiet)
@@ -158,7 +159,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
         write_report(out)
     print(_summary_table(run.summary))
     if compare is not None:
-        from tpqp.report import compare_verdict, load_run
+        from tpqp.report import compare_verdict
+        from tpqp.runs import load_run
 
         print(compare_verdict(load_run(out)))
     print(f"written to {out}/")
