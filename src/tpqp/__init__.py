@@ -39,7 +39,7 @@ from tpqp.obstacle_sets import ObstacleSet
 from tpqp.octree import Cells, OctreeMap
 from tpqp.proximity import Proximity, ProximityQuery
 from tpqp.robot import Robot, RobotState
-from tpqp.simulate import MissionRun, simulate
+from tpqp.simulation import MissionRun, simulate
 from tpqp.solvers import HQPSolver, LevelReport, RecursiveSolver, Solver, SolveResult, make_solver
 from tpqp.spheres import SafetySphere, SphereSet
 from tpqp.stack import TaskStack

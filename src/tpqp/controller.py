@@ -18,7 +18,7 @@ the tool can reach the handle), and the mode-2 cells whose centre lies in the va
 ``handle_region`` (a ball around the handle, ``BopLayout.handle_region``, or the
 ``handle_radius`` ball of a valve the mission declares) are removed from the
 mode-2 obstacles of a mission that turns that valve. The same ball is left out of the true
-clearance that judges the run (``tpqp.simulate``): touching the handle is the job, not a
+clearance that judges the run (``tpqp.simulation``): touching the handle is the job, not a
 collision. The ball (radius about 0.15 m around the middle of the stem) also takes in the
 patch of panel face around the stem base, about 0.13 m across; the rest of the panel, the other
 valves and the beams stay obstacles.
@@ -27,7 +27,12 @@ The base's position limits (the ``limits`` level) are a workspace box around the
 (:func:`workspace_box`): the map's bounds grown by a margin, wherever the map lies.
 
 The controller owns no time: :meth:`Controller.step` maps a state and a reference pose to a
-command; the mission loop (:mod:`tpqp.simulate`) advances time and switches modes.
+command; the mission loop (:mod:`tpqp.simulation`) advances time and switches modes.
+
+Why one module (about 520 lines): it is the control step. :class:`ControllerSettings`,
+the obstacles of each mode, :class:`Controller` and the :class:`StepOutput` it returns are one
+interface to the mission loop; the tasks, levels and solvers it composes live in their own
+modules.
 """
 
 from __future__ import annotations
@@ -56,6 +61,7 @@ from tpqp.tasks import (
     Posture,
     RandomNoise,
     Task,
+    TrapDetector,
     VelocityLimits,
 )
 
@@ -305,11 +311,14 @@ class Controller:
             rand_min=s.noise_rand_min,
             rand_max=s.noise_rand_max,
             seed=s.noise_seed,
+            name="random_noise",
+        )
+        self.trap = TrapDetector(
             window=s.noise_window,
             trap_distance=s.noise_trap_distance,
             escape_distance=s.noise_escape_distance,
             hold=s.noise_hold,
-            name="random_noise",
+            name=self.noise.name,
         )
         nominal = robot.neutral() if q_posture is None else np.asarray(q_posture, dtype=float)
         limits: list[Task] = [
@@ -367,10 +376,13 @@ class Controller:
         self.pose.set_target(position, quaternion, twist)
 
     def update_random_noise(self, t: float, state: RobotState, obstacle_active: bool) -> bool:
-        """Feed the trap detector; enable or disable the random-noise task accordingly."""
+        """Feed the trap detector (:attr:`trap`); enable or disable the random-noise task
+        accordingly, and draw its next direction and speed when the detector asks."""
         if not self.settings.random_noise:
             return False
-        enabled = self.noise.update(t, state.frame_position(self.frame), obstacle_active)
+        enabled = self.trap.update(t, state.frame_position(self.frame), obstacle_active)
+        if self.trap.redraw_due:
+            self.noise.draw()
         self.stack.set_enabled(self.noise.name, enabled)
         if self.settings.suspend_pose_while_escaping:
             self.stack.set_enabled(self.pose.name, not enabled)

@@ -56,9 +56,14 @@ what is wrong with it. Numbers have ranges (:data:`CONTROL_PERIOD_RANGE`, :data:
 :data:`MAX_SPEED`, ...), and the whole mission is bounded in simulated time and in control
 steps (:func:`check_run_budget`), so that no mission file can make a run last forever. A
 mapping key written twice is an error naming the key and its line. Checks that need the scene
-are done by :func:`tpqp.simulate.check_against_scene` before a run starts: a map file that
+are done by :func:`tpqp.simulation.check_against_scene` before a run starts: a map file that
 cannot be read, is empty or has no occupied cell (the error names the file), a start or a
 waypoint outside the workspace box, a waypoint inside an obstacle, an unknown valve.
+
+Why one module (about 700 lines): it is the mission file format and nothing else. Each field's
+type, range, default and error message sit next to the data class that holds it and next to
+:func:`mission_to_dict`, which writes it back; a field added or changed is changed in one
+place, and splitting the classes from their parsing would put every field in two files.
 """
 
 from __future__ import annotations
@@ -76,6 +81,7 @@ import pinocchio as pin
 import yaml
 
 from tpqp.errors import MissionError, RunError, TpqpWarning
+from tpqp.octree import DEFAULT_INTERVENTION_RADIUS
 from tpqp.quaternions import rotation_to_quaternion
 from tpqp.resources import missions_dir
 
@@ -217,7 +223,7 @@ class Mission:
     waypoints: tuple[Waypoint, ...]
     control_period: float = 0.1
     frame: str = "tool"
-    intervention_radius: float = 2.0
+    intervention_radius: float = DEFAULT_INTERVENTION_RADIUS
     source: Path | None = field(default=None, compare=False)
     valves: Mapping[str, Valve] = field(default_factory=dict)
     mode_cell_size: tuple[float, float] | None = None
@@ -574,7 +580,7 @@ def mission_from_dict(data: Any, source: Path | None = None, nq: int = 8) -> Mis
             control_period=_control_period(data.get("control_period", 0.1)),
             frame=frame,
             intervention_radius=_positive(
-                data.get("intervention_radius", 2.0),
+                data.get("intervention_radius", DEFAULT_INTERVENTION_RADIUS),
                 "intervention_radius",
                 MAX_INTERVENTION_RADIUS,
                 " m",
