@@ -91,6 +91,7 @@ MAX_EXCHANGE_TRIALS = 3
 # a held row is let go when its multiplier is wrong-signed by more than this (relative to the
 # gradient of its stage's level)
 MULTIPLIER_TOLERANCE = 1e-6
+RETEST = True
 MAX_LET_GO = 3  # times per solve a held row may be let go by its multiplier (bounded time)
 # iteration cap of the exact active-set solve of a stranded level (DAQP: one per change of set)
 REPAIR_ITERATIONS = 200
@@ -737,6 +738,9 @@ class RecursiveSolver(Solver):
                 self._recurse(problem, activity, stage, state)
                 passes += 1
                 skipped[:] = False
+                if tangent and RETEST and 2 * passes < max_passes:
+                    # the active set changed: the rows kept by earlier release tests may go now
+                    activity.tested[:] = False
                 if not all_finite(state.dq):
                     return passes, f"non-finite velocity in pass {passes}", none
                 continue
@@ -807,43 +811,51 @@ class RecursiveSolver(Solver):
     def _wrong_signed_held_row(
         self, problem: _Problem, activity: _Activity, state: _State, let_go: np.ndarray
     ) -> int:
-        """A row held for a higher level at stage ``k`` whose multiplier in level ``k``'s
-        least-squares step has the wrong sign: level ``k`` would move it back inside its set,
-        so holding it only costs level ``k`` residual (-1: none). With ``g`` the gradient of
-        level ``k``'s squared residual in the null space ``Z`` before the held block, the
-        multipliers solve ``(H Z)^T lambda = -g``; a row held on its upper bound needs
-        ``lambda >= 0``, on its lower bound ``lambda <= 0``. The most wrong-signed row of the
-        highest-priority stage that has one, relative to ``|g|``; each row at most ``MAX_LET_GO``
-        times per solve.
-        The tangent-cone test, which releases one row at a time and judges it by the final
-        velocity, cannot swap several rows at once (activate one, release two); this can."""
-        A = problem.A
-        for stage in sorted(activity.held):
-            held = [row for row in activity.held[stage] if let_go[row] < MAX_LET_GO]
-            if not held:
-                continue
-            basis = state.basis_after[stage - 1]
-            if basis is not None and basis.shape[1] == 0:
-                continue
-            rows = problem.slices[stage]
-            own = activity.stage[rows] == stage
+        """An activated set-based row whose multiplier for a lower level has the wrong sign:
+        that level would move it back inside its set, so holding it on its border only costs
+        that level residual (-1: none).
+
+        For level ``k`` with active rows ``J_k`` and residual ``r_k`` after its step, the
+        gradient ``g = J_k^T r_k`` of its squared residual lies in the row space of the rows
+        fixed before its own rows (the step made it orthogonal to their null space), so
+        ``C^T lambda = -g`` holds for the multipliers ``lambda`` of those rows ``C``. A row
+        of ``C`` held on its upper bound needs ``lambda >= 0``, on its lower bound
+        ``lambda <= 0``. Levels are taken in priority order, and the first one with a
+        wrong-signed set-based row (by more than ``MULTIPLIER_TOLERANCE`` relative to
+        ``|g|``) gives its most wrong-signed row; each row at most ``MAX_LET_GO`` times per
+        solve. The tangent-cone test, which releases one row at a time and judges it by the
+        final velocity, cannot swap rows (activate one, release two); this can."""
+        A, stage, level_of = problem.A, activity.stage, problem.row_level
+        # rows held for a higher level only: an own row of a level was activated because that
+        # level's own solution leaves its set, and the level outranks those below it
+        active_set = problem.inequality & (stage > level_of)
+        if not active_set.any():
+            return -1
+        for index in range(problem.count):
+            rows = problem.slices[index]
+            own = stage[rows] == index
             if not own.any():
                 continue
             J = A[rows][own]
-            residual = J @ state.dq_after[stage] - activity.target[rows][own]
+            residual = J @ state.dq_after[index] - activity.target[rows][own]
             gradient = J.T @ residual
-            H = A[held]
-            if basis is not None:
-                gradient = basis.T @ gradient
-                H = H @ basis
             size = _norm(gradient)
             if size == 0.0 or not math.isfinite(size):
                 continue
-            multipliers = np.linalg.lstsq(H.T, -gradient, rcond=None)[0]
-            signed = activity.side[held] * multipliers * problem.norms[held] / size
+            fixed = np.flatnonzero(
+                (stage >= 0) & ((stage < index) | ((stage == index) & (level_of < index)))
+            )
+            if fixed.size == 0:
+                continue
+            candidates = active_set[fixed] & (let_go[fixed] < MAX_LET_GO)
+            if not candidates.any():
+                continue
+            multipliers = np.linalg.lstsq(A[fixed].T, -gradient, rcond=None)[0]
+            signed = activity.side[fixed] * multipliers * problem.norms[fixed] / size
+            signed[~candidates] = np.inf
             worst = int(np.argmin(signed))
             if signed[worst] < -MULTIPLIER_TOLERANCE:
-                return held[worst]
+                return int(fixed[worst])
         return -1
 
     def _repair(
