@@ -831,6 +831,7 @@ class RecursiveSolver(Solver):
         active_set = problem.inequality & (stage > level_of)
         if not active_set.any():
             return -1
+        judged = 0  # held rows of stages before this are judged by a level above
         for index in range(problem.count):
             rows = problem.slices[index]
             own = stage[rows] == index
@@ -840,14 +841,19 @@ class RecursiveSolver(Solver):
             residual = J @ state.dq_after[index] - activity.target[rows][own]
             gradient = J.T @ residual
             size = _norm(gradient)
-            if size == 0.0 or not math.isfinite(size):
-                continue
+            if size <= self.rank_tolerance * problem.level_scale[index] or not math.isfinite(size):
+                continue  # a met level: its held rows are judged by the next unmet one
             fixed = np.flatnonzero(
                 (stage >= 0) & ((stage < index) | ((stage == index) & (level_of < index)))
             )
+            first, judged = judged, index + 1
             if fixed.size == 0:
                 continue
-            candidates = active_set[fixed] & (let_go[fixed] < MAX_LET_GO)
+            candidates = (
+                active_set[fixed]
+                & (let_go[fixed] < MAX_LET_GO)
+                & (stage[fixed] >= first)
+            )
             if not candidates.any():
                 continue
             multipliers = np.linalg.lstsq(A[fixed].T, -gradient, rcond=None)[0]
