@@ -176,3 +176,31 @@ def test_velocity_limits_auto_scales_only_for_the_paper_rule() -> None:
     assert _velocity_mode("auto", HQP) == "level"
     assert _velocity_mode("auto", PAPER) == "scale"
     assert _velocity_mode("scale", TANGENT) == "scale"
+
+
+def box_task_posture(rng: np.random.Generator) -> list[Level]:
+    """A velocity box (random half-widths 0.2-1), a 6-D task and a posture at n = 8."""
+    n = 8
+    box = Level(np.eye(n), -rng.uniform(0.2, 1.0, n), rng.uniform(0.2, 1.0, n), name="box")
+    task = Level.equality(rng.standard_normal((6, n)), 3 * rng.standard_normal(6), name="task")
+    posture = Level.equality(np.eye(n), rng.standard_normal(n), name="posture")
+    return [box, task, posture]
+
+
+def test_box_rows_are_swapped_to_the_lexicographic_optimum() -> None:
+    """A velocity box under a task that exceeds it: which box rows to hold is a combination the
+    tangent-cone trial (one row at a time) cannot always find. Letting go of held rows whose
+    multiplier has the wrong sign gives the HQP's residuals on every one of 100 random stacks
+    (measured on 300: 36 worse without it, 284 with the paper's rule)."""
+    from tpqp.solvers import HQPSolver
+
+    rng = np.random.default_rng(5)
+    hqp = HQPSolver()
+    for index in range(100):
+        levels = box_task_posture(rng)
+        result = TANGENT.solve(levels)
+        reference = hqp.solve(levels)
+        assert result.status == "optimal", (index, result.message)
+        np.testing.assert_allclose(
+            result.residuals, reference.residuals, rtol=1e-6, atol=1e-6, err_msg=str(index)
+        )

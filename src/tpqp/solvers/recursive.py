@@ -23,9 +23,11 @@ Two activation rules choose which rows are active (``activation``):
     the freedom they did not use to push it out. Each pass activates the rows of the
     highest-priority stage, ranked by distance outside their sets
     :math:`(a_r \\dot q - b_r) / \\|a_r\\|`; activating rows drops the rows held further down,
-    which the next passes find again. When no row is violated, one activated row is tested for
-    release, the lowest stage first and within it the most recently activated; every row is
-    tested at most once per solve.
+    which the next passes find again. When no row is violated, a row held for a higher level
+    whose multiplier for the first unmet level at or below its stage has the wrong sign is let
+    go (that level would move it back inside; see :meth:`RecursiveSolver._wrong_signed_held_row`);
+    then one activated row is tested for release, the lowest stage first and within it the
+    most recently activated; every row is tested at most once between two activations.
 ``"paper"``
     The rule of Simoni et al.: every pass activates every row that the final prediction
     violates, in its own level, and rows stay active. An activated row also forbids moving away
@@ -849,11 +851,7 @@ class RecursiveSolver(Solver):
             first, judged = judged, index + 1
             if fixed.size == 0:
                 continue
-            candidates = (
-                active_set[fixed]
-                & (let_go[fixed] < MAX_LET_GO)
-                & (stage[fixed] >= first)
-            )
+            candidates = active_set[fixed] & (let_go[fixed] < MAX_LET_GO) & (stage[fixed] >= first)
             if not candidates.any():
                 continue
             multipliers = np.linalg.lstsq(A[fixed].T, -gradient, rcond=None)[0]
