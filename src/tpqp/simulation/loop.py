@@ -15,6 +15,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+import pinocchio as pin
 
 from tpqp.controller import Controller, StepOutput, pose_error
 from tpqp.mission import Mission, Waypoint
@@ -32,6 +33,12 @@ ProgressCallback = Callable[[float, int, int], None]
 TRAP_LAG = 0.1
 """The trap detector counts a step only when the frame lags its reference by more than this
 fraction of the leg's ``max_lag``: the obstacles hold the robot back."""
+
+TRAP_ANGLE_LAG = math.radians(5.0)
+"""... or when its orientation lags the reference's by more than this [rad]: the joint limits
+and the obstacles can freeze the robot on its goal position, short of the goal orientation
+(measured: ``bop_corner --route auto`` stood still 14 degrees short of ``panel_standoff``
+for 90 s, both solvers giving ``dq = 0`` at that state)."""
 
 
 class StepLog:
@@ -134,7 +141,12 @@ class MissionLoop:
                 # Holding still or creeping on purpose (turning a valve, a slow final approach,
                 # sitting on a reached goal) is no trap.
                 lag = float(np.linalg.norm(ref_position - frame_position))
-                blocked = not now.turning and lag > TRAP_LAG * leg.max_lag
+                angle_lag = float(
+                    np.linalg.norm(pin.log3(ref_rotation @ state.frame_rotation(frame).T))
+                )
+                blocked = not now.turning and (
+                    lag > TRAP_LAG * leg.max_lag or angle_lag > TRAP_ANGLE_LAG
+                )
                 self.controller.update_random_noise(t, state, obstacle_active and blocked)
                 out = self.controller.step(state)
                 self._record(t, state, out, index, ref_position, position_error, angle_error)
