@@ -8,6 +8,7 @@ first) to a velocity :math:`\\dot q` and a report per level. Both solvers return
 from __future__ import annotations
 
 import math
+import numbers
 import time
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
@@ -17,6 +18,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from tpqp.errors import SolverSettingsError
 from tpqp.finite import all_finite
 from tpqp.levels import BoolArray, FloatArray, Level
 
@@ -250,3 +252,14 @@ class Solver(ABC):
         Raises:
             LevelError: the levels are not all Level objects with the same ``n``.
         """
+
+
+def check_nonnegative(name: str, value: float, *, strict: bool = False) -> float:
+    """Return ``value`` as float if finite and >= 0 (> 0 when ``strict``), else raise."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
+        raise SolverSettingsError(f"{name} must be a number, got {value!r}")
+    number = float(value)
+    if not np.isfinite(number) or number < 0.0 or (strict and number == 0.0):
+        relation = "> 0" if strict else ">= 0"
+        raise SolverSettingsError(f"{name} must be finite and {relation}, got {value!r}")
+    return number

@@ -57,13 +57,18 @@ The projectors are kept as orthonormal null-space bases (see :mod:`tpqp.solvers.
 rank cut-off of each level is relative to the largest norm among its rows, so scaling rows does
 not change the result. ``damping > 0`` replaces the pseudo-inverse of the projected Jacobian by
 damped least squares :math:`\\bar J^T(\\bar J \\bar J^T + \\lambda^2 I)^{-1}`.
+
+Why one module of about 870 lines: the activation rule, the release tests, the letting go by
+multipliers, the exchanges and the exact active set of a stranded level are one algorithm on
+one ``(problem, activity, state)``; each step calls the others (a release recomputes, a
+repair re-runs the activation). Split across modules they would reach into each other's
+private methods. The bookkeeping it runs on lives in :mod:`tpqp.solvers.recursion_state`.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
-import numbers
 import time
 from collections.abc import Sequence
 
@@ -79,10 +84,17 @@ from tpqp.solvers.base import (
     Solver,
     SolveResult,
     build_result,
+    check_nonnegative,
     per_level,
-    stack_levels,
 )
-from tpqp.solvers.linalg import full_svd, numerical_rank, prioritized_step, row_norms
+from tpqp.solvers.linalg import full_svd, numerical_rank, prioritized_step
+from tpqp.solvers.recursion_state import (
+    Activity,
+    RecursionState,
+    StackedProblem,
+    identity_step,
+    vector_norm,
+)
 
 __all__ = ["ACTIVATIONS", "RecursiveSolver", "SolverSettingsError"]
 
@@ -100,183 +112,6 @@ REPAIR_ITERATIONS = 200
 EXACT_QP = QPSettings(
     eps_abs=1e-12, duality_gap=1e-12, max_iter=REPAIR_ITERATIONS, regularization=0.0
 )
-
-
-def check_nonnegative(name: str, value: float, *, strict: bool = False) -> float:
-    """Return ``value`` as float if finite and >= 0 (> 0 when ``strict``), else raise."""
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
-        raise SolverSettingsError(f"{name} must be a number, got {value!r}")
-    number = float(value)
-    if not np.isfinite(number) or number < 0.0 or (strict and number == 0.0):
-        relation = "> 0" if strict else ">= 0"
-        raise SolverSettingsError(f"{name} must be finite and {relation}, got {value!r}")
-    return number
-
-
-def _norm(vector: FloatArray) -> float:
-    """:func:`numpy.linalg.norm` of a contiguous 1-D float array (the same ``sqrt(x . x)``)
-    without its dispatch."""
-    return math.sqrt(float(vector.dot(vector)))
-
-
-def _identity_step(
-    J: FloatArray, error: FloatArray, *, damping: float, rank_tolerance: float
-) -> tuple[FloatArray, FloatArray]:
-    """:func:`prioritized_step` with the identity as null-space basis, without its products.
-
-    With :math:`Z = I` the projected Jacobian is ``J`` itself, the step is the coordinates and
-    the next basis is :math:`V_0` (the same numbers: products with the identity are exact).
-    """
-    U, s, Vt = full_svd(J)
-    rank = numerical_rank(s, rank_tolerance)
-    if damping > 0.0:
-        k = s.size
-        gains = s / (s * s + damping * damping)
-        coordinates = Vt[:k].T @ (gains * (U[:, :k].T @ error))
-    else:
-        coordinates = Vt[:rank].T @ ((U[:, :rank].T @ error) / s[:rank])
-    return coordinates, Vt[rank:].T
-
-
-@dataclasses.dataclass
-class _State:
-    """The recursion for one choice of active rows: ``dq`` and the null-space basis after each
-    level, and before each level's own rows (after the rows it holds for higher levels)."""
-
-    dq_after: list[FloatArray]
-    basis_after: list[FloatArray | None]  # None stands for the identity (nothing active yet)
-    dq_entry: list[FloatArray]
-    basis_entry: list[FloatArray | None]
-
-    @classmethod
-    def start(cls, n: int, count: int) -> _State:
-        zero = np.zeros(n)
-        return cls([zero] * count, [None] * count, [zero] * count, [None] * count)
-
-    @property
-    def dq(self) -> FloatArray:
-        return self.dq_after[-1]
-
-    def copy(self) -> _State:
-        return _State(
-            list(self.dq_after), list(self.basis_after), list(self.dq_entry), list(self.basis_entry)
-        )
-
-    def assign(self, other: _State) -> None:
-        self.dq_after, self.basis_after = other.dq_after, other.basis_after
-        self.dq_entry, self.basis_entry = other.dq_entry, other.basis_entry
-
-
-class _Problem:
-    """The stacked rows of one solve and the quantities every pass reuses."""
-
-    def __init__(self, levels: list[Level], n: int) -> None:
-        self.n = n
-        self.stacked = stack_levels(levels, n)
-        A, lower, upper, equality, bounds = self.stacked
-        self.A, self.lower, self.upper, self.equality, self.bounds = (
-            A,
-            lower,
-            upper,
-            equality,
-            bounds,
-        )
-        self.count = len(levels)
-        self.slices = [slice(bounds[i], bounds[i + 1]) for i in range(self.count)]
-        self.inequality = ~equality
-        self.any_inequality = bool(self.inequality.any())
-        # levels of equality rows only are always fully active: no per-pass row selection
-        if self.any_inequality:
-            self.mixed = [bool(flag) for flag in per_level(np.logical_or, self.inequality, bounds)]
-        else:
-            self.mixed = [False] * self.count
-        self.norms = row_norms(A)
-        if self.count and all(bounds[i] < bounds[i + 1] for i in range(self.count)):
-            self.level_scale = np.maximum.reduceat(self.norms, bounds[:-1]).tolist()
-        else:
-            self.level_scale = [float(self.norms[s].max(initial=0.0)) for s in self.slices]
-        self.row_level_list: list[int] = [
-            index for index in range(self.count) for _ in range(bounds[index + 1] - bounds[index])
-        ]
-        self.row_level = np.array(self.row_level_list, dtype=np.int64)
-        self.normed = self.norms > 0.0
-        self.all_normed = bool(self.normed.all())
-        if self.any_inequality:
-            self.lower_size = np.where(np.isfinite(lower), np.abs(lower), 0.0)
-            self.upper_size = np.where(np.isfinite(upper), np.abs(upper), 0.0)
-
-        # states already computed in this solve, keyed on the activity that determines them
-        # (see RecursiveSolver._recurse)
-        self.memo: dict[bytes, _State] | None = {}
-        # the last sets test per tolerance, with the velocity it was made at (kept alive, so
-        # that an identity check is exact)
-        self.outside: dict[float, tuple[FloatArray, tuple[BoolArray, BoolArray, FloatArray]]] = {}
-
-    def level_of(self, row: int) -> int:
-        return self.row_level_list[row]
-
-    def groups(self, rows: list[int]) -> list[list[int]]:
-        """``rows`` (sorted) cut into runs of one source level each, in order."""
-        level = self.row_level_list
-        runs: list[list[int]] = []
-        for row in rows:
-            if runs and level[runs[-1][0]] == level[row]:
-                runs[-1].append(row)
-            else:
-                runs.append([row])
-        return runs
-
-
-class _Activity:
-    """Which set-based rows are active, where they are held and at which bound.
-
-    A row of level ``j`` activated at stage ``k >= j`` (``stage[r] = k``) is an equality at its
-    bound from stage ``k`` on: among level ``k``'s own rows when ``k == j``, else in the block
-    that level ``k`` holds for the higher levels, solved just before its own rows.
-    Equality rows have ``stage`` = their level; inactive rows -1.
-    """
-
-    def __init__(self, problem: _Problem) -> None:
-        m = problem.A.shape[0]
-        self.stage = np.where(problem.equality, problem.row_level, -1)
-        self.target = np.where(problem.equality, problem.lower, 0.0)
-        self.side = np.zeros(m, dtype=np.int8)  # +1 upper, -1 lower, 0 inactive
-        self.order = np.zeros(m, dtype=np.int64)  # activation counter per row
-        self.tested = np.zeros(m, dtype=bool)  # one release test per row and solve
-        self.held: dict[int, list[int]] = {}
-        self.counter = 0
-
-    def activate(self, problem: _Problem, rows: list[int], below: BoolArray, stage: int) -> None:
-        for row in rows:
-            low = bool(below[row])
-            self.stage[row] = stage
-            self.side[row] = -1 if low else 1
-            self.target[row] = problem.lower[row] if low else problem.upper[row]
-            self.counter += 1
-            self.order[row] = self.counter
-            if problem.row_level_list[row] < stage:
-                self.held.setdefault(stage, []).append(row)
-                self.held[stage].sort()
-
-    def release(self, problem: _Problem, row: int) -> None:
-        stage = int(self.stage[row])
-        if problem.row_level_list[row] < stage:
-            self.held[stage].remove(row)
-            if not self.held[stage]:
-                del self.held[stage]
-        self.stage[row], self.side[row], self.target[row] = -1, 0, 0.0
-
-    @property
-    def active(self) -> BoolArray:
-        return self.stage >= 0
-
-    def copy(self) -> _Activity:
-        clone = _Activity.__new__(_Activity)
-        clone.stage, clone.target = self.stage.copy(), self.target.copy()
-        clone.side, clone.order, clone.tested = self.side.copy(), self.order.copy(), self.tested
-        clone.held = {stage: list(rows) for stage, rows in self.held.items()}
-        clone.counter = self.counter
-        return clone
 
 
 class RecursiveSolver(Solver):
@@ -345,15 +180,15 @@ class RecursiveSolver(Solver):
     ) -> tuple[FloatArray, FloatArray]:
         tolerance = self.rank_tolerance * scale
         if basis is None:
-            return _identity_step(J, error, damping=self.damping, rank_tolerance=tolerance)
+            return identity_step(J, error, damping=self.damping, rank_tolerance=tolerance)
         return prioritized_step(J, error, basis, damping=self.damping, rank_tolerance=tolerance)
 
     def _recurse(
         self,
-        problem: _Problem,
-        activity: _Activity,
+        problem: StackedProblem,
+        activity: Activity,
         start: int,
-        state: _State,
+        state: RecursionState,
         stop: int | None = None,
     ) -> None:
         """Recompute ``state`` for levels ``start`` to ``stop`` (default: the last level).
@@ -377,10 +212,10 @@ class RecursiveSolver(Solver):
 
     def _recurse_levels(
         self,
-        problem: _Problem,
-        activity: _Activity,
+        problem: StackedProblem,
+        activity: Activity,
         start: int,
-        state: _State,
+        state: RecursionState,
         stop: int | None = None,
     ) -> None:
         A, target, stage = problem.A, activity.target, activity.stage
@@ -429,7 +264,7 @@ class RecursiveSolver(Solver):
 
     # -- set-based rows ---------------------------------------------------------------------
     def _outside(
-        self, problem: _Problem, dq: FloatArray, tolerance: float
+        self, problem: StackedProblem, dq: FloatArray, tolerance: float
     ) -> tuple[BoolArray, BoolArray, FloatArray]:
         """Set-based rows below / above their sets at ``dq`` beyond the relative margin, and
         each row's distance outside its set (over its norm, 0 inside). The answer for the
@@ -439,7 +274,7 @@ class RecursiveSolver(Solver):
             if known is not None and known[0] is dq:
                 return known[1]
         value = problem.A @ dq
-        size = problem.norms * _norm(dq)
+        size = problem.norms * vector_norm(dq)
         inequality = problem.inequality
         with np.errstate(invalid="ignore", over="ignore"):
             below_by = problem.lower - value
@@ -462,7 +297,7 @@ class RecursiveSolver(Solver):
 
     def _independent(
         self,
-        problem: _Problem,
+        problem: StackedProblem,
         basis: FloatArray | None,
         fixed: list[int],
         candidates: list[int],
@@ -485,13 +320,13 @@ class RecursiveSolver(Solver):
             vector = A[row] if basis is None else A[row] @ basis
             if span.shape[0]:
                 vector = vector - span.T @ (span @ vector)
-            size = _norm(vector)
+            size = vector_norm(vector)
             if size > self.rank_tolerance * float(problem.norms[row]):
                 chosen.append(row)
                 span = np.vstack((span, vector / size))
         return chosen
 
-    def _level_residuals(self, problem: _Problem, dq: FloatArray) -> list[float]:
+    def _level_residuals(self, problem: StackedProblem, dq: FloatArray) -> list[float]:
         value = problem.A @ dq
         with np.errstate(invalid="ignore", over="ignore"):
             violation = np.minimum(value - problem.lower, 0.0) + np.maximum(
@@ -499,7 +334,7 @@ class RecursiveSolver(Solver):
             )
             return [float(x) for x in per_level(np.add, violation * violation, problem.bounds)]
 
-    def _better(self, problem: _Problem, first: FloatArray, second: FloatArray) -> bool:
+    def _better(self, problem: StackedProblem, first: FloatArray, second: FloatArray) -> bool:
         """Whether ``first`` has a lexicographically smaller residual vector than ``second``."""
         for a, b in zip(
             self._level_residuals(problem, first),
@@ -517,9 +352,9 @@ class RecursiveSolver(Solver):
         started = time.perf_counter()
         n = check_levels(levels)
         level_list = list(levels)
-        problem = _Problem(level_list, n)
-        activity = _Activity(problem)
-        state = _State.start(n, problem.count)
+        problem = StackedProblem(level_list, n)
+        activity = Activity(problem)
+        state = RecursionState.start(n, problem.count)
         passes, failure, stranded = 0, "", np.zeros(0, dtype=np.intp)
         projected = -1  # 0 when the first level was met by the last-resort projection
         try:
@@ -572,7 +407,7 @@ class RecursiveSolver(Solver):
         return result
 
     def _candidates(
-        self, problem: _Problem, activity: _Activity, state: _State, skipped: BoolArray
+        self, problem: StackedProblem, activity: Activity, state: RecursionState, skipped: BoolArray
     ) -> tuple[int, list[int], BoolArray]:
         """The stage and the rows to activate next (empty: none), and which rows are below
         their sets. ``"paper"``: every independent row that the final prediction violates, each
@@ -631,7 +466,11 @@ class RecursiveSolver(Solver):
         return stage, picked, below
 
     def _stages(
-        self, problem: _Problem, state: _State, rows: np.ndarray, upper_side: BoolArray
+        self,
+        problem: StackedProblem,
+        state: RecursionState,
+        rows: np.ndarray,
+        upper_side: BoolArray,
     ) -> np.ndarray:
         """Stage of each violated row: the level after the last one whose partial solution
         keeps it in its set, at least its own level (``"paper"``: its own level)."""
@@ -653,7 +492,9 @@ class RecursiveSolver(Solver):
             stages[inside & (stages <= level)] = level + 1
         return stages
 
-    def _exchange(self, problem: _Problem, activity: _Activity, state: _State) -> tuple[bool, int]:
+    def _exchange(
+        self, problem: StackedProblem, activity: Activity, state: RecursionState
+    ) -> tuple[bool, int]:
         """One exchange for the most violated row left outside because it depends on the rows
         of the block it would join: activate it instead of one of the set-based rows it depends
         on (the largest coefficient first), and keep the first exchange that gives a
@@ -698,7 +539,7 @@ class RecursiveSolver(Solver):
         return False, passes
 
     def _activate(
-        self, problem: _Problem, activity: _Activity, state: _State, passes: int
+        self, problem: StackedProblem, activity: Activity, state: RecursionState, passes: int
     ) -> tuple[int, str, np.ndarray]:
         """Run the activation rule on ``state`` in place; return the passes, a failure message
         and the set-based rows left outside their sets that their level could still move."""
@@ -799,7 +640,7 @@ class RecursiveSolver(Solver):
             passes += 1
             dq = trial.dq
             value = float(problem.A[row] @ dq)
-            margin = tolerance * max(float(problem.norms[row]) * _norm(dq), abs(bound))
+            margin = tolerance * max(float(problem.norms[row]) * vector_norm(dq), abs(bound))
             inward = value <= bound + margin if side > 0 else value >= bound - margin
             if inward and all_finite(dq):
                 activity.release(problem, row)
@@ -811,7 +652,7 @@ class RecursiveSolver(Solver):
         return passes + extra, "", stranded
 
     def _wrong_signed_held_row(
-        self, problem: _Problem, activity: _Activity, state: _State, let_go: np.ndarray
+        self, problem: StackedProblem, activity: Activity, state: RecursionState, let_go: np.ndarray
     ) -> int:
         """An activated set-based row whose multiplier for a lower level has the wrong sign:
         that level would move it back inside its set, so holding it on its border only costs
@@ -842,7 +683,7 @@ class RecursiveSolver(Solver):
             J = A[rows][own]
             residual = J @ state.dq_after[index] - activity.target[rows][own]
             gradient = J.T @ residual
-            size = _norm(gradient)
+            size = vector_norm(gradient)
             if size <= self.rank_tolerance * problem.level_scale[index] or not math.isfinite(size):
                 continue  # a met level: its held rows are judged by the next unmet one
             fixed = np.flatnonzero(
@@ -864,12 +705,12 @@ class RecursiveSolver(Solver):
 
     def _repair(
         self,
-        problem: _Problem,
-        activity: _Activity,
-        state: _State,
+        problem: StackedProblem,
+        activity: Activity,
+        state: RecursionState,
         passes: int,
         stranded: np.ndarray,
-    ) -> tuple[int, _Activity, np.ndarray]:
+    ) -> tuple[int, Activity, np.ndarray]:
         """When rows of a level are stranded (the greedy choice found no consistent active set
         there), take that level's active set from an exact dual active-set solve (DAQP) of
 
@@ -904,7 +745,7 @@ class RecursiveSolver(Solver):
         return passes, activity, stranded
 
     def _project(
-        self, problem: _Problem, state: _State, stranded: np.ndarray
+        self, problem: StackedProblem, state: RecursionState, stranded: np.ndarray
     ) -> tuple[np.ndarray, int]:
         """Last resort for a first level whose rows are still stranded: replace the final
         velocity by its nearest point inside the first level's sets (one DAQP solve), when
@@ -932,7 +773,7 @@ class RecursiveSolver(Solver):
         return self._stranded(problem, state, np.zeros_like(problem.equality)), 0
 
     def _adopt_exact_active_set(
-        self, problem: _Problem, activity: _Activity, state: _State, level: int
+        self, problem: StackedProblem, activity: Activity, state: RecursionState, level: int
     ) -> bool:
         """Activate exactly the rows of ``level`` that the QP of :meth:`_repair` holds at a
         bound (and release its other set-based rows and every row held further down), then
@@ -983,7 +824,7 @@ class RecursiveSolver(Solver):
         return True
 
     def _settle(
-        self, problem: _Problem, activity: _Activity, state: _State
+        self, problem: StackedProblem, activity: Activity, state: RecursionState
     ) -> tuple[np.ndarray, int]:
         """Rows still outside their sets are dependent on the fixed ones: activate them too,
         each in its level, if that is lexicographically better (an infeasible level's least
@@ -1006,7 +847,9 @@ class RecursiveSolver(Solver):
         # row still outside with freedom to move is reported
         return self._stranded(problem, state, np.zeros_like(activity.active)), 1
 
-    def _stranded(self, problem: _Problem, state: _State, exempt: BoolArray) -> np.ndarray:
+    def _stranded(
+        self, problem: StackedProblem, state: RecursionState, exempt: BoolArray
+    ) -> np.ndarray:
         """Set-based rows (not ``exempt``) outside their sets beyond the reporting tolerance
         although the levels above leave them freedom to move. An active row that is still
         outside is one the recursion could not fix consistently (its block lost rank)."""
@@ -1022,7 +865,7 @@ class RecursiveSolver(Solver):
             level = problem.level_of(row)
             basis = None if level == 0 else state.basis_after[level - 1]
             vector = problem.A[row] if basis is None else problem.A[row] @ basis
-            if _norm(vector) > self.rank_tolerance * float(problem.norms[row]):
+            if vector_norm(vector) > self.rank_tolerance * float(problem.norms[row]):
                 stranded.append(row)
         return np.array(stranded, dtype=np.intp)
 

@@ -21,6 +21,9 @@ do not all hold at :math:`\\dot q_{k-1}` first looks for any point inside every 
 own (least-norm guesses on those rows, rank-deficient ones allowed, grown row by row when
 inconsistent): its objective 0 is then the optimum. A set-based level whose rows hold at
 :math:`\\dot q_{k-1}` takes ``y = 0``. A stage counts one iteration per guess.
+
+Why it stays whole (about 550 lines): the guesses, their certificate and the allowance
+per solve are one procedure on one :class:`Certified` problem.
 """
 
 from __future__ import annotations

@@ -18,6 +18,10 @@ and attempts of one ``solve()`` share one iteration budget (each attempt but the
 half of what is left); when it runs out the cascade stops at the last completed stage (optimal
 for the levels above) with status ``"budget_exhausted"``. Nothing is remembered between solves
 except allocated ProxQP objects, which are re-initialised every time.
+
+Why it stays whole (about 520 lines): the cascade, its one iteration budget and the
+fallback chain share the budget and the notes of one ``solve()``; the stage QP, the closed
+form and the backends are already modules of their own.
 """
 
 from __future__ import annotations
@@ -28,7 +32,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from tpqp.errors import UnknownBackendError
+from tpqp.errors import SolverSettingsError, UnknownBackendError
 from tpqp.levels import FloatArray, Level, check_levels
 from tpqp.solvers.backends import (
     FALLBACK_BACKEND,
@@ -47,11 +51,11 @@ from tpqp.solvers.base import (
     Solver,
     SolveResult,
     build_result,
+    check_nonnegative,
 )
 from tpqp.solvers.hqp.shortcut import Certified, ClosedForm, Stage, guess_from_qp
 from tpqp.solvers.hqp.stage import HeldRows, LevelRows, least_norm_qp, level_qp
 from tpqp.solvers.linalg import null_space_update, spectral_norm
-from tpqp.solvers.recursive import SolverSettingsError, check_nonnegative
 
 __all__ = ["HQPSolver"]
 

@@ -1,0 +1,187 @@
+"""Bookkeeping of one solve of the set-based recursion (:mod:`tpqp.solvers.recursive`).
+
+:class:`StackedProblem` holds the stacked rows of a solve and what every pass reuses;
+:class:`Activity` which set-based rows are active, at which stage and bound; and
+:class:`RecursionState` the recursion's velocity and null-space basis after each level.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from tpqp.levels import BoolArray, FloatArray, Level
+from tpqp.solvers.base import per_level, stack_levels
+from tpqp.solvers.linalg import full_svd, numerical_rank, row_norms
+
+__all__ = ["Activity", "RecursionState", "StackedProblem", "identity_step", "vector_norm"]
+
+
+def vector_norm(vector: FloatArray) -> float:
+    """:func:`numpy.linalg.norm` of a contiguous 1-D float array (the same ``sqrt(x . x)``)
+    without its dispatch."""
+    return math.sqrt(float(vector.dot(vector)))
+
+
+def identity_step(
+    J: FloatArray, error: FloatArray, *, damping: float, rank_tolerance: float
+) -> tuple[FloatArray, FloatArray]:
+    """:func:`prioritized_step` with the identity as null-space basis, without its products.
+
+    With :math:`Z = I` the projected Jacobian is ``J`` itself, the step is the coordinates and
+    the next basis is :math:`V_0` (the same numbers: products with the identity are exact).
+    """
+    U, s, Vt = full_svd(J)
+    rank = numerical_rank(s, rank_tolerance)
+    if damping > 0.0:
+        k = s.size
+        gains = s / (s * s + damping * damping)
+        coordinates = Vt[:k].T @ (gains * (U[:, :k].T @ error))
+    else:
+        coordinates = Vt[:rank].T @ ((U[:, :rank].T @ error) / s[:rank])
+    return coordinates, Vt[rank:].T
+
+
+@dataclasses.dataclass
+class RecursionState:
+    """The recursion for one choice of active rows: ``dq`` and the null-space basis after each
+    level, and before each level's own rows (after the rows it holds for higher levels)."""
+
+    dq_after: list[FloatArray]
+    basis_after: list[FloatArray | None]  # None stands for the identity (nothing active yet)
+    dq_entry: list[FloatArray]
+    basis_entry: list[FloatArray | None]
+
+    @classmethod
+    def start(cls, n: int, count: int) -> RecursionState:
+        zero = np.zeros(n)
+        return cls([zero] * count, [None] * count, [zero] * count, [None] * count)
+
+    @property
+    def dq(self) -> FloatArray:
+        return self.dq_after[-1]
+
+    def copy(self) -> RecursionState:
+        return RecursionState(
+            list(self.dq_after), list(self.basis_after), list(self.dq_entry), list(self.basis_entry)
+        )
+
+    def assign(self, other: RecursionState) -> None:
+        self.dq_after, self.basis_after = other.dq_after, other.basis_after
+        self.dq_entry, self.basis_entry = other.dq_entry, other.basis_entry
+
+
+class StackedProblem:
+    """The stacked rows of one solve and the quantities every pass reuses."""
+
+    def __init__(self, levels: list[Level], n: int) -> None:
+        self.n = n
+        self.stacked = stack_levels(levels, n)
+        A, lower, upper, equality, bounds = self.stacked
+        self.A, self.lower, self.upper, self.equality, self.bounds = (
+            A,
+            lower,
+            upper,
+            equality,
+            bounds,
+        )
+        self.count = len(levels)
+        self.slices = [slice(bounds[i], bounds[i + 1]) for i in range(self.count)]
+        self.inequality = ~equality
+        self.any_inequality = bool(self.inequality.any())
+        # levels of equality rows only are always fully active: no per-pass row selection
+        if self.any_inequality:
+            self.mixed = [bool(flag) for flag in per_level(np.logical_or, self.inequality, bounds)]
+        else:
+            self.mixed = [False] * self.count
+        self.norms = row_norms(A)
+        if self.count and all(bounds[i] < bounds[i + 1] for i in range(self.count)):
+            self.level_scale = np.maximum.reduceat(self.norms, bounds[:-1]).tolist()
+        else:
+            self.level_scale = [float(self.norms[s].max(initial=0.0)) for s in self.slices]
+        self.row_level_list: list[int] = [
+            index for index in range(self.count) for _ in range(bounds[index + 1] - bounds[index])
+        ]
+        self.row_level = np.array(self.row_level_list, dtype=np.int64)
+        self.normed = self.norms > 0.0
+        self.all_normed = bool(self.normed.all())
+        if self.any_inequality:
+            self.lower_size = np.where(np.isfinite(lower), np.abs(lower), 0.0)
+            self.upper_size = np.where(np.isfinite(upper), np.abs(upper), 0.0)
+
+        # states already computed in this solve, keyed on the activity that determines them
+        # (see RecursiveSolver._recurse)
+        self.memo: dict[bytes, RecursionState] | None = {}
+        # the last sets test per tolerance, with the velocity it was made at (kept alive, so
+        # that an identity check is exact)
+        self.outside: dict[float, tuple[FloatArray, tuple[BoolArray, BoolArray, FloatArray]]] = {}
+
+    def level_of(self, row: int) -> int:
+        return self.row_level_list[row]
+
+    def groups(self, rows: list[int]) -> list[list[int]]:
+        """``rows`` (sorted) cut into runs of one source level each, in order."""
+        level = self.row_level_list
+        runs: list[list[int]] = []
+        for row in rows:
+            if runs and level[runs[-1][0]] == level[row]:
+                runs[-1].append(row)
+            else:
+                runs.append([row])
+        return runs
+
+
+class Activity:
+    """Which set-based rows are active, where they are held and at which bound.
+
+    A row of level ``j`` activated at stage ``k >= j`` (``stage[r] = k``) is an equality at its
+    bound from stage ``k`` on: among level ``k``'s own rows when ``k == j``, else in the block
+    that level ``k`` holds for the higher levels, solved just before its own rows.
+    Equality rows have ``stage`` = their level; inactive rows -1.
+    """
+
+    def __init__(self, problem: StackedProblem) -> None:
+        m = problem.A.shape[0]
+        self.stage = np.where(problem.equality, problem.row_level, -1)
+        self.target = np.where(problem.equality, problem.lower, 0.0)
+        self.side = np.zeros(m, dtype=np.int8)  # +1 upper, -1 lower, 0 inactive
+        self.order = np.zeros(m, dtype=np.int64)  # activation counter per row
+        self.tested = np.zeros(m, dtype=bool)  # one release test per row and solve
+        self.held: dict[int, list[int]] = {}
+        self.counter = 0
+
+    def activate(
+        self, problem: StackedProblem, rows: list[int], below: BoolArray, stage: int
+    ) -> None:
+        for row in rows:
+            low = bool(below[row])
+            self.stage[row] = stage
+            self.side[row] = -1 if low else 1
+            self.target[row] = problem.lower[row] if low else problem.upper[row]
+            self.counter += 1
+            self.order[row] = self.counter
+            if problem.row_level_list[row] < stage:
+                self.held.setdefault(stage, []).append(row)
+                self.held[stage].sort()
+
+    def release(self, problem: StackedProblem, row: int) -> None:
+        stage = int(self.stage[row])
+        if problem.row_level_list[row] < stage:
+            self.held[stage].remove(row)
+            if not self.held[stage]:
+                del self.held[stage]
+        self.stage[row], self.side[row], self.target[row] = -1, 0, 0.0
+
+    @property
+    def active(self) -> BoolArray:
+        return self.stage >= 0
+
+    def copy(self) -> Activity:
+        clone = Activity.__new__(Activity)
+        clone.stage, clone.target = self.stage.copy(), self.target.copy()
+        clone.side, clone.order, clone.tested = self.side.copy(), self.order.copy(), self.tested
+        clone.held = {stage: list(rows) for stage, rows in self.held.items()}
+        clone.counter = self.counter
+        return clone
