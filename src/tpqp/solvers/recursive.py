@@ -105,7 +105,6 @@ MAX_EXCHANGE_TRIALS = 3
 # a held row is let go when its multiplier is wrong-signed by more than this (relative to the
 # gradient of its stage's level)
 MULTIPLIER_TOLERANCE = 1e-6
-RETEST = True
 MAX_LET_GO = 3  # times per solve a held row may be let go by its multiplier (bounded time)
 # iteration cap of the exact active-set solve of a stranded level (DAQP: one per change of set)
 REPAIR_ITERATIONS = 200
@@ -559,6 +558,7 @@ class RecursiveSolver(Solver):
         let_go = np.zeros(problem.A.shape[0], dtype=np.int64)  # times each held row was let go
         while True:
             chosen: list[int] = []
+            unchanged = kept  # a kept release trial leaves the state as the last scan saw it
             if not kept:
                 stage, chosen, below = self._candidates(problem, activity, state, skipped)
             kept = False
@@ -581,9 +581,6 @@ class RecursiveSolver(Solver):
                 self._recurse(problem, activity, stage, state)
                 passes += 1
                 skipped[:] = False
-                if tangent and RETEST and 2 * passes < max_passes:
-                    # the active set changed: the rows kept by earlier release tests may go now
-                    activity.tested[:] = False
                 if not all_finite(state.dq):
                     return passes, f"non-finite velocity in pass {passes}", none
                 continue
@@ -601,7 +598,7 @@ class RecursiveSolver(Solver):
             # and release tests that follow, so that letting go never exhausts it)
             row = (
                 self._wrong_signed_held_row(problem, activity, state, let_go)
-                if 2 * passes < max_passes
+                if 2 * passes < max_passes and not unchanged
                 else -1
             )
             if row >= 0:
@@ -671,11 +668,12 @@ class RecursiveSolver(Solver):
         A, stage, level_of = problem.A, activity.stage, problem.row_level
         # rows held for a higher level only: an own row of a level was activated because that
         # level's own solution leaves its set, and the level outranks those below it
-        active_set = problem.inequality & (stage > level_of)
+        active_set = problem.inequality & (stage > level_of) & (let_go < MAX_LET_GO)
         if not active_set.any():
             return -1
-        judged = 0  # held rows of stages before this are judged by a level above
-        for index in range(problem.count):
+        # levels above the first held row's stage hold nothing to judge
+        judged = int(stage[active_set].min())  # rows held before this are judged above
+        for index in range(judged, problem.count):
             rows = problem.slices[index]
             own = stage[rows] == index
             if not own.any():
@@ -692,10 +690,13 @@ class RecursiveSolver(Solver):
             first, judged = judged, index + 1
             if fixed.size == 0:
                 continue
-            candidates = active_set[fixed] & (let_go[fixed] < MAX_LET_GO) & (stage[fixed] >= first)
+            candidates = active_set[fixed] & (stage[fixed] >= first)
             if not candidates.any():
                 continue
-            multipliers = np.linalg.lstsq(A[fixed].T, -gradient, rcond=None)[0]
+            # least-squares multipliers by the SVD of C^T (the rank cut relative to its rows)
+            U, singular, Vt = full_svd(A[fixed].T)
+            rank = numerical_rank(singular, self.rank_tolerance * float(problem.norms[fixed].max()))
+            multipliers = Vt[:rank].T @ ((U[:, :rank].T @ -gradient) / singular[:rank])
             signed = activity.side[fixed] * multipliers * problem.norms[fixed] / size
             signed[~candidates] = np.inf
             worst = int(np.argmin(signed))
