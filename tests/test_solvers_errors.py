@@ -128,9 +128,15 @@ def test_failure_keeps_the_last_good_partial_solution() -> None:
 
 
 def test_recursive_pass_cap() -> None:
+    """At the pass cap the velocity is projected on the sets of the leading set-based
+    levels: status suboptimal, the cap named, the first level met."""
     result = RecursiveSolver(max_passes=1).solve(hierarchy())
-    assert result.status == "failed" and "max_passes = 1" in result.message
+    assert result.status == "suboptimal" and "max_passes = 1" in result.message
+    assert "projected on the sets of levels 0 to 0" in result.message
+    assert result.levels[0].residual <= 1e-9
     assert np.isfinite(result.dq).all()
+    paper = RecursiveSolver(max_passes=1, activation="paper").solve(hierarchy())
+    assert paper.status == "failed" and "max_passes = 1" in paper.message
     assert RecursiveSolver().solve(hierarchy()).success
 
 

@@ -108,6 +108,7 @@ MULTIPLIER_TOLERANCE = 1e-6
 MAX_LET_GO = 3  # times per solve a held row may be let go by its multiplier (bounded time)
 # iteration cap of the exact active-set solve of a stranded level (DAQP: one per change of set)
 REPAIR_ITERATIONS = 200
+CAP_PREFIX = "max_passes"  # how a failure at the pass cap begins
 EXACT_QP = QPSettings(
     eps_abs=1e-12, duality_gap=1e-12, max_iter=REPAIR_ITERATIONS, regularization=0.0
 )
@@ -356,6 +357,8 @@ class RecursiveSolver(Solver):
         state = RecursionState.start(n, problem.count)
         passes, failure, stranded = 0, "", np.zeros(0, dtype=np.intp)
         projected = -1  # 0 when the first level was met by the last-resort projection
+        capped = -1  # after the pass cap: the deepest level of the sets projected on
+        cap_note = ""
         try:
             self._recurse(problem, activity, 0, state)
             passes = 1
@@ -363,6 +366,15 @@ class RecursiveSolver(Solver):
                 failure = "non-finite velocity in pass 1"
             elif problem.any_inequality:
                 passes, failure, stranded = self._activate(problem, activity, state, passes)
+                if failure.startswith(CAP_PREFIX) and self.activation == "tangent_cone":
+                    capped = self._safe_projection(problem, state)
+                    if capped >= 0:
+                        cap_note, failure = failure, ""
+                        stranded = np.zeros(0, dtype=np.intp)
+                elif not failure and self.activation == "tangent_cone":
+                    passes, activity, stranded = self._let_go_round(
+                        problem, activity, state, passes, stranded
+                    )
                 if not failure and stranded.size and self.activation == "tangent_cone":
                     passes, activity, stranded = self._repair(
                         problem, activity, state, passes, stranded
@@ -385,6 +397,13 @@ class RecursiveSolver(Solver):
             failure=failure,
             stacked=problem.stacked,
         )
+        if capped >= 0:
+            result = dataclasses.replace(
+                result,
+                status=STATUS_SUBOPTIMAL,
+                message=f"{cap_note}; the velocity was projected on the sets of levels 0 to "
+                f"{capped}, the levels below are what is left of their solution",
+            )
         if not failure and projected >= 0 and not stranded.size:
             result = dataclasses.replace(
                 result,
@@ -538,10 +557,18 @@ class RecursiveSolver(Solver):
         return False, passes
 
     def _activate(
-        self, problem: StackedProblem, activity: Activity, state: RecursionState, passes: int
+        self,
+        problem: StackedProblem,
+        activity: Activity,
+        state: RecursionState,
+        passes: int,
+        *,
+        let_go: bool = False,
     ) -> tuple[int, str, np.ndarray]:
         """Run the activation rule on ``state`` in place; return the passes, a failure message
-        and the set-based rows left outside their sets that their level could still move."""
+        and the set-based rows left outside their sets that their level could still move.
+        With ``let_go`` (a second round after a first one has converged, with a budget of its
+        own), held rows with wrong-signed multipliers are let go too."""
         m_inequality = int(problem.inequality.sum())
         tangent = self.activation == "tangent_cone"
         if self.max_passes is not None:
@@ -550,12 +577,15 @@ class RecursiveSolver(Solver):
             max_passes = 5 * m_inequality + 1
         else:
             max_passes = 3 * m_inequality + 1
+        start = passes if let_go else 0
+        if let_go:
+            max_passes += passes
         tolerance = self.activation_tolerance
         skipped = np.zeros(problem.A.shape[0], dtype=bool)  # dependent rows, until dq changes
         exchanges = min(m_inequality, MAX_EXCHANGES)  # budget of exchanges of dependent rows
         none = np.zeros(0, dtype=np.intp)
         kept = False  # the last release test kept its row: nothing the scan reads changed
-        let_go = np.zeros(problem.A.shape[0], dtype=np.int64)  # times each held row was let go
+        let_go_count = np.zeros(problem.A.shape[0], dtype=np.int64)  # times each row was let go
         while True:
             chosen: list[int] = []
             unchanged = kept  # a kept release trial leaves the state as the last scan saw it
@@ -597,12 +627,12 @@ class RecursiveSolver(Solver):
             # (only in the first half of the pass budget: the rest is left to the activations
             # and release tests that follow, so that letting go never exhausts it)
             row = (
-                self._wrong_signed_held_row(problem, activity, state, let_go)
-                if 2 * passes < max_passes and not unchanged
+                self._wrong_signed_held_row(problem, activity, state, let_go_count)
+                if let_go and 2 * (passes - start) < max_passes - start and not unchanged
                 else -1
             )
             if row >= 0:
-                let_go[row] += 1
+                let_go_count[row] += 1
                 row_stage = int(activity.stage[row])
                 activity.release(problem, row)
                 self._recurse(problem, activity, row_stage, state)
@@ -647,6 +677,32 @@ class RecursiveSolver(Solver):
                 kept = True
         stranded, extra = self._settle(problem, activity, state)
         return passes + extra, "", stranded
+
+    def _let_go_round(
+        self,
+        problem: StackedProblem,
+        activity: Activity,
+        state: RecursionState,
+        passes: int,
+        stranded: np.ndarray,
+    ) -> tuple[int, Activity, np.ndarray]:
+        """A second round of the activation rule on a copy of the converged one, letting go of
+        held rows whose multipliers have the wrong sign (:meth:`_wrong_signed_held_row`), with
+        a pass budget of its own. It is kept only when it converges and gives a
+        lexicographically smaller residual vector, so it never makes a solve fail or worse
+        (``state`` is updated in place)."""
+        if not (problem.inequality & (activity.stage > problem.row_level)).any():
+            return passes, activity, stranded  # nothing is held for a higher level
+        trial_activity = activity.copy()
+        trial_activity.tested = activity.tested.copy()
+        trial = state.copy()
+        used, failure, trial_stranded = self._activate(
+            problem, trial_activity, trial, passes, let_go=True
+        )
+        if failure or not all_finite(trial.dq) or not self._better(problem, trial.dq, state.dq):
+            return used, activity, stranded
+        state.assign(trial)
+        return used, trial_activity, trial_stranded
 
     def _wrong_signed_held_row(
         self, problem: StackedProblem, activity: Activity, state: RecursionState, let_go: np.ndarray
@@ -870,9 +926,35 @@ class RecursiveSolver(Solver):
                 stranded.append(row)
         return np.array(stranded, dtype=np.intp)
 
+    def _safe_projection(self, problem: StackedProblem, state: RecursionState) -> int:
+        """After the pass cap: replace the velocity by its nearest point inside the sets of
+        the leading set-based levels (those before the first level with an equality row, e.g.
+        the limits and the obstacles; one DAQP solve), or of the first level alone when they
+        conflict. Returns the deepest level so met, -1 when not even the first one could be."""
+        leading = 0
+        while leading < problem.count and not problem.equality[problem.slices[leading]].any():
+            leading += 1
+        dq = state.dq
+        for last in dict.fromkeys((max(leading - 1, 0), 0)):
+            rows = slice(0, problem.bounds[last + 1])
+            outcome = daqp_backend.solve(
+                QPProblem(
+                    np.eye(problem.n),
+                    -dq,
+                    problem.A[rows],
+                    problem.lower[rows],
+                    problem.upper[rows],
+                ),
+                EXACT_QP,
+            )
+            if outcome.found and all_finite(outcome.x):
+                state.dq_after[-1] = np.asarray(outcome.x, dtype=np.float64)
+                return last
+        return -1
+
     @staticmethod
     def _cap_message(max_passes: int, violated: int) -> str:
         return (
-            f"max_passes = {max_passes} reached with "
+            f"{CAP_PREFIX} = {max_passes} reached with "
             f"{violated} set-based rows still leaving their sets"
         )
