@@ -371,10 +371,6 @@ class RecursiveSolver(Solver):
                     if capped >= 0:
                         cap_note, failure = failure, ""
                         stranded = np.zeros(0, dtype=np.intp)
-                elif not failure and self.activation == "tangent_cone":
-                    passes, activity, stranded = self._let_go_round(
-                        problem, activity, state, passes, stranded
-                    )
                 if not failure and stranded.size and self.activation == "tangent_cone":
                     passes, activity, stranded = self._repair(
                         problem, activity, state, passes, stranded
@@ -562,13 +558,9 @@ class RecursiveSolver(Solver):
         activity: Activity,
         state: RecursionState,
         passes: int,
-        *,
-        let_go: bool = False,
     ) -> tuple[int, str, np.ndarray]:
         """Run the activation rule on ``state`` in place; return the passes, a failure message
-        and the set-based rows left outside their sets that their level could still move.
-        With ``let_go`` (a second round after a first one has converged, with a budget of its
-        own), held rows with wrong-signed multipliers are let go too."""
+        and the set-based rows left outside their sets that their level could still move."""
         m_inequality = int(problem.inequality.sum())
         tangent = self.activation == "tangent_cone"
         if self.max_passes is not None:
@@ -577,9 +569,6 @@ class RecursiveSolver(Solver):
             max_passes = 5 * m_inequality + 1
         else:
             max_passes = 3 * m_inequality + 1
-        start = passes if let_go else 0
-        if let_go:
-            max_passes += passes
         tolerance = self.activation_tolerance
         skipped = np.zeros(problem.A.shape[0], dtype=bool)  # dependent rows, until dq changes
         exchanges = min(m_inequality, MAX_EXCHANGES)  # budget of exchanges of dependent rows
@@ -628,7 +617,7 @@ class RecursiveSolver(Solver):
             # and release tests that follow, so that letting go never exhausts it)
             row = (
                 self._wrong_signed_held_row(problem, activity, state, let_go_count)
-                if let_go and 2 * (passes - start) < max_passes - start and not unchanged
+                if 2 * passes < max_passes and not unchanged
                 else -1
             )
             if row >= 0:
@@ -677,32 +666,6 @@ class RecursiveSolver(Solver):
                 kept = True
         stranded, extra = self._settle(problem, activity, state)
         return passes + extra, "", stranded
-
-    def _let_go_round(
-        self,
-        problem: StackedProblem,
-        activity: Activity,
-        state: RecursionState,
-        passes: int,
-        stranded: np.ndarray,
-    ) -> tuple[int, Activity, np.ndarray]:
-        """A second round of the activation rule on a copy of the converged one, letting go of
-        held rows whose multipliers have the wrong sign (:meth:`_wrong_signed_held_row`), with
-        a pass budget of its own. It is kept only when it converges and gives a
-        lexicographically smaller residual vector, so it never makes a solve fail or worse
-        (``state`` is updated in place)."""
-        if not (problem.inequality & (activity.stage > problem.row_level)).any():
-            return passes, activity, stranded  # nothing is held for a higher level
-        trial_activity = activity.copy()
-        trial_activity.tested = activity.tested.copy()
-        trial = state.copy()
-        used, failure, trial_stranded = self._activate(
-            problem, trial_activity, trial, passes, let_go=True
-        )
-        if failure or not all_finite(trial.dq) or not self._better(problem, trial.dq, state.dq):
-            return used, activity, stranded
-        state.assign(trial)
-        return used, trial_activity, trial_stranded
 
     def _wrong_signed_held_row(
         self, problem: StackedProblem, activity: Activity, state: RecursionState, let_go: np.ndarray
