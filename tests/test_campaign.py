@@ -356,3 +356,19 @@ def test_progress_prints_lines_when_not_a_terminal(capsys: pytest.CaptureFixture
 def test_simulate_names_an_unknown_route() -> None:
     with pytest.raises(MissionError, match=r"route: must be one of .*'scenic'"):
         simulate("trap", route="scenic")
+
+
+def test_missions_on_a_bt_map_load_into_a_campaign(tmp_path: Path) -> None:
+    """Random missions written for a ``.bt`` map name that file as their scene: the campaign
+    reads it as ``tpqp run`` does (it once knew only the registered scene names)."""
+    from tpqp.campaign import load_campaign_missions
+    from tpqp.cli import main
+
+    bt = Path(__file__).parent / "data" / "iauv_testmap.bt"
+    out = tmp_path / "missions"
+    assert main(["missions", "random", "--scene", str(bt), "--count", "1", "--out", str(out)]) == 0
+    entries = load_campaign_missions(sorted(out.glob("*.yaml")))
+    assert len(entries) == 1
+    assert entries[0].mission.scene == str(bt)
+    octree = entries[0].scene.octree
+    assert octree.cell_count(octree.depth) > 0

@@ -62,9 +62,10 @@ from tpqp.executors import (
     RunKey,
     RunOutcome,
     RunTask,
+    WorkerContext,
 )
 from tpqp.mission import ROUTE_CHOICES, Mission, load_mission
-from tpqp.scenes import Scene, load_scene
+from tpqp.scenes import Scene
 
 ROUTES = ROUTE_CHOICES
 """Route names a campaign accepts (:data:`tpqp.mission.ROUTE_CHOICES`); :func:`tpqp.simulate`
@@ -194,14 +195,14 @@ def load_campaign_missions(paths: Sequence[str | Path]) -> list[_Mission]:
     if not paths:
         raise CampaignError("a campaign needs at least one mission")
     robot = default_robot()
-    scenes: dict[str, Scene] = {}
+    # the workers' scene cache: a registered name or a .bt path from the mission's folder
+    scenes = WorkerContext()
     loaded: dict[str, _Mission] = {}
     for path in paths:
         try:
             mission = load_mission(path, nq=robot.nq)
-            if mission.scene not in scenes:
-                scenes[mission.scene] = load_scene(mission.scene)
-            check_against_scene(mission, scenes[mission.scene], robot)
+            scene = scenes.scene(mission.scene, mission.scene_dir)
+            check_against_scene(mission, scene, robot)
         except TpqpError as exc:
             text = str(exc)
             raise CampaignError(text if str(path) in text else f"{path}: {text}") from None
@@ -210,7 +211,7 @@ def load_campaign_missions(paths: Sequence[str | Path]) -> list[_Mission]:
                 f"{path}: mission name {mission.name!r} is also the name of "
                 f"{loaded[mission.name].file}"
             )
-        loaded[mission.name] = _Mission(mission, scenes[mission.scene], str(mission.source or path))
+        loaded[mission.name] = _Mission(mission, scene, str(mission.source or path))
     return list(loaded.values())
 
 
