@@ -114,6 +114,21 @@ EXACT_QP = QPSettings(
 )
 
 
+def nearest_inside(problem: StackedProblem, dq: FloatArray, last: int) -> FloatArray | None:
+    """The nearest point to ``dq`` inside the sets of every row of levels ``0..last`` (one
+    DAQP solve), or None when they have no common point."""
+    rows = slice(0, problem.bounds[last + 1])
+    outcome = daqp_backend.solve(
+        QPProblem(
+            np.eye(problem.n), -dq, problem.A[rows], problem.lower[rows], problem.upper[rows]
+        ),
+        EXACT_QP,
+    )
+    if not outcome.found or not all_finite(outcome.x):
+        return None
+    return np.asarray(outcome.x, dtype=np.float64)
+
+
 class RecursiveSolver(Solver):
     """Set-based task-priority recursion with exact null-space projectors.
 
@@ -776,18 +791,8 @@ class RecursiveSolver(Solver):
         0 when the projection was made (-1: not made)."""
         if not stranded.size or int(problem.level_of(int(stranded.min()))) != 0:
             return stranded, -1
-        rows = problem.slices[0]
-        dq = state.dq
-        outcome = daqp_backend.solve(
-            QPProblem(
-                np.eye(problem.n), -dq, problem.A[rows], problem.lower[rows], problem.upper[rows]
-            ),
-            EXACT_QP,
-        )
-        if not outcome.found or not all_finite(outcome.x):
-            return stranded, -1
-        velocity = np.asarray(outcome.x, dtype=np.float64)
-        if not self._better(problem, velocity, dq):
+        velocity = nearest_inside(problem, state.dq, 0)
+        if velocity is None or not self._better(problem, velocity, state.dq):
             return stranded, -1
         state.dq_after[-1] = velocity
         return self._stranded(problem, state, np.zeros_like(problem.equality)), 0
@@ -892,26 +897,15 @@ class RecursiveSolver(Solver):
     def _safe_projection(self, problem: StackedProblem, state: RecursionState) -> int:
         """After the pass cap: replace the velocity by its nearest point inside the sets of
         the leading set-based levels (those before the first level with an equality row, e.g.
-        the limits and the obstacles; one DAQP solve), or of the first level alone when they
-        conflict. Returns the deepest level so met, -1 when not even the first one could be."""
+        the limits and the obstacles), or of the first level alone when they conflict.
+        Returns the deepest level so met, -1 when not even the first one could be."""
         leading = 0
         while leading < problem.count and not problem.equality[problem.slices[leading]].any():
             leading += 1
-        dq = state.dq
         for last in dict.fromkeys((max(leading - 1, 0), 0)):
-            rows = slice(0, problem.bounds[last + 1])
-            outcome = daqp_backend.solve(
-                QPProblem(
-                    np.eye(problem.n),
-                    -dq,
-                    problem.A[rows],
-                    problem.lower[rows],
-                    problem.upper[rows],
-                ),
-                EXACT_QP,
-            )
-            if outcome.found and all_finite(outcome.x):
-                state.dq_after[-1] = np.asarray(outcome.x, dtype=np.float64)
+            velocity = nearest_inside(problem, state.dq, last)
+            if velocity is not None:
+                state.dq_after[-1] = velocity
                 return last
         return -1
 

@@ -176,6 +176,19 @@ class ClosedForm:
             held_upper=held_upper,
         )
 
+    def least_norm(
+        self, stage: int, held: HeldRows, dq: FloatArray, basis: FloatArray
+    ) -> tuple[FloatArray | None, int]:
+        """The least-norm stage's step ``y`` in closed form, when certified (None: solve the
+        QP), and the linear solves spent, taken from the allowance of the solve (none tried
+        once it is spent)."""
+        if self.allowance <= 0:
+            return None, 0
+        problem = self.least_norm_problem(stage, held, dq, basis)
+        found = self.certify(problem, basis, None)
+        self.allowance -= problem.tries
+        return (None if found is None else found.y), problem.tries
+
     def least_norm_problem(
         self, stage: int, held: HeldRows, dq: FloatArray, basis: FloatArray
     ) -> Certified:

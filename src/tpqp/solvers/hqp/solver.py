@@ -349,13 +349,11 @@ class HQPSolver(Solver):
         label = _stage_label(None)
         self._check_budget(budget, label)
         r = basis.shape[1]
-        if self._shortcuts and self._closed.allowance > 0:
-            problem = self._closed.least_norm_problem(stage, held, dq, basis)
-            found = self._closed.certify(problem, basis, None)
-            self._closed.allowance -= problem.tries
-            budget.spend(problem.tries)
-            if found is not None:
-                return dq + basis @ found.y
+        if self._shortcuts:
+            step, tries = self._closed.least_norm(stage, held, dq, basis)
+            budget.spend(tries)
+            if step is not None:
+                return dq + basis @ step
         self.stage_counts["qp"] += 1
 
         def build(center: FloatArray | None) -> QPProblem:
