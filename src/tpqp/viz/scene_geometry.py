@@ -91,7 +91,8 @@ def merged_box_mesh(
         corner_blocks.append(centers[exposed][:, None, :] + size * corners[None, :, :])
     quads = np.concatenate(corner_blocks)  # (f, 4, 3)
     first = 4 * np.arange(len(quads), dtype=np.uint32)[:, None]
-    faces = np.concatenate([first + [0, 1, 2], first + [0, 2, 3]], axis=1).reshape(-1, 3)
+    triangles = np.array([[0, 1, 2], [0, 2, 3]], dtype=np.uint32)
+    faces = np.concatenate([first + triangles[0], first + triangles[1]], axis=1).reshape(-1, 3)
     if not shared_vertices:
         return quads.reshape(-1, 3).astype(np.float32), faces.astype(np.uint32)
     # corners lie on the grid of half cells: pack their integer coordinates into one key each
