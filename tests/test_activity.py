@@ -123,6 +123,7 @@ def trap_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, str]:
     return out, stdout.getvalue()
 
 
+@pytest.mark.slow
 def test_logged_active_rows_are_the_solver_reports_by_identity(trap_run) -> None:
     run = load_run(trap_run[0])
     keys = run.arrays["active_row_keys"]
@@ -155,6 +156,7 @@ def test_logged_active_rows_are_the_solver_reports_by_identity(trap_run) -> None
     np.testing.assert_array_equal(flagged, run.arrays["sphere_active_1"])
 
 
+@pytest.mark.slow
 def test_summary_toggle_rate_is_the_recount_of_the_log(trap_run) -> None:
     run = load_run(trap_run[0])
     keys, t = run.arrays["active_row_keys"], run.t
@@ -168,6 +170,7 @@ def test_summary_toggle_rate_is_the_recount_of_the_log(trap_run) -> None:
     assert (trap_run[0] / "report.png").stat().st_size > 10_000
 
 
+@pytest.mark.slow
 def test_compare_gives_the_other_solver_the_runs_velocity_handling(trap_run) -> None:
     run = load_run(trap_run[0])
     limit = np.asarray(default_robot().velocity_limit)
@@ -201,6 +204,7 @@ def test_verdict_of_a_constructed_difference(tmp_path: Path) -> None:
 
 
 # -- tpqp compare ---------------------------------------------------------------------------
+@pytest.mark.slow
 def test_compare_command_puts_two_runs_side_by_side(
     trap_run, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -251,6 +255,7 @@ def test_run_rejects_a_negative_hysteresis_band(
     assert not out.exists()
 
 
+@pytest.mark.slow
 def test_on_bop_the_recursion_and_the_hqp_give_the_same_command() -> None:
     """With the same velocity handling (uniform scaling, as the paper's activation runs), the two
     commands on ``bop``'s inspection lap agree to round-off (about 3e-9) at every step; an

@@ -159,6 +159,7 @@ def test_out_that_is_a_file_fails_before_the_run(
     assert existing.read_text() == "keep me"
 
 
+@pytest.mark.slow
 def test_a_run_folder_keeps_no_file_of_an_earlier_run(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

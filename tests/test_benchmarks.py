@@ -13,6 +13,9 @@ from pathlib import Path
 
 import pytest
 
+# runs benchmarks/solve_times.py --quick once (about a minute): in `make test`, not `make check`
+pytestmark = pytest.mark.slow
+
 ROOT = Path(__file__).resolve().parents[1]
 SCRIPT = ROOT / "benchmarks" / "solve_times.py"
 

@@ -145,6 +145,7 @@ def pool_campaign(missions: list[Path], tmp_path_factory: pytest.TempPathFactory
     }
 
 
+@pytest.mark.slow
 def test_killed_worker_loses_only_runs_in_flight_and_a_rerun_completes(pool_campaign: dict) -> None:
     total = len(OFFSETS) * len(SOLVERS) * len(SEEDS)
     assert pool_campaign["killed"] is not None, "no worker was found to kill"
@@ -158,6 +159,7 @@ def test_killed_worker_loses_only_runs_in_flight_and_a_rerun_completes(pool_camp
     assert len(resumed.rows) == total
 
 
+@pytest.mark.slow
 def test_rows_cover_the_plan_and_a_second_run_executes_nothing(pool_campaign: dict) -> None:
     again = pool_campaign["again"]
     total = len(OFFSETS) * len(SOLVERS) * len(SEEDS)
@@ -184,6 +186,7 @@ def test_rows_cover_the_plan_and_a_second_run_executes_nothing(pool_campaign: di
     assert sorted(p.name for p in run_dir.iterdir()) == ["summary.json", "trajectory.npz"]
 
 
+@pytest.mark.slow
 def test_workers_build_robot_and_scene_once(pool_campaign: dict) -> None:
     outcomes = pool_campaign["resumed"].outcomes
     assert outcomes
@@ -194,6 +197,7 @@ def test_workers_build_robot_and_scene_once(pool_campaign: dict) -> None:
     assert len(per_worker) == 1 and max(per_worker.values()) >= 2
 
 
+@pytest.mark.slow
 def test_a_row_equals_what_tpqp_run_gives(pool_campaign: dict, tmp_path: Path) -> None:
     rows = read_results(pool_campaign["out"] / "results.csv")
     row = next(r for r in rows if (r["mission"], r["solver"], r["seed"]) == ("short_b", "hqp", 1))
@@ -219,6 +223,7 @@ def test_a_row_equals_what_tpqp_run_gives(pool_campaign: dict, tmp_path: Path) -
         assert np.array_equal(ours["q"], theirs["q"])
 
 
+@pytest.mark.slow
 def test_dask_local_cluster_gives_the_pool_results(
     pool_campaign: dict, missions: list[Path], tmp_path: Path
 ) -> None:
@@ -242,6 +247,7 @@ def test_dask_local_cluster_gives_the_pool_results(
     assert all(o.robot_builds == 1 for o in result.outcomes)
 
 
+@pytest.mark.slow
 def test_a_run_that_raises_is_recorded_and_the_campaign_goes_on(
     missions: list[Path], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:

@@ -42,6 +42,7 @@ def bop_run_without_avoidance(solver: str) -> MissionRun:
     return simulate("bop", solver=solver, seed=0, avoidance=False)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("solver", SOLVERS)
 def test_bop_reaches_every_waypoint_without_collision(solver: str) -> None:
     run = bop_run(solver)
@@ -61,6 +62,7 @@ def test_bop_reaches_every_waypoint_without_collision(solver: str) -> None:
         assert math.radians(result["final_angle_error_deg"]) <= waypoint.angle_tolerance
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("solver", SOLVERS)
 def test_bop_modes_follow_the_waypoint_kinds(solver: str) -> None:
     run = bop_run(solver)
@@ -84,6 +86,7 @@ def test_bop_modes_follow_the_waypoint_kinds(solver: str) -> None:
     assert 0 < int(outside.sum()) < len(cells_2.centers)  # the handle's cells are excluded
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("solver", SOLVERS)
 def test_bop_without_avoidance_collides(solver: str) -> None:
     run = bop_run_without_avoidance(solver)
@@ -114,6 +117,7 @@ def bop_approach(solver: str) -> dict:
     return data
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("solver", SOLVERS)
 def test_bop_approach_needs_its_avoidance(solver: str) -> None:
     data = bop_approach(solver)
@@ -128,6 +132,7 @@ def test_bop_approach_needs_its_avoidance(solver: str) -> None:
     assert avoiding.arrays["obstacle_rows"][avoiding.arrays["waypoint"] == 0].any()
 
 
+@pytest.mark.slow
 def test_bop_is_deterministic_and_solvers_agree_on_the_outcome() -> None:
     first = bop_run("recursive")
     again = simulate("bop", solver="recursive", seed=0)
@@ -143,6 +148,7 @@ def trap_outcomes(solver: str, random_noise: bool, seeds: range) -> list[dict]:
     ]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("solver", SOLVERS)
 def test_trap_random_noise_escapes(solver: str) -> None:
     outcomes = trap_outcomes(solver, True, range(20))
@@ -152,6 +158,7 @@ def test_trap_random_noise_escapes(solver: str) -> None:
     assert all(s["collisions"] == 0 for s in outcomes)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("solver", SOLVERS)
 def test_trap_without_random_noise_stays_trapped(solver: str) -> None:
     run = simulate("trap", solver=solver, seed=0, random_noise=False)
@@ -201,6 +208,7 @@ def test_unknown_scene_valve_and_solver_are_rejected() -> None:
 
 
 # -- command line ---------------------------------------------------------------------------
+@pytest.mark.slow
 def test_cli_run_writes_the_run_folder(tmp_path: Path) -> None:
     out = tmp_path / "run"
     command = [sys.executable, "-m", "tpqp", "run", "trap", "--solver", "hqp", "--seed", "1"]
@@ -251,6 +259,7 @@ def test_cli_reports_bad_input_clearly(tmp_path: Path) -> None:
     assert "Traceback" not in done.stderr
 
 
+@pytest.mark.slow
 def test_bop_corner_shows_where_the_solvers_differ() -> None:
     """A leg aimed at a convex corner of the frame: the HQP's native inequalities and the
     default (tangent-cone) recursion slide around it. The paper's activation, with the
@@ -268,6 +277,7 @@ def test_bop_corner_shows_where_the_solvers_differ() -> None:
     assert paper["random_noise_steps"] > recursive["random_noise_steps"]
 
 
+@pytest.mark.slow
 def test_bop_with_exact_cell_boxes() -> None:
     """The exact-cell obstacle model (signed sphere-box distances) also completes the mission."""
     from dataclasses import replace

@@ -136,6 +136,7 @@ def _crossing_document() -> dict:
     }  # fmt: skip
 
 
+@pytest.mark.slow
 def test_a_seeded_route_repeats_across_processes() -> None:
     document = json.dumps(_crossing_document())
     outputs = []
@@ -296,6 +297,7 @@ def test_without_avoidance_no_obstacle_row_is_compiled() -> None:
     assert not run.arrays["sphere_active_1"].any()
 
 
+@pytest.mark.slow
 def test_the_command_line_takes_route_and_no_avoidance(tmp_path, capsys) -> None:
     from tpqp.cli import main
 
