@@ -776,8 +776,8 @@ One tuned run says little about a controller; a success rate over many varied mi
 its confidence interval, does. This notebook generates random BOP missions
 (`tpqp missions random`), runs each with both solvers on a local process pool
 (`tpqp campaign`), and compares them from `results.csv`. It is kept small (a few short
-missions) so that it runs in a minute; the README's *Campaigns* section has the figures of a
-larger one, made with the same two commands.
+missions) so that it runs in a minute; docs/results.md has the figures of a larger one, made
+with the same two commands (docs/campaigns.md).
 """,
     ),
     (
