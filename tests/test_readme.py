@@ -49,3 +49,22 @@ def test_run_a_mission_example_writes_and_reads_back_a_run(
     for name in ("summary.json", "trajectory.npz", "scene.bt", "mission.yaml", "report.png"):
         assert (tmp_path / "out" / "bop-hqp" / name).is_file(), name
     assert capsys.readouterr().out.startswith("True 0 ")
+
+
+def test_relative_links_of_the_readme_and_docs_resolve() -> None:
+    """Every relative Markdown link of README.md and docs/*.md names a file that exists, and
+    the README links every page of docs/."""
+    root = README.parent
+    pages = [README, *sorted((root / "docs").glob("*.md"))]
+    missing = []
+    for page in pages:
+        text = re.sub(r"```.*?```", "", page.read_text(encoding="utf-8"), flags=re.S)
+        for target in re.findall(r"\]\(([^)\s]+)\)", text):
+            if "://" in target or target.startswith("#"):
+                continue
+            if not (page.parent / target.split("#")[0]).exists():
+                missing.append(f"{page.relative_to(root)} -> {target}")
+    assert not missing, missing
+    linked = set(re.findall(r"\]\((docs/[^)#\s]+\.md)\)", README.read_text(encoding="utf-8")))
+    pages_of_docs = {f"docs/{page.name}" for page in pages[1:]}
+    assert pages_of_docs <= linked, sorted(pages_of_docs - linked)
