@@ -191,7 +191,7 @@ def measure_missions(tmp: Path, stamp: dict[str, str], missions: Sequence[str]) 
 def measure_bench(tmp: Path, stamp: dict[str, str]) -> dict[str, Any]:
     recorder = Recorder(tmp)
     out = tmp / "solve_times.json"
-    script = str(ROOT / "benchmarks" / "solve_times.py")
+    script = "benchmarks/solve_times.py"  # relative: every command runs in the tree
     recorder.run([sys.executable, script, "--quick", "--json", str(out)])
     figures = json.loads(out.read_text())
     meta = header(stamp, recorder.commands, "bench")

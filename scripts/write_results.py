@@ -195,8 +195,9 @@ def bench_section(data: dict[str, Any] | None) -> list[str]:
     quick = " --quick" if machine.get("quick") else ""
     lines += [
         f"`benchmarks/solve_times.py{quick}`: medians of `time.perf_counter_ns` samples after "
-        "warm-up (`benchmarks/README.md` explains every row). × Pink is the benchmark's own "
-        "ratio: the median over Pink's `solve_ik` on the same model in the same run.",
+        "warm-up ([benchmarks/README.md](../benchmarks/README.md) explains every row). "
+        "× Pink is the benchmark's own ratio: the median over Pink's `solve_ik` on the same "
+        "model in the same run.",
         "",
     ]
     ratios: dict[str, float] = dict(data.get("ratios") or {})
@@ -275,7 +276,8 @@ def random_section(data: dict[str, Any] | None) -> list[str]:
     if data is None:
         return lines + [f"The random-mission campaign: {NOT_MEASURED}.", ""]
     lines += [
-        f"{data.get('missions')} random BOP inspections (`tpqp missions random`, docs/campaigns.md)"
+        f"{data.get('missions')} random BOP inspections (`tpqp missions random`, "
+        "[campaigns.md](campaigns.md))"
         f" x solvers {', '.join(data.get('solvers', []))} x routes "
         f"{', '.join(data.get('routes', []))}, seeds {', '.join(map(str, data.get('seeds', [])))}: "
         f"{data.get('runs_total')} runs, {data.get('runs_failed')} errors, "
