@@ -5,7 +5,8 @@ function behind ``tpqp run``, nothing else) for every combination and writes, in
 
 * ``runs/<mission>/<solver>_<route>_seed<seed>/``: what :meth:`MissionRun.write` writes, reduced
   to ``summary.json`` and ``trajectory.npz`` (``keep_runs``: the full ``tpqp run`` folder, with
-  ``scene.bt``, ``mission.yaml``, ``replay.html`` and ``report.png``);
+  ``scene.bt``, ``mission.yaml``, ``replay.html`` and ``report.png``; ``bags``: also ``bag/``,
+  the run as a ROS 2 bag, :func:`tpqp.ros.write_bag`);
 * ``results.csv``: one row per run (:data:`COLUMNS`), rewritten atomically after every run;
 * ``summary.json``: per solver x route the success rate with its 95 % Wilson interval,
   collisions and clearance (:func:`summarize`), and the run counts;
@@ -76,6 +77,8 @@ SOLVERS = ("recursive", "hqp")
 
 KEEP_FILES = ("summary.json", "trajectory.npz")
 """Files a run folder keeps when the campaign does not keep full runs."""
+BAG_FOLDER = "bag"
+"""The folder of a run's ROS 2 bag (``bags``), kept with the files above."""
 
 
 # -- the plan -----------------------------------------------------------------------------------
@@ -245,8 +248,18 @@ def _remove_leftovers(out: Path) -> None:
             path.unlink(missing_ok=True)
 
 
-def _write_run(out: Path, outcome: RunOutcome, entry: _Mission, keep_runs: bool) -> None:
-    """Write a run folder next to its final place, then move it there (never half a folder)."""
+def _write_run(
+    out: Path,
+    outcome: RunOutcome,
+    entry: _Mission,
+    keep_runs: bool,
+    bags: bool = False,
+    ros_distro: str = "humble",
+) -> None:
+    """Write a run folder next to its final place, then move it there (never half a folder).
+
+    With ``bags``, the run's ROS 2 bag is written from the full folder (it reads ``scene.bt`` and
+    ``mission.yaml``, the map taken from memory) before the folder is reduced."""
     from tpqp.simulation import MissionRun
 
     assert outcome.summary is not None
@@ -268,9 +281,13 @@ def _write_run(out: Path, outcome: RunOutcome, entry: _Mission, keep_runs: bool)
 
             write_replay(staging)
             write_report(staging)
-        else:
+        if bags:
+            from tpqp.ros import write_bag
+
+            write_bag(staging, staging / BAG_FOLDER, distro=ros_distro, octree=entry.scene.octree)
+        if not keep_runs:
             for child in staging.iterdir():
-                if child.name not in KEEP_FILES:
+                if child.name not in KEEP_FILES and child.name != BAG_FOLDER:
                     child.unlink()
         if final.exists():
             shutil.rmtree(final)
@@ -293,6 +310,8 @@ def run_campaign(
     progress_interval: float = 10.0,
     dask_processes: bool = True,
     log: Callable[[str], None] | None = None,
+    bags: bool = False,
+    ros_distro: str = "humble",
 ) -> CampaignResult:
     """Run every mission x solver x seed x route; write ``results.csv``, ``summary.json``,
     ``campaign.png`` and the run folders in ``out`` (module docstring).
@@ -308,12 +327,20 @@ def run_campaign(
         progress_interval: seconds between progress lines when stderr is not a terminal.
         dask_processes: LocalCluster workers are processes (``False``: threads of this process).
         log: where messages go (default: print to stderr).
+        bags: also write each executed run's ROS 2 bag into its folder (``bag/``); runs reused
+            from an earlier call keep what they have.
+        ros_distro: the bags' ROS 2 distro (``"humble"`` or ``"jazzy"``).
 
     Raises:
         CampaignError: a bad mission (named), axis or executor, before anything runs.
         CampaignInterruptedError: Ctrl-C or a dead worker; the finished runs are saved.
     """
     say = log or (lambda text: print(text, file=sys.stderr, flush=True))
+    if bags:
+        from tpqp.ros import DISTROS
+
+        if ros_distro not in DISTROS:
+            raise CampaignError(f"unknown ROS 2 distro {ros_distro!r}; choose one of {DISTROS}")
     solvers = _check_names("solvers", solvers, SOLVERS)
     routes = _check_names("routes", routes, ROUTES)
     seeds = list(dict.fromkeys(int(s) for s in seeds))
@@ -407,7 +434,7 @@ def run_campaign(
                             failed += 1
                         else:
                             assert outcome.summary is not None
-                            _write_run(out, outcome, entry, keep_runs)
+                            _write_run(out, outcome, entry, keep_runs, bags, ros_distro)
                             rows[key] = row_from_summary(key, outcome.summary, entry.file)
                     write_results(results_path, ordered())
                 bar.update(len(rows), len(in_flight), failed)

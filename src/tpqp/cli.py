@@ -1,4 +1,4 @@
-"""Command line: ``tpqp run``, ``tpqp replay``, ``tpqp compare``, ``tpqp info``,
+"""Command line: ``tpqp run``, ``tpqp replay``, ``tpqp compare``, ``tpqp export``, ``tpqp info``,
 ``tpqp missions random``, ``tpqp campaign`` (also ``python -m tpqp``).
 
 Exit codes: 0 success, 1 a mission not completed (a waypoint missed or a collision), 2 bad
@@ -23,6 +23,9 @@ from tpqp.errors import TpqpError
 from tpqp.mission import ROUTE_CHOICES
 
 SOLVERS = ("recursive", "hqp")
+ROS_DISTROS = ("humble", "jazzy")
+"""Choices of ``--ros-distro``, the default first (``tpqp.ros.DISTROS``, not imported here: the
+bag writer's imports are heavy)."""
 EXIT_INTERNAL = 3
 """Exit code of an unexpected error (a bug); 1 is a mission not completed, 2 bad input."""
 
@@ -157,12 +160,21 @@ def _cmd_run(args: argparse.Namespace) -> int:
         from tpqp.report import write_report
 
         write_report(out)
+    bag = None
+    if args.bag:
+        from tpqp.ros import write_bag
+
+        bag = write_bag(
+            out, out / "bag", distro=args.ros_distro, octree=run.scene.octree, replace=True
+        )
     print(_summary_table(run.summary))
     if compare is not None:
         from tpqp.report import compare_verdict
         from tpqp.runs import load_run
 
         print(compare_verdict(load_run(out)))
+    if bag is not None:
+        print(_bag_line(bag))
     print(f"written to {out}/")
     return 0 if run.summary["all_reached"] and run.summary["collisions"] == 0 else 1
 
@@ -173,6 +185,33 @@ def _cmd_replay(args: argparse.Namespace) -> int:
     path = write_replay(Path(args.run_dir))
     print(f"replay written to {path}")
     return 0
+
+
+def _bag_line(bag: Any) -> str:
+    return (
+        f"ROS 2 bag ({bag.distro}) written to {bag.path}/: {sum(bag.messages.values())} "
+        f"messages, {bag.size_bytes / 1e6:.2f} MB in {bag.seconds:.2f} s"
+    )
+
+
+def _cmd_export(args: argparse.Namespace) -> int:
+    from tpqp.ros import write_bag
+
+    bag = write_bag(args.run_dir, args.out, distro=args.ros_distro)
+    width = max(len(topic) for topic in bag.messages)
+    for topic, count in bag.messages.items():
+        print(f"  {topic:<{width}}  {count}")
+    print(_bag_line(bag))
+    return 0
+
+
+def _ros_distro_option(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--ros-distro",
+        choices=ROS_DISTROS,
+        default=ROS_DISTROS[0],
+        help="ROS 2 distro of the bag's message definitions (default: %(default)s)",
+    )
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
@@ -283,6 +322,8 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
             keep_runs=args.keep_runs,
             progress=not args.quiet,
             progress_interval=args.progress_interval,
+            bags=args.bags,
+            ros_distro=args.ros_distro,
         )
     except CampaignInterruptedError as exc:
         print(f"tpqp: {exc}", file=sys.stderr)
@@ -414,6 +455,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     run.add_argument("--no-replay", action="store_true", help="skip replay.html")
     run.add_argument("--no-report", action="store_true", help="skip report.png")
+    run.add_argument(
+        "--bag", action="store_true", help="also write OUT/bag/, a ROS 2 bag (docs/ros.md)"
+    )
+    _ros_distro_option(run)
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     run.set_defaults(func=_cmd_run)
 
@@ -428,6 +473,23 @@ def build_parser() -> argparse.ArgumentParser:
         "--out", metavar="FILE.png", help="image (default: compare_<A>_vs_<B>.png here)"
     )
     compare.set_defaults(func=_cmd_compare)
+
+    export = commands.add_parser(
+        "export",
+        help="write a saved run in another format (a ROS 2 bag)",
+        description="Write a run folder as a ROS 2 bag: a rosbag2 folder (metadata.yaml and "
+        "one MCAP file) for RViz and Foxglove (docs/ros.md).",
+    )
+    export.add_argument("run_dir", metavar="RUN_DIR", help="run folder (tpqp run --out DIR)")
+    formats = export.add_mutually_exclusive_group(required=True)
+    formats.add_argument("--bag", action="store_true", help="a rosbag2 folder, MCAP storage")
+    export.add_argument(
+        "--out",
+        metavar="PATH",
+        help="the bag folder to create (default: RUN_DIR/bag); must not exist",
+    )
+    _ros_distro_option(export)
+    export.set_defaults(func=_cmd_export)
 
     info = commands.add_parser("info", help="print the robot's joints, frames, limits, spheres")
     info.add_argument("--json", action="store_true", help="print JSON (for programs)")
@@ -466,6 +528,12 @@ def build_parser() -> argparse.ArgumentParser:
     campaign.add_argument(
         "--keep-runs", action="store_true", help="keep each run's full tpqp-run folder"
     )
+    campaign.add_argument(
+        "--bags",
+        action="store_true",
+        help="also write a ROS 2 bag in each run folder executed (runs/.../bag/, docs/ros.md)",
+    )
+    _ros_distro_option(campaign)
     campaign.add_argument("--out", required=True, help="campaign folder (rerun to resume)")
     campaign.add_argument("--quiet", action="store_true", help="no progress bar")
     campaign.add_argument(

@@ -111,6 +111,11 @@ class RunFileError(TpqpError, ValueError):
     """A run folder with a missing or unreadable file, or arrays of inconsistent length."""
 
 
+class ExportError(TpqpError, ValueError):
+    """A run folder that cannot be exported (its map missing, an unknown ROS distro) or an
+    export destination that exists or cannot be written."""
+
+
 class ViewerError(TpqpError, RuntimeError):
     """The MeshCat server could not be started, or a scene input has the wrong shape."""
 

@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import shutil
 import zipfile
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -126,6 +127,10 @@ RUN_FILES = (
 )
 """Files a run folder can hold (docs/run_format.md); a new run into the folder removes them."""
 
+RUN_FOLDERS = ("bag",)
+"""Folders a run folder can hold: the ROS 2 bag of ``tpqp run --bag`` (docs/ros.md). A new run
+into the folder removes them when they are rosbag2 folders (they hold ``metadata.yaml``)."""
+
 
 def check_run_dir(out_dir: str | Path) -> Path:
     """Check, before a run, that ``out_dir`` can become its run folder (nothing is changed).
@@ -149,8 +154,9 @@ def check_run_dir(out_dir: str | Path) -> Path:
 def prepare_run_dir(out_dir: str | Path) -> Path:
     """Create the run folder ``out_dir`` (or empty it of an earlier run's files) and return it.
 
-    Only the files of :data:`RUN_FILES` are removed: a ``compare.png`` or ``replay.html`` of an
-    earlier run never sits next to the new run's record. Call it before a run to fail at once.
+    Only the files of :data:`RUN_FILES` and the bag folders of :data:`RUN_FOLDERS` are removed:
+    a ``compare.png``, ``replay.html`` or ``bag/`` of an earlier run never sits next to the new
+    run's record. Call it before a run to fail at once.
 
     Raises:
         RunError: the path exists and is not a folder, or the folder cannot be created.
@@ -162,6 +168,10 @@ def prepare_run_dir(out_dir: str | Path) -> Path:
             stale = out / name
             if stale.is_file() or stale.is_symlink():
                 stale.unlink()
+        for name in RUN_FOLDERS:
+            stale = out / name
+            if stale.is_dir() and not stale.is_symlink() and (stale / "metadata.yaml").is_file():
+                shutil.rmtree(stale)
     except OSError as exc:
         raise RunError(f"output folder {out} cannot be prepared: {exc}") from None
     return out
