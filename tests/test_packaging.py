@@ -39,6 +39,7 @@ def test_wheel_holds_the_urdf_and_the_missions(tmp_path: Path) -> None:
     assert {"tpqp/missions/iauv_testmap.yaml", "tpqp/maps/iauv_testmap.bt"} <= names
     assert "tpqp/maps/iauv_testmap.LICENSE" in names
     assert "tpqp/py.typed" in names
+    assert {"tpqp/ros/foxglove_layout.json", "tpqp/ros/tpqp.rviz"} <= names
     # an installed wheel resolves the URDF inside the package
     target = tmp_path / "site"
     subprocess.run(

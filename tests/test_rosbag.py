@@ -608,3 +608,13 @@ def test_the_configurations_ship_in_the_package() -> None:
     assert foxglove_layout().parent == package and foxglove_layout().is_file()
     assert rviz_config().parent == package and rviz_config().is_file()
     assert os.access(rviz_config(), os.R_OK)
+
+
+def test_the_preview_reads_the_bag_with_its_own_distro(bag: dict[str, Any], tmp_path: Path) -> None:
+    from tpqp.ros.preview import plot_bag, read_bag
+
+    content = read_bag(bag["path"])
+    assert content.distro == bag["distro"]
+    assert {t: len(m) for t, m in content.messages.items()} == bag["info"].messages
+    image = plot_bag(bag["path"], tmp_path / "bag.png")
+    assert image.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

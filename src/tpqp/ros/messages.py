@@ -60,6 +60,7 @@ class MessageFactory:
 
     def __init__(self, store: Any) -> None:
         self.store = store
+        self._headers: dict[tuple[int, str], Any] = {}
         types = store.types
         self._time = types["builtin_interfaces/msg/Time"]
         self._duration = types["builtin_interfaces/msg/Duration"]
@@ -103,7 +104,15 @@ class MessageFactory:
         return self._time(sec=sec, nanosec=nanosec)
 
     def header(self, t_ns: int, frame_id: str) -> Any:
-        return self._header(stamp=self.time(t_ns), frame_id=frame_id)
+        """A ``std_msgs/Header``; the headers of the latest stamps are shared (messages are
+        only serialised, never changed)."""
+        key = (int(t_ns), frame_id)
+        header = self._headers.get(key)
+        if header is None:
+            if len(self._headers) > 64:
+                self._headers.clear()
+            header = self._headers[key] = self._header(stamp=self.time(t_ns), frame_id=frame_id)
+        return header
 
     def point(self, xyz: Vector) -> Any:
         return self._point(x=float(xyz[0]), y=float(xyz[1]), z=float(xyz[2]))
