@@ -540,6 +540,10 @@ def test_tpqp_run_bag_writes_into_the_run_folder(tmp_path: Path) -> None:
     assert counts["/tf"] == counts["/joint_states"] == steps
     assert main(command) == 0  # a new run into the folder removes the earlier run's bag
     assert not (out / "bag").exists()
+    (out / "bag").mkdir()  # not a bag: refused before the run, and kept
+    (out / "bag" / "notes.txt").write_text("mine")
+    assert main([*command, "--bag"]) == 2
+    assert [p.name for p in (out / "bag").iterdir()] == ["notes.txt"]
 
 
 def test_campaign_bags_one_per_run(tmp_path: Path) -> None:

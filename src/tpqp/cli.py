@@ -125,6 +125,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from tpqp.simulation import simulate
 
     check_run_dir(args.out)  # before the run: an unusable --out fails at once
+    if args.bag:
+        from tpqp.ros.bag import check_destination
+
+        check_destination(Path(args.out) / "bag", replace=True)
     bar = _Progress(not args.quiet)
     compare = None
     if args.compare:

@@ -59,6 +59,8 @@ NED_IN_ENU = (math.sqrt(0.5), math.sqrt(0.5), 0.0, 0.0)
 """Quaternion (x, y, z, w) of ``map -> world_ned``: R = [[0, 1, 0], [1, 0, 0], [0, 0, -1]]."""
 
 _SPHERE_ALPHA = {False: 0.35, True: 0.6}
+_BASE_SIZES = {"planar4": (4, 4), "free": (7, 6), "fixed": (0, 0)}
+"""(nq, nv) of each base joint of :class:`tpqp.robot.Robot`: the arm's joints follow."""
 
 
 class Topic(NamedTuple):
@@ -358,9 +360,13 @@ def _collect(run: RunRecord, robot: Any, octree: Any) -> _Content:
         else:
             moving.append((joint.parent, joint.child, local))
 
-    base_nq = robot.nq - len([j for j in joints if j.kind != "fixed"])
-    base_nv = robot.nv - (robot.nq - base_nq)
-    joint_names = [j.name for j in joints if j.kind != "fixed"]
+    base_nq, base_nv = _BASE_SIZES[robot.base]
+    joint_names = list(robot.dof_names[base_nv:])
+    if robot.nq - base_nq != len(joint_names):
+        raise ExportError(
+            f"robot '{robot.name}': a joint whose configuration is not one number (a continuous "
+            "joint) has no JointState position here"
+        )
 
     marks = waypoint_marks(run, robot.nq)
     mode_cells = _mode_cells(run, marks, modes, octree)
@@ -652,7 +658,14 @@ def _write(path: Path, content: _Content, factory: MessageFactory) -> dict[str, 
 
 
 # -- the export ---------------------------------------------------------------------------------
-def _check_destination(target: Path, replace: bool) -> None:
+def check_destination(target: str | Path, replace: bool = False) -> None:
+    """Check, before any work, that a bag can be written at ``target`` (nothing is changed).
+
+    Raises:
+        ExportError: ``target`` exists (with ``replace``: exists and is not a rosbag2 folder),
+            or its nearest existing parent is not a writable folder.
+    """
+    target = Path(target)
     if target.exists() or target.is_symlink():
         if not replace:
             raise ExportError(
@@ -674,8 +687,8 @@ def _scene(run: RunRecord, octree: Any) -> Any:
     path = run.directory / "scene.bt"
     if not path.is_file():
         raise ExportError(
-            f"{path}: missing; the bag's /tpqp/cells are the run's map (a campaign keeps "
-            "scene.bt only with --keep-runs or --bags)"
+            f"{path}: missing; the bag's /tpqp/cells are the run's map (a campaign run keeps "
+            "scene.bt only with --keep-runs; --bags writes its bag during the campaign)"
         )
     return OctreeMap.from_bt(path)
 
@@ -720,7 +733,7 @@ def write_bag(
     target = Path(out) if out is not None else run_dir / "bag"
     if distro not in DISTROS:
         raise ExportError(f"unknown ROS 2 distro {distro!r}; choose one of {', '.join(DISTROS)}")
-    _check_destination(target, replace)
+    check_destination(target, replace)
     run = load_run(run_dir)
     if robot is None:
         from tpqp.robot import Robot
