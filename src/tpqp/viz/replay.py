@@ -184,7 +184,7 @@ def _structure_cells(octree: Any) -> tuple[np.ndarray, float] | None:
         return None
 
 
-def _mode_cells(
+def mode_cells(
     run: RunRecord, marks: WaypointMarks, modes: Sequence[int], octree: Any = None
 ) -> dict[int, tuple[np.ndarray, float]]:
     """Obstacle cells (centres, size) of each mode read from the run's ``scene.bt``."""
@@ -309,7 +309,7 @@ def build_replay(
     tool = np.asarray(run.arrays.get("tool_position", np.zeros((steps, 3))), float)[keys]
     marks = waypoint_marks(run, robot.nq)
     octree = _run_octree(run)
-    cells = _mode_cells(run, marks, modes, octree)
+    cells = mode_cells(run, marks, modes, octree)
     structure = _structure_cells(octree)
 
     center, extent = _scene_center([tool, q[:, :3], marks.positions])
