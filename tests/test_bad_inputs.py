@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 import pytest
 import yaml
+from test_report import write_synthetic_run
 
 from tpqp import Level, RecursiveSolver, Robot
 from tpqp.cli import EXIT_INTERNAL, main
@@ -32,6 +33,7 @@ from tpqp.errors import (
     ModelFileError,
     OctreeError,
     RunError,
+    RunFileError,
     TaskError,
     TpqpWarning,
     UnknownFrameError,
@@ -39,7 +41,7 @@ from tpqp.errors import (
 from tpqp.mission import MAX_STEPS, bundled_missions, load_mission, mission_from_dict
 from tpqp.octree import MAX_CELLS, OctreeMap
 from tpqp.resources import girona500_urdf
-from tpqp.runs import prepare_run_dir, summary_json
+from tpqp.runs import load_run, prepare_run_dir, summary_json
 from tpqp.scenes import load_scene
 from tpqp.simulation import check_against_scene, default_robot, simulate
 from tpqp.solvers import SolverSettingsError
@@ -294,6 +296,62 @@ def test_an_internal_error_is_not_exit_1_or_2(
     assert "ZeroDivisionError: a bug" in err and "internal error" in err
 
 
+def test_trajectory_with_no_step_is_exit_2(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    np.savez(tmp_path / "trajectory.npz", t=np.zeros(0), q=np.zeros((0, 8)))
+    with pytest.raises(RunFileError, match=r"'t' is empty \(no step recorded\)"):
+        load_run(tmp_path)
+    code, err = _cli(["replay", str(tmp_path)], capsys)
+    assert code == 2
+    assert "trajectory.npz: 't' is empty" in err
+    assert not (tmp_path / "replay.html").exists()
+
+
+_SCENE_HEADER = b"# Octomap OcTree binary file\nid OcTree\nsize 81837\nres 0.03\ndata\n"
+
+
+@pytest.mark.parametrize(
+    ("name", "content", "phrase"),
+    [
+        ("scene.bt", _SCENE_HEADER + bytes(64), "scene.bt could not be read (truncated or corrupt"),
+        (
+            "scene.bt",
+            _SCENE_HEADER.replace(b"size 81837", b"size -81837") + bytes(64),
+            "header field size is '-81837', not a non-negative integer",
+        ),
+        ("scene.bt", b"\x89PNG\r\n\x1a\n" + bytes(64), "is not an OctoMap binary file"),
+        ("mission.yaml", bytes(range(256)) * 3, "mission.yaml: not UTF-8 text (byte 0x80"),
+        ("mission.yaml", b"[1, 2", "mission.yaml: not valid YAML"),
+    ],
+)
+def test_replay_refuses_a_broken_scene_or_mission_file(
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    name: str,
+    content: bytes,
+    phrase: str,
+) -> None:
+    run_dir = write_synthetic_run(tmp_path / "run", steps=20, compare=False)
+    (run_dir / name).write_bytes(content)
+    code, err = _cli(["replay", str(run_dir)], capsys)
+    assert code == 2
+    assert f"run file {name} cannot be read, no replay drawn" in err and phrase in err
+    assert not (run_dir / "replay.html").exists()
+    assert [p.name for p in run_dir.iterdir() if p.name.startswith(".")] == []
+
+
+def test_a_refused_replay_keeps_the_earlier_page(tmp_path: Path) -> None:
+    from tpqp.viz import write_replay
+
+    run_dir = write_synthetic_run(tmp_path / "run", steps=20, compare=False)
+    (run_dir / "replay.html").write_text("the earlier replay")
+    (run_dir / "scene.bt").write_bytes(_SCENE_HEADER + bytes(64))
+    with pytest.raises(RunFileError, match="scene.bt"):
+        write_replay(run_dir)
+    assert (run_dir / "replay.html").read_text() == "the earlier replay"
+
+
 # -- silently accepted before ---------------------------------------------------------------
 def test_duplicate_yaml_key_names_key_and_line(tmp_path: Path) -> None:
     text = bundled_missions()["bop"].read_text()
@@ -365,6 +423,67 @@ def test_invalid_urdf_names_joint_and_line(tmp_path: Path, old: str, new: str, p
     path = tmp_path / "bad.urdf"
     path.write_text(girona500_urdf().read_text().replace(old, new, 1))
     with pytest.raises(ModelFileError, match=phrase):
+        Robot.from_urdf(path)
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "phrase"),
+    [
+        (
+            '<axis xyz="0 0 1"/>',
+            '<axis xyz="0 0 0"/>',
+            "joint 'joint1': <axis xyz='0 0 0'> is the zero vector; a revolute joint",
+        ),
+        ('<axis xyz="0 0 1"/>', '<axis xyz="0 1"/>', "<axis xyz='0 1'> must be 3 finite numbers"),
+        (
+            'radius="0.154"',
+            'radius="-0.154"',
+            "link 'base_link', <visual>: <cylinder radius='-0.154'> must be a positive finite",
+        ),
+        ('length="1.54"', 'length="0"', "<cylinder length='0'> must be a positive finite length"),
+        (
+            'size="0.04 0.10 0.553"',
+            'size="0.04 -0.10 0.553"',
+            "<box size='0.04 -0.10 0.553'> must be 3 positive finite lengths [m]",
+        ),
+        ('size="0.04 0.10 0.553"', 'size="0.04 0.10"', "<box size='0.04 0.10'> must be 3 positive"),
+        (
+            'velocity="0.8"',
+            'velocity="-0.8"',
+            "joint 'joint1': <limit velocity='-0.8'> is negative; it must be >= 0",
+        ),
+        (
+            'effort="30.0"',
+            'effort="-30.0"',
+            "joint 'joint1': <limit effort='-30.0'> is negative; it must be >= 0",
+        ),
+    ],
+)
+def test_urdf_axes_shapes_and_limits_that_make_no_sense(
+    tmp_path: Path, old: str, new: str, phrase: str
+) -> None:
+    path = tmp_path / "odd.urdf"
+    path.write_text(girona500_urdf().read_text().replace(old, new, 1))
+    # the line named: the shape's own line, or the <joint> tag of a joint's axis or limit
+    joint_field = old.startswith(("<axis", "velocity", "effort"))
+    tag = '<joint name="joint1"' if joint_field else new
+    line = next(i for i, row in enumerate(path.read_text().splitlines(), 1) if tag in row)
+    with pytest.raises(ModelFileError, match=re.escape(f"odd.urdf, line {line}: ")) as error:
+        Robot.from_urdf(path)
+    assert phrase in str(error.value) and "Pinocchio" not in str(error.value)
+
+
+def test_urdf_sphere_radius_in_a_collision_shape(tmp_path: Path) -> None:
+    path = tmp_path / "sphere.urdf"
+    path.write_text(
+        re.sub(
+            r'(<collision name="lower_hull">\s*<origin[^>]*>\s*<geometry>)<cylinder[^>]*>',
+            r'\1<sphere radius="nan"/>',
+            girona500_urdf().read_text(),
+            count=1,
+        )
+    )
+    with pytest.raises(ModelFileError, match=r"link 'base_link', <collision>: <sphere radius='nan"):
         Robot.from_urdf(path)
 
 

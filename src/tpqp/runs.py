@@ -297,11 +297,14 @@ def _read_trajectory(path: Path) -> dict[str, np.ndarray]:
 
 
 def _check_run_values(path: Path, arrays: dict[str, np.ndarray]) -> None:
-    """Reject values no run writes: non-finite or unordered ``t``, a ``mode`` other than 1 or 2,
-    a negative ``waypoint`` index, a ``q`` that is not one row per step."""
+    """Reject values no run writes: an empty, non-finite or unordered ``t`` (every run records
+    at least one step), a ``mode`` other than 1 or 2, a negative ``waypoint`` index, a ``q``
+    that is not one row per step."""
     t = arrays["t"]
     if t.ndim != 1 or not np.issubdtype(t.dtype, np.number):
         raise RunFileError(f"{path}: 't' must be a 1-D numeric array, got shape {t.shape}")
+    if t.size == 0:
+        raise RunFileError(f"{path}: 't' is empty (no step recorded); a run records at least one")
     if not np.all(np.isfinite(t)) or np.any(np.diff(t) < 0.0):
         raise RunFileError(f"{path}: 't' must be finite and non-decreasing")
     if "mode" in arrays:
@@ -364,7 +367,7 @@ def load_run(run_dir: str | Path) -> RunRecord:
 
     Raises:
         RunFileError: the folder or ``trajectory.npz`` is missing or unreadable, ``t`` is
-            missing, a documented array has a first dimension other than ``len(t)``, or
+            missing or empty, a documented array has a first dimension other than ``len(t)``, or
             ``summary.json`` is not a JSON object. Undocumented arrays that are not per step
             are kept in :attr:`RunRecord.extras`.
     """

@@ -1,8 +1,10 @@
 """URDF files: locate, check and parse them into Pinocchio models.
 
 What :meth:`tpqp.robot.Robot.from_urdf` does before it has a robot: :func:`check_urdf_file`
-reads the XML itself and names the joint and line of what Pinocchio would only call "not a
-valid URDF model" (an unknown type, a missing link, ``lower > upper``...);
+reads the XML itself and names the joint or link and the line of what Pinocchio would only
+call "not a valid URDF model", would report without a name (a negative velocity or effort
+limit) or would accept (a zero joint axis, a shape with a negative or zero dimension): an
+unknown type, a missing link, ``lower > upper``...;
 :func:`build_models` parses the file with Pinocchio into the kinematic model and its collision
 and visual geometry under one root joint (:func:`root_joint`: the GIRONA 500's x, y, z, yaw
 composite, a free-flyer, or none), and turns what the C++ URDF parser writes to stderr into
@@ -93,7 +95,9 @@ def example_robot_urdf(name: str) -> tuple[Path, Path]:
 
 
 def check_urdf_file(path: Path) -> None:
-    """Raise :class:`ModelFileError` unless ``path`` is a readable XML file with a <robot>."""
+    """Raise :class:`ModelFileError` unless ``path`` is a readable XML file with a <robot>
+    whose joints (:func:`_check_urdf_joints`) and link shapes (:func:`_check_urdf_shapes`)
+    make sense; the message names the joint or link, the field and the line."""
     if not path.is_file():
         raise ModelFileError(f"URDF file not found: {path}")
     try:
@@ -104,47 +108,101 @@ def check_urdf_file(path: Path) -> None:
         raise ModelFileError(f"URDF file {path} has root element <{root.tag}>, expected <robot>")
     if root.find("link") is None:
         raise ModelFileError(f"URDF file {path} declares no <link>")
-    _check_urdf_joints(path, root)
+    lines = _element_lines(path, root)
+    _check_urdf_joints(path, root, lines)
+    _check_urdf_shapes(path, root, lines)
 
 
 _URDF_JOINT_TYPES = ("revolute", "continuous", "prismatic", "fixed", "floating", "planar")
+#: Joint types that move along or about their ``<axis>`` (which must then be a direction).
+_AXIS_JOINT_TYPES = ("revolute", "continuous", "prismatic")
+#: An ``<axis xyz>`` shorter than this is no direction (Pinocchio would divide by its norm).
+MIN_AXIS_NORM = 1e-9
+#: The dimensions of each URDF shape, each a positive finite length [m].
+_SHAPE_DIMENSIONS = {"box": ("size",), "cylinder": ("radius", "length"), "sphere": ("radius",)}
 
 
-def _joint_lines(path: Path) -> list[int]:
-    """Line numbers of the top-level ``<joint>`` elements (not those inside transmissions)."""
+def _element_lines(path: Path, root: ET.Element) -> dict[ET.Element, int]:
+    """Line number of every element of the parsed tree ``root`` of ``path``.
+
+    Expat meets the start tags in document order, the order of ``root.iter()``.
+    """
     lines: list[int] = []
-    depth = 0
     parser = expat.ParserCreate()
 
-    def start(name: str, _attrs: dict[str, str]) -> None:
-        nonlocal depth
-        depth += 1
-        if depth == 2 and name == "joint":
-            lines.append(parser.CurrentLineNumber)
-
-    def end(_name: str) -> None:
-        nonlocal depth
-        depth -= 1
+    def start(_name: str, _attrs: dict[str, str]) -> None:
+        lines.append(parser.CurrentLineNumber)
 
     parser.StartElementHandler = start
-    parser.EndElementHandler = end
-    parser.ParseFile(path.open("rb"))
-    return lines
+    with path.open("rb") as stream:
+        parser.ParseFile(stream)
+    return dict(zip(root.iter(), lines, strict=False))
 
 
-def _check_urdf_joints(path: Path, root: ET.Element) -> None:
+def _numbers(element: ET.Element, field: str, where: str) -> list[float]:
+    """The whitespace-separated numbers of attribute ``field`` of ``element``, NaN refused."""
+    text = str(element.get(field))
+    try:
+        values = [float(part) for part in text.split()]
+    except ValueError:
+        raise ModelFileError(f"{where}: <{element.tag} {field}={text!r}> is not a number") from None
+    if any(math.isnan(value) for value in values):
+        raise ModelFileError(f"{where}: <{element.tag} {field}={text!r}> holds NaN")
+    return values
+
+
+def _check_axis(joint: ET.Element, kind: str, where: str) -> None:
+    """A moving joint's ``<axis xyz>``: three finite numbers, not the zero vector."""
+    axis = joint.find("axis")
+    if kind not in _AXIS_JOINT_TYPES or axis is None or axis.get("xyz") is None:
+        return  # URDF's default axis is (1, 0, 0)
+    text = str(axis.get("xyz"))
+    values = _numbers(axis, "xyz", where)
+    if len(values) != 3 or not all(map(math.isfinite, values)):
+        raise ModelFileError(f"{where}: <axis xyz={text!r}> must be 3 finite numbers")
+    if math.hypot(*values) < MIN_AXIS_NORM:
+        raise ModelFileError(
+            f"{where}: <axis xyz={text!r}> is the zero vector; a {kind} joint moves along or "
+            "about a direction (e.g. xyz='0 0 1')"
+        )
+
+
+def _check_limit(limit: ET.Element, kind: str, where: str) -> None:
+    """A ``<limit>``: numbers, ``lower <= upper``, and no negative ``velocity`` or ``effort``
+    (Pinocchio would report only that "min_velocity is greater than max_velocity")."""
+    values = {}
+    for attribute in ("lower", "upper", "velocity", "effort"):
+        text = limit.get(attribute)
+        if text is None:
+            continue
+        try:
+            values[attribute] = float(text)
+        except ValueError:
+            raise ModelFileError(f"{where}: <limit {attribute}={text!r}> is not a number") from None
+        if math.isnan(values[attribute]):
+            raise ModelFileError(f"{where}: <limit {attribute}> is NaN")
+    for attribute in ("velocity", "effort"):
+        if values.get(attribute, 0.0) < 0.0:
+            raise ModelFileError(
+                f"{where}: <limit {attribute}={limit.get(attribute)!r}> is negative; it must be "
+                f">= 0 (a bound on the joint's |{attribute}|)"
+            )
+    lower, upper = values.get("lower", 0.0), values.get("upper", 0.0)
+    if kind in ("revolute", "prismatic") and lower > upper:
+        raise ModelFileError(f"{where}: <limit> has lower {lower:g} > upper {upper:g}")
+
+
+def _check_urdf_joints(path: Path, root: ET.Element, lines: dict[ET.Element, int]) -> None:
     """Name the joint and line of what Pinocchio would only call "not a valid URDF model".
 
     Checks each top-level ``<joint>``: a name, a known type, parent and child links that exist,
-    and a ``<limit>`` whose numbers parse and have ``lower <= upper``.
+    an ``<axis>`` that is a direction (:func:`_check_axis`) and a ``<limit>`` whose numbers
+    parse and make sense (:func:`_check_limit`).
     """
     links = {link.get("name") for link in root.findall("link")}
-    joints = root.findall("joint")
-    lines = _joint_lines(path)
-    for index, joint in enumerate(joints):
-        line = lines[index] if index < len(lines) else 0
+    for index, joint in enumerate(root.findall("joint")):
         name = joint.get("name")
-        where = f"URDF file {path}, line {line}: joint"
+        where = f"URDF file {path}, line {lines.get(joint, 0)}: joint"
         if not name:
             raise ModelFileError(f"{where} #{index + 1} has no name attribute")
         where = f"{where} {name!r}"
@@ -160,29 +218,39 @@ def _check_urdf_joints(path: Path, root: ET.Element) -> None:
                 raise ModelFileError(f"{where} has no <{tag} link=...>")
             if link not in links:
                 raise ModelFileError(f"{where}: its {tag} link {link!r} is not declared")
+        _check_axis(joint, kind, where)
         limit = joint.find("limit")
-        if limit is None:
-            continue
-        values = {}
-        for attribute in ("lower", "upper", "velocity", "effort"):
-            text = limit.get(attribute)
-            if text is None:
-                continue
-            try:
-                values[attribute] = float(text)
-            except ValueError:
-                raise ModelFileError(
-                    f"{where}: <limit {attribute}={text!r}> is not a number"
-                ) from None
-            if math.isnan(values[attribute]):
-                raise ModelFileError(f"{where}: <limit {attribute}> is NaN")
-        if kind in ("revolute", "prismatic") and values.get("lower", 0.0) > values.get(
-            "upper", 0.0
-        ):
-            raise ModelFileError(
-                f"{where}: <limit> has lower {values.get('lower', 0.0):g} > upper "
-                f"{values.get('upper', 0.0):g}"
-            )
+        if limit is not None:
+            _check_limit(limit, kind, where)
+
+
+def _check_urdf_shapes(path: Path, root: ET.Element, lines: dict[ET.Element, int]) -> None:
+    """Name the link, shape and field of a ``<box>``, ``<cylinder>`` or ``<sphere>`` of a
+    ``<visual>`` or ``<collision>`` whose dimensions are not positive finite lengths (urdfdom
+    accepts a negative radius; the collision checks would then measure nonsense)."""
+    for link in root.findall("link"):
+        name = link.get("name")
+        for part in ("visual", "collision"):
+            for shape in link.findall(f"{part}/geometry/*"):
+                dimensions = _SHAPE_DIMENSIONS.get(shape.tag)
+                if dimensions is None:
+                    continue  # a mesh, or a tag urdfdom reports itself
+                where = f"URDF file {path}, line {lines.get(shape, 0)}: link {name!r}, <{part}>"
+                for field in dimensions:
+                    _check_dimension(shape, field, where)
+
+
+def _check_dimension(shape: ET.Element, field: str, where: str) -> None:
+    """One dimension attribute of a shape: a positive finite length (3 for a box's size)."""
+    if shape.get(field) is None:
+        raise ModelFileError(f"{where}: <{shape.tag}> has no {field} attribute")
+    values = _numbers(shape, field, where)
+    count = 3 if field == "size" else 1
+    if len(values) != count or not all(math.isfinite(v) and v > 0.0 for v in values):
+        expected = "3 positive finite lengths" if count == 3 else "a positive finite length"
+        raise ModelFileError(
+            f"{where}: <{shape.tag} {field}={shape.get(field)!r}> must be {expected} [m]"
+        )
 
 
 @contextlib.contextmanager

@@ -22,16 +22,17 @@ the page paused at simulated time 12.5 s.
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from meshcat.animation import Animation
 from scipy.spatial.transform import Rotation
 
-from tpqp.errors import ConfigurationError, DepthError, MissionError, OctreeError
+from tpqp.errors import ConfigurationError, DepthError, MissionError, OctreeError, RunFileError
 from tpqp.octree import DEFAULT_INTERVENTION_RADIUS, mode_depths
 from tpqp.report import route_legs
 from tpqp.runs import RunRecord, load_run
@@ -48,6 +49,9 @@ from tpqp.viz.scene_geometry import (
     new_clip,
 )
 from tpqp.viz.viewer import Viewer
+
+if TYPE_CHECKING:
+    from tpqp.mission import Mission
 
 MAX_PATH_CHUNKS = 120
 
@@ -100,23 +104,43 @@ def pooled_any(flags: np.ndarray, indices: np.ndarray) -> np.ndarray:
     return np.logical_or.reduceat(flags, indices, axis=0)
 
 
-def waypoint_marks(run: RunRecord, nq: int) -> WaypointMarks:
-    """Waypoints from the run's ``mission.yaml``, else from ``summary.json``."""
-    from tpqp.mission import MODE_OF_KIND, load_mission
+def saved_mission(run: RunRecord, nq: int) -> Mission | None:
+    """The run's ``mission.yaml`` as a :class:`~tpqp.mission.Mission` (None when absent).
+
+    Raises:
+        RunFileError: the file is there but is no valid mission (binary, not YAML, a bad
+            field): a replay drawn without it would silently show other waypoints.
+    """
+    from tpqp.mission import load_mission
 
     mission_path = run.directory / "mission.yaml"
-    if mission_path.is_file():
-        try:
-            mission = load_mission(mission_path, nq=nq)
-        except MissionError:
-            mission = None
-        if mission is not None:
-            return WaypointMarks(
-                names=tuple(w.name for w in mission.waypoints),
-                positions=np.array([w.position for w in mission.waypoints], dtype=float),
-                quaternions=np.array([w.quaternion for w in mission.waypoints], dtype=float),
-                modes=np.array([w.mode for w in mission.waypoints], dtype=int),
-            )
+    if not mission_path.is_file():
+        return None
+    try:
+        return load_mission(mission_path, nq=nq)
+    except MissionError as exc:
+        message = f"run file mission.yaml cannot be read, no replay drawn: {exc}"
+        raise RunFileError(message) from None
+
+
+def waypoint_marks(run: RunRecord, nq: int, mission: Mission | None = None) -> WaypointMarks:
+    """Waypoints from the run's ``mission.yaml`` (or ``mission``, read from it already), else
+    from ``summary.json``.
+
+    Raises:
+        RunFileError: ``mission.yaml`` is there but cannot be read (see :func:`saved_mission`).
+    """
+    from tpqp.mission import MODE_OF_KIND
+
+    if mission is None:
+        mission = saved_mission(run, nq)
+    if mission is not None:
+        return WaypointMarks(
+            names=tuple(w.name for w in mission.waypoints),
+            positions=np.array([w.position for w in mission.waypoints], dtype=float),
+            quaternions=np.array([w.quaternion for w in mission.waypoints], dtype=float),
+            modes=np.array([w.mode for w in mission.waypoints], dtype=int),
+        )
     entries = [w for w in run.summary.get("waypoints", []) if "position" in w]
     return WaypointMarks(
         names=tuple(str(w.get("name", i)) for i, w in enumerate(entries)),
@@ -130,39 +154,23 @@ def waypoint_marks(run: RunRecord, nq: int) -> WaypointMarks:
     )
 
 
-def _intervention_region(run: RunRecord, marks: WaypointMarks) -> tuple[np.ndarray | None, float]:
+def _intervention_region(
+    mission: Mission | None, marks: WaypointMarks
+) -> tuple[np.ndarray | None, float]:
     """Centre and radius of the mode-2 obstacle region (first intervention waypoint)."""
-    radius = DEFAULT_INTERVENTION_RADIUS
-    mission_path = run.directory / "mission.yaml"
-    if mission_path.is_file():
-        try:
-            import yaml
-
-            document = yaml.safe_load(mission_path.read_text())
-            radius = float(document.get("intervention_radius", radius))
-        except (OSError, ValueError, AttributeError, yaml.YAMLError):
-            pass
+    radius = DEFAULT_INTERVENTION_RADIUS if mission is None else mission.intervention_radius
     intervention = np.flatnonzero(marks.modes == 2)
     center = marks.positions[intervention[0]] if len(intervention) else None
     return center, radius
 
 
-def _mode_cell_size(run: RunRecord) -> tuple[float, float] | None:
-    """The ``mode_cell_size`` of the run's ``mission.yaml`` (None: the default sizes)."""
-    mission_path = run.directory / "mission.yaml"
-    if not mission_path.is_file():
-        return None
-    try:
-        import yaml
-
-        sizes = yaml.safe_load(mission_path.read_text()).get("mode_cell_size")
-        return None if sizes is None else (float(sizes[0]), float(sizes[1]))
-    except (OSError, ValueError, AttributeError, TypeError, IndexError, yaml.YAMLError):
-        return None
-
-
 def _run_octree(run: RunRecord) -> Any:
-    """The run's ``scene.bt`` as an :class:`~tpqp.octree.OctreeMap` (None when absent)."""
+    """The run's ``scene.bt`` as an :class:`~tpqp.octree.OctreeMap` (None when absent).
+
+    Raises:
+        RunFileError: the file is there but cannot be read (corrupt, truncated, a bad header
+            field): a replay drawn without it would silently show no obstacles.
+    """
     scene_path = run.directory / "scene.bt"
     if not scene_path.is_file():
         return None
@@ -170,8 +178,9 @@ def _run_octree(run: RunRecord) -> Any:
 
     try:
         return OctreeMap.from_bt(scene_path)
-    except OctreeError:
-        return None
+    except OctreeError as exc:
+        message = f"run file scene.bt cannot be read, no replay drawn: {exc}"
+        raise RunFileError(message) from None
 
 
 def _structure_cells(octree: Any) -> tuple[np.ndarray, float] | None:
@@ -185,16 +194,22 @@ def _structure_cells(octree: Any) -> tuple[np.ndarray, float] | None:
 
 
 def _mode_cells(
-    run: RunRecord, marks: WaypointMarks, modes: Sequence[int], octree: Any = None
+    run: RunRecord,
+    marks: WaypointMarks,
+    modes: Sequence[int],
+    octree: Any = None,
+    mission: Mission | None = None,
 ) -> dict[int, tuple[np.ndarray, float]]:
-    """Obstacle cells (centres, size) of each mode read from the run's ``scene.bt``."""
+    """Obstacle cells (centres, size) of each mode read from the run's ``scene.bt``, with the
+    cell sizes and the mode-2 region of its ``mission`` (the defaults without one)."""
     if octree is None:
         octree = _run_octree(run)
     if octree is None:
         return {}
-    center, radius = _intervention_region(run, marks)
+    center, radius = _intervention_region(mission, marks)
+    cell_sizes = None if mission is None else mission.mode_cell_size
     try:
-        depths = mode_depths(octree.resolution, _mode_cell_size(run))
+        depths = mode_depths(octree.resolution, cell_sizes)
     except DepthError:
         depths = mode_depths(octree.resolution)
     cells: dict[int, tuple[np.ndarray, float]] = {}
@@ -289,7 +304,8 @@ def build_replay(
     Raises:
         ConfigurationError: ``q`` does not match the robot's ``nq``.
         ViewerError: unknown ``path_mode`` or bad subsampling limits.
-        RunFileError: a required array is missing.
+        RunFileError: a required array is missing, or the run's ``mission.yaml`` or
+            ``scene.bt`` is there but cannot be read.
     """
     if path_mode not in ("grow", "whole"):
         raise ViewerError(f"path_mode must be 'grow' or 'whole', got {path_mode!r}")
@@ -307,9 +323,10 @@ def build_replay(
     mode = mode_all[keys]
     modes = sorted({1, 2} | set(np.unique(mode_all).tolist()))
     tool = np.asarray(run.arrays.get("tool_position", np.zeros((steps, 3))), float)[keys]
-    marks = waypoint_marks(run, robot.nq)
+    mission = saved_mission(run, robot.nq)
+    marks = waypoint_marks(run, robot.nq, mission)
     octree = _run_octree(run)
-    cells = _mode_cells(run, marks, modes, octree)
+    cells = _mode_cells(run, marks, modes, octree, mission)
     structure = _structure_cells(octree)
 
     center, extent = _scene_center([tool, q[:, :3], marks.positions])
@@ -447,8 +464,13 @@ def write_replay(
     Returns:
         the path written.
 
+    The page is built whole before anything is written, then written to a temporary file
+    next to ``out_path`` and renamed over it: a replay that is refused (or a write that fails)
+    leaves no file, or the earlier one, never part of a page.
+
     Raises:
-        RunFileError: the run folder cannot be read.
+        RunFileError: the run folder cannot be read, or its ``mission.yaml`` or ``scene.bt``
+            is there but cannot be read.
         ConfigurationError: the run's ``q`` does not match the robot.
     """
     target = Path(out_path) if out_path is not None else Path(run_dir) / "replay.html"
@@ -460,7 +482,13 @@ def write_replay(
         path_mode=path_mode,
         playback_speed=playback_speed,
     )
-    target.write_text(page, encoding="utf-8")
+    temporary = target.with_name(f".{target.name}.tmp")
+    try:
+        temporary.write_text(page, encoding="utf-8")
+        os.replace(temporary, target)
+    except BaseException:
+        temporary.unlink(missing_ok=True)
+        raise
     return target
 
 
