@@ -504,6 +504,19 @@ def test_bt_resolution_is_named(tmp_path: Path, resolution: bytes) -> None:
         OctreeMap.from_bt(path)
 
 
+@pytest.mark.parametrize("resolution", [b"1e300", b"1001", b"1e-320"])
+def test_bt_resolution_out_of_range_is_named(tmp_path: Path, resolution: bytes) -> None:
+    path = tmp_path / "huge.bt"
+    path.write_bytes(_BT_HEADER.replace(b"res 0.1", b"res " + resolution) + _DEPTH_ONE_LEAF)
+    phrase = f"huge.bt: header field res (resolution) is {resolution.decode()} m; it must be "
+    with pytest.raises(OctreeError, match=re.escape(phrase + "within 1e-06..1000 m")):
+        OctreeMap.from_bt(path)
+    with pytest.raises(OctreeError, match=re.escape("resolution must be a number within")):
+        OctreeMap.from_points(np.zeros((1, 3)), resolution=float(resolution))
+    path.write_bytes(_BT_HEADER.replace(b"res 0.1", b"res 1000") + _DEPTH_ONE_LEAF)
+    assert OctreeMap.from_bt(path).resolution == 1000.0  # the bound itself is a map
+
+
 # -- wrong types in the Python API ------------------------------------------------------------
 def test_wrong_types_in_the_api_are_named() -> None:
     with pytest.raises(SolverSettingsError, match="damping must be a number, got '0.1'"):

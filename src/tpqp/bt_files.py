@@ -15,10 +15,14 @@ import numpy as np
 
 from tpqp.errors import OctreeError
 
-__all__ = ["BT_HEADER", "check_bt_file"]
+__all__ = ["BT_HEADER", "RESOLUTION_RANGE", "check_bt_file"]
 
 #: First line of every OctoMap binary file.
 BT_HEADER = b"# Octomap OcTree binary file"
+RESOLUTION_RANGE = (1e-6, 1e3)
+"""[m] resolutions a map may have: a micrometre to a kilometre (a map 65 536 km wide). Beyond,
+cell centres and sizes are numbers no scene has (1e300 puts them near 1e304, next to the
+largest float; a denormal one makes 1 / resolution infinite)."""
 
 
 def check_bt_file(path: Path) -> None:
@@ -76,6 +80,12 @@ def _check_header_fields(path: Path) -> None:
         raise OctreeError(
             f"octomap file {path}: header field res (resolution) is {fields['res']}; "
             "it must be a positive finite number of metres"
+        )
+    low, high = RESOLUTION_RANGE
+    if not low <= resolution <= high:
+        raise OctreeError(
+            f"octomap file {path}: header field res (resolution) is {fields['res']} m; it must "
+            f"be within {low:g}..{high:g} m"
         )
     size = fields.get("size", "0")
     if not size.isdigit():

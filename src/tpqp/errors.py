@@ -63,11 +63,12 @@ class SolverSettingsError(SolverError, ValueError):
 
 # -- scenes -------------------------------------------------------------------------------------
 class OctreeError(TpqpError, ValueError):
-    """A missing, empty, truncated or non-OctoMap file, or an empty map."""
+    """A missing, empty, truncated or non-OctoMap file, a header field out of range (a
+    resolution outside 1e-6..1e3 m), or an empty map."""
 
 
 class PointCloudError(OctreeError):
-    """A point cloud with NaN, no points, or a non-positive resolution."""
+    """A point cloud with NaN, no points, or a resolution out of range."""
 
 
 class DepthError(OctreeError):

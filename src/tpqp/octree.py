@@ -40,7 +40,7 @@ from typing import NamedTuple
 import numpy as np
 import numpy.typing as npt
 
-from tpqp.bt_files import check_bt_file
+from tpqp.bt_files import RESOLUTION_RANGE, check_bt_file
 from tpqp.errors import DepthError, OctreeError, PointCloudError
 from tpqp.finite import is_real
 
@@ -273,8 +273,9 @@ class OctreeMap:
             depth: tree depth; OctoMap only supports 16.
 
         Raises:
-            PointCloudError: NaN/inf points, no points, wrong shape, resolution <= 0, or
-                points outside the key range :math:`\\pm 2^{15} r`.
+            PointCloudError: NaN/inf points, no points, wrong shape, a resolution outside
+                :data:`~tpqp.bt_files.RESOLUTION_RANGE`, or points outside the key range
+                :math:`\\pm 2^{15} r`.
             DepthError: depth other than 16.
         """
         import octomap
@@ -287,8 +288,11 @@ class OctreeMap:
         if not np.all(np.isfinite(cloud)):
             bad = int(np.count_nonzero(~np.all(np.isfinite(cloud), axis=1)))
             raise PointCloudError(f"point cloud has {bad} points with NaN or inf coordinates")
-        if not (is_real(resolution) and np.isfinite(resolution) and resolution > 0):
-            raise PointCloudError(f"octree resolution must be a number > 0, got {resolution!r}")
+        low, high = RESOLUTION_RANGE
+        if not (is_real(resolution) and low <= resolution <= high):
+            raise PointCloudError(
+                f"octree resolution must be a number within {low:g}..{high:g} m, got {resolution!r}"
+            )
         if depth != TREE_DEPTH:
             raise DepthError(f"OctoMap trees have depth {TREE_DEPTH}, got depth {depth}")
         keys = np.floor(cloud * (1.0 / resolution)).astype(np.int64) + _KEY_CENTER
