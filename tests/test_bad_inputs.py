@@ -532,6 +532,28 @@ def test_wrong_types_in_the_api_are_named() -> None:
         Level(A=[[1.0, 2.0]], lower="0", upper=[1.0])  # type: ignore[arg-type]
 
 
+@pytest.mark.parametrize(
+    ("index", "value", "phrase"),
+    [
+        (5, 1e308, "q[5] (joint2) = 1e+308 is beyond +-1e+06 (m or rad)"),
+        (0, -2e6, "q[0] (base_x) = -2e+06 is beyond +-1e+06 (m or rad)"),
+        (3, np.inf, "non-finite entries at indices [3]"),
+    ],
+)
+def test_configuration_too_large_for_the_kinematics(index: int, value: float, phrase: str) -> None:
+    robot = default_robot()
+    q = robot.neutral()
+    q[index] = value
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no overflow warning before the error
+        with pytest.raises(ConfigurationError, match=re.escape(phrase)):
+            robot.state(q)
+    q[index] = 0.9e6 if index < 4 else 1.0
+    assert np.isfinite(robot.state(q).frame_position("tool")).all()
+    with pytest.raises(ConfigurationError, match=re.escape("q[0] (base_x) = 1e+299 is beyond")):
+        robot.state(robot.neutral()).integrate(np.full(robot.nv, 1e300), 0.1)
+
+
 def _api_cases() -> list[tuple[str, Any, type[Exception], str]]:
     from tpqp import ControllerSettings
     from tpqp.robot import WorkspaceBox

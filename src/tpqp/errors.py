@@ -25,7 +25,8 @@ class UnknownFrameError(TpqpError, KeyError):
 
 
 class ConfigurationError(TpqpError, ValueError):
-    """A configuration or velocity vector of the wrong size or with NaN/inf entries."""
+    """A configuration or velocity vector of the wrong size or with NaN/inf entries, or a
+    configuration entry too large for the kinematics (the message names the coordinate)."""
 
 
 class SphereModeError(TpqpError, ValueError):

@@ -20,7 +20,8 @@ from numpy.typing import NDArray
 def all_finite(values: NDArray[np.floating]) -> bool:
     """Whether every entry of the float array ``values`` (any shape) is finite."""
     flat = values.reshape(-1)
-    return math.isfinite(flat @ flat) or bool(np.isfinite(flat).all())
+    # vdot, not @: the same sum of squares, without numpy's overflow warning on huge entries
+    return math.isfinite(np.vdot(flat, flat)) or bool(np.isfinite(flat).all())
 
 
 def is_real(value: Any) -> bool:

@@ -52,6 +52,7 @@ __all__ = [
     "example_robot_urdf",
     "GIRONA500_BASE_VELOCITY",
     "DEFAULT_JOINT_VELOCITY",
+    "MAX_CONFIGURATION_MAGNITUDE",
 ]
 
 BaseKind = Literal["planar4", "fixed", "free"]
@@ -75,6 +76,10 @@ _FREE_DOF_NAMES = ("base_x", "base_y", "base_z", "base_rx", "base_ry", "base_rz"
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 #: Limits beyond this magnitude are Pinocchio's "no limit" (it stores +-max float).
 _UNBOUNDED = 1e10
+MAX_CONFIGURATION_MAGNITUDE = 1e6
+"""[m or rad] largest |q_i| of a state: a base 1000 km away or an angle of 160 000 turns.
+Beyond, frame placements and Jacobians lose every digit (a 1e308 translation overflows to
+inf in the first product)."""
 
 
 @dataclass(frozen=True)
@@ -143,6 +148,40 @@ def _label(what: str | Callable[[], str]) -> str:
     return what if isinstance(what, str) else what()
 
 
+def _coordinate_names(model: pin.Model, base: str) -> list[str]:
+    """Names of the nq configuration entries (see :attr:`Robot.coordinate_names`)."""
+    names: list[str] = []
+    for index in range(1, model.njoints):
+        joint = model.joints[index]
+        if index == 1 and base == "planar4":
+            names += _PLANAR4_DOF_NAMES
+        elif index == 1 and base == "free":
+            names += [*_FREE_DOF_NAMES[:3], "base_qx", "base_qy", "base_qz", "base_qw"]
+        elif joint.nq == 1:
+            names.append(str(model.names[index]))
+        else:
+            names += [f"{model.names[index]}[{k}]" for k in range(joint.nq)]
+    return names
+
+
+def _check_magnitude(configuration: np.ndarray, robot: Robot) -> None:
+    """Refuse a configuration entry beyond :data:`MAX_CONFIGURATION_MAGNITUDE`, naming it.
+
+    A sum of squares within the bound squared proves every entry within the bound (one BLAS
+    call, the control step's case); only a larger one looks at the entries.
+    """
+    if np.vdot(configuration, configuration) <= MAX_CONFIGURATION_MAGNITUDE**2:
+        return
+    beyond = np.flatnonzero(np.abs(configuration) > MAX_CONFIGURATION_MAGNITUDE)
+    if beyond.size:
+        index = int(beyond[0])
+        raise ConfigurationError(
+            f"configuration q of robot '{robot.name}': q[{index}] "
+            f"({robot.coordinate_names[index]}) = {configuration[index]:g} is beyond "
+            f"+-{MAX_CONFIGURATION_MAGNITUDE:g} (m or rad); the kinematics would overflow"
+        )
+
+
 class Robot:
     """A Pinocchio robot with a mobile base, limits and collision geometry.
 
@@ -209,6 +248,7 @@ class Robot:
             for _ in range(model.joints[j].nv)
         ]
         self._dof_names = [*base_names, *joint_names]
+        self._coordinate_names = _coordinate_names(model, base)
 
         if velocity_limit is None:
             joints_velocity = np.array(model.velocityLimit[len(base_names) :], dtype=float)
@@ -339,6 +379,13 @@ class Robot:
         """Names of the nv degrees of freedom (base first, then URDF joints)."""
         return list(self._dof_names)
 
+    @property
+    def coordinate_names(self) -> list[str]:
+        """Names of the nq entries of a configuration: :attr:`dof_names` when ``nq = nv``;
+        ``base_qx`` .. ``base_qw`` for a free base's quaternion, ``joint[0]``, ``joint[1]`` for
+        a joint of two coordinates (a continuous joint's cosine and sine)."""
+        return list(self._coordinate_names)
+
     # -- configurations ---------------------------------------------------------------------------
     def neutral(self) -> np.ndarray:
         """The neutral configuration (zeros, identity quaternion for a free base)."""
@@ -444,10 +491,12 @@ class RobotState:
 
     Args:
         robot: The robot.
-        q: Configuration, shape (nq,), finite (unit quaternion for a free base).
+        q: Configuration, shape (nq,), finite and within :data:`MAX_CONFIGURATION_MAGNITUDE`
+            (unit quaternion for a free base).
 
     Raises:
-        ConfigurationError: Wrong size, non-finite entries or a non-unit quaternion.
+        ConfigurationError: Wrong size, non-finite entries, an entry beyond
+            :data:`MAX_CONFIGURATION_MAGNITUDE` (the message names it) or a non-unit quaternion.
     """
 
     __slots__ = ("_robot", "_q", "_data", "_geometry_data")
@@ -458,6 +507,7 @@ class RobotState:
 
     def __init__(self, robot: Robot, q: Sequence[float] | np.ndarray) -> None:
         configuration = _as_vector(q, robot.nq, lambda: f"configuration q of robot '{robot.name}'")
+        _check_magnitude(configuration, robot)
         model = robot.model
         if not pin.isNormalized(model, configuration, 1e-6):
             raise ConfigurationError(
@@ -585,7 +635,8 @@ class RobotState:
         """New state at :math:`q \\oplus \\dot q\\,\\Delta t` (``pin.integrate``), self unchanged.
 
         Raises:
-            ConfigurationError: ``dq`` of the wrong size or non-finite, or non-finite ``dt``.
+            ConfigurationError: ``dq`` of the wrong size or non-finite, non-finite ``dt``, or a
+                new configuration beyond :data:`MAX_CONFIGURATION_MAGNITUDE`.
         """
         velocity = _as_vector(dq, self._robot.nv, f"velocity dq of robot '{self._robot.name}'")
         if not is_real(dt) or not math.isfinite(dt):
