@@ -554,6 +554,35 @@ def test_configuration_too_large_for_the_kinematics(index: int, value: float, ph
         robot.state(robot.neutral()).integrate(np.full(robot.nv, 1e300), 0.1)
 
 
+@pytest.mark.parametrize(
+    ("A", "lower", "upper", "phrase"),
+    [
+        ([[1e300]], [1e300], [1e300], "level 'big': A[0, 0] = 1e+300 is beyond +-1e+150"),
+        ([[1.0, 1.0]], [1e300], [1e300], "level 'big': row 0 has target 1e+300, beyond +-1e+150"),
+        ([[1.0], [1.0]], [0.0, -1e200], [1.0, np.inf], "row 1 has lower bound -1e+200, beyond"),
+        ([[1.0]], [-np.inf], [1e151], "row 0 has upper bound 1e+151, beyond +-1e+150"),
+    ],
+)
+def test_level_rows_too_large_for_the_solvers(
+    A: list[list[float]], lower: list[float], upper: list[float], phrase: str
+) -> None:
+    rows, low, high = np.array(A), np.array(lower), np.array(upper)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no overflow warning before the error
+        with pytest.raises(LevelError, match=re.escape(phrase)):
+            Level(rows, low, high, name="big")
+        with pytest.raises(LevelError, match=re.escape(phrase)):
+            Level.from_finite_rows(rows, low, high, "big", matrix_checked=True)
+    # at the bound the solvers still answer exactly
+    from tpqp import HQPSolver
+
+    level = Level(np.array([[1e150, 1e150]]), np.array([1e150]), np.array([1e150]), name="edge")
+    for solver in (RecursiveSolver(), HQPSolver()):
+        result = solver.solve([level])
+        np.testing.assert_allclose(result.dq, [0.5, 0.5])
+        assert result.success
+
+
 def _api_cases() -> list[tuple[str, Any, type[Exception], str]]:
     from tpqp import ControllerSettings
     from tpqp.robot import WorkspaceBox

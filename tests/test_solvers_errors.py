@@ -140,21 +140,30 @@ def test_recursive_pass_cap() -> None:
     assert RecursiveSolver().solve(hierarchy()).success
 
 
-@pytest.mark.filterwarnings("ignore::RuntimeWarning")  # overflow inside numpy at 1e300
-@pytest.mark.parametrize("scale", [1e-200, 1e-12, 1e12, 1e150, 1e300])
-@pytest.mark.parametrize("solver", all_solvers(), ids=lambda solver: solver.name)
-def test_extreme_scales_never_give_nan(solver: Solver, scale: float) -> None:
-    rng = np.random.default_rng(1)
-    A = rng.standard_normal((6, N_DOF)) * scale
-    levels = [
+def _scaled_stack(scale: float) -> list[Level]:
+    A = np.random.default_rng(1).standard_normal((6, N_DOF)) * scale
+    return [
         Level(A[:2], [-INF, -1.0], [1.0, INF], name="sets"),
         Level.equality(A[2:], np.ones(4), name="task"),
         Level.equality(np.eye(N_DOF), 1e3 * np.ones(N_DOF), name="posture"),
     ]
-    result = solver.solve(levels)
+
+
+@pytest.mark.filterwarnings("ignore::RuntimeWarning")  # overflow inside numpy at 1e-200
+@pytest.mark.parametrize("scale", [1e-200, 1e-12, 1e12, 1e149])
+@pytest.mark.parametrize("solver", all_solvers(), ids=lambda solver: solver.name)
+def test_extreme_scales_never_give_nan(solver: Solver, scale: float) -> None:
+    # entries up to about 3.5 * scale: 1e149 is the largest scale within MAX_MAGNITUDE
+    result = solver.solve(_scaled_stack(scale))
     assert result.status in ("optimal", "failed")
     assert np.isfinite(result.dq).all()
     assert np.isfinite(result.residuals).all() or result.status == "failed"
+
+
+@pytest.mark.parametrize("scale", [1e150, 1e300])
+def test_scales_whose_squares_overflow_are_refused_at_the_level(scale: float) -> None:
+    with pytest.raises(LevelError, match=r"level 'sets': A\[0, \d\] = .* is beyond \+-1e\+150"):
+        _scaled_stack(scale)
 
 
 @pytest.mark.parametrize("solver", all_solvers(), ids=lambda solver: solver.name)

@@ -12,6 +12,9 @@ and any other row is set-based (an inequality, e.g. a velocity damper keeping a 
 valid set, Moe, Antonelli et al. 2016). Levels know nothing about robots or tasks; a solver sees
 only these numbers. Levels are immutable and cheap to build (they are rebuilt every control step):
 validation is a handful of vectorised numpy checks.
+
+Entries of :math:`A` and finite bounds are at most :data:`MAX_MAGNITUDE` in magnitude, so that
+the squares the solvers form (row norms, residuals, Gram matrices) stay finite in float64.
 """
 
 from __future__ import annotations
@@ -23,13 +26,53 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from tpqp.errors import LevelError
-from tpqp.finite import all_finite
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 _FLOAT64 = np.dtype(np.float64)  # native float64; other byte orders take the validating path
 
-__all__ = ["Level", "check_levels"]
+__all__ = ["Level", "MAX_MAGNITUDE", "check_levels"]
+
+MAX_MAGNITUDE = 1e150
+"""Largest magnitude of an entry of ``A`` and of a finite bound. Its square, 1e300, is still a
+float64 (at most 1.8e308): rows of 1e300 made the recursion answer 0.125 with residual 0 and
+the QP cascade 1 with residual 1.2e301, both silently. No task comes near it."""
+_MAX_SQUARE = MAX_MAGNITUDE * MAX_MAGNITUDE
+
+
+def _moderate(values: FloatArray) -> bool:
+    """Whether every entry of ``values`` is finite and at most :data:`MAX_MAGNITUDE` in
+    magnitude: a sum of squares within the bound squared proves both in one BLAS call (the
+    control step's case); a larger one (or NaN) looks at the entries."""
+    flat = values.reshape(-1)
+    if np.vdot(flat, flat) <= _MAX_SQUARE:
+        return True
+    return bool(np.isfinite(flat).all()) and float(np.abs(flat).max()) <= MAX_MAGNITUDE
+
+
+def _bounds_valid(lower: FloatArray, upper: FloatArray) -> bool:
+    """Whether ``lower <= upper`` row by row, each bound finite within :data:`MAX_MAGNITUDE` or
+    infinite on its own side (``-inf`` below, ``+inf`` above). False for NaN.
+
+    A sum of squares within the bound squared proves a whole side finite and moderate in one
+    BLAS call; the usual levels (two finite sides, or one finite side and no bound on the
+    other) need nothing more than that and one comparison.
+    """
+    lower_moderate = np.vdot(lower, lower) <= _MAX_SQUARE
+    upper_moderate = np.vdot(upper, upper) <= _MAX_SQUARE
+    if lower_moderate and upper_moderate:
+        return bool((lower <= upper).all())
+    if lower_moderate and (upper == np.inf).all():
+        return True
+    if upper_moderate and (lower == -np.inf).all():
+        return True
+    return bool(
+        (
+            (lower <= upper)
+            & ((np.abs(lower) <= MAX_MAGNITUDE) | (lower == -np.inf))
+            & ((np.abs(upper) <= MAX_MAGNITUDE) | (upper == np.inf))
+        ).all()
+    )
 
 
 def _frozen_copy(values: ArrayLike) -> FloatArray:
@@ -69,15 +112,17 @@ class Level:
     """Rows of one priority level, :math:`l \\le A \\dot q \\le u`.
 
     Args:
-        A: Row matrix, shape ``(m, n)``; finite. ``m = 0`` is allowed (an empty level).
+        A: Row matrix, shape ``(m, n)``; finite, entries at most :data:`MAX_MAGNITUDE` in
+            magnitude. ``m = 0`` is allowed (an empty level).
         lower: Lower bounds ``l``, shape ``(m,)``; ``-inf`` for no lower bound.
         upper: Upper bounds ``u``, shape ``(m,)``; ``+inf`` for no upper bound.
         name: Name used in reports and error messages.
 
     Raises:
         LevelError: ``A`` not 2-D or with inf, bounds of the wrong shape, NaN anywhere,
-            ``lower > upper``, ``lower = +inf``, ``upper = -inf`` or an infinite equality target.
-            The message names the level and the first bad row.
+            ``lower > upper``, ``lower = +inf``, ``upper = -inf``, an infinite equality target,
+            or an entry of ``A`` or a finite bound beyond :data:`MAX_MAGNITUDE`. The message
+            names the level and the first bad row.
     """
 
     A: FloatArray
@@ -115,12 +160,11 @@ class Level:
     def _values_valid(A: FloatArray, lower: FloatArray, upper: FloatArray) -> bool:
         """Fast path of :meth:`_validate_values`: True when every check passes.
 
-        ``l <= u`` is False for NaN and for crossed bounds; ``l < inf`` and ``u > -inf`` exclude
-        ``l = +inf``, ``u = -inf`` and so also infinite equality targets.
+        ``l <= u`` is False for NaN and for crossed bounds; a bound must be moderate or infinite
+        on its own side, which excludes ``l = +inf``, ``u = -inf`` and so also infinite equality
+        targets.
         """
-        return bool(
-            np.isfinite(A).all() and ((lower <= upper) & (lower < np.inf) & (upper > -np.inf)).all()
-        )
+        return _moderate(A) and _bounds_valid(lower, upper)
 
     @staticmethod
     def _validate_values(label: str, A: FloatArray, lower: FloatArray, upper: FloatArray) -> None:
@@ -147,6 +191,31 @@ class Level:
             raise LevelError(f"{label}: row {_first(lower == np.inf)} has lower bound +inf")
         if (upper == -np.inf).any():
             raise LevelError(f"{label}: row {_first(upper == -np.inf)} has upper bound -inf")
+        Level._validate_magnitudes(label, A, lower, upper)
+
+    @staticmethod
+    def _validate_magnitudes(
+        label: str, A: FloatArray, lower: FloatArray, upper: FloatArray
+    ) -> None:
+        """Raise LevelError naming the first entry of ``A`` or finite bound beyond
+        :data:`MAX_MAGNITUDE` (``A`` and the bounds are known free of NaN)."""
+        huge = np.abs(A) > MAX_MAGNITUDE
+        if huge.any():
+            row, column = (int(i) for i in np.argwhere(huge)[0])
+            raise LevelError(
+                f"{label}: A[{row}, {column}] = {A[row, column]:g} is beyond +-{MAX_MAGNITUDE:g}; "
+                "the solvers' squares of it would overflow (scale the row)"
+            )
+        for bound_name, bound, none in (("lower", lower, "-inf"), ("upper", upper, "+inf")):
+            huge = np.isfinite(bound) & (np.abs(bound) > MAX_MAGNITUDE)
+            if huge.any():
+                row = _first(huge)
+                what = "target" if lower[row] == upper[row] else f"{bound_name} bound"
+                advice = "scale the row" if what == "target" else f"{none} for no bound"
+                raise LevelError(
+                    f"{label}: row {row} has {what} {bound[row]:g}, beyond +-{MAX_MAGNITUDE:g}; "
+                    f"the solvers' squares of it would overflow ({advice})"
+                )
 
     # -- constructors -------------------------------------------------------------------------
     @classmethod
@@ -220,18 +289,20 @@ class Level:
 
         What a task compiles every control step: ``A`` a 2-D float64 array (its Jacobian rows,
         usually checked finite already), ``lower`` and ``upper`` float64 arrays of shape
-        ``(m,)``. One vectorised check each (:func:`~tpqp.finite.all_finite` for ``A``, the
-        bound order for ``lower``/``upper``) accepts them; anything else goes through the
+        ``(m,)``. One vectorised check each (a sum of squares for ``A``, finite and within
+        :data:`MAX_MAGNITUDE`; the bound order and magnitudes for ``lower``/``upper``) accepts
+        them; anything else goes through the
         validating constructor, which raises the usual :class:`LevelError` naming the row, so
         the level is as valid as one built by ``Level(A, lower, upper, name)``.
 
         Read-only arrays owning their data are shared, others copied and frozen. With
         ``fresh`` the caller guarantees that nobody else holds ``lower`` and ``upper``
         (temporaries of the compile): they are frozen in place without a copy. ``lower is
-        upper`` (an equality task's target) is checked as one finite vector. With
+        upper`` (an equality task's target) is checked as one finite, moderate vector. With
         ``matrix_checked`` the caller guarantees that it has found every entry of ``A`` finite
-        itself (a task checks its Jacobian to name itself in the error), and that check is not
-        repeated.
+        itself (a task checks its Jacobian to name itself in the error); ``A`` is checked
+        against :data:`MAX_MAGNITUDE` in any case, by the one sum of squares that would also
+        have proved it finite.
 
         Raises:
             LevelError: as the constructor, for anything that fails these checks.
@@ -249,13 +320,13 @@ class Level:
         m = A.shape[0] if A.ndim else 0
         if A.ndim != 2 or lower.shape != (m,) or upper.shape != (m,):
             return cls(A, lower, upper, name)
-        if not (matrix_checked or all_finite(A)):
+        if not _moderate(A):
             return cls(A, lower, upper, name)
         if lower is upper:
-            # equality rows: valid exactly when every target is finite
-            if not all_finite(lower):
+            # equality rows: valid exactly when every target is finite and moderate
+            if not _moderate(lower):
                 return cls(A, lower, upper, name)
-        elif not bool(((lower <= upper) & (lower < np.inf) & (upper > -np.inf)).all()):
+        elif not _bounds_valid(lower, upper):
             return cls(A, lower, upper, name)
         A = _read_only(A, fresh=False)
         if lower is upper:
