@@ -24,7 +24,7 @@ import pytest
 import yaml
 from test_report import write_synthetic_run
 
-from tpqp import Level, RecursiveSolver, Robot
+from tpqp import HQPSolver, Level, RecursiveSolver, Robot
 from tpqp.cli import EXIT_INTERNAL, main
 from tpqp.errors import (
     ConfigurationError,
@@ -574,13 +574,46 @@ def test_level_rows_too_large_for_the_solvers(
         with pytest.raises(LevelError, match=re.escape(phrase)):
             Level.from_finite_rows(rows, low, high, "big", matrix_checked=True)
     # at the bound the solvers still answer exactly
-    from tpqp import HQPSolver
-
     level = Level(np.array([[1e150, 1e150]]), np.array([1e150]), np.array([1e150]), name="edge")
     for solver in (RecursiveSolver(), HQPSolver()):
         result = solver.solve([level])
         np.testing.assert_allclose(result.dq, [0.5, 0.5])
         assert result.success
+
+
+@pytest.mark.parametrize(
+    ("build", "phrase"),
+    [
+        (lambda: HQPSolver(cache_size="big"), "cache_size must be an integer >= 1, got 'big'"),
+        (lambda: HQPSolver(max_iter="many"), "max_iter must be an integer >= 1, got 'many'"),
+        (lambda: HQPSolver(proximal_steps=2.5), "proximal_steps must be an integer >= 0, got 2.5"),
+        (lambda: HQPSolver(iteration_budget=True), "iteration_budget must be an integer >= 1"),
+        (lambda: HQPSolver(closed_form="no"), "closed_form must be True or False, got 'no'"),
+        (lambda: RecursiveSolver(max_passes="ten"), "max_passes must be an integer >= 1"),
+        (lambda: RecursiveSolver(max_passes=np.inf), "max_passes must be an integer >= 1, got inf"),
+    ],
+)
+def test_solver_settings_of_the_wrong_type_are_named(build: Any, phrase: str) -> None:
+    with pytest.raises(SolverSettingsError, match=re.escape(phrase)):
+        build()
+
+
+def test_unknown_solver_settings_are_named_with_the_valid_ones() -> None:
+    from tpqp.errors import UnknownSettingError
+    from tpqp.solvers import make_solver, solver_settings
+
+    with pytest.raises(UnknownSettingError, match=re.escape("(did you mean 'damping'?)")) as info:
+        make_solver("hqp", dampin=0.1)
+    message = str(info.value)
+    assert message.startswith("solver 'hqp' has no setting 'dampin'")
+    assert "valid settings: backend, damping, eps_abs" in message
+    assert isinstance(info.value, TypeError) and isinstance(info.value, SolverSettingsError)
+    with pytest.raises(UnknownSettingError, match="solver 'recursive' has no setting 'backend';"):
+        make_solver("Recursive", backend="daqp")
+    with pytest.raises(UnknownSettingError, match="has no settings 'zzz', 'yyy'; valid"):
+        make_solver("hqp", zzz=1, yyy=2)
+    assert "activation" in solver_settings("recursive") and "self" not in solver_settings("hqp")
+    assert make_solver("hqp", max_iter=10.0, closed_form=np.True_).max_iter == 10
 
 
 def _api_cases() -> list[tuple[str, Any, type[Exception], str]]:

@@ -30,6 +30,7 @@ from tpqp.errors import (
     TpqpWarning,
     UnknownBackendError,
     UnknownFrameError,
+    UnknownSettingError,
     ViewerError,
 )
 from tpqp.levels import Level
@@ -98,6 +99,7 @@ __all__ = [
     "TpqpWarning",
     "UnknownBackendError",
     "UnknownFrameError",
+    "UnknownSettingError",
     "ViewerError",
     "__version__",
 ]

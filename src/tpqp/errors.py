@@ -59,7 +59,12 @@ class UnknownBackendError(SolverError, ValueError):
 
 
 class SolverSettingsError(SolverError, ValueError):
-    """A solver setting out of range (negative damping, non-positive tolerance...)."""
+    """A solver setting out of range or of the wrong type (negative damping, non-positive
+    tolerance, a count that is not an integer...)."""
+
+
+class UnknownSettingError(SolverSettingsError, TypeError):
+    """A setting that the solver does not take (the message lists the valid ones)."""
 
 
 # -- scenes -------------------------------------------------------------------------------------

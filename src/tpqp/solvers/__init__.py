@@ -12,9 +12,11 @@ See ``docs/solvers.md`` for the theory and where the two differ.
 
 from __future__ import annotations
 
+import difflib
+import inspect
 from typing import Any
 
-from tpqp.errors import UnknownBackendError
+from tpqp.errors import UnknownBackendError, UnknownSettingError
 from tpqp.solvers.base import LevelReport, Solver, SolveResult
 from tpqp.solvers.hqp import HQPSolver
 from tpqp.solvers.recursive import RecursiveSolver, SolverSettingsError
@@ -27,11 +29,32 @@ __all__ = [
     "SolveResult",
     "Solver",
     "SolverSettingsError",
+    "UnknownSettingError",
     "make_solver",
+    "solver_settings",
 ]
 
 _SOLVERS: dict[str, type[Solver]] = {"recursive": RecursiveSolver, "hqp": HQPSolver}
 SOLVER_NAMES: tuple[str, ...] = tuple(_SOLVERS)
+
+
+def solver_settings(name: str) -> tuple[str, ...]:
+    """The settings (keyword arguments) that solver ``name`` takes, in signature order.
+
+    Raises:
+        UnknownBackendError: ``name`` is not a known solver.
+    """
+    parameters = inspect.signature(_solver_class(name).__init__).parameters
+    return tuple(setting for setting in parameters if setting != "self")
+
+
+def _solver_class(name: str) -> type[Solver]:
+    key = str(name).strip().lower()
+    if key not in _SOLVERS:
+        raise UnknownBackendError(
+            f"unknown solver {name!r}; valid solvers: {', '.join(SOLVER_NAMES)}"
+        )
+    return _SOLVERS[key]
 
 
 def make_solver(name: str, **settings: Any) -> Solver:
@@ -45,11 +68,18 @@ def make_solver(name: str, **settings: Any) -> Solver:
     Raises:
         UnknownBackendError: ``name`` is not a known solver (the message lists the valid ones),
             or ``backend`` is not an installed QP backend.
-        TypeError: a setting that the solver does not take.
+        UnknownSettingError: a setting that the solver does not take (also a ``TypeError``;
+            the message suggests the nearest valid name and lists them all).
+        SolverSettingsError: a setting out of range or of the wrong type.
     """
-    key = str(name).strip().lower()
-    if key not in _SOLVERS:
-        raise UnknownBackendError(
-            f"unknown solver {name!r}; valid solvers: {', '.join(SOLVER_NAMES)}"
+    solver_class = _solver_class(name)
+    valid = solver_settings(name)
+    unknown = [setting for setting in settings if setting not in valid]
+    if unknown:
+        close = difflib.get_close_matches(unknown[0], valid, n=1)
+        hint = f" (did you mean {close[0]!r}?)" if close else ""
+        raise UnknownSettingError(
+            f"solver {str(name).strip().lower()!r} has no setting{'s' if len(unknown) > 1 else ''} "
+            f"{', '.join(map(repr, unknown))}{hint}; valid settings: {', '.join(valid)}"
         )
-    return _SOLVERS[key](**settings)
+    return solver_class(**settings)

@@ -254,6 +254,32 @@ class Solver(ABC):
         """
 
 
+def check_integer(name: str, value: object, minimum: int) -> int:
+    """Return ``value`` as int if it is a whole number >= ``minimum`` (``3`` or ``3.0``; not a
+    bool, a string or inf), else raise :class:`SolverSettingsError` naming the setting."""
+    error = SolverSettingsError(f"{name} must be an integer >= {minimum}, got {value!r}")
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
+        raise error
+    if isinstance(value, numbers.Integral):
+        whole = int(value)
+    else:
+        number = float(value)
+        if not number.is_integer():  # also inf and NaN
+            raise error
+        whole = int(number)
+    if whole < minimum:
+        raise error
+    return whole
+
+
+def check_flag(name: str, value: object) -> bool:
+    """Return ``value`` if it is a bool (numpy's too), else raise :class:`SolverSettingsError`
+    (``bool("no")`` would be True)."""
+    if not isinstance(value, (bool, np.bool_)):
+        raise SolverSettingsError(f"{name} must be True or False, got {value!r}")
+    return bool(value)
+
+
 def check_nonnegative(name: str, value: float, *, strict: bool = False) -> float:
     """Return ``value`` as float if finite and >= 0 (> 0 when ``strict``), else raise."""
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):

@@ -84,6 +84,7 @@ from tpqp.solvers.base import (
     Solver,
     SolveResult,
     build_result,
+    check_integer,
     check_nonnegative,
     per_level,
 )
@@ -153,7 +154,8 @@ class RecursiveSolver(Solver):
             active); see the module docstring and ``docs/solvers.md``.
 
     Raises:
-        SolverSettingsError: a setting out of range or an unknown activation rule.
+        SolverSettingsError: a setting out of range or of the wrong type, or an unknown
+            activation rule.
     """
 
     def __init__(
@@ -169,9 +171,7 @@ class RecursiveSolver(Solver):
         self.rank_tolerance = check_nonnegative("rank_tolerance", rank_tolerance, strict=True)
         self.activation_tolerance = check_nonnegative("activation_tolerance", activation_tolerance)
         self.tolerance = check_nonnegative("tolerance", tolerance)
-        if max_passes is not None and (int(max_passes) != max_passes or max_passes < 1):
-            raise SolverSettingsError(f"max_passes must be an integer >= 1, got {max_passes!r}")
-        self.max_passes = None if max_passes is None else int(max_passes)
+        self.max_passes = None if max_passes is None else check_integer("max_passes", max_passes, 1)
         if activation not in ACTIVATIONS:
             raise SolverSettingsError(
                 f"activation must be one of {', '.join(map(repr, ACTIVATIONS))}, got {activation!r}"

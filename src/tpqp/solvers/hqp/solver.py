@@ -32,7 +32,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from tpqp.errors import SolverSettingsError, UnknownBackendError
+from tpqp.errors import UnknownBackendError
 from tpqp.levels import FloatArray, Level, check_levels
 from tpqp.solvers.backends import (
     FALLBACK_BACKEND,
@@ -51,6 +51,8 @@ from tpqp.solvers.base import (
     Solver,
     SolveResult,
     build_result,
+    check_flag,
+    check_integer,
     check_nonnegative,
 )
 from tpqp.solvers.hqp.shortcut import Certified, ClosedForm, Stage, guess_from_qp
@@ -140,7 +142,8 @@ class HQPSolver(Solver):
 
     Raises:
         UnknownBackendError: ``backend`` is neither proxsuite nor an installed qpsolvers backend.
-        SolverSettingsError: a setting out of range.
+        SolverSettingsError: a setting out of range or of the wrong type (a count that is not
+            an integer, a ``closed_form`` that is not a bool).
     """
 
     def __init__(
@@ -170,23 +173,17 @@ class HQPSolver(Solver):
         self.eps_abs = check_nonnegative("eps_abs", eps_abs, strict=True)
         self.rank_tolerance = check_nonnegative("rank_tolerance", rank_tolerance, strict=True)
         self.tolerance = check_nonnegative("tolerance", tolerance)
-        if int(max_iter) != max_iter or max_iter < 1:
-            raise SolverSettingsError(f"max_iter must be an integer >= 1, got {max_iter!r}")
-        self.max_iter = int(max_iter)
-        if int(iteration_budget) != iteration_budget or iteration_budget < 1:
-            raise SolverSettingsError(
-                f"iteration_budget must be an integer >= 1, got {iteration_budget!r}"
-            )
-        self.iteration_budget = int(iteration_budget)
+        self.max_iter = check_integer("max_iter", max_iter, 1)
+        self.iteration_budget = check_integer("iteration_budget", iteration_budget, 1)
         if regularization is None:
             regularization = 0.0 if backend in SEMIDEFINITE_BACKENDS else DEFAULT_REGULARIZATION
         self.regularization = check_nonnegative("regularization", regularization)
-        self.cache_size = max(1, int(cache_size))
-        self.proximal_steps = max(0, int(proximal_steps))
+        self.cache_size = check_integer("cache_size", cache_size, 1)
+        self.proximal_steps = check_integer("proximal_steps", proximal_steps, 0)
         self.margin = check_nonnegative("margin", margin)
         self.duality_gap = check_nonnegative("duality_gap", duality_gap, strict=True)
         self.freeze_tolerance = check_nonnegative("freeze_tolerance", freeze_tolerance, strict=True)
-        self.closed_form = bool(closed_form)
+        self.closed_form = check_flag("closed_form", closed_form)
         native = backend == NATIVE_BACKEND
         # qpsolvers backends are kept as pure QP references; a regularised cascade (a finite
         # number of proximal re-solves) is not the exact least-squares solution
