@@ -206,6 +206,47 @@ def test_angle_of_the_wrong_type_is_exit_2(
     assert phrase in err
 
 
+@pytest.mark.parametrize(
+    ("written", "phrase"),
+    [
+        (
+            "1e308",
+            "YAML reads '1e308' as text (its floats need a dot and a signed exponent): write "
+            "1.0e+308",
+        ),
+        ("1.0e308", "write 1.0e+308"),
+        ("2E-3", "YAML reads '2E-3' as text"),
+        ("'5.05'", "'5.05' is a string (quoted?): write the number without quotes"),
+    ],
+)
+def test_a_number_yaml_reads_as_text_says_how_to_write_it(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], written: str, phrase: str
+) -> None:
+    text = bundled_missions()["bop"].read_text()
+    path = tmp_path / "exponent.yaml"
+    path.write_text(text.replace("position: [5.05, 0.0, 1.0]", f"position: [{written}, 0.0, 1.0]"))
+    with pytest.raises(MissionError, match=re.escape(phrase)) as error:
+        load_mission(path)
+    assert "waypoints[0].position: expected numbers, got [" in str(error.value)
+    code, err = _cli(["run", str(path), "--out", str(tmp_path / "out"), "--quiet"], capsys)
+    assert code == 2 and phrase in err
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_number_written_as_advised_gets_the_next_error(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    text = bundled_missions()["bop"].read_text()
+    path = tmp_path / "far.yaml"
+    path.write_text(text.replace("position: [5.05, 0.0, 1.0]", "position: [1.0e+308, 0.0, 1.0]"))
+    assert load_mission(path).waypoints[0].position[0] == 1e308
+    code, err = _cli(["run", str(path), "--out", str(tmp_path / "out"), "--quiet"], capsys)
+    assert code == 2
+    assert "waypoints[0] (north): position [1e+308, 0.0, 1.0] lies outside the base's" in err
+    with pytest.raises(MissionError, match=r"timeout: expected a number, got '1e3'; YAML reads"):
+        mission_from_dict(_bop(defaults={"inspection": {"timeout": "1e3"}}))
+
+
 def test_non_utf8_mission_is_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     path = tmp_path / "latin1.yaml"
     path.write_bytes(b"name: caf\xe9\nscene: bop\n")

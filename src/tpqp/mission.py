@@ -52,15 +52,17 @@ longer than the straight line gets that extra length, at the leg's speed, on top
 waypoint's ``timeout``.
 
 Every field is validated on load; an error names the field (``waypoints[3].quaternion``) and
-what is wrong with it. Numbers have ranges (:data:`CONTROL_PERIOD_RANGE`, :data:`MAX_TIMEOUT`,
-:data:`MAX_SPEED`, ...), and the whole mission is bounded in simulated time and in control
-steps (:func:`check_run_budget`), so that no mission file can make a run last forever. A
-mapping key written twice is an error naming the key and its line. Checks that need the scene
-are done by :func:`tpqp.simulation.check_against_scene` before a run starts: a map file that
-cannot be read, is empty or has no occupied cell (the error names the file), a start or a
-waypoint outside the workspace box, a waypoint inside an obstacle, an unknown valve.
+what is wrong with it. YAML 1.1 reads a number in exponent notation as a number only with a dot
+and a signed exponent: ``1.0e+3`` (``1e3`` and ``1.0e3`` are strings); a string that reads as a
+number gets that advice in its error. Numbers have ranges (:data:`CONTROL_PERIOD_RANGE`,
+:data:`MAX_TIMEOUT`, :data:`MAX_SPEED`, ...), and the whole mission is bounded in simulated
+time and in control steps (:func:`check_run_budget`), so that no mission file can make a run
+last forever. A mapping key written twice is an error naming the key and its line. Checks that
+need the scene are done by :func:`tpqp.simulation.check_against_scene` before a run starts: a
+map file that cannot be read, is empty or has no occupied cell (the error names the file), a
+start or a waypoint outside the workspace box, a waypoint inside an obstacle, an unknown valve.
 
-Why one module (about 700 lines): it is the mission file format and nothing else. Each field's
+Why one module (about 750 lines): it is the mission file format and nothing else. Each field's
 type, range, default and error message sit next to the data class that holds it and next to
 :func:`mission_to_dict`, which writes it back; a field added or changed is changed in one
 place, and splitting the classes from their parsing would put every field in two files.
@@ -70,6 +72,7 @@ from __future__ import annotations
 
 import math
 import numbers
+import re
 import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -250,13 +253,44 @@ def _require(mapping: Mapping[str, Any], key: str, where: str) -> Any:
     return mapping[key]
 
 
+# a number in exponent notation that YAML 1.1 (PyYAML) reads as text: no dot, or no exponent sign
+_TEXT_EXPONENT = re.compile(r"([-+]?)([0-9][0-9_]*)(?:\.([0-9_]*))?[eE]([-+]?)([0-9]+)")
+
+
+def _text_number_hint(value: Any) -> str:
+    """What to write instead of a YAML string that reads as a finite number ("" otherwise).
+
+    YAML 1.1 reads ``1e308`` and ``1.0e308`` as strings: its floats need a dot and a signed
+    exponent (``1.0e+308``). A quoted number (``'3'``) is a string too.
+    """
+    if not isinstance(value, str):
+        return ""
+    text = value.strip()
+    try:
+        number = float(text)
+    except ValueError:
+        return ""
+    if not math.isfinite(number):
+        return ""
+    match = _TEXT_EXPONENT.fullmatch(text)
+    if match is None or (match.group(3) is not None and match.group(4)):  # a YAML float
+        return f"; {value!r} is a string (quoted?): write the number without quotes"
+    sign, whole, fraction, exponent_sign, exponent = match.groups()
+    written = f"{sign}{whole}.{fraction or '0'}e{exponent_sign or '+'}{exponent}"
+    return (
+        f"; YAML reads {value!r} as text (its floats need a dot and a signed exponent): "
+        f"write {written}"
+    )
+
+
 def _vector(value: Any, size: int, where: str) -> np.ndarray:
     if isinstance(value, (str, bytes)) or not isinstance(value, Sequence):
         raise MissionError(f"{where}: expected a list of {size} numbers, got {value!r}")
     if len(value) != size:
         raise MissionError(f"{where}: expected {size} numbers, got {len(value)}")
     if any(isinstance(v, (bool, np.bool_)) or not isinstance(v, numbers.Real) for v in value):
-        raise MissionError(f"{where}: expected numbers, got {value!r}")
+        hint = next((_text_number_hint(v) for v in value if _text_number_hint(v)), "")
+        raise MissionError(f"{where}: expected numbers, got {value!r}{hint}")
     array = np.array([float(v) for v in value], dtype=float)
     if not np.all(np.isfinite(array)):
         raise MissionError(f"{where}: entries must be finite, got {value!r}")
@@ -267,7 +301,7 @@ def _vector(value: Any, size: int, where: str) -> np.ndarray:
 def _number(value: Any, where: str) -> float:
     """A finite real number (YAML int or float; not a string, a bool or a list)."""
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
-        raise MissionError(f"{where}: expected a number, got {value!r}")
+        raise MissionError(f"{where}: expected a number, got {value!r}{_text_number_hint(value)}")
     number = float(value)
     if not math.isfinite(number):
         raise MissionError(f"{where}: must be a finite number, got {value!r}")

@@ -17,7 +17,7 @@ linear rows first,
 
 Reading a URDF (checks that name the joint and line at fault, Pinocchio parsing, the
 ``example-robot-data`` locator) lives in :mod:`tpqp.urdf_parsing`. This module stays one piece
-of about 600 lines on purpose: :class:`Robot` and :class:`RobotState` are two halves of one
+of about 650 lines on purpose: :class:`Robot` and :class:`RobotState` are two halves of one
 object, the model and its evaluation at a configuration. A state reads its robot's model,
 frame table and pool of reusable ``pin.Data``, and ``Robot.state`` builds states; in two
 modules each would import the other, the kind of cycle the package keeps out.

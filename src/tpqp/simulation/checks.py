@@ -83,8 +83,10 @@ def check_workspace_box(mission: Mission, box: WorkspaceBox) -> None:
     ]
     for where, what, point in points:
         if np.any(point < lower) or np.any(point > upper):
+            # Python's round: numpy's multiplies by 1000 first, and 1e308 would show as inf
+            rounded = [round(float(value), 3) for value in point]
             raise MissionError(
-                f"{where}: {what} {point.round(3).tolist()} lies outside the base's workspace "
+                f"{where}: {what} {rounded} lies outside the base's workspace "
                 f"box {shown} (for the default robot: the map's bounds grown by "
                 f"workspace_margin = {mission.workspace_margin} m); move it or raise "
                 "workspace_margin"
