@@ -4,8 +4,10 @@ message names the problem, never by a hang, a raw traceback, a silent acceptance
 The classes: runs that would not end, maps that describe more cells than memory holds, an
 unusable output folder, values of the wrong type in mission and run files, what used to be
 silently accepted (duplicate keys, waypoints inside solids or out of reach, crossed joint
-limits), non-finite numbers in ``summary.json``, messages that named nothing, and wrong types
-in the Python API.
+limits, a run's unreadable scene or mission drawn around, zero joint axes and negative shape
+sizes), non-finite numbers in ``summary.json``, numbers too large for the arithmetic (map
+resolutions, configurations, level rows), messages that named nothing (YAML numbers read as
+text, negative URDF velocity limits), and wrong types or names in the Python API.
 """
 
 from __future__ import annotations

@@ -35,8 +35,9 @@ __all__ = ["Level", "MAX_MAGNITUDE", "check_levels"]
 
 MAX_MAGNITUDE = 1e150
 """Largest magnitude of an entry of ``A`` and of a finite bound. Its square, 1e300, is still a
-float64 (at most 1.8e308): rows of 1e300 made the recursion answer 0.125 with residual 0 and
-the QP cascade 1 with residual 1.2e301, both silently. No task comes near it."""
+float64 (at most 1.8e308); rows near 1e300 overflow in the solvers' squares, which then report
+wrong residuals (1e284 for a solved level) and steps that differ between the recursion and the
+QP cascade, without an error. No task comes near it."""
 _MAX_SQUARE = MAX_MAGNITUDE * MAX_MAGNITUDE
 
 
@@ -291,9 +292,9 @@ class Level:
         usually checked finite already), ``lower`` and ``upper`` float64 arrays of shape
         ``(m,)``. One vectorised check each (a sum of squares for ``A``, finite and within
         :data:`MAX_MAGNITUDE`; the bound order and magnitudes for ``lower``/``upper``) accepts
-        them; anything else goes through the
-        validating constructor, which raises the usual :class:`LevelError` naming the row, so
-        the level is as valid as one built by ``Level(A, lower, upper, name)``.
+        them; anything else goes through the validating constructor, which raises the usual
+        :class:`LevelError` naming the row, so the level is as valid as one built by
+        ``Level(A, lower, upper, name)``.
 
         Read-only arrays owning their data are shared, others copied and frozen. With
         ``fresh`` the caller guarantees that nobody else holds ``lower`` and ``upper``

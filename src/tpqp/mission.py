@@ -289,7 +289,8 @@ def _vector(value: Any, size: int, where: str) -> np.ndarray:
     if len(value) != size:
         raise MissionError(f"{where}: expected {size} numbers, got {len(value)}")
     if any(isinstance(v, (bool, np.bool_)) or not isinstance(v, numbers.Real) for v in value):
-        hint = next((_text_number_hint(v) for v in value if _text_number_hint(v)), "")
+        hints = [hint for hint in map(_text_number_hint, value) if hint]
+        hint = hints[0] if hints else ""
         raise MissionError(f"{where}: expected numbers, got {value!r}{hint}")
     array = np.array([float(v) for v in value], dtype=float)
     if not np.all(np.isfinite(array)):

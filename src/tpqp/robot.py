@@ -80,6 +80,7 @@ MAX_CONFIGURATION_MAGNITUDE = 1e6
 """[m or rad] largest |q_i| of a state: a base 1000 km away or an angle of 160 000 turns.
 Beyond, frame placements and Jacobians lose every digit (a 1e308 translation overflows to
 inf in the first product)."""
+_MAX_CONFIGURATION_SQUARE = MAX_CONFIGURATION_MAGNITUDE * MAX_CONFIGURATION_MAGNITUDE
 
 
 @dataclass(frozen=True)
@@ -170,7 +171,7 @@ def _check_magnitude(configuration: np.ndarray, robot: Robot) -> None:
     A sum of squares within the bound squared proves every entry within the bound (one BLAS
     call, the control step's case); only a larger one looks at the entries.
     """
-    if np.vdot(configuration, configuration) <= MAX_CONFIGURATION_MAGNITUDE**2:
+    if np.vdot(configuration, configuration) <= _MAX_CONFIGURATION_SQUARE:
         return
     beyond = np.flatnonzero(np.abs(configuration) > MAX_CONFIGURATION_MAGNITUDE)
     if beyond.size:

@@ -48,13 +48,17 @@ def solver_settings(name: str) -> tuple[str, ...]:
     return tuple(setting for setting in parameters if setting != "self")
 
 
+def _key(name: str) -> str:
+    """A solver name as :data:`SOLVER_NAMES` spells it (names are case-insensitive)."""
+    return str(name).strip().lower()
+
+
 def _solver_class(name: str) -> type[Solver]:
-    key = str(name).strip().lower()
-    if key not in _SOLVERS:
+    if _key(name) not in _SOLVERS:
         raise UnknownBackendError(
             f"unknown solver {name!r}; valid solvers: {', '.join(SOLVER_NAMES)}"
         )
-    return _SOLVERS[key]
+    return _SOLVERS[_key(name)]
 
 
 def make_solver(name: str, **settings: Any) -> Solver:
@@ -78,8 +82,9 @@ def make_solver(name: str, **settings: Any) -> Solver:
     if unknown:
         close = difflib.get_close_matches(unknown[0], valid, n=1)
         hint = f" (did you mean {close[0]!r}?)" if close else ""
+        plural = "s" if len(unknown) > 1 else ""
         raise UnknownSettingError(
-            f"solver {str(name).strip().lower()!r} has no setting{'s' if len(unknown) > 1 else ''} "
-            f"{', '.join(map(repr, unknown))}{hint}; valid settings: {', '.join(valid)}"
+            f"solver {_key(name)!r} has no setting{plural} {', '.join(map(repr, unknown))}"
+            f"{hint}; valid settings: {', '.join(valid)}"
         )
     return solver_class(**settings)
