@@ -4,8 +4,10 @@ message names the problem, never by a hang, a raw traceback, a silent acceptance
 The classes: runs that would not end, maps that describe more cells than memory holds, an
 unusable output folder, values of the wrong type in mission and run files, what used to be
 silently accepted (duplicate keys, waypoints inside solids or out of reach, crossed joint
-limits), non-finite numbers in ``summary.json``, messages that named nothing, and wrong types
-in the Python API.
+limits, a run's unreadable scene or mission drawn around, zero joint axes and negative shape
+sizes), non-finite numbers in ``summary.json``, numbers too large for the arithmetic (map
+resolutions, configurations, level rows), messages that named nothing (YAML numbers read as
+text, negative URDF velocity limits), and wrong types or names in the Python API.
 """
 
 from __future__ import annotations
@@ -22,8 +24,9 @@ from typing import Any
 import numpy as np
 import pytest
 import yaml
+from test_report import write_synthetic_run
 
-from tpqp import Level, RecursiveSolver, Robot
+from tpqp import HQPSolver, Level, RecursiveSolver, Robot
 from tpqp.cli import EXIT_INTERNAL, main
 from tpqp.errors import (
     ConfigurationError,
@@ -32,6 +35,7 @@ from tpqp.errors import (
     ModelFileError,
     OctreeError,
     RunError,
+    RunFileError,
     TaskError,
     TpqpWarning,
     UnknownFrameError,
@@ -39,7 +43,7 @@ from tpqp.errors import (
 from tpqp.mission import MAX_STEPS, bundled_missions, load_mission, mission_from_dict
 from tpqp.octree import MAX_CELLS, OctreeMap
 from tpqp.resources import girona500_urdf
-from tpqp.runs import prepare_run_dir, summary_json
+from tpqp.runs import load_run, prepare_run_dir, summary_json
 from tpqp.scenes import load_scene
 from tpqp.simulation import check_against_scene, default_robot, simulate
 from tpqp.solvers import SolverSettingsError
@@ -205,6 +209,47 @@ def test_angle_of_the_wrong_type_is_exit_2(
     assert phrase in err
 
 
+@pytest.mark.parametrize(
+    ("written", "phrase"),
+    [
+        (
+            "1e308",
+            "YAML reads '1e308' as text (its floats need a dot and a signed exponent): write "
+            "1.0e+308",
+        ),
+        ("1.0e308", "write 1.0e+308"),
+        ("2E-3", "YAML reads '2E-3' as text"),
+        ("'5.05'", "'5.05' is a string (quoted?): write the number without quotes"),
+    ],
+)
+def test_a_number_yaml_reads_as_text_says_how_to_write_it(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], written: str, phrase: str
+) -> None:
+    text = bundled_missions()["bop"].read_text()
+    path = tmp_path / "exponent.yaml"
+    path.write_text(text.replace("position: [5.05, 0.0, 1.0]", f"position: [{written}, 0.0, 1.0]"))
+    with pytest.raises(MissionError, match=re.escape(phrase)) as error:
+        load_mission(path)
+    assert "waypoints[0].position: expected numbers, got [" in str(error.value)
+    code, err = _cli(["run", str(path), "--out", str(tmp_path / "out"), "--quiet"], capsys)
+    assert code == 2 and phrase in err
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_number_written_as_advised_gets_the_next_error(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    text = bundled_missions()["bop"].read_text()
+    path = tmp_path / "far.yaml"
+    path.write_text(text.replace("position: [5.05, 0.0, 1.0]", "position: [1.0e+308, 0.0, 1.0]"))
+    assert load_mission(path).waypoints[0].position[0] == 1e308
+    code, err = _cli(["run", str(path), "--out", str(tmp_path / "out"), "--quiet"], capsys)
+    assert code == 2
+    assert "waypoints[0] (north): position [1e+308, 0.0, 1.0] lies outside the base's" in err
+    with pytest.raises(MissionError, match=r"timeout: expected a number, got '1e3'; YAML reads"):
+        mission_from_dict(_bop(defaults={"inspection": {"timeout": "1e3"}}))
+
+
 def test_non_utf8_mission_is_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     path = tmp_path / "latin1.yaml"
     path.write_bytes(b"name: caf\xe9\nscene: bop\n")
@@ -295,6 +340,62 @@ def test_an_internal_error_is_not_exit_1_or_2(
     assert "ZeroDivisionError: a bug" in err and "internal error" in err
 
 
+def test_trajectory_with_no_step_is_exit_2(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    np.savez(tmp_path / "trajectory.npz", t=np.zeros(0), q=np.zeros((0, 8)))
+    with pytest.raises(RunFileError, match=r"'t' is empty \(no step recorded\)"):
+        load_run(tmp_path)
+    code, err = _cli(["replay", str(tmp_path)], capsys)
+    assert code == 2
+    assert "trajectory.npz: 't' is empty" in err
+    assert not (tmp_path / "replay.html").exists()
+
+
+_SCENE_HEADER = b"# Octomap OcTree binary file\nid OcTree\nsize 81837\nres 0.03\ndata\n"
+
+
+@pytest.mark.parametrize(
+    ("name", "content", "phrase"),
+    [
+        ("scene.bt", _SCENE_HEADER + bytes(64), "scene.bt could not be read (truncated or corrupt"),
+        (
+            "scene.bt",
+            _SCENE_HEADER.replace(b"size 81837", b"size -81837") + bytes(64),
+            "header field size is '-81837', not a non-negative integer",
+        ),
+        ("scene.bt", b"\x89PNG\r\n\x1a\n" + bytes(64), "is not an OctoMap binary file"),
+        ("mission.yaml", bytes(range(256)) * 3, "mission.yaml: not UTF-8 text (byte 0x80"),
+        ("mission.yaml", b"[1, 2", "mission.yaml: not valid YAML"),
+    ],
+)
+def test_replay_refuses_a_broken_scene_or_mission_file(
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    name: str,
+    content: bytes,
+    phrase: str,
+) -> None:
+    run_dir = write_synthetic_run(tmp_path / "run", steps=20, compare=False)
+    (run_dir / name).write_bytes(content)
+    code, err = _cli(["replay", str(run_dir)], capsys)
+    assert code == 2
+    assert f"run file {name} cannot be read, no replay drawn" in err and phrase in err
+    assert not (run_dir / "replay.html").exists()
+    assert [p.name for p in run_dir.iterdir() if p.name.startswith(".")] == []
+
+
+def test_a_refused_replay_keeps_the_earlier_page(tmp_path: Path) -> None:
+    from tpqp.viz import write_replay
+
+    run_dir = write_synthetic_run(tmp_path / "run", steps=20, compare=False)
+    (run_dir / "replay.html").write_text("the earlier replay")
+    (run_dir / "scene.bt").write_bytes(_SCENE_HEADER + bytes(64))
+    with pytest.raises(RunFileError, match="scene.bt"):
+        write_replay(run_dir)
+    assert (run_dir / "replay.html").read_text() == "the earlier replay"
+
+
 # -- silently accepted before ---------------------------------------------------------------
 def test_duplicate_yaml_key_names_key_and_line(tmp_path: Path) -> None:
     text = bundled_missions()["bop"].read_text()
@@ -369,6 +470,67 @@ def test_invalid_urdf_names_joint_and_line(tmp_path: Path, old: str, new: str, p
         Robot.from_urdf(path)
 
 
+@pytest.mark.parametrize(
+    ("old", "new", "phrase"),
+    [
+        (
+            '<axis xyz="0 0 1"/>',
+            '<axis xyz="0 0 0"/>',
+            "joint 'joint1': <axis xyz='0 0 0'> is the zero vector; a revolute joint",
+        ),
+        ('<axis xyz="0 0 1"/>', '<axis xyz="0 1"/>', "<axis xyz='0 1'> must be 3 finite numbers"),
+        (
+            'radius="0.154"',
+            'radius="-0.154"',
+            "link 'base_link', <visual>: <cylinder radius='-0.154'> must be a positive finite",
+        ),
+        ('length="1.54"', 'length="0"', "<cylinder length='0'> must be a positive finite length"),
+        (
+            'size="0.04 0.10 0.553"',
+            'size="0.04 -0.10 0.553"',
+            "<box size='0.04 -0.10 0.553'> must be 3 positive finite lengths [m]",
+        ),
+        ('size="0.04 0.10 0.553"', 'size="0.04 0.10"', "<box size='0.04 0.10'> must be 3 positive"),
+        (
+            'velocity="0.8"',
+            'velocity="-0.8"',
+            "joint 'joint1': <limit velocity='-0.8'> is negative; it must be >= 0",
+        ),
+        (
+            'effort="30.0"',
+            'effort="-30.0"',
+            "joint 'joint1': <limit effort='-30.0'> is negative; it must be >= 0",
+        ),
+    ],
+)
+def test_urdf_axes_shapes_and_limits_that_make_no_sense(
+    tmp_path: Path, old: str, new: str, phrase: str
+) -> None:
+    path = tmp_path / "odd.urdf"
+    path.write_text(girona500_urdf().read_text().replace(old, new, 1))
+    # the line named: the shape's own line, or the <joint> tag of a joint's axis or limit
+    joint_field = old.startswith(("<axis", "velocity", "effort"))
+    tag = '<joint name="joint1"' if joint_field else new
+    line = next(i for i, row in enumerate(path.read_text().splitlines(), 1) if tag in row)
+    with pytest.raises(ModelFileError, match=re.escape(f"odd.urdf, line {line}: ")) as error:
+        Robot.from_urdf(path)
+    assert phrase in str(error.value) and "Pinocchio" not in str(error.value)
+
+
+def test_urdf_sphere_radius_in_a_collision_shape(tmp_path: Path) -> None:
+    path = tmp_path / "sphere.urdf"
+    path.write_text(
+        re.sub(
+            r'(<collision name="lower_hull">\s*<origin[^>]*>\s*<geometry>)<cylinder[^>]*>',
+            r'\1<sphere radius="nan"/>',
+            girona500_urdf().read_text(),
+            count=1,
+        )
+    )
+    with pytest.raises(ModelFileError, match=r"link 'base_link', <collision>: <sphere radius='nan"):
+        Robot.from_urdf(path)
+
+
 def test_urdf_parts_the_parser_skips_are_named(tmp_path: Path) -> None:
     # urdfdom reports a bad number on stderr and goes on without the element: not accepted
     text = girona500_urdf().read_text()
@@ -386,6 +548,19 @@ def test_bt_resolution_is_named(tmp_path: Path, resolution: bytes) -> None:
         OctreeMap.from_bt(path)
 
 
+@pytest.mark.parametrize("resolution", [b"1e300", b"1001", b"1e-320"])
+def test_bt_resolution_out_of_range_is_named(tmp_path: Path, resolution: bytes) -> None:
+    path = tmp_path / "huge.bt"
+    path.write_bytes(_BT_HEADER.replace(b"res 0.1", b"res " + resolution) + _DEPTH_ONE_LEAF)
+    phrase = f"huge.bt: header field res (resolution) is {resolution.decode()} m; it must be "
+    with pytest.raises(OctreeError, match=re.escape(phrase + "within 1e-06..1000 m")):
+        OctreeMap.from_bt(path)
+    with pytest.raises(OctreeError, match=re.escape("resolution must be a number within")):
+        OctreeMap.from_points(np.zeros((1, 3)), resolution=float(resolution))
+    path.write_bytes(_BT_HEADER.replace(b"res 0.1", b"res 1000") + _DEPTH_ONE_LEAF)
+    assert OctreeMap.from_bt(path).resolution == 1000.0  # the bound itself is a map
+
+
 # -- wrong types in the Python API ------------------------------------------------------------
 def test_wrong_types_in_the_api_are_named() -> None:
     with pytest.raises(SolverSettingsError, match="damping must be a number, got '0.1'"):
@@ -399,6 +574,90 @@ def test_wrong_types_in_the_api_are_named() -> None:
         Level(A=[[1.0, 2.0], [3.0]], lower=[0.0, 0.0], upper=[1.0, 1.0])  # type: ignore[arg-type]
     with pytest.raises(LevelError, match="lower must be numbers, got the string"):
         Level(A=[[1.0, 2.0]], lower="0", upper=[1.0])  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize(
+    ("index", "value", "phrase"),
+    [
+        (5, 1e308, "q[5] (joint2) = 1e+308 is beyond +-1e+06 (m or rad)"),
+        (0, -2e6, "q[0] (base_x) = -2e+06 is beyond +-1e+06 (m or rad)"),
+        (3, np.inf, "non-finite entries at indices [3]"),
+    ],
+)
+def test_configuration_too_large_for_the_kinematics(index: int, value: float, phrase: str) -> None:
+    robot = default_robot()
+    q = robot.neutral()
+    q[index] = value
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no overflow warning before the error
+        with pytest.raises(ConfigurationError, match=re.escape(phrase)):
+            robot.state(q)
+    q[index] = 0.9e6 if index < 4 else 1.0
+    assert np.isfinite(robot.state(q).frame_position("tool")).all()
+    with pytest.raises(ConfigurationError, match=re.escape("q[0] (base_x) = 1e+299 is beyond")):
+        robot.state(robot.neutral()).integrate(np.full(robot.nv, 1e300), 0.1)
+
+
+@pytest.mark.parametrize(
+    ("A", "lower", "upper", "phrase"),
+    [
+        ([[1e300]], [1e300], [1e300], "level 'big': A[0, 0] = 1e+300 is beyond +-1e+150"),
+        ([[1.0, 1.0]], [1e300], [1e300], "level 'big': row 0 has target 1e+300, beyond +-1e+150"),
+        ([[1.0], [1.0]], [0.0, -1e200], [1.0, np.inf], "row 1 has lower bound -1e+200, beyond"),
+        ([[1.0]], [-np.inf], [1e151], "row 0 has upper bound 1e+151, beyond +-1e+150"),
+    ],
+)
+def test_level_rows_too_large_for_the_solvers(
+    A: list[list[float]], lower: list[float], upper: list[float], phrase: str
+) -> None:
+    rows, low, high = np.array(A), np.array(lower), np.array(upper)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no overflow warning before the error
+        with pytest.raises(LevelError, match=re.escape(phrase)):
+            Level(rows, low, high, name="big")
+        with pytest.raises(LevelError, match=re.escape(phrase)):
+            Level.from_finite_rows(rows, low, high, "big", matrix_checked=True)
+    # at the bound the solvers still answer exactly
+    level = Level(np.array([[1e150, 1e150]]), np.array([1e150]), np.array([1e150]), name="edge")
+    for solver in (RecursiveSolver(), HQPSolver()):
+        result = solver.solve([level])
+        np.testing.assert_allclose(result.dq, [0.5, 0.5])
+        assert result.success
+
+
+@pytest.mark.parametrize(
+    ("build", "phrase"),
+    [
+        (lambda: HQPSolver(cache_size="big"), "cache_size must be an integer >= 1, got 'big'"),
+        (lambda: HQPSolver(max_iter="many"), "max_iter must be an integer >= 1, got 'many'"),
+        (lambda: HQPSolver(proximal_steps=2.5), "proximal_steps must be an integer >= 0, got 2.5"),
+        (lambda: HQPSolver(iteration_budget=True), "iteration_budget must be an integer >= 1"),
+        (lambda: HQPSolver(closed_form="no"), "closed_form must be True or False, got 'no'"),
+        (lambda: RecursiveSolver(max_passes="ten"), "max_passes must be an integer >= 1"),
+        (lambda: RecursiveSolver(max_passes=np.inf), "max_passes must be an integer >= 1, got inf"),
+    ],
+)
+def test_solver_settings_of_the_wrong_type_are_named(build: Any, phrase: str) -> None:
+    with pytest.raises(SolverSettingsError, match=re.escape(phrase)):
+        build()
+
+
+def test_unknown_solver_settings_are_named_with_the_valid_ones() -> None:
+    from tpqp.errors import UnknownSettingError
+    from tpqp.solvers import make_solver, solver_settings
+
+    with pytest.raises(UnknownSettingError, match=re.escape("(did you mean 'damping'?)")) as info:
+        make_solver("hqp", dampin=0.1)
+    message = str(info.value)
+    assert message.startswith("solver 'hqp' has no setting 'dampin'")
+    assert "valid settings: backend, damping, eps_abs" in message
+    assert isinstance(info.value, TypeError) and isinstance(info.value, SolverSettingsError)
+    with pytest.raises(UnknownSettingError, match="solver 'recursive' has no setting 'backend';"):
+        make_solver("Recursive", backend="daqp")
+    with pytest.raises(UnknownSettingError, match="has no settings 'zzz', 'yyy'; valid"):
+        make_solver("hqp", zzz=1, yyy=2)
+    assert "activation" in solver_settings("recursive") and "self" not in solver_settings("hqp")
+    assert make_solver("hqp", max_iter=10.0, closed_form=np.True_).max_iter == 10
 
 
 def _api_cases() -> list[tuple[str, Any, type[Exception], str]]:

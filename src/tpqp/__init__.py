@@ -31,6 +31,7 @@ from tpqp.errors import (
     TpqpWarning,
     UnknownBackendError,
     UnknownFrameError,
+    UnknownSettingError,
     ViewerError,
 )
 from tpqp.levels import Level
@@ -100,6 +101,7 @@ __all__ = [
     "TpqpWarning",
     "UnknownBackendError",
     "UnknownFrameError",
+    "UnknownSettingError",
     "ViewerError",
     "__version__",
 ]

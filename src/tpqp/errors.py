@@ -25,7 +25,8 @@ class UnknownFrameError(TpqpError, KeyError):
 
 
 class ConfigurationError(TpqpError, ValueError):
-    """A configuration or velocity vector of the wrong size or with NaN/inf entries."""
+    """A configuration or velocity vector of the wrong size or with NaN/inf entries, or a
+    configuration entry too large for the kinematics (the message names the coordinate)."""
 
 
 class SphereModeError(TpqpError, ValueError):
@@ -58,16 +59,22 @@ class UnknownBackendError(SolverError, ValueError):
 
 
 class SolverSettingsError(SolverError, ValueError):
-    """A solver setting out of range (negative damping, non-positive tolerance...)."""
+    """A solver setting out of range or of the wrong type (negative damping, non-positive
+    tolerance, a count that is not an integer...)."""
+
+
+class UnknownSettingError(SolverSettingsError, TypeError):
+    """A setting that the solver does not take (the message lists the valid ones)."""
 
 
 # -- scenes -------------------------------------------------------------------------------------
 class OctreeError(TpqpError, ValueError):
-    """A missing, empty, truncated or non-OctoMap file, or an empty map."""
+    """A missing, empty, truncated or non-OctoMap file, a header field out of range (a
+    resolution outside 1e-6..1e3 m), or an empty map."""
 
 
 class PointCloudError(OctreeError):
-    """A point cloud with NaN, no points, or a non-positive resolution."""
+    """A point cloud with NaN, no points, or a resolution out of range."""
 
 
 class DepthError(OctreeError):

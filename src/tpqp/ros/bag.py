@@ -36,7 +36,7 @@ from tpqp.mission import load_mission
 from tpqp.octree import OctreeMap, depth_for_cell_size
 from tpqp.ros.messages import DISTROS, MessageFactory, seconds_to_ns, typestore
 from tpqp.runs import RunRecord, load_run
-from tpqp.viz.replay import WaypointMarks, mode_cells, waypoint_marks
+from tpqp.viz.replay import WaypointMarks, mode_cells, saved_mission, waypoint_marks
 from tpqp.viz.scene_geometry import (
     CELL_COLOR,
     CELL_OPACITY,
@@ -368,8 +368,9 @@ def _collect(run: RunRecord, robot: Any, octree: Any) -> _Content:
             "joint) has no JointState position here"
         )
 
-    marks = waypoint_marks(run, robot.nq)
-    cells_by_mode = mode_cells(run, marks, modes, octree)
+    mission = saved_mission(run, robot.nq)
+    marks = waypoint_marks(run, robot.nq, mission)
+    cells_by_mode = mode_cells(run, marks, modes, octree, mission)
     cells = []
     if 2 in cells_by_mode:
         structure = octree.cells(depth_for_cell_size(octree.resolution, cells_by_mode[2][1]))
