@@ -18,15 +18,17 @@ from collections.abc import Callable
 from typing import Any, TypeVar
 
 import numba
+import numba.core.config
 
 __all__ = ["JIT_DISABLED", "kernel"]
 
 F = TypeVar("F", bound=Callable[..., Any])
 
-JIT_DISABLED: bool = bool(numba.config.DISABLE_JIT)
+JIT_DISABLED: bool = bool(getattr(numba.core.config, "DISABLE_JIT", False))
 """True when ``NUMBA_DISABLE_JIT=1``: every kernel runs as plain Python (the reference path)."""
 
 
 def kernel(function: F) -> F:
     """Compile ``function`` with ``numba.njit(cache=True)`` (lazily, on its first call)."""
-    return numba.njit(cache=True)(function)  # type: ignore[no-any-return]
+    compiled: Any = numba.njit(cache=True)(function)
+    return compiled  # type: ignore[no-any-return]
