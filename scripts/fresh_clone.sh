@@ -2,15 +2,20 @@
 # A fresh clone of this working tree's committed HEAD in a temporary folder, then the README's
 # two commands there (`make demo`, `make test`), each timed. Nothing is shared with this
 # checkout: the clone builds its own .venv from requirements/dev.lock, as CI does.
-# Usage: scripts/fresh_clone.sh [--keep] [--check]   (--check: `make check` instead of `make test`)
+# Usage: scripts/fresh_clone.sh [--keep] [--check] [--no-cache] [--demo-only]
+#   --check: `make check` instead of `make test`; --demo-only: `make demo` alone;
+#   --no-cache: empty package caches (uv, pip, numba) as on a machine with nothing cached.
 set -euo pipefail
 keep=0
 second=test
+no_cache=0
 for arg in "$@"; do
     case "$arg" in
         --keep) keep=1 ;;
         --check) second=check ;;
-        *) echo "fresh_clone.sh: unknown option $arg (use --keep, --check)" >&2; exit 2 ;;
+        --demo-only) second="" ;;
+        --no-cache) no_cache=1 ;;
+        *) echo "fresh_clone.sh: unknown option $arg (use --keep, --check, --demo-only, --no-cache)" >&2; exit 2 ;;
     esac
 done
 source_dir="$(cd "$(dirname "$0")/.." && pwd)"
@@ -21,6 +26,9 @@ work="$(mktemp -d -t tpqp-fresh-XXXXXX)"
 cleanup() { if [ "$keep" = 0 ]; then rm -rf "$work"; else echo "kept: $work"; fi; }
 trap cleanup EXIT
 git clone --quiet --no-hardlinks "$source_dir" "$work/tpqp"
+if [ "$no_cache" = 1 ]; then
+    export UV_CACHE_DIR="$work/cache/uv" PIP_NO_CACHE_DIR=1 NUMBA_CACHE_DIR="$work/cache/numba"
+fi
 cd "$work/tpqp"
 echo "fresh clone of $(git rev-parse --short HEAD) in $work/tpqp"
 run() {
@@ -38,7 +46,9 @@ run() {
 demo_status=0
 test_status=0
 run demo || demo_status=$?
-run "$second" || test_status=$?
+if [ -n "$second" ]; then
+    run "$second" || test_status=$?
+fi
 if [ "$demo_status" != 0 ] || [ "$test_status" != 0 ]; then
     keep=1
     exit 1
