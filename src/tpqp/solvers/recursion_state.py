@@ -50,7 +50,9 @@ class RecursionState:
     level, and before each level's own rows (after the rows it holds for higher levels)."""
 
     dq_after: list[FloatArray]
-    basis_after: list[FloatArray | None]  # None stands for the identity (nothing active yet)
+    # None stands for the identity (nothing active yet); a basis ``Z`` is the transpose of a
+    # C-contiguous ``Z^T`` (the kernels' layout, see tpqp.solvers.recursion_kernels)
+    basis_after: list[FloatArray | None]
     dq_entry: list[FloatArray]
     basis_entry: list[FloatArray | None]
 
@@ -78,8 +80,9 @@ class StackedProblem:
 
     def __init__(self, levels: list[Level], n: int) -> None:
         self.n = n
-        self.stacked = stack_levels(levels, n)
-        A, lower, upper, equality, bounds = self.stacked
+        A, lower, upper, equality, bounds = stack_levels(levels, n)
+        A = np.ascontiguousarray(A, dtype=np.float64)  # the kernels' layout (a no-op as a rule)
+        self.stacked = (A, lower, upper, equality, bounds)
         self.A, self.lower, self.upper, self.equality, self.bounds = (
             A,
             lower,
@@ -106,6 +109,11 @@ class StackedProblem:
         ]
         self.row_level = np.array(self.row_level_list, dtype=np.int64)
         self.normed = self.norms > 0.0
+        # the same, as the arrays the kernels take (tpqp.solvers.recursion_kernels)
+        self.bounds_array = np.array(bounds, dtype=np.int64)
+        self.level_scale_array = np.array(self.level_scale, dtype=np.float64)
+        self.mixed_array = np.array(self.mixed, dtype=np.bool_)
+        self.no_basis = np.zeros((0, n))  # the transposed basis argument of the identity
         self.all_normed = bool(self.normed.all())
         if self.any_inequality:
             self.lower_size = np.where(np.isfinite(lower), np.abs(lower), 0.0)

@@ -77,6 +77,7 @@ import numpy as np
 from tpqp.errors import SolverSettingsError
 from tpqp.finite import all_finite
 from tpqp.levels import BoolArray, FloatArray, Level, check_levels
+from tpqp.solvers import recursion_kernels as kernels
 from tpqp.solvers.backends import QPProblem, QPSettings
 from tpqp.solvers.backends import daqp as daqp_backend
 from tpqp.solvers.base import (
@@ -86,14 +87,12 @@ from tpqp.solvers.base import (
     build_result,
     check_integer,
     check_nonnegative,
-    per_level,
 )
-from tpqp.solvers.linalg import full_svd, numerical_rank, prioritized_step
+from tpqp.solvers.linalg import full_svd, numerical_rank
 from tpqp.solvers.recursion_state import (
     Activity,
     RecursionState,
     StackedProblem,
-    identity_step,
     vector_norm,
 )
 
@@ -186,18 +185,6 @@ class RecursiveSolver(Solver):
         return "recursive" if self.activation == "tangent_cone" else "recursive[paper]"
 
     # -- the recursion for one choice of active rows ------------------------------------------
-    def _step(
-        self,
-        J: FloatArray,
-        error: FloatArray,
-        basis: FloatArray | None,
-        scale: float,
-    ) -> tuple[FloatArray, FloatArray]:
-        tolerance = self.rank_tolerance * scale
-        if basis is None:
-            return identity_step(J, error, damping=self.damping, rank_tolerance=tolerance)
-        return prioritized_step(J, error, basis, damping=self.damping, rank_tolerance=tolerance)
-
     def _recurse(
         self,
         problem: StackedProblem,
@@ -233,49 +220,43 @@ class RecursiveSolver(Solver):
         state: RecursionState,
         stop: int | None = None,
     ) -> None:
-        A, target, stage = problem.A, activity.target, activity.stage
-        dq = np.zeros(problem.n) if start == 0 else state.dq_after[start - 1]
-        basis = None if start == 0 else state.basis_after[start - 1]
+        """One pass over levels ``start`` to ``stop`` in one compiled call
+        (:func:`tpqp.solvers.recursion_kernels.recurse_levels`): rows held for higher levels
+        first (one step per source level), then each level's own active rows; a level whose
+        null space is exhausted keeps the velocity it enters with."""
+        if start == 0:
+            dq, basis = np.zeros(problem.n), None
+        else:
+            dq, basis = state.dq_after[start - 1], state.basis_after[start - 1]
         count = problem.count if stop is None else stop + 1
-        for index in range(start, count):
-            if basis is not None and basis.shape[1] == 0:
-                # null space exhausted: no lower level can move dq in this pass
-                for states in (state.dq_after, state.dq_entry):
-                    states[index:count] = [dq] * (count - index)
-                for bases in (state.basis_after, state.basis_entry):
-                    bases[index:count] = [basis] * (count - index)
-                return
-            held = activity.held.get(index)
-            if held:
-                # rows held for the higher levels, in their priority order (one step per level)
-                for group in problem.groups(held):
-                    if basis is not None and basis.shape[1] == 0:
-                        break
-                    J = A[group]
-                    delta, basis = self._step(
-                        J, target[group] - J @ dq, basis, float(problem.norms[group].max())
-                    )
-                    dq = dq + delta
-            state.dq_entry[index], state.basis_entry[index] = dq, basis
-            rows = problem.slices[index]
-            selected = stage[rows] == index if problem.mixed[index] else None
-            if selected is None or selected.all():
-                J = A[rows]
-                error = target[rows] - J @ dq
-                scale = problem.level_scale[index]
-            elif selected.any():
-                J = A[rows][selected]
-                error = target[rows][selected] - J @ dq
-                scale = float(problem.norms[rows][selected].max())
-            else:
-                state.dq_after[index], state.basis_after[index] = dq, basis
-                continue
-            if basis is not None and basis.shape[1] == 0:
-                state.dq_after[index], state.basis_after[index] = dq, basis
-                continue
-            delta, basis = self._step(J, error, basis, scale)
-            dq = dq + delta
-            state.dq_after[index], state.basis_after[index] = dq, basis
+        if count <= start:
+            return
+        dq_after, dq_entry, basis_after, width_after, basis_entry, width_entry = (
+            kernels.recurse_levels(
+                problem.A,
+                activity.target,
+                activity.stage,
+                problem.row_level,
+                problem.bounds_array,
+                problem.norms,
+                problem.level_scale_array,
+                problem.mixed_array,
+                self.damping,
+                self.rank_tolerance,
+                start,
+                count,
+                dq,
+                problem.no_basis if basis is None else basis.T,
+                basis is None,
+            )
+        )
+        after_widths, entry_widths = width_after.tolist(), width_entry.tolist()
+        for slot, index in enumerate(range(start, count)):
+            state.dq_after[index], state.dq_entry[index] = dq_after[slot], dq_entry[slot]
+            width = after_widths[slot]
+            state.basis_after[index] = None if width < 0 else basis_after[slot, :width].T
+            width = entry_widths[slot]
+            state.basis_entry[index] = None if width < 0 else basis_entry[slot, :width].T
 
     # -- set-based rows ---------------------------------------------------------------------
     def _outside(
@@ -288,25 +269,17 @@ class RecursiveSolver(Solver):
             known = problem.outside.get(tolerance)
             if known is not None and known[0] is dq:
                 return known[1]
-        value = problem.A @ dq
-        size = problem.norms * vector_norm(dq)
-        inequality = problem.inequality
-        with np.errstate(invalid="ignore", over="ignore"):
-            below_by = problem.lower - value
-            above_by = value - problem.upper
-            below = below_by > tolerance * np.maximum(size, problem.lower_size)
-            below &= inequality
-            above = above_by > tolerance * np.maximum(size, problem.upper_size)
-            above &= inequality
-            # below_by where below, else above_by where above, else 0
-            excess = np.where(above, above_by, 0.0)
-            np.copyto(excess, below_by, where=below)
-            if problem.all_normed:
-                distance = excess / problem.norms
-            else:
-                distance = np.divide(
-                    excess, problem.norms, out=np.zeros_like(excess), where=problem.normed
-                )
+        below, above, distance = kernels.outside_sets(
+            problem.A,
+            dq,
+            problem.norms,
+            problem.lower,
+            problem.upper,
+            problem.lower_size,
+            problem.upper_size,
+            problem.inequality,
+            tolerance,
+        )
         problem.outside[tolerance] = (dq, (below, above, distance))
         return below, above, distance
 
@@ -320,34 +293,24 @@ class RecursiveSolver(Solver):
         """The ``candidates`` (taken in their order) whose rows, projected on the null space
         ``basis``, are independent of the ``fixed`` rows and of the candidates taken before them
         (Gram-Schmidt against an SVD basis of the fixed rows, relative rank tolerance)."""
-        A = problem.A
         if basis is not None and basis.shape[1] == 0:
             return []
-        width = problem.n if basis is None else basis.shape[1]
-        span = np.zeros((0, width))
-        if fixed:
-            projected = A[fixed] if basis is None else A[fixed] @ basis
-            _, s, Vt = full_svd(projected)
-            rank = numerical_rank(s, self.rank_tolerance * float(problem.norms[fixed].max()))
-            span = Vt[:rank]
-        chosen: list[int] = []
-        for row in candidates:
-            vector = A[row] if basis is None else A[row] @ basis
-            if span.shape[0]:
-                vector = vector - span.T @ (span @ vector)
-            size = vector_norm(vector)
-            if size > self.rank_tolerance * float(problem.norms[row]):
-                chosen.append(row)
-                span = np.vstack((span, vector / size))
-        return chosen
+        chosen = kernels.independent_rows(
+            problem.A,
+            problem.norms,
+            problem.no_basis if basis is None else basis.T,
+            basis is None,
+            np.array(fixed, dtype=np.int64),
+            np.array(candidates, dtype=np.int64),
+            self.rank_tolerance,
+        )
+        return [int(row) for row in chosen.tolist()]
 
     def _level_residuals(self, problem: StackedProblem, dq: FloatArray) -> list[float]:
-        value = problem.A @ dq
-        with np.errstate(invalid="ignore", over="ignore"):
-            violation = np.minimum(value - problem.lower, 0.0) + np.maximum(
-                value - problem.upper, 0.0
-            )
-            return [float(x) for x in per_level(np.add, violation * violation, problem.bounds)]
+        values: list[float] = kernels.level_residuals(
+            problem.A, dq, problem.lower, problem.upper, problem.bounds_array
+        ).tolist()
+        return values
 
     def _better(self, problem: StackedProblem, first: FloatArray, second: FloatArray) -> bool:
         """Whether ``first`` has a lexicographically smaller residual vector than ``second``."""
@@ -507,19 +470,15 @@ class RecursiveSolver(Solver):
         if self.activation == "paper":
             return stages
         bound = np.where(upper_side, problem.upper[rows], problem.lower[rows])
-        lower_side = ~upper_side
-        A = problem.A[rows]
-        previous: FloatArray | None = None
-        inside = np.zeros(0, dtype=bool)
-        # levels above every row's own level cannot move a stage (``stages <= level`` fails)
-        for level in range(int(stages.min(initial=problem.count)), problem.count - 1):
-            dq = state.dq_after[level]
-            if dq is not previous:  # an exhausted null space repeats the same velocity
-                value = A @ dq
-                inside = ((value <= bound) & upper_side) | ((value >= bound) & lower_side)
-                previous = dq
-            stages[inside & (stages <= level)] = level + 1
-        return stages
+        return kernels.violation_stages(
+            problem.A,
+            np.ascontiguousarray(rows, dtype=np.int64),
+            stages,
+            bound,
+            np.ascontiguousarray(upper_side),
+            np.stack(state.dq_after),
+            problem.count,
+        )
 
     def _exchange(
         self, problem: StackedProblem, activity: Activity, state: RecursionState
