@@ -379,3 +379,96 @@ def level_residuals(
             total += violation * violation
         result[level] = total
     return result
+
+
+@kernel
+def wrong_signed_row(
+    A: FloatArray,
+    norms: FloatArray,
+    stage: np.ndarray,
+    row_level: np.ndarray,
+    target: FloatArray,
+    side: np.ndarray,
+    judged_rows: BoolArray,
+    dq_after: FloatArray,
+    bounds: np.ndarray,
+    level_scale: FloatArray,
+    rank_tolerance: float,
+    multiplier_tolerance: float,
+) -> int:
+    """The held row whose least-squares multiplier for the first unmet level at or below its
+    stage is the most wrong-signed (by more than ``multiplier_tolerance`` relative to that
+    level's gradient), -1 when none: the loop of
+    :meth:`tpqp.solvers.recursive.RecursiveSolver._wrong_signed_held_row` over the levels, with
+    ``judged_rows`` the rows it may let go."""
+    m, n = A.shape
+    count = bounds.size - 1
+    judged = count
+    for r in range(m):
+        if judged_rows[r] and stage[r] < judged:
+            judged = stage[r]
+    for index in range(judged, count):
+        own = np.flatnonzero(stage[bounds[index] : bounds[index + 1]] == index) + bounds[index]
+        if own.size == 0:
+            continue
+        # gradient J^T r of the level's squared residual after its step
+        gradient = np.zeros(n)
+        for r in own:
+            value = 0.0
+            for c in range(n):
+                value += A[r, c] * dq_after[index, c]
+            residual = value - target[r]
+            for c in range(n):
+                gradient[c] += A[r, c] * residual
+        size = math.sqrt(np.dot(gradient, gradient))
+        if size <= rank_tolerance * level_scale[index] or not math.isfinite(size):
+            continue  # a met level: its held rows are judged by the next unmet one
+        fixed_count = 0
+        for r in range(m):
+            if stage[r] >= 0 and (stage[r] < index or (stage[r] == index and row_level[r] < index)):
+                fixed_count += 1
+        fixed = np.empty(fixed_count, dtype=np.int64)
+        k = 0
+        for r in range(m):
+            if stage[r] >= 0 and (stage[r] < index or (stage[r] == index and row_level[r] < index)):
+                fixed[k] = r
+                k += 1
+        first, judged = judged, index + 1
+        if fixed.size == 0:
+            continue
+        any_candidate = False
+        for candidate in fixed:
+            if judged_rows[candidate] and stage[candidate] >= first:
+                any_candidate = True
+        if not any_candidate:
+            continue
+        # least-squares multipliers by the SVD of C^T (the rank cut relative to its rows)
+        transposed = np.empty((n, fixed.size))
+        scale = 0.0
+        for j in range(fixed.size):
+            for c in range(n):
+                transposed[c, j] = A[fixed[j], c]
+            if norms[fixed[j]] > scale:
+                scale = norms[fixed[j]]
+        U, s, Vt = np.linalg.svd(transposed, True)
+        rank = _rank(s, rank_tolerance * scale)
+        projections = np.empty(rank)
+        for i in range(rank):
+            total = 0.0
+            for c in range(n):
+                total += U[c, i] * -gradient[c]
+            projections[i] = total / s[i]
+        worst, lowest = -1, np.inf
+        for j in range(fixed.size):
+            row = fixed[j]
+            if not (judged_rows[row] and stage[row] >= first):
+                continue
+            multiplier = 0.0
+            for i in range(rank):
+                multiplier += Vt[i, j] * projections[i]
+            signed = side[row] * multiplier * norms[row] / size
+            if signed < lowest:
+                worst, lowest = j, signed
+        if worst >= 0 and lowest < -multiplier_tolerance:
+            return int(fixed[worst])
+    return -1

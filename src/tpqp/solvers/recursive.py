@@ -68,7 +68,6 @@ private methods. The bookkeeping it runs on lives in :mod:`tpqp.solvers.recursio
 from __future__ import annotations
 
 import dataclasses
-import math
 import time
 from collections.abc import Sequence
 
@@ -88,7 +87,6 @@ from tpqp.solvers.base import (
     check_integer,
     check_nonnegative,
 )
-from tpqp.solvers.linalg import full_svd, numerical_rank
 from tpqp.solvers.recursion_state import (
     Activity,
     RecursionState,
@@ -664,38 +662,22 @@ class RecursiveSolver(Solver):
         active_set = problem.inequality & (stage > level_of) & (let_go < MAX_LET_GO)
         if not active_set.any():
             return -1
-        # levels above the first held row's stage hold nothing to judge
-        judged = int(stage[active_set].min())  # rows held before this are judged above
-        for index in range(judged, problem.count):
-            rows = problem.slices[index]
-            own = stage[rows] == index
-            if not own.any():
-                continue
-            J = A[rows][own]
-            residual = J @ state.dq_after[index] - activity.target[rows][own]
-            gradient = J.T @ residual
-            size = vector_norm(gradient)
-            if size <= self.rank_tolerance * problem.level_scale[index] or not math.isfinite(size):
-                continue  # a met level: its held rows are judged by the next unmet one
-            fixed = np.flatnonzero(
-                (stage >= 0) & ((stage < index) | ((stage == index) & (level_of < index)))
+        return int(
+            kernels.wrong_signed_row(
+                A,
+                problem.norms,
+                stage,
+                level_of,
+                activity.target,
+                activity.side,
+                active_set,
+                np.stack(state.dq_after),
+                problem.bounds_array,
+                problem.level_scale_array,
+                self.rank_tolerance,
+                MULTIPLIER_TOLERANCE,
             )
-            first, judged = judged, index + 1
-            if fixed.size == 0:
-                continue
-            candidates = active_set[fixed] & (stage[fixed] >= first)
-            if not candidates.any():
-                continue
-            # least-squares multipliers by the SVD of C^T (the rank cut relative to its rows)
-            U, singular, Vt = full_svd(A[fixed].T)
-            rank = numerical_rank(singular, self.rank_tolerance * float(problem.norms[fixed].max()))
-            multipliers = Vt[:rank].T @ ((U[:, :rank].T @ -gradient) / singular[:rank])
-            signed = activity.side[fixed] * multipliers * problem.norms[fixed] / size
-            signed[~candidates] = np.inf
-            worst = int(np.argmin(signed))
-            if signed[worst] < -MULTIPLIER_TOLERANCE:
-                return int(fixed[worst])
-        return -1
+        )
 
     def _repair(
         self,
