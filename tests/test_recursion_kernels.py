@@ -127,5 +127,23 @@ def test_compiled_kernels_match_the_python_reference() -> None:
     assert max(fast["iterations"] for fast, _ in pairs) >= 4
 
 
+def test_reset_and_history_do_not_change_a_solve() -> None:
+    """A solver that solved other stacks before, or was reset, gives the bits of a fresh one."""
+    from tpqp.solvers import RecursiveSolver
+
+    stacks = fuzz_stacks()[:3] + girona_stacks()[:2]
+    used = RecursiveSolver()
+    for levels in stacks:
+        used.solve(levels)
+    for levels in stacks:
+        fresh = RecursiveSolver().solve(levels)
+        after_history = used.solve(levels)
+        used.reset()
+        after_reset = used.solve(levels)
+        for result in (after_history, after_reset):
+            np.testing.assert_array_equal(result.dq, fresh.dq)
+            assert (result.status, result.iterations) == (fresh.status, fresh.iterations)
+
+
 if __name__ == "__main__":
     print(json.dumps(solve_all()))

@@ -182,6 +182,14 @@ class RecursiveSolver(Solver):
     def name(self) -> str:
         return "recursive" if self.activation == "tangent_cone" else "recursive[paper]"
 
+    def reset(self) -> None:
+        """Forget the history of earlier solves. The recursion keeps none: every solve starts
+        cold, from no active set-based row, so the same stack gives the same bits whatever was
+        solved before. There is no warm start across control cycles: the greedy activation's
+        end point depends on its path (which row is activated, released or let go first, each
+        tested once per solve), so the previous cycle's active set cannot be checked to be
+        where a cold search would end without running that search."""
+
     # -- the recursion for one choice of active rows ------------------------------------------
     def _recurse(
         self,
