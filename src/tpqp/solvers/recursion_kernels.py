@@ -76,7 +76,8 @@ def _step(
                 for c in range(n):
                     total += J[i, c] * basis_t[j, c]
                 projected[i, j] = total
-    U, s, Vt = np.linalg.svd(projected, True)
+    # a tall matrix needs no full U (its Vt and singular values are the same)
+    U, s, Vt = np.linalg.svd(projected, rows <= width)
     k = s.size
     rank = _rank(s, tolerance)
     used = k if damping > 0.0 else rank
@@ -472,3 +473,48 @@ def wrong_signed_row(
         if worst >= 0 and lowest < -multiplier_tolerance:
             return int(fixed[worst])
     return -1
+
+
+@kernel
+def tangent_cone_candidates(
+    A: FloatArray,
+    norms: FloatArray,
+    lower: FloatArray,
+    upper: FloatArray,
+    lower_size: FloatArray,
+    upper_size: FloatArray,
+    inequality: BoolArray,
+    row_level: np.ndarray,
+    stage: np.ndarray,
+    skipped: BoolArray,
+    dq_after: FloatArray,
+    tolerance: float,
+) -> tuple[int, np.ndarray, BoolArray, BoolArray, FloatArray]:
+    """The scan of the ``"tangent_cone"`` rule in one call: the sets test at the final
+    velocity (:func:`outside_sets`), the inactive rows not ``skipped`` that leave their sets,
+    their stages (:func:`violation_stages`) and those of the first stage ranked by distance
+    outside (largest first, ties in row order). Returns ``(stage, ranked rows, below, above,
+    distance)``, stage -1 when no row is a candidate."""
+    count = dq_after.shape[0]
+    below, above, distance = outside_sets(
+        A,
+        dq_after[count - 1],
+        norms,
+        lower,
+        upper,
+        lower_size,
+        upper_size,
+        inequality,
+        tolerance,
+    )
+    candidate = (below | above) & (stage < 0) & ~skipped
+    rows = np.flatnonzero(candidate)
+    if rows.size == 0:
+        return -1, rows, below, above, distance
+    upper_side = above[rows]
+    bound = np.where(upper_side, upper[rows], lower[rows])
+    stages = violation_stages(A, rows, row_level[rows], bound, upper_side, dq_after, count)
+    first = stages.min()
+    ranked = rows[stages == first]
+    order = np.argsort(-distance[ranked], kind="mergesort")  # stable: ties in row order
+    return int(first), ranked[order], below, above, distance

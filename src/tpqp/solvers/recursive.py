@@ -427,15 +427,25 @@ class RecursiveSolver(Solver):
                 skipped[[row for row in ranked if row not in taken]] = True
                 chosen.extend(taken)
             return (problem.level_of(chosen[0]) if chosen else -1), chosen, below
-        below, above, distance = self._outside(problem, state.dq, tolerance)
-        candidates = (below | above) & inactive
-        if not candidates.any():
+        # the sets test, the stages and the ranking in one kernel call
+        stage, ranked_rows, below, above, distance = kernels.tangent_cone_candidates(
+            problem.A,
+            problem.norms,
+            problem.lower,
+            problem.upper,
+            problem.lower_size,
+            problem.upper_size,
+            problem.inequality,
+            problem.row_level,
+            activity.stage,
+            skipped,
+            np.stack(state.dq_after),
+            tolerance,
+        )
+        problem.outside[tolerance] = (state.dq, (below, above, distance))
+        if stage < 0:
             return -1, [], below
-        rows = np.flatnonzero(candidates)
-        stages = self._stages(problem, state, rows, above[rows])
-        stage = int(stages.min())
-        ranked_rows = rows[stages == stage]
-        ranked = ranked_rows[np.argsort(-distance[ranked_rows], kind="stable")].tolist()
+        ranked = ranked_rows.tolist()
         higher = [row for row in ranked if problem.row_level_list[row] < stage]
         own = [row for row in ranked if problem.row_level_list[row] == stage]
         picked: list[int] = []
