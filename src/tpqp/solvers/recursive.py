@@ -68,15 +68,17 @@ private methods. The bookkeeping it runs on lives in :mod:`tpqp.solvers.recursio
 from __future__ import annotations
 
 import dataclasses
+import functools
+import importlib
 import time
 from collections.abc import Sequence
+from types import ModuleType
 
 import numpy as np
 
 from tpqp.errors import SolverSettingsError
 from tpqp.finite import all_finite
 from tpqp.levels import BoolArray, FloatArray, Level, check_levels
-from tpqp.solvers import recursion_kernels as kernels
 from tpqp.solvers.backends import QPProblem, QPSettings
 from tpqp.solvers.backends import daqp as daqp_backend
 from tpqp.solvers.base import (
@@ -110,6 +112,13 @@ CAP_PREFIX = "max_passes"  # how a failure at the pass cap begins
 EXACT_QP = QPSettings(
     eps_abs=1e-12, duality_gap=1e-12, max_iter=REPAIR_ITERATIONS, regularization=0.0
 )
+
+
+@functools.cache
+def _kernels() -> ModuleType:
+    """:mod:`tpqp.solvers.recursion_kernels`, imported on the first solve: it imports numba
+    (0.5 to 1 s), which a process that never runs the recursion need not pay."""
+    return importlib.import_module("tpqp.solvers.recursion_kernels")
 
 
 def nearest_inside(problem: StackedProblem, dq: FloatArray, last: int) -> FloatArray | None:
@@ -227,7 +236,7 @@ class RecursiveSolver(Solver):
         stop: int | None = None,
     ) -> None:
         """One pass over levels ``start`` to ``stop`` in one compiled call
-        (:func:`tpqp.solvers.recursion_kernels.recurse_levels`): rows held for higher levels
+        (:func:`tpqp.solvers.recursion__kernels().recurse_levels`): rows held for higher levels
         first (one step per source level), then each level's own active rows; a level whose
         null space is exhausted keeps the velocity it enters with."""
         if start == 0:
@@ -238,7 +247,7 @@ class RecursiveSolver(Solver):
         if count <= start:
             return
         dq_after, dq_entry, basis_after, width_after, basis_entry, width_entry = (
-            kernels.recurse_levels(
+            _kernels().recurse_levels(
                 problem.A,
                 activity.target,
                 activity.stage,
@@ -275,7 +284,7 @@ class RecursiveSolver(Solver):
             known = problem.outside.get(tolerance)
             if known is not None and known[0] is dq:
                 return known[1]
-        below, above, distance = kernels.outside_sets(
+        below, above, distance = _kernels().outside_sets(
             problem.A,
             dq,
             problem.norms,
@@ -301,7 +310,7 @@ class RecursiveSolver(Solver):
         (Gram-Schmidt against an SVD basis of the fixed rows, relative rank tolerance)."""
         if basis is not None and basis.shape[1] == 0:
             return []
-        chosen = kernels.independent_rows(
+        chosen = _kernels().independent_rows(
             problem.A,
             problem.norms,
             problem.no_basis if basis is None else basis.T,
@@ -313,9 +322,11 @@ class RecursiveSolver(Solver):
         return [int(row) for row in chosen.tolist()]
 
     def _level_residuals(self, problem: StackedProblem, dq: FloatArray) -> list[float]:
-        values: list[float] = kernels.level_residuals(
-            problem.A, dq, problem.lower, problem.upper, problem.bounds_array
-        ).tolist()
+        values: list[float] = (
+            _kernels()
+            .level_residuals(problem.A, dq, problem.lower, problem.upper, problem.bounds_array)
+            .tolist()
+        )
         return values
 
     def _better(self, problem: StackedProblem, first: FloatArray, second: FloatArray) -> bool:
@@ -428,7 +439,7 @@ class RecursiveSolver(Solver):
                 chosen.extend(taken)
             return (problem.level_of(chosen[0]) if chosen else -1), chosen, below
         # the sets test, the stages and the ranking in one kernel call
-        stage, ranked_rows, below, above, distance = kernels.tangent_cone_candidates(
+        stage, ranked_rows, below, above, distance = _kernels().tangent_cone_candidates(
             problem.A,
             problem.norms,
             problem.lower,
@@ -486,7 +497,7 @@ class RecursiveSolver(Solver):
         if self.activation == "paper":
             return stages
         bound = np.where(upper_side, problem.upper[rows], problem.lower[rows])
-        return kernels.violation_stages(
+        return _kernels().violation_stages(
             problem.A,
             np.ascontiguousarray(rows, dtype=np.int64),
             stages,
@@ -681,7 +692,7 @@ class RecursiveSolver(Solver):
         if not active_set.any():
             return -1
         return int(
-            kernels.wrong_signed_row(
+            _kernels().wrong_signed_row(
                 A,
                 problem.norms,
                 stage,
