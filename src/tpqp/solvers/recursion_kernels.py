@@ -518,3 +518,42 @@ def tangent_cone_candidates(
     ranked = rows[stages == first]
     order = np.argsort(-distance[ranked], kind="mergesort")  # stable: ties in row order
     return int(first), ranked[order], below, above, distance
+
+
+@kernel
+def row_facts(
+    A: FloatArray, lower: FloatArray, upper: FloatArray, equality: BoolArray, bounds: np.ndarray
+) -> tuple[FloatArray, np.ndarray, FloatArray, BoolArray, FloatArray, FloatArray]:
+    """What every pass of a solve reuses about its rows, in one call: each row's norm
+    (divided by its largest magnitude first, as :func:`tpqp.solvers.linalg.row_norms`, so that
+    rows from 1e-300 to 1e300 neither overflow nor underflow), its level, each level's largest
+    row norm, whether a level has set-based rows, and the magnitudes of the finite bounds
+    (0 for infinite ones) that the relative margins of the sets test read."""
+    m, n = A.shape
+    count = bounds.size - 1
+    norms = np.zeros(m)
+    row_level = np.zeros(m, dtype=np.int64)
+    level_scale = np.zeros(count)
+    mixed = np.zeros(count, dtype=np.bool_)
+    lower_size = np.zeros(m)
+    upper_size = np.zeros(m)
+    for level in range(count):
+        for r in range(bounds[level], bounds[level + 1]):
+            row_level[r] = level
+            largest = 0.0
+            for c in range(n):
+                largest = max(largest, abs(A[r, c]))
+            if largest > 0.0:
+                total = 0.0
+                for c in range(n):
+                    unit = A[r, c] / largest
+                    total += unit * unit
+                norms[r] = largest * math.sqrt(total)
+            level_scale[level] = max(level_scale[level], norms[r])
+            if not equality[r]:
+                mixed[level] = True
+            if math.isfinite(lower[r]):
+                lower_size[r] = abs(lower[r])
+            if math.isfinite(upper[r]):
+                upper_size[r] = abs(upper[r])
+    return norms, row_level, level_scale, mixed, lower_size, upper_size

@@ -13,8 +13,8 @@ import math
 import numpy as np
 
 from tpqp.levels import BoolArray, FloatArray, Level
-from tpqp.solvers.base import per_level, stack_levels
-from tpqp.solvers.linalg import full_svd, numerical_rank, row_norms
+from tpqp.solvers.base import stack_levels
+from tpqp.solvers.linalg import full_svd, numerical_rank
 
 __all__ = ["Activity", "RecursionState", "StackedProblem", "identity_step", "vector_norm"]
 
@@ -94,30 +94,18 @@ class StackedProblem:
         self.slices = [slice(bounds[i], bounds[i + 1]) for i in range(self.count)]
         self.inequality = ~equality
         self.any_inequality = bool(self.inequality.any())
-        # levels of equality rows only are always fully active: no per-pass row selection
-        if self.any_inequality:
-            self.mixed = [bool(flag) for flag in per_level(np.logical_or, self.inequality, bounds)]
-        else:
-            self.mixed = [False] * self.count
-        self.norms = row_norms(A)
-        if self.count and all(bounds[i] < bounds[i + 1] for i in range(self.count)):
-            self.level_scale = np.maximum.reduceat(self.norms, bounds[:-1]).tolist()
-        else:
-            self.level_scale = [float(self.norms[s].max(initial=0.0)) for s in self.slices]
-        self.row_level_list: list[int] = [
-            index for index in range(self.count) for _ in range(bounds[index + 1] - bounds[index])
-        ]
-        self.row_level = np.array(self.row_level_list, dtype=np.int64)
-        self.normed = self.norms > 0.0
-        # the same, as the arrays the kernels take (tpqp.solvers.recursion_kernels)
+        # norms, levels, level scales, levels with set-based rows (levels of equality rows only
+        # are always fully active: no per-pass row selection) and bound magnitudes, in one call
+        from tpqp.solvers.recursion_kernels import row_facts  # imports numba: on first use
+
         self.bounds_array = np.array(bounds, dtype=np.int64)
-        self.level_scale_array = np.array(self.level_scale, dtype=np.float64)
-        self.mixed_array = np.array(self.mixed, dtype=np.bool_)
+        facts = row_facts(A, lower, upper, equality, self.bounds_array)
+        self.norms, self.row_level, self.level_scale_array, self.mixed_array = facts[:4]
+        self.lower_size, self.upper_size = facts[4:]
+        self.mixed: list[bool] = self.mixed_array.tolist()
+        self.level_scale: list[float] = self.level_scale_array.tolist()
+        self.row_level_list: list[int] = self.row_level.tolist()
         self.no_basis = np.zeros((0, n))  # the transposed basis argument of the identity
-        self.all_normed = bool(self.normed.all())
-        if self.any_inequality:
-            self.lower_size = np.where(np.isfinite(lower), np.abs(lower), 0.0)
-            self.upper_size = np.where(np.isfinite(upper), np.abs(upper), 0.0)
 
         # states already computed in this solve, keyed on the activity that determines them
         # (see RecursiveSolver._recurse)
