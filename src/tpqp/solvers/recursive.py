@@ -58,7 +58,12 @@ rank cut-off of each level is relative to the largest norm among its rows, so sc
 not change the result. ``damping > 0`` replaces the pseudo-inverse of the projected Jacobian by
 damped least squares :math:`\\bar J^T(\\bar J \\bar J^T + \\lambda^2 I)^{-1}`.
 
-Why one module of about 920 lines: the activation rule, the release tests, the letting go by
+The pass over the levels, the sets test, the stages, the independence test, the multiplier
+test and the residuals run as compiled kernels (:mod:`tpqp.solvers.recursion_kernels`, numba,
+imported on the first solve); the bookkeeping between them, and the rare fallbacks that call
+DAQP, stay here.
+
+Why one module of about 900 lines: the activation rule, the release tests, the letting go by
 multipliers, the exchanges and the exact active set of a stranded level are one algorithm on
 one ``(problem, activity, state)``; each step calls the others (a release recomputes, a
 repair re-runs the activation). Split across modules they would reach into each other's
