@@ -13,8 +13,8 @@ import math
 import numpy as np
 
 from tpqp.levels import BoolArray, FloatArray, Level
-from tpqp.solvers.base import per_level, stack_levels
-from tpqp.solvers.linalg import full_svd, numerical_rank, row_norms
+from tpqp.solvers.base import stack_levels
+from tpqp.solvers.linalg import full_svd, numerical_rank
 
 __all__ = ["Activity", "RecursionState", "StackedProblem", "identity_step", "vector_norm"]
 
@@ -50,7 +50,9 @@ class RecursionState:
     level, and before each level's own rows (after the rows it holds for higher levels)."""
 
     dq_after: list[FloatArray]
-    basis_after: list[FloatArray | None]  # None stands for the identity (nothing active yet)
+    # None stands for the identity (nothing active yet); a basis ``Z`` is the transpose of a
+    # C-contiguous ``Z^T`` (the kernels' layout, see tpqp.solvers.recursion_kernels)
+    basis_after: list[FloatArray | None]
     dq_entry: list[FloatArray]
     basis_entry: list[FloatArray | None]
 
@@ -78,8 +80,9 @@ class StackedProblem:
 
     def __init__(self, levels: list[Level], n: int) -> None:
         self.n = n
-        self.stacked = stack_levels(levels, n)
-        A, lower, upper, equality, bounds = self.stacked
+        A, lower, upper, equality, bounds = stack_levels(levels, n)
+        A = np.ascontiguousarray(A, dtype=np.float64)  # the kernels' layout (a no-op as a rule)
+        self.stacked = (A, lower, upper, equality, bounds)
         self.A, self.lower, self.upper, self.equality, self.bounds = (
             A,
             lower,
@@ -91,25 +94,18 @@ class StackedProblem:
         self.slices = [slice(bounds[i], bounds[i + 1]) for i in range(self.count)]
         self.inequality = ~equality
         self.any_inequality = bool(self.inequality.any())
-        # levels of equality rows only are always fully active: no per-pass row selection
-        if self.any_inequality:
-            self.mixed = [bool(flag) for flag in per_level(np.logical_or, self.inequality, bounds)]
-        else:
-            self.mixed = [False] * self.count
-        self.norms = row_norms(A)
-        if self.count and all(bounds[i] < bounds[i + 1] for i in range(self.count)):
-            self.level_scale = np.maximum.reduceat(self.norms, bounds[:-1]).tolist()
-        else:
-            self.level_scale = [float(self.norms[s].max(initial=0.0)) for s in self.slices]
-        self.row_level_list: list[int] = [
-            index for index in range(self.count) for _ in range(bounds[index + 1] - bounds[index])
-        ]
-        self.row_level = np.array(self.row_level_list, dtype=np.int64)
-        self.normed = self.norms > 0.0
-        self.all_normed = bool(self.normed.all())
-        if self.any_inequality:
-            self.lower_size = np.where(np.isfinite(lower), np.abs(lower), 0.0)
-            self.upper_size = np.where(np.isfinite(upper), np.abs(upper), 0.0)
+        # norms, levels, level scales, levels with set-based rows (levels of equality rows only
+        # are always fully active: no per-pass row selection) and bound magnitudes, in one call
+        from tpqp.solvers.recursion_kernels import row_facts  # imports numba: on first use
+
+        self.bounds_array = np.array(bounds, dtype=np.int64)
+        facts = row_facts(A, lower, upper, equality, self.bounds_array)
+        self.norms, self.row_level, self.level_scale_array, self.mixed_array = facts[:4]
+        self.lower_size, self.upper_size = facts[4:]
+        self.mixed: list[bool] = self.mixed_array.tolist()
+        self.level_scale: list[float] = self.level_scale_array.tolist()
+        self.row_level_list: list[int] = self.row_level.tolist()
+        self.no_basis = np.zeros((0, n))  # the transposed basis argument of the identity
 
         # states already computed in this solve, keyed on the activity that determines them
         # (see RecursiveSolver._recurse)
