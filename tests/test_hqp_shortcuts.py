@@ -122,13 +122,15 @@ def test_binding_box_is_solved_in_closed_form(seed: int) -> None:
 
 @pytest.mark.parametrize("seed", [1, 2, 7])
 def test_a_second_solve_repeats_the_first_bit_for_bit(seed: int) -> None:
-    """Nothing is remembered between solves: the same stages are taken the same way and give
-    the same bits (what a control loop needs for reproducible runs)."""
+    """After ``reset()`` nothing is remembered from earlier solves (warm starts): the same
+    stages are taken the same way and give the same bits (what a run needs to be reproducible
+    whatever its solver solved before)."""
     levels = box_and_task(seed)
     solver = HQPSolver()
     first = solver.solve(levels)
     counts = dict(solver.stage_counts)
     solver.solve(binding_stack(seed))  # something else in between
+    solver.reset()
     between = dict(solver.stage_counts)
     second = solver.solve(levels)
     for key, value in solver.stage_counts.items():

@@ -4,7 +4,8 @@ Hypothesis draws the seed of a :func:`fuzz_stacks.stack_from_seed` stack (derand
 same examples every run). Properties: the HQP never fails on moderate stacks; neither solver
 leaves a feasible first level of a moderate stack; the HQP's per-level residuals match an
 independent lexicographic reference (a cascade of quadprog QPs over ``(dq, w)`` written here
-from the definition); no NaN, inf or exception anywhere; a reused solver equals a fresh one.
+from the definition); no NaN, inf or exception anywhere; a reused solver equals a fresh one
+(after ``reset()`` bit for bit, without it within 1e-9).
 """
 
 from __future__ import annotations
@@ -172,12 +173,22 @@ _SHARED = {"hqp": HQPSolver(), "recursive": RecursiveSolver()}
 @given(seed=SEEDS)
 @pytest.mark.parametrize("name", ["hqp", "recursive"])
 def test_a_reused_solver_equals_a_fresh_one(name: str, seed: int) -> None:
-    """The shared solver has solved every earlier example (of every test run so far): the
-    same bits, or within 1e-9 for a stage solved by the ProxQP fallback."""
+    """The shared solver has solved every earlier example (of every test run so far).
+
+    Without ``reset()`` it may start from the active sets of the last stack (the HQP's warm
+    start): the same status and ``dq`` within 1e-9. After ``reset()``: the same bits, or
+    within 1e-9 for a stage solved by the ProxQP fallback.
+    """
     stack = stack_from_seed(seed)
     note(describe(stack))
     fresh = (HQPSolver() if name == "hqp" else RecursiveSolver()).solve(stack.levels)
-    reused = _SHARED[name].solve(stack.levels)
+    shared = _SHARED[name]
+    warm = shared.solve(stack.levels)
+    assert warm.status == fresh.status
+    np.testing.assert_allclose(warm.dq, fresh.dq, rtol=1e-9, atol=1e-9)
+    shared.solve(stack_from_seed(seed + 1).levels)  # some history to forget
+    shared.reset()
+    reused = shared.solve(stack.levels)
     assert reused.status == fresh.status
     if name == "recursive" or not any("solved by proxsuite" in f for f in fresh.fallbacks):
         assert reused.dq.tobytes() == fresh.dq.tobytes()

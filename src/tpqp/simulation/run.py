@@ -200,6 +200,11 @@ def simulate(
     check_against_scene(mission, scene_obj, robot)
     solver_obj = make_solver(solver) if isinstance(solver, str) else solver
     other = make_solver(compare) if isinstance(compare, str) else compare
+    # a solver shared by runs (warm starts) starts each one cold: the run does not depend on
+    # what it solved before
+    solver_obj.reset()
+    if other is not None:
+        other.reset()
     if route is not None and route not in ROUTE_CHOICES:
         raise MissionError(f"route: must be one of {list(ROUTE_CHOICES)}, got {route!r}")
     settings = replace(

@@ -253,6 +253,11 @@ class Solver(ABC):
             LevelError: the levels are not all Level objects with the same ``n``.
         """
 
+    def reset(self) -> None:  # noqa: B027 (a no-op default, not abstract)
+        """Forget what earlier solves left (warm starts): the next solve is a cold one, with
+        the bits of a fresh solver. Runs call it at their start, so that a solver shared by
+        runs carries no history from one into the other. Solvers without history: a no-op."""
+
 
 def check_integer(name: str, value: object, minimum: int) -> int:
     """Return ``value`` as int if it is a whole number >= ``minimum`` (``3`` or ``3.0``; not a

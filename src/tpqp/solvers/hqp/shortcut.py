@@ -11,7 +11,17 @@ reduced gradient vanishes and every active row's multiplier has the sign of its 
 point of a convex QP is its optimum, so the cascade is unchanged. Rows whose multiplier (or
 slack) exceeds ``freeze_tolerance`` are frozen as after a QP.
 
-The guesses depend on the stage alone, never on earlier solves: the unconstrained step (held
+Warm start: from one control cycle to the next the active set rarely changes, so the first
+guess of a stage is the active set that the previous ``solve()`` certified for the same level,
+or that DAQP reported for it (same rows, held rows of the same layout; else none). It is one
+extra solve, outside the allowance and the guess count, taken only when certified like any
+guess and strictly complementary (every row it puts on a bound frozen): the stage optimum is
+unchanged up to the certificate tolerance, and a warm guess that fails leaves the cold sequence
+exactly as it was. On the ``bop`` states in trajectory order and on drifting GIRONA 500 stacks,
+warm and cold answers differ by at most 3e-11 in ``dq``. The same sequence of solves gives the
+same bits; :meth:`ClosedForm.forget` (``HQPSolver.reset()``) drops the history.
+
+The cold guesses depend on the stage alone: the unconstrained step (held
 rows free, own rows violated at :math:`\\dot q_{k-1}` pulled; for an equality level the plain
 least-squares step), or the active set a QP backend reported for this stage (the *polish* of a
 backend's answer: the certified point is a function of the active set only, so the answer does
@@ -102,6 +112,11 @@ class Certified:
 
 
 Guess = tuple[NDArray[np.int8], NDArray[np.int8]]  # sides of the own set rows and held rows
+# a stage of the cascade (level index, or the least-norm stage's index, and which closed form)
+WarmKey = tuple[int, str]
+# what a remembered guess fits: rows of the level (equality, set-based), null-space columns and
+# the layout of the held rows (HeldRows.layout)
+Layout = tuple[int, int, int, bytes]
 
 
 def initial_guess(problem: Certified) -> Guess:
@@ -145,10 +160,34 @@ class ClosedForm:
         self._tol_dual = DUAL_CHECK * eps_abs
         self._last_tries = 0
         self.allowance = SOLVE_GUESSES  # linear solves left in this solve(): see start()
+        # active sets certified by the previous solve() (warm guesses of this one) and by this
+        # one, per stage, with the layout they fit
+        self._previous: dict[WarmKey, tuple[Layout, Guess]] = {}
+        self._certified: dict[WarmKey, tuple[Layout, Guess]] = {}
 
     def start(self) -> None:
-        """A new solve(): the allowance of closed-form guesses is full again."""
+        """A new solve(): the allowance of closed-form guesses is full again, and the active
+        sets the last solve certified become this one's warm guesses."""
         self.allowance = SOLVE_GUESSES
+        self._previous, self._certified = self._certified, {}
+
+    def forget(self) -> None:
+        """Drop every remembered active set: the next solve is a cold one."""
+        self._previous, self._certified = {}, {}
+
+    def remember(
+        self, index: int, rows: LevelRows, held: HeldRows, basis: FloatArray, guess: Guess
+    ) -> None:
+        """Remember ``guess`` (a QP backend's active set of level ``index``) as the level's warm
+        guess for the next solve (it is certified there before it is used)."""
+        layout = (rows.A_eq.shape[0], rows.A_set.shape[0], basis.shape[1], held.layout())
+        self._certified[(index, "kkt")] = (layout, guess)
+
+    def _recall(self, key: WarmKey, layout: Layout) -> Guess | None:
+        remembered = self._previous.get(key)
+        if remembered is None or remembered[0] != layout:
+            return None
+        return remembered[1]
 
     def problem(
         self, index: int, rows: LevelRows, held: HeldRows, dq: FloatArray, basis: FloatArray
@@ -185,7 +224,8 @@ class ClosedForm:
         if self.allowance <= 0:
             return None, 0
         problem = self.least_norm_problem(stage, held, dq, basis)
-        found = self.certify(problem, basis, None)
+        layout = (basis.shape[1], 0, 0, held.layout())
+        found = self.certify(problem, basis, None, ((stage, "kkt"), layout))
         self.allowance -= problem.tries
         return (None if found is None else found.y), problem.tries
 
@@ -239,6 +279,7 @@ class ClosedForm:
             return Stage(np.zeros(r), None, None, 1, None), 1
         problem = self.problem(index, rows, held, dq, basis)
         n_held = held.count
+        layout = (n_eq, n_set, r, held.layout())
         stage_tries = 0
         if not n_eq and self.damping == 0.0 and self.allowance > 0:
             # set-based level, some rows violated at dq: objective 0 (the optimum) at any point
@@ -251,6 +292,7 @@ class ClosedForm:
                     np.concatenate((problem.held_lower, rows.l_set)),
                     np.concatenate((problem.held_upper, rows.u_set)),
                     n_held,
+                    ((index, "inside"), layout),
                 )
             stage_tries = self._last_tries
             if stage is not None:
@@ -287,16 +329,26 @@ class ClosedForm:
                 return Stage(step, None, None, 1, basis @ Vt[rank:].T), 1 + stage_tries
         if self.allowance <= problem.tries + stage_tries:
             return None, problem.tries + stage_tries  # the allowance is spent: solve the QP
-        found = self.certify(problem, basis, start)
+        found = self.certify(problem, basis, start, ((index, "kkt"), layout))
         if found is not None:
             found.iterations += stage_tries
         return found, problem.tries + stage_tries
 
-    def certify(self, problem: Certified, basis: FloatArray, start: Guess | None) -> Stage | None:
+    def certify(
+        self,
+        problem: Certified,
+        basis: FloatArray,
+        start: Guess | None,
+        memory: tuple[WarmKey, Layout] | None = None,
+    ) -> Stage | None:
         """KKT-certified active-set guesses for one stage (see :class:`Certified`).
 
-        The first guess is ``start`` (e.g. a backend's active set), else the unconstrained one
-        (held rows free, own set rows violated at ``dq`` pulled to their bounds). Each next
+        With ``memory`` (the stage and its layout), the active set the previous solve certified
+        for it is tried first, as a free extra solve (not in ``problem.tries``; taken when
+        strictly complementary), and the one certified now is remembered for the next solve.
+        The first cold guess is ``start`` (e.g. a backend's active set), else the
+        unconstrained one (held rows free, own set rows violated at ``dq`` pulled to their
+        bounds). Each next
         guess keeps the active rows whose multipliers have the right sign and adds the rows the
         last point violates (own rows are re-classified by their value), at most
         ``MAX_GUESSES`` solves in all (counted in ``problem.tries``). A guess whose active rows
@@ -306,16 +358,25 @@ class ClosedForm:
         """
         spare: Guess | None = initial_guess(problem) if start is not None else None
         guess = start if start is not None else initial_guess(problem)
+        warm = None if memory is None else self._recall(*memory)
+        if warm is not None and not _same_guess(warm, guess):  # (else it is tried next anyway)
+            tries = problem.tries
+            with np.errstate(all="ignore"):
+                outcome = self._try_guess(problem, warm)
+            problem.tries = tries  # outside the guess count: the cold sequence is unchanged
+            if isinstance(outcome, Stage):
+                if _strictly_complementary(outcome, warm):
+                    self.stage_counts["warm"] += 1
+                    return self._certified_stage(outcome, basis, memory, warm)
+                if outcome.held_binding is not None:  # counted by _try_guess, not taken
+                    self.stage_counts["active_set"] -= 1
         cautious: Guess | None = None
         limit = problem.tries + MAX_GUESSES
         while problem.tries < limit:
             with np.errstate(all="ignore"):  # overflow at extreme scales: caught as non-finite
                 outcome = self._try_guess(problem, guess)
             if isinstance(outcome, Stage):
-                self.stage_counts["closed_form"] += 1
-                if outcome.next_basis is not None:
-                    outcome.next_basis = basis @ outcome.next_basis
-                return outcome
+                return self._certified_stage(outcome, basis, memory, guess)
             if outcome is None:
                 if cautious is not None:
                     guess, cautious = cautious, None
@@ -327,6 +388,21 @@ class ClosedForm:
             guess, cautious = outcome
         return None
 
+    def _certified_stage(
+        self,
+        stage: Stage,
+        basis: FloatArray,
+        memory: tuple[WarmKey, Layout] | None,
+        guess: Guess,
+    ) -> Stage:
+        """Count a certified stage, its next basis over ``dq``, its active set remembered."""
+        self.stage_counts["closed_form"] += 1
+        if stage.next_basis is not None:
+            stage.next_basis = basis @ stage.next_basis
+        if memory is not None:
+            self._certified[memory[0]] = (memory[1], guess)
+        return stage
+
     def _feasible_point(
         self,
         rows: FloatArray,
@@ -334,6 +410,7 @@ class ClosedForm:
         lower: FloatArray,
         upper: FloatArray,
         n_held: int,
+        memory: tuple[WarmKey, Layout] | None = None,
     ) -> Stage | None:
         """A step ``y`` with ``lower <= value + rows y <= upper`` (every row), or None.
 
@@ -342,44 +419,49 @@ class ClosedForm:
         its rows on their bounds (truncated SVD: rank-deficient guesses are fine as long as
         they are consistent); the first one
         inside every row is returned, as such a point is optimal. Rows whose multiplier has the
-        wrong sign leave, violated rows enter. ``self._last_tries`` counts the solves.
+        wrong sign leave, violated rows enter. ``self._last_tries`` counts the solves. With
+        ``memory``, the rows on their bounds at the point the previous solve found for this
+        stage are tried first (a free extra solve), and the ones found now are remembered.
         """
-        r = rows.shape[1]
         tol, tol_dual = self._tol_primal, self._tol_dual
         sign = np.zeros(value.size, dtype=np.int8)
         own = slice(n_held, None)
         sign[own][value[own] < lower[own]] = -1
         sign[own][value[own] > upper[own]] = 1
+        if memory is not None:
+            warm = self._recall(*memory)
+            if warm is not None and not np.array_equal(warm[1], sign):
+                active = np.flatnonzero(warm[1])
+                solved = self._on_bounds(rows, value, lower, upper, warm[1], active)
+                if solved is not None and solved[2] < 0:
+                    reached = value + rows @ solved[0]
+                    below, above = lower - reached, reached - upper
+                    if max(float(below.max()), float(above.max())) <= tol:
+                        self.stage_counts["closed_form"] += 1
+                        self.stage_counts["warm"] += 1
+                        if active.size:
+                            self.stage_counts["active_set"] += 1
+                        self._certified[memory[0]] = (memory[1], warm)
+                        self._last_tries = 0
+                        return Stage(solved[0], None, None, 0, None)
         tries = 0
         cautious = False
         found: Stage | None = None
         while tries < MAX_FEASIBLE:
             tries += 1
             active = np.flatnonzero(sign)
-            if active.size:
-                N = rows[active]
-                on_upper = sign[active] > 0
-                d = np.where(on_upper, upper[active], lower[active]) - value[active]
-                try:
-                    U, s, Vt = full_svd(N)
-                except np.linalg.LinAlgError:
+            solved = self._on_bounds(rows, value, lower, upper, sign, active)
+            if solved is None:
+                break
+            y, multipliers, worst = solved
+            if worst >= 0:
+                # the guessed rows cannot all be on their bounds: grow the guess from its
+                # most violated row instead, one row at a time
+                if cautious:
                     break
-                rank = int(np.count_nonzero(s > max(self.rank_tolerance, s[0] / CONDITION_LIMIT)))
-                y = Vt[:rank].T @ ((U[:, :rank].T @ d) / s[:rank])
-                if not np.isfinite(y).all():
-                    break
-                if float(np.abs(N @ y - d).max()) > tol:
-                    # the guessed rows cannot all be on their bounds: grow the guess from its
-                    # most violated row instead, one row at a time
-                    if cautious:
-                        break
-                    cautious = True
-                    worst = int(active[np.argmax(np.abs(d))])
-                    sign = np.where(np.arange(sign.size) == worst, sign, 0).astype(np.int8)
-                    continue
-                multipliers = -(U[:, :rank] @ ((Vt[:rank] @ y) / s[:rank]))
-            else:
-                y = np.zeros(r)
+                cautious = True
+                sign = np.where(np.arange(sign.size) == worst, sign, 0).astype(np.int8)
+                continue
             reached = value + rows @ y
             below, above = lower - reached, reached - upper
             if max(float(below.max()), float(above.max())) <= tol:
@@ -387,9 +469,12 @@ class ClosedForm:
                 self.stage_counts["closed_form"] += 1
                 if active.size:
                     self.stage_counts["active_set"] += 1
+                if memory is not None:
+                    self._certified[memory[0]] = (memory[1], (_NO_SIGNS, sign))
                 break
             following = sign.copy()
             if active.size:
+                on_upper = sign[active] > 0
                 wrong = np.where(on_upper, multipliers < -tol_dual, multipliers > tol_dual)
                 following[active[wrong]] = 0
             if cautious:
@@ -403,6 +488,36 @@ class ClosedForm:
             sign = following
         self._last_tries = tries
         return found
+
+    def _on_bounds(
+        self,
+        rows: FloatArray,
+        value: FloatArray,
+        lower: FloatArray,
+        upper: FloatArray,
+        sign: NDArray[np.int8],
+        active: NDArray[np.intp],
+    ) -> tuple[FloatArray, FloatArray, int] | None:
+        """Least-norm ``y`` with the ``active`` rows on the bounds ``sign`` picks:
+        ``(y, multipliers, worst)``, ``worst`` the most violated active row when they cannot
+        all be on their bounds (else -1); None when the SVD fails or ``y`` is not finite."""
+        if not active.size:
+            return np.zeros(rows.shape[1]), _EMPTY, -1
+        N = rows[active]
+        on_upper = sign[active] > 0
+        d = np.where(on_upper, upper[active], lower[active]) - value[active]
+        try:
+            U, s, Vt = full_svd(N)
+        except np.linalg.LinAlgError:
+            return None
+        rank = int(np.count_nonzero(s > max(self.rank_tolerance, s[0] / CONDITION_LIMIT)))
+        y = Vt[:rank].T @ ((U[:, :rank].T @ d) / s[:rank])
+        if not np.isfinite(y).all():
+            return None
+        if float(np.abs(N @ y - d).max()) > self._tol_primal:
+            return y, _EMPTY, int(active[np.argmax(np.abs(d))])
+        multipliers = -(U[:, :rank] @ ((Vt[:rank] @ y) / s[:rank]))
+        return y, multipliers, -1
 
     def _try_guess(self, p: Certified, guess: Guess) -> Stage | tuple[Guess, Guess | None] | None:
         """Solve one active-set guess in closed form and check the KKT conditions.
@@ -546,6 +661,24 @@ class ClosedForm:
         if np.array_equal(next_H, sign_H) and next_S is sign_S:
             return None
         return (next_S, next_H), cautious
+
+
+def _same_guess(first: Guess, second: Guess) -> bool:
+    return np.array_equal(first[0], second[0]) and np.array_equal(first[1], second[1])
+
+
+def _strictly_complementary(stage: Stage, guess: Guess) -> bool:
+    """Every row the guess puts on a bound is frozen: its multiplier (held row) or slack (own
+    row) exceeds ``freeze_tolerance``. A certified warm guess is only taken then: a row on its
+    bound with a multiplier near 0 is degenerate (the stage is certified with or without it,
+    at points up to ``eps_abs``-sized residuals apart, which the rows fixed for the stages
+    below carry on, and an ill-conditioned stage below can magnify: 0.025 in ``dq`` on one
+    ``bop`` state), and the cold sequence may settle on the other point."""
+    sign_S, sign_H = guess
+    held, own = stage.held_binding, stage.own_binding
+    if sign_H.any() and (held is None or not bool(held[sign_H != 0].all())):
+        return False
+    return not (sign_S.any() and (own is None or not bool(own[sign_S != 0].all())))
 
 
 def guess_from_qp(x: FloatArray, z: FloatArray, r: int, n_held: int, threshold: float) -> Guess:

@@ -16,8 +16,11 @@ slacks), so a breakdown is numerical; each recovery is reported in
 at the point the levels above gave (status ``"inexact"``) and the cascade goes on. All stages
 and attempts of one ``solve()`` share one iteration budget (each attempt but the last may use
 half of what is left); when it runs out the cascade stops at the last completed stage (optimal
-for the levels above) with status ``"budget_exhausted"``. Nothing is remembered between solves
-except allocated ProxQP objects, which are re-initialised every time.
+for the levels above) with status ``"budget_exhausted"``. Between solves the solver remembers the
+active sets the closed form certified, per level: the next solve tries them first (a warm start
+across control cycles, accepted only when certified again, so the answer is that of a cold
+solve up to the certificate tolerance); :meth:`HQPSolver.reset` forgets them. ProxQP objects
+are kept too, re-initialised every time.
 
 Why it stays whole (about 520 lines): the cascade, its one iteration budget and the
 fallback chain share the budget and the notes of one ``solve()``; the stage QP, the closed
@@ -136,7 +139,8 @@ class HQPSolver(Solver):
 
     Attributes:
         stage_counts: Counts since construction: ``"closed_form"`` (stages certified without a
-            QP), ``"active_set"`` (of those, with rows on a bound), ``"qp"`` (QP stages),
+            QP), ``"active_set"`` (of those, with rows on a bound), ``"warm"`` (of those, by the
+            active set the previous solve certified for the level), ``"qp"`` (QP stages),
             ``"polished"`` (QP answers certified in closed form), ``"fallback"`` (stages solved
             by a fallback).
 
@@ -196,6 +200,7 @@ class HQPSolver(Solver):
         self._skip_on_breakdown = self.closed_form
         self.stage_counts = {"closed_form": 0, "active_set": 0, "qp": 0, "polished": 0}
         self.stage_counts["fallback"] = 0
+        self.stage_counts["warm"] = 0
         self._weight = self.damping * self.damping
         self._closed = ClosedForm(
             damping=self.damping,
@@ -210,6 +215,11 @@ class HQPSolver(Solver):
     @property
     def name(self) -> str:
         return f"hqp[{self.backend}]"
+
+    def reset(self) -> None:
+        """Forget the active sets of earlier solves: the next solve is a cold one (the same
+        bits as a fresh solver's). ``stage_counts`` keep counting."""
+        self._closed.forget()
 
     # -- cascade --------------------------------------------------------------------------------
     def solve(self, levels: Sequence[Level]) -> SolveResult:
@@ -322,6 +332,11 @@ class HQPSolver(Solver):
 
         x, z, exact = self._qp_chain(build, r, held, dq, basis, budget, label, notes)
         n_held = len(held)
+        if self._shortcuts and exact:
+            # DAQP's active set: the next solve's first guess for this level (certified there)
+            self._closed.remember(
+                index, rows, held, basis, guess_from_qp(x, z, r, n_held, POLISH_THRESHOLD)
+            )
         if self._shortcuts and not exact:
             problem = self._closed.problem(index, rows, held, dq, basis)
             polished = self._polish(problem, basis, x, z, r, n_held, budget)

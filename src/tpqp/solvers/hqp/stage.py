@@ -129,6 +129,11 @@ class HeldRows:
             self.count = kept
         return released
 
+    def layout(self) -> bytes:
+        """The level each held row came from, in order: two stages whose held rows have the
+        same layout (and levels the same rows) can share an active-set guess."""
+        return self._stage[: self.count].tobytes()
+
     def stacked(self, stage: int, margin: float) -> tuple[FloatArray, FloatArray, FloatArray]:
         """``(C, l, u)`` over ``dq`` for ``stage``, widened by ``margin * (stage - j)``."""
         count = self.count
