@@ -4,7 +4,8 @@ Before a stage's QP is built, a few active-set guesses are solved in closed form
 one that is a certified KKT point of the stage QP is taken. A guess puts some held rows on one
 of their bounds and pulls some of the level's set rows to a bound (their slack terms become
 least-squares rows); the equality-constrained least squares is solved by SVD in null-space
-coordinates (absolute rank tolerance for the objective; active rows must be well conditioned).
+coordinates (absolute rank tolerance for the objective; active rows must be well conditioned),
+in one compiled call per guess (:func:`tpqp.solvers.hqp.kernels.try_guess`).
 It is accepted only if every held row is within its widened bounds, every pulled row is on the
 violated side of its bound and every other own row inside its set (to ``0.1 * eps_abs``), the
 reduced gradient vanishes and every active row's multiplier has the sign of its bound: a KKT
@@ -44,6 +45,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from tpqp.levels import FloatArray
+from tpqp.solvers.hqp import kernels
+from tpqp.solvers.hqp.kernels import CONDITION_LIMIT
 from tpqp.solvers.hqp.stage import HeldRows, LevelRows
 from tpqp.solvers.linalg import full_svd
 
@@ -56,15 +59,11 @@ MAX_FEASIBLE = 6  # guesses for a point inside every row (set-based level, no da
 # missions spend at most 12 and random stacks up to 35: over 1,200 of those, CPU p99 / max
 # went from 2.4 / 3.2 ms to 1.8 / 2.4 ms with 8; the bop mission's solve times did not move)
 SOLVE_GUESSES = 8
-CONDITION_LIMIT = 1e6  # active rows whose singular values spread more than this: solve the QP
 PRIMAL_CHECK = 0.1  # rows may exceed their (widened) bounds by PRIMAL_CHECK * eps_abs
 DUAL_CHECK = 0.1  # multipliers may have the wrong sign by DUAL_CHECK * eps_abs (reduced gradient)
 _EMPTY = np.zeros(0)
 _EMPTY.setflags(write=False)
-_NO_INDEX = np.zeros(0, dtype=np.intp)
-_NO_FLAGS = np.zeros(0, dtype=bool)
 _NO_SIGNS = np.zeros(0, dtype=np.int8)
-_UNDECIDED = np.zeros((0, 0))  # marker: the next null-space basis needs its own SVD
 
 
 @dataclass
@@ -520,7 +519,8 @@ class ClosedForm:
         return y, multipliers, -1
 
     def _try_guess(self, p: Certified, guess: Guess) -> Stage | tuple[Guess, Guess | None] | None:
-        """Solve one active-set guess in closed form and check the KKT conditions.
+        """Solve one active-set guess in closed form and check the KKT conditions (one call
+        of :func:`tpqp.solvers.hqp.kernels.try_guess`).
 
         Returns the stage (``next_basis`` in null-space coordinates, or None) when certified,
         else the next guess and a cautious alternative (only the most violated row added), or
@@ -528,139 +528,54 @@ class ClosedForm:
         """
         p.tries += 1
         sign_S, sign_H = guess
-        weight, tol, tol_dual = self._weight, self._tol_primal, self._tol_dual
-        r = p.eq_rows.shape[1]
-        M, t = p.eq_rows, p.eq_target
-        pulled = np.flatnonzero(sign_S) if sign_S.size else _NO_INDEX
-        if pulled.size:
-            pulled_up = sign_S[pulled] > 0
-            bounds = np.where(pulled_up, p.set_upper[pulled], p.set_lower[pulled])
-            M = np.vstack((M, p.set_rows[pulled]))
-            t = np.concatenate((t, bounds - p.set_value[pulled]))
-        active = np.flatnonzero(sign_H) if sign_H.size else _NO_INDEX
-        k = active.size
-        if k > r:
-            return None
-        if k:
-            N = p.held_rows[active]
-            on_upper = sign_H[active] > 0
-            d = np.where(on_upper, p.held_upper[active], p.held_lower[active])
-            d = d - p.held_value[active]
-            try:
-                U_N, s_N, Vt_N = full_svd(N)
-            except np.linalg.LinAlgError:
-                return None
-            if not s_N[-1] > max(self.rank_tolerance, s_N[0] / CONDITION_LIMIT):
-                return None
-            free = Vt_N[k:].T  # directions that keep the active rows on their bounds
-            particular = Vt_N[:k].T @ ((U_N.T @ d) / s_N)
-            reduced, target = M @ free, t - M @ particular
-        else:
-            reduced, target = M, t
-        columns = reduced.shape[1]
-        inner: FloatArray | None = None  # null space of the reduced rows (None: all of it)
-        if reduced.shape[0] and columns:
-            try:
-                U_R, s_R, Vt_R = full_svd(reduced)
-            except np.linalg.LinAlgError:
-                return None
-            q = s_R.size
-            rank = int(np.count_nonzero(s_R > self.rank_tolerance))
-            if weight > 0.0:
-                u = Vt_R[:q].T @ ((s_R / (s_R * s_R + weight)) * (U_R[:, :q].T @ target))
-            else:
-                u = Vt_R[:rank].T @ ((U_R[:, :rank].T @ target) / s_R[:rank])
-            inner = Vt_R[rank:].T
-            if (
-                k
-                and rank
-                and s_R[rank - 1] <= 2.0 * self.rank_tolerance * (1.0 + p.norm_bound() / s_N[-1])
-            ):
-                # a kept singular value near the cut: the SVD of the stacked rows decides
-                inner = _UNDECIDED
-        else:
-            u = np.zeros(columns)
-        y = particular + free @ u if k else u
-        if not np.isfinite(y).all():
-            return None
-        # stationarity: the reduced gradient vanishes; the active rows' multipliers from it
-        stationary = True
-        multipliers = _EMPTY
-        if k or pulled.size:
-            gradient = M.T @ (M @ y - t) + weight * y
-            if k:
-                if columns:
-                    stationary = float(np.abs(free.T @ gradient).max()) <= tol_dual
-                multipliers = -(U_N @ ((Vt_N[:k] @ gradient) / s_N))
-            else:
-                stationary = float(np.abs(gradient).max()) <= tol_dual
-        # primal feasibility of the held rows, multiplier signs, own rows on their pieces
-        feasible = True
-        if sign_H.size:
-            value_H = p.held_value + p.held_rows @ y
-            below_H, above_H = p.held_lower - value_H, value_H - p.held_upper
-            feasible = max(float(below_H.max()), float(above_H.max())) <= tol
-        wrong_sign = _NO_FLAGS
-        if k:
-            wrong_sign = np.where(on_upper, multipliers < -tol_dual, multipliers > tol_dual)
-        bad_S = _NO_FLAGS
-        if sign_S.size:
-            value_S = p.set_value + p.set_rows @ y
-            from_lower, from_upper = value_S - p.set_lower, value_S - p.set_upper
-            bad_S = np.where(
-                sign_S == 0,
-                (from_lower < -tol) | (from_upper > tol),
-                np.where(sign_S < 0, from_lower > tol, from_upper < -tol),
+        norm = p.norm_bound() if sign_H.any() else 0.0
+        try:
+            code, y, held, own, coordinates, basis, next_S, next_H, cautious_H, cautious = (
+                kernels.try_guess(
+                    _writable(p.eq_rows),
+                    _writable(p.eq_target),
+                    _writable(p.set_rows),
+                    _writable(p.set_value),
+                    _writable(p.set_lower),
+                    _writable(p.set_upper),
+                    _writable(p.held_rows),
+                    _writable(p.held_value),
+                    _writable(p.held_lower),
+                    _writable(p.held_upper),
+                    sign_S,
+                    sign_H,
+                    self._weight,
+                    self._tol_primal,
+                    self._tol_dual,
+                    self.rank_tolerance,
+                    self.freeze_tolerance,
+                    norm,
+                )
             )
-        if stationary and feasible and not wrong_sign.any() and not bad_S.any():
-            held_binding = own_binding = None
-            all_fixed = True
-            if k:
-                frozen = np.abs(multipliers) > self.freeze_tolerance
-                held_binding = np.zeros(sign_H.size, dtype=bool)
-                held_binding[active] = frozen
-                all_fixed = bool(frozen.all())
-            if pulled.size:
-                pulled_violation = np.where(pulled_up, from_upper[pulled], from_lower[pulled])
-                frozen = np.abs(pulled_violation) > self.freeze_tolerance
-                own_binding = np.zeros(sign_S.size, dtype=bool)
-                own_binding[pulled] = frozen
-                all_fixed = all_fixed and bool(frozen.all())
-            next_coordinates = None
-            if all_fixed and inner is not _UNDECIDED:
-                # the rows fixed for the stages below are exactly those of this solve: their
-                # null space is free @ null(reduced), from the SVDs above
-                if inner is None:
-                    next_coordinates = free if k else None
-                else:
-                    next_coordinates = free @ inner if k else inner
+        except np.linalg.LinAlgError:  # an SVD that did not converge
+            return None
+        if code == kernels.FAILED:
+            return None
+        if code == kernels.CERTIFIED:
+            k = bool(sign_H.any())
             if k:
                 self.stage_counts["active_set"] += 1
-            return Stage(y, held_binding, own_binding, p.tries, next_coordinates)
-        next_H = sign_H.copy()
-        if k:
-            next_H[active[wrong_sign]] = 0
-        cautious: Guess | None = None
-        if sign_H.size:
-            violated = np.maximum(below_H, above_H)
-            entering = np.flatnonzero(violated > tol)
-            if entering.size > 1:
-                # in case adding every violated row overshoots: only the worst one
-                worst = int(entering[np.argmax(violated[entering])])
-                cautious_H = next_H.copy()
-                cautious_H[worst] = -1 if below_H[worst] > tol else 1
-                cautious = (sign_S, cautious_H)
-            next_H[below_H > tol] = -1
-            next_H[above_H > tol] = 1
-        next_S = sign_S
-        if bad_S.any():
-            next_S = sign_S.copy()
-            next_S[bad_S] = np.where(
-                from_lower[bad_S] < 0.0, -1, np.where(from_upper[bad_S] > 0.0, 1, 0)
+            return Stage(
+                y,
+                held if k else None,
+                own if sign_S.any() else None,
+                p.tries,
+                coordinates if basis == kernels.BASIS_KNOWN else None,
             )
-        if np.array_equal(next_H, sign_H) and next_S is sign_S:
-            return None
-        return (next_S, next_H), cautious
+        return (next_S, next_H), ((sign_S, cautious_H) if cautious else None)
+
+
+def _writable(array: FloatArray) -> FloatArray:
+    """``array`` as the kernels' one array type (C-contiguous, writable): one compiled
+    signature, whatever views and read-only constants the stage was built from."""
+    if array.flags.c_contiguous and array.flags.writeable:
+        return array
+    return np.array(array, order="C")
 
 
 def _same_guess(first: Guess, second: Guess) -> bool:

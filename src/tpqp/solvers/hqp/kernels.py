@@ -1,0 +1,458 @@
+"""Compiled kernel of the HQP's closed form: one active-set guess solved and KKT-checked.
+
+A guess (:meth:`tpqp.solvers.hqp.shortcut.ClosedForm._try_guess`) is a few small SVDs and a
+few tens of small products (8 columns, up to a few tens of rows): in numpy the time goes into
+the calls between them. :func:`try_guess` runs the whole guess in one compiled call and
+returns arrays; the Python side keeps the bookkeeping (counters, the next basis over ``dq``,
+the guess sequence).
+
+The products are written as loops (the matrices are too small for BLAS to pay), the SVDs are
+LAPACK's ``dgesdd`` through ``np.linalg.svd`` as in :func:`tpqp.solvers.linalg.full_svd`: with
+``NUMBA_DISABLE_JIT=1`` the very same source runs as Python, the reference path
+(``tests/test_hqp_kernels.py`` compares the two).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from tpqp.jit import kernel
+from tpqp.levels import FloatArray
+
+__all__ = ["CERTIFIED", "FAILED", "NEXT_GUESS", "try_guess"]
+
+CERTIFIED = 0  # the guess is a KKT point of the stage
+NEXT_GUESS = 1  # not certified: the next guess (and maybe a cautious one) returned
+FAILED = -1  # not solvable reliably, or it leads nowhere
+CONDITION_LIMIT = 1e6  # active rows whose singular values spread more than this: solve the QP
+# what the null space of the rows fixed by a certified guess is, in stage coordinates
+BASIS_NONE = 0  # no rows fixed by this solve (None)
+BASIS_KNOWN = 1  # the returned coordinates
+BASIS_UNDECIDED = 2  # (internal) a singular value near the cut: the caller's SVD decides
+
+_Outcome = tuple[
+    int,
+    FloatArray,
+    NDArray[np.bool_],
+    NDArray[np.bool_],
+    FloatArray,
+    int,
+    NDArray[np.int8],
+    NDArray[np.int8],
+    NDArray[np.int8],
+    bool,
+]
+
+
+@kernel
+def _all_finite(matrix: FloatArray) -> bool:
+    for value in matrix.ravel():  # noqa: SIM110 (a loop: numba compiles no generators)
+        if not np.isfinite(value):
+            return False
+    return True
+
+
+@kernel
+def try_guess(
+    eq_rows: FloatArray,
+    eq_target: FloatArray,
+    set_rows: FloatArray,
+    set_value: FloatArray,
+    set_lower: FloatArray,
+    set_upper: FloatArray,
+    held_rows: FloatArray,
+    held_value: FloatArray,
+    held_lower: FloatArray,
+    held_upper: FloatArray,
+    sign_S: NDArray[np.int8],
+    sign_H: NDArray[np.int8],
+    weight: float,
+    tol: float,
+    tol_dual: float,
+    rank_tolerance: float,
+    freeze_tolerance: float,
+    norm_bound: float,
+) -> _Outcome:
+    """One guess (``sign_S``: own set rows pulled to a bound, ``sign_H``: held rows on a bound)
+    of the stage ``min 0.5 ||E y - e||^2 + 0.5 sum dist(s + S y, [l, u])^2 + 0.5 w ||y||^2``
+    subject to ``l_H <= h + H y <= u_H`` (:class:`~tpqp.solvers.hqp.shortcut.Certified`).
+
+    Returns ``(code, y, held_binding, own_binding, coordinates, basis, next_S, next_H,
+    cautious_H, cautious)``: ``code`` :data:`CERTIFIED` with the step, the frozen rows and the
+    next null space in stage coordinates when ``basis`` is ``BASIS_KNOWN`` (``BASIS_NONE``:
+    the caller finds it, or no row was fixed);
+    :data:`NEXT_GUESS` with the next guess and, when ``cautious``, the one with only the worst
+    violated held row added; or :data:`FAILED`.
+    """
+    r = eq_rows.shape[1]
+    n_set, n_held = sign_S.size, sign_H.size
+    y = np.zeros(r)
+    held_binding = np.zeros(n_held, dtype=np.bool_)
+    own_binding = np.zeros(n_set, dtype=np.bool_)
+    coordinates = np.zeros((0, 0))
+    next_S = sign_S.copy()
+    next_H = sign_H.copy()
+    cautious_H = sign_H.copy()
+    # the least-squares rows: equality rows, then the pulled own rows on their bounds
+    n_pulled = 0
+    for i in range(n_set):
+        if sign_S[i] != 0:
+            n_pulled += 1
+    pulled = np.empty(n_pulled, dtype=np.int64)
+    j = 0
+    for i in range(n_set):
+        if sign_S[i] != 0:
+            pulled[j] = i
+            j += 1
+    m_eq = eq_rows.shape[0]
+    m = m_eq + n_pulled
+    M = np.empty((m, r))
+    t = np.empty(m)
+    M[:m_eq] = eq_rows
+    t[:m_eq] = eq_target
+    for j in range(n_pulled):
+        i = pulled[j]
+        M[m_eq + j] = set_rows[i]
+        bound = set_upper[i] if sign_S[i] > 0 else set_lower[i]
+        t[m_eq + j] = bound - set_value[i]
+    k = 0
+    for i in range(n_held):
+        if sign_H[i] != 0:
+            k += 1
+    if k > r:
+        return (
+            FAILED,
+            y,
+            held_binding,
+            own_binding,
+            coordinates,
+            BASIS_NONE,
+            next_S,
+            next_H,
+            cautious_H,
+            False,
+        )
+    active = np.empty(k, dtype=np.int64)
+    j = 0
+    for i in range(n_held):
+        if sign_H[i] != 0:
+            active[j] = i
+            j += 1
+    # the active held rows on their bounds: y = particular + free u
+    s_N = np.zeros(0)
+    U_N = np.zeros((0, 0))
+    Vt_N = np.zeros((0, 0))
+    free_t = np.zeros((0, r))  # rows: directions that keep the active rows on their bounds
+    particular = np.zeros(r)
+    if k:
+        N = np.empty((k, r))
+        d = np.empty(k)
+        for j in range(k):
+            i = active[j]
+            N[j] = held_rows[i]
+            d[j] = (held_upper[i] if sign_H[i] > 0 else held_lower[i]) - held_value[i]
+        if not _all_finite(N):
+            return (
+                FAILED,
+                y,
+                held_binding,
+                own_binding,
+                coordinates,
+                BASIS_NONE,
+                next_S,
+                next_H,
+                cautious_H,
+                False,
+            )
+        U_N, s_N, Vt_N = np.linalg.svd(N, True)
+        if not s_N[k - 1] > max(rank_tolerance, s_N[0] / CONDITION_LIMIT):
+            return (
+                FAILED,
+                y,
+                held_binding,
+                own_binding,
+                coordinates,
+                BASIS_NONE,
+                next_S,
+                next_H,
+                cautious_H,
+                False,
+            )
+        free_t = np.ascontiguousarray(Vt_N[k:])
+        scaled = np.empty(k)
+        for i in range(k):
+            total = 0.0
+            for row in range(k):
+                total += U_N[row, i] * d[row]
+            scaled[i] = total / s_N[i]
+        for c in range(r):
+            total = 0.0
+            for i in range(k):
+                total += Vt_N[i, c] * scaled[i]
+            particular[c] = total
+        columns = r - k
+        reduced = np.empty((m, columns))
+        target = np.empty(m)
+        for row in range(m):
+            for col in range(columns):
+                total = 0.0
+                for c in range(r):
+                    total += M[row, c] * free_t[col, c]
+                reduced[row, col] = total
+            total = 0.0
+            for c in range(r):
+                total += M[row, c] * particular[c]
+            target[row] = t[row] - total
+    else:
+        columns = r
+        reduced = M
+        target = t
+    # least squares of the reduced rows (truncated or damped SVD)
+    u = np.zeros(columns)
+    basis = BASIS_NONE
+    inner_t = np.zeros((0, columns))  # rows: null space of the reduced rows
+    if m and columns:
+        if not _all_finite(reduced):
+            return (
+                FAILED,
+                y,
+                held_binding,
+                own_binding,
+                coordinates,
+                BASIS_NONE,
+                next_S,
+                next_H,
+                cautious_H,
+                False,
+            )
+        U_R, s_R, Vt_R = np.linalg.svd(reduced, True)
+        q = s_R.size
+        rank = 0
+        for i in range(q):
+            if s_R[i] > rank_tolerance:
+                rank += 1
+        used = q if weight > 0.0 else rank
+        gains = np.empty(used)
+        for i in range(used):
+            total = 0.0
+            for row in range(m):
+                total += U_R[row, i] * target[row]
+            if weight > 0.0:
+                gains[i] = (s_R[i] / (s_R[i] * s_R[i] + weight)) * total
+            else:
+                gains[i] = total / s_R[i]
+        for col in range(columns):
+            total = 0.0
+            for i in range(used):
+                total += Vt_R[i, col] * gains[i]
+            u[col] = total
+        inner_t = np.ascontiguousarray(Vt_R[rank:])
+        basis = BASIS_KNOWN
+        if k and rank and s_R[rank - 1] <= 2.0 * rank_tolerance * (1.0 + norm_bound / s_N[k - 1]):
+            basis = BASIS_UNDECIDED  # a kept singular value near the cut
+    if k:
+        for c in range(r):
+            total = 0.0
+            for col in range(columns):
+                total += free_t[col, c] * u[col]
+            y[c] = particular[c] + total
+    else:
+        y[:] = u
+    if not _all_finite(y):
+        return (
+            FAILED,
+            y,
+            held_binding,
+            own_binding,
+            coordinates,
+            BASIS_NONE,
+            next_S,
+            next_H,
+            cautious_H,
+            False,
+        )
+    # stationarity: the reduced gradient vanishes; the active rows' multipliers from it
+    stationary = True
+    multipliers = np.zeros(k)
+    if k or n_pulled:
+        residual = np.empty(m)
+        for row in range(m):
+            total = 0.0
+            for c in range(r):
+                total += M[row, c] * y[c]
+            residual[row] = total - t[row]
+        gradient = np.empty(r)
+        for c in range(r):
+            total = 0.0
+            for row in range(m):
+                total += M[row, c] * residual[row]
+            gradient[c] = total + weight * y[c]
+        if k:
+            for col in range(columns):
+                total = 0.0
+                for c in range(r):
+                    total += free_t[col, c] * gradient[c]
+                if not abs(total) <= tol_dual:
+                    stationary = False
+            scaled = np.empty(k)
+            for i in range(k):
+                total = 0.0
+                for c in range(r):
+                    total += Vt_N[i, c] * gradient[c]
+                scaled[i] = total / s_N[i]
+            for row in range(k):
+                total = 0.0
+                for i in range(k):
+                    total += U_N[row, i] * scaled[i]
+                multipliers[row] = -total
+        else:
+            for c in range(r):
+                if not abs(gradient[c]) <= tol_dual:
+                    stationary = False
+    # primal feasibility of the held rows, multiplier signs, own rows on their pieces
+    below_H = np.empty(n_held)
+    above_H = np.empty(n_held)
+    feasible = True
+    for i in range(n_held):
+        total = 0.0
+        for c in range(r):
+            total += held_rows[i, c] * y[c]
+        value = held_value[i] + total
+        below_H[i] = held_lower[i] - value
+        above_H[i] = value - held_upper[i]
+        if not (below_H[i] <= tol and above_H[i] <= tol):
+            feasible = False
+    wrong_sign = np.zeros(k, dtype=np.bool_)
+    any_wrong = False
+    for j in range(k):
+        if sign_H[active[j]] > 0:
+            wrong_sign[j] = multipliers[j] < -tol_dual
+        else:
+            wrong_sign[j] = multipliers[j] > tol_dual
+        any_wrong = any_wrong or wrong_sign[j]
+    from_lower = np.empty(n_set)
+    from_upper = np.empty(n_set)
+    bad_S = np.zeros(n_set, dtype=np.bool_)
+    any_bad = False
+    for i in range(n_set):
+        total = 0.0
+        for c in range(r):
+            total += set_rows[i, c] * y[c]
+        value = set_value[i] + total
+        from_lower[i] = value - set_lower[i]
+        from_upper[i] = value - set_upper[i]
+        if sign_S[i] == 0:
+            bad_S[i] = from_lower[i] < -tol or from_upper[i] > tol
+        elif sign_S[i] < 0:
+            bad_S[i] = from_lower[i] > tol
+        else:
+            bad_S[i] = from_upper[i] < -tol
+        any_bad = any_bad or bad_S[i]
+    if stationary and feasible and not any_wrong and not any_bad:
+        all_fixed = True
+        for j in range(k):
+            frozen = abs(multipliers[j]) > freeze_tolerance
+            held_binding[active[j]] = frozen
+            all_fixed = all_fixed and frozen
+        for j in range(n_pulled):
+            i = pulled[j]
+            violation = from_upper[i] if sign_S[i] > 0 else from_lower[i]
+            frozen = abs(violation) > freeze_tolerance
+            own_binding[i] = frozen
+            all_fixed = all_fixed and frozen
+        kind = BASIS_NONE
+        if all_fixed and basis != BASIS_UNDECIDED:
+            # the rows fixed for the stages below are exactly those of this solve: their null
+            # space is free @ null(reduced), from the SVDs above
+            if basis == BASIS_NONE:
+                if k:
+                    coordinates = np.ascontiguousarray(free_t.T)
+                    kind = BASIS_KNOWN
+            elif k:
+                width = inner_t.shape[0]
+                coordinates = np.empty((r, width))
+                for c in range(r):
+                    for col in range(width):
+                        total = 0.0
+                        for i in range(columns):
+                            total += free_t[i, c] * inner_t[col, i]
+                        coordinates[c, col] = total
+                kind = BASIS_KNOWN
+            else:
+                coordinates = np.ascontiguousarray(inner_t.T)
+                kind = BASIS_KNOWN
+        return (
+            CERTIFIED,
+            y,
+            held_binding,
+            own_binding,
+            coordinates,
+            kind,
+            next_S,
+            next_H,
+            cautious_H,
+            False,
+        )
+    # the next guess: wrong-signed rows leave, violated held rows enter, own rows re-classified
+    for j in range(k):
+        if wrong_sign[j]:
+            next_H[active[j]] = 0
+    cautious = False
+    if n_held:
+        entering = 0
+        worst = -1
+        for i in range(n_held):
+            violated = max(below_H[i], above_H[i])
+            if violated > tol:
+                entering += 1
+                if worst < 0 or violated > max(below_H[worst], above_H[worst]):
+                    worst = i
+        if entering > 1:
+            # in case adding every violated row overshoots: only the worst one
+            cautious_H[:] = next_H
+            cautious_H[worst] = -1 if below_H[worst] > tol else 1
+            cautious = True
+        for i in range(n_held):
+            if below_H[i] > tol:
+                next_H[i] = -1
+            if above_H[i] > tol:
+                next_H[i] = 1
+    if any_bad:
+        for i in range(n_set):
+            if bad_S[i]:
+                if from_lower[i] < 0.0:
+                    next_S[i] = -1
+                elif from_upper[i] > 0.0:
+                    next_S[i] = 1
+                else:
+                    next_S[i] = 0
+    same_H = True
+    for i in range(n_held):
+        if next_H[i] != sign_H[i]:
+            same_H = False
+    if same_H and not any_bad:
+        return (
+            FAILED,
+            y,
+            held_binding,
+            own_binding,
+            coordinates,
+            BASIS_NONE,
+            next_S,
+            next_H,
+            cautious_H,
+            False,
+        )
+    return (
+        NEXT_GUESS,
+        y,
+        held_binding,
+        own_binding,
+        coordinates,
+        BASIS_NONE,
+        next_S,
+        next_H,
+        cautious_H,
+        cautious,
+    )
