@@ -20,7 +20,7 @@ from numpy.typing import NDArray
 from tpqp.jit import kernel
 from tpqp.levels import FloatArray
 
-__all__ = ["CERTIFIED", "FAILED", "NEXT_GUESS", "try_guess"]
+__all__ = ["CERTIFIED", "FAILED", "NEXT_GUESS", "load", "try_guess"]
 
 CERTIFIED = 0  # the guess is a KKT point of the stage
 NEXT_GUESS = 1  # not certified: the next guess (and maybe a cautious one) returned
@@ -456,3 +456,22 @@ def try_guess(
         cautious_H,
         cautious,
     )
+
+
+_loaded = [False]
+
+
+def load() -> None:
+    """Compile (or load from the cache) :func:`try_guess` now, once per process: a solver's
+    first closed-form stage then costs what the others cost, not the load of the kernel
+    (about 0.5 s, more on a first compile)."""
+    if _loaded[0]:
+        return
+    rows = np.zeros((0, 1))
+    empty = np.zeros(0)
+    signs = np.zeros(0, dtype=np.int8)
+    try_guess(
+        np.ones((1, 1)), np.ones(1), rows, empty, empty, empty, rows, empty, empty, empty,
+        signs, signs, 0.0, 1e-10, 1e-10, 1e-9, 1e-7, 0.0,
+    )  # fmt: skip
+    _loaded[0] = True

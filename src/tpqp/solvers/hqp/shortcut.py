@@ -435,7 +435,16 @@ class ClosedForm:
                 if solved is not None and solved[2] < 0:
                     reached = value + rows @ solved[0]
                     below, above = lower - reached, reached - upper
-                    if max(float(below.max()), float(above.max())) <= tol:
+                    # taken only as the least-norm point of the polytope (a KKT point of
+                    # min ||y||^2: multipliers of the right sign), which is unique: any other
+                    # point inside would also be optimal for this level but move the stages
+                    # below (0.006 in dq on one fuzz stack)
+                    multipliers = solved[1]
+                    on_upper = warm[1][active] > 0
+                    right_signs = not bool(
+                        np.where(on_upper, multipliers < -tol_dual, multipliers > tol_dual).any()
+                    )
+                    if right_signs and max(float(below.max()), float(above.max())) <= tol:
                         self.stage_counts["closed_form"] += 1
                         self.stage_counts["warm"] += 1
                         if active.size:

@@ -58,6 +58,7 @@ from tpqp.solvers.base import (
     check_integer,
     check_nonnegative,
 )
+from tpqp.solvers.hqp import kernels
 from tpqp.solvers.hqp.shortcut import Certified, ClosedForm, Stage, guess_from_qp
 from tpqp.solvers.hqp.stage import HeldRows, LevelRows, least_norm_qp, level_qp
 from tpqp.solvers.linalg import null_space_update, spectral_norm
@@ -202,6 +203,8 @@ class HQPSolver(Solver):
         self.stage_counts["fallback"] = 0
         self.stage_counts["warm"] = 0
         self._weight = self.damping * self.damping
+        if self._shortcuts:
+            kernels.load()  # once per process: not in the first solve's time
         self._closed = ClosedForm(
             damping=self.damping,
             rank_tolerance=self.rank_tolerance,
