@@ -33,8 +33,9 @@ own (least-norm guesses on those rows, rank-deficient ones allowed, grown row by
 inconsistent): its objective 0 is then the optimum. A set-based level whose rows hold at
 :math:`\\dot q_{k-1}` takes ``y = 0``. A stage counts one iteration per guess.
 
-Why it stays whole (about 550 lines): the guesses, their certificate and the allowance
-per solve are one procedure on one :class:`Certified` problem.
+Why it stays whole (about 620 lines): the guesses, their certificate, the allowance per
+solve and the warm guesses are one procedure on one :class:`Certified` problem (the
+arithmetic of one guess is in :mod:`tpqp.solvers.hqp.kernels`).
 """
 
 from __future__ import annotations

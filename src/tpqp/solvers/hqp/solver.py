@@ -17,12 +17,12 @@ at the point the levels above gave (status ``"inexact"``) and the cascade goes o
 and attempts of one ``solve()`` share one iteration budget (each attempt but the last may use
 half of what is left); when it runs out the cascade stops at the last completed stage (optimal
 for the levels above) with status ``"budget_exhausted"``. Between solves the solver remembers the
-active sets the closed form certified, per level: the next solve tries them first (a warm start
-across control cycles, accepted only when certified again, so the answer is that of a cold
-solve up to the certificate tolerance); :meth:`HQPSolver.reset` forgets them. ProxQP objects
-are kept too, re-initialised every time.
+active sets the closed form certified (or DAQP reported), per level: the next solve tries them
+first (a warm start across control cycles, taken only when certified again, so the answer is
+that of a cold solve up to the certificate tolerance); :meth:`HQPSolver.reset` forgets them.
+ProxQP objects are kept too, re-initialised every time.
 
-Why it stays whole (about 520 lines): the cascade, its one iteration budget and the
+Why it stays whole (about 540 lines): the cascade, its one iteration budget and the
 fallback chain share the budget and the notes of one ``solve()``; the stage QP, the closed
 form and the backends are already modules of their own.
 """
