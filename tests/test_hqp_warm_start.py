@@ -4,14 +4,19 @@ From one 10 Hz step to the next the active set rarely changes; the HQP's closed 
 active set that the previous ``solve()`` certified (or that DAQP reported) for a level first,
 and takes it only when it is certified again. Properties: on slowly drifting stacks the warm
 answers equal cold ones (a fresh solver per stack) to 1e-9 with the same status, and warm
-guesses do replace guesses and QPs; the same sequence of solves gives the same bits;
+guesses do replace guesses and QPs; the same sequence of solves gives the same bits (in any
+process);
 ``reset()`` forgets the history (then the bits of a fresh solver); a run starts its solver
 cold.
 """
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
 from collections.abc import Iterator
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -148,3 +153,38 @@ def test_a_run_starts_its_solvers_cold() -> None:
         simulate("bop", solver=_RecordingSolver())
     with pytest.raises(_StartedError):
         simulate("bop", solver="hqp", compare=_RecordingSolver())
+
+
+SEQUENCE = """
+import sys
+sys.path.insert(0, {tests!r})
+from test_hqp_warm_start import drifting_stacks
+from tpqp.solvers import HQPSolver
+solver = HQPSolver()
+for seed in range(4):
+    for levels in drifting_stacks(seed, 10):
+        print(solver.solve(levels).dq.tobytes().hex())
+print(solver.stage_counts["warm"])
+"""
+
+
+def test_a_warm_sequence_gives_the_same_bits_in_any_process() -> None:
+    """Two processes (other hash seeds) solve the same drifting sequence with one solver each:
+    the same warm guesses are taken and every ``dq`` has the same bits."""
+    tests = Path(__file__).resolve().parent
+    outputs = []
+    for hash_seed in ("0", "4321"):
+        env = dict(os.environ)
+        env["PYTHONHASHSEED"] = hash_seed
+        env["PYTHONPATH"] = os.pathsep.join([str(tests.parent / "src"), env.get("PYTHONPATH", "")])
+        completed = subprocess.run(
+            [sys.executable, "-c", SEQUENCE.format(tests=str(tests))],
+            env=env,
+            capture_output=True,
+            text=True,
+            check=True,
+            timeout=300,
+        )
+        outputs.append(completed.stdout.split())
+    assert outputs[0] == outputs[1]
+    assert len(outputs[0]) == 41 and int(outputs[0][-1]) > 0
