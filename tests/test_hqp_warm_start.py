@@ -5,9 +5,8 @@ active set that the previous ``solve()`` certified (or that DAQP reported) for a
 and takes it only when it is certified again. Properties: on slowly drifting stacks the warm
 answers equal cold ones (a fresh solver per stack) to 1e-9 with the same status, and warm
 guesses do replace guesses and QPs; the same sequence of solves gives the same bits (in any
-process);
-``reset()`` forgets the history (then the bits of a fresh solver); a run starts its solver
-cold.
+process); ``reset()`` forgets the history (then the bits of a fresh solver); a run starts its
+solver cold.
 """
 
 from __future__ import annotations
