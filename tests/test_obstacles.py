@@ -242,39 +242,25 @@ def test_degenerate_sphere_at_obstacle_centre() -> None:
     assert proximity.distance[0] == pytest.approx(-obstacles.radius - 0.1)
 
 
-def test_box_fallback_path_is_exercised(monkeypatch: pytest.MonkeyPatch) -> None:
-    """Flat wall of boxes and a large activation: the k-NN guard must fall back, exactly."""
+def test_flat_wall_of_boxes_matches_brute_force() -> None:
+    """Flat wall of boxes and a large activation (hundreds of cells within it, many at equal
+    distances): the nearest six per sphere are exactly the brute-force ones, ties broken by
+    obstacle index."""
     wall = np.stack(np.meshgrid(np.arange(40), np.arange(40), indexing="ij"), -1).reshape(-1, 2)
     centers = np.column_stack([(wall + 0.5) * 0.12 - 2.4, np.zeros(len(wall))])
     obstacles = ObstacleSet(centers, 0.12, "boxes")
-    calls = []
     query = ProximityQuery(obstacles, 2.0, 6)
-    original = query._tree.query_ball_point  # type: ignore[union-attr]
-
-    def counting(*args, **kwargs):  # type: ignore[no-untyped-def]
-        calls.append(1)
-        return original(*args, **kwargs)
-
-    monkeypatch.setattr(query, "_tree", _TreeProxy(query._tree, counting))
     spheres = np.array([[0.03, -0.01, 1.5], [0.3, 0.2, 0.9], [0.0, 0.0, 0.2]])
     radii = np.array([0.2, 0.3, 0.1])
     proximity = query.query(spheres, radii)
-    assert calls, "the exhaustive fallback was not used"
     everything = brute_force_distances(spheres, radii, obstacles)
     for sphere in range(3):
-        expected = np.sort(everything[sphere][everything[sphere] <= 2.0])[:6]
-        np.testing.assert_allclose(
-            proximity.distance[proximity.sphere_index == sphere], expected, atol=1e-12
-        )
-
-
-class _TreeProxy:
-    def __init__(self, tree, ball_query) -> None:  # type: ignore[no-untyped-def]
-        self._tree = tree
-        self.query_ball_point = ball_query
-
-    def query(self, *args, **kwargs):  # type: ignore[no-untyped-def]
-        return self._tree.query(*args, **kwargs)
+        row = everything[sphere]
+        candidates = np.flatnonzero(row <= 2.0)
+        expected = candidates[np.lexsort((candidates, row[candidates]))][:6]
+        mine = proximity.sphere_index == sphere
+        np.testing.assert_array_equal(proximity.obstacle_index[mine], expected)
+        np.testing.assert_allclose(proximity.distance[mine], row[expected], atol=1e-12)
 
 
 def test_proximity_on_the_bop_mode_1_and_mode_2() -> None:

@@ -18,23 +18,21 @@ minus the distance to the nearest face inside it.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 from typing import NamedTuple
 
 import numpy as np
 import numpy.typing as npt
-from scipy.spatial import cKDTree
 
 from tpqp.errors import ObstacleError
 from tpqp.finite import all_finite
 from tpqp.obstacle_sets import ObstacleSet
+from tpqp.proximity_kernels import nearest_pairs
 
 __all__ = ["Proximity", "ProximityQuery", "sphere_box_pairs", "sphere_sphere_pairs"]
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.intp]
 PairGeometry = tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]
-PairFunction = Callable[[FloatArray, FloatArray, FloatArray, float], PairGeometry]
 
 _DEGENERATE_NORMAL = np.array([0.0, 0.0, -1.0])  # used when p_S == p_O: world up (NED)
 
@@ -150,17 +148,19 @@ def sphere_box_pairs(
 class ProximityQuery:
     """Nearby obstacles of a set of safety spheres; built once per obstacle set.
 
-    Method: a ``scipy.spatial.cKDTree`` over the obstacle centres, built here once; a query
-    is one k-nearest-neighbour call for all spheres (k = ``max_per_sphere``, 4x that for
-    boxes) bounded by the search radius :math:`\\varrho_j + a + \\rho` (a = activation
+    Method: the obstacle centres sorted by x, once, here; a query is one compiled kernel
+    (:func:`tpqp.proximity_kernels.nearest_pairs`) that scans, per sphere, the slab of centres
+    whose x lies within the search radius :math:`\\varrho_j + a + \\rho` (a = activation
     distance; both obstacle kinds fit in their tolerance sphere, so nothing beyond it can be
-    within a), then exact distances of the (s, k) candidates in numpy. Measured on the BOP
-    (2 cores, medians): 3 spheres vs the 200 mode-1 cells 60 us, 11 spheres vs 914 mode-2
-    cells 75 us (spheres) / 110-140 us (boxes). Alternatives measured and rejected: a ball
-    query returning index lists (250-300 us in mode 2, Python lists of hundreds of
-    candidates), numpy brute force over all cells (about 300 us in mode 2, grows with the
-    map); a Coal broad-phase manager or a Coal ``OcTree`` costs a Python call per pair or
-    per sphere and Coal's OcTree distance is wrong on overlap (see :func:`clearance`).
+    within a), keeps the nearest ``max_per_sphere`` by exact signed distance and computes their
+    geometry (the arithmetic of :func:`sphere_sphere_pairs` / :func:`sphere_box_pairs`).
+    Measured on the BOP (2 cores, medians): 3 spheres vs the 186 mode-1 cells and 11 spheres vs
+    the 1952 mode-2 cells a few microseconds each, where the ``scipy.spatial.cKDTree`` k-NN
+    query and its numpy bookkeeping it replaces took 40-90 us. Alternatives measured and
+    rejected before: a ball query returning index lists (250-300 us in mode 2), numpy brute
+    force over all cells (about 300 us in mode 2); a Coal broad-phase manager or a Coal
+    ``OcTree`` costs a Python call per pair or per sphere and Coal's OcTree distance is wrong on
+    overlap (see :func:`clearance`).
 
     Args:
         obstacles: the obstacle set (may be empty).
@@ -188,17 +188,13 @@ class ProximityQuery:
         self._obstacles = obstacles
         self._activation = float(activation_distance)
         self._max_per_sphere = int(max_per_sphere)
-        self._tree = cKDTree(obstacles.centers) if len(obstacles) else None
-        # k of the k-nearest-neighbour search (see _candidates)
-        factor = 1 if obstacles.kind == "spheres" else 4
-        self._neighbours = factor * self._max_per_sphere
-        self._pairs: PairFunction
-        if obstacles.kind == "spheres":
-            self._pairs = sphere_sphere_pairs
-            self._size_parameter = obstacles.radius
-        else:
-            self._pairs = sphere_box_pairs
-            self._size_parameter = obstacles.half_size
+        # the obstacle centres sorted by x, once: a query scans the slab of each sphere
+        x_order = np.argsort(obstacles.centers[:, 0], kind="stable").astype(np.int64)
+        self._x_order = x_order
+        self._sorted_x = np.ascontiguousarray(obstacles.centers[x_order, 0])
+        self._size_parameter = (
+            obstacles.radius if obstacles.kind == "spheres" else obstacles.half_size
+        )
 
     @property
     def obstacles(self) -> ObstacleSet:
@@ -225,8 +221,8 @@ class ProximityQuery:
         Raises:
             ObstacleError: bad shapes, NaN, or non-positive radii.
         """
-        centers = np.asarray(sphere_centers, dtype=np.float64)
-        radii = np.asarray(sphere_radii, dtype=np.float64)
+        centers = np.ascontiguousarray(sphere_centers, dtype=np.float64)
+        radii = np.ascontiguousarray(sphere_radii, dtype=np.float64)
         if centers.ndim != 2 or centers.shape[1] != 3 or radii.shape != (centers.shape[0],):
             raise ObstacleError(
                 f"sphere centres must be (s, 3) and radii (s,), got {centers.shape} and "
@@ -237,20 +233,27 @@ class ProximityQuery:
                 raise ObstacleError("sphere centres or radii contain NaN or inf")
             if (radii <= 0.0).any():
                 raise ObstacleError(f"sphere radii must be > 0, got {radii}")
-        if self._tree is None or centers.shape[0] == 0:
+        if len(self._obstacles) == 0 or centers.shape[0] == 0:
             return _empty_proximity()
-        sphere_index, obstacle_index = self._nearest_pairs(centers, radii)
+        sphere_index, obstacle_index, distance, center_distance, normal, on_sphere, on_obstacle = (
+            nearest_pairs(
+                centers,
+                radii,
+                self._obstacles.centers,
+                self._sorted_x,
+                self._x_order,
+                self._activation,
+                self._obstacles.radius,
+                self._size_parameter,
+                self._obstacles.kind == "boxes",
+                self._max_per_sphere,
+            )
+        )
         if sphere_index.size == 0:
             return _empty_proximity()
-        distance, center_distance, normal, on_sphere, on_obstacle = self._pairs(
-            centers[sphere_index],
-            radii[sphere_index],
-            self._obstacles.centers[obstacle_index],
-            self._size_parameter,
-        )
         return Proximity(
-            sphere_index=sphere_index,
-            obstacle_index=obstacle_index,
+            sphere_index=sphere_index.astype(np.intp, copy=False),
+            obstacle_index=obstacle_index.astype(np.intp, copy=False),
             distance=distance,
             center_distance=center_distance,
             point_on_sphere=on_sphere,
@@ -258,87 +261,3 @@ class ProximityQuery:
             normal=normal,
             threshold=center_distance - distance,
         )
-
-    def _pair_distance(self, offset: FloatArray, sphere_radii: FloatArray) -> FloatArray:
-        """Signed distances from centre offsets :math:`p_S - p_O` (shape (..., 3))."""
-        if self._obstacles.kind == "spheres":
-            center_distance = np.sqrt(np.einsum("...i,...i->...", offset, offset))
-            return center_distance - self._obstacles.radius - sphere_radii
-        excess = np.abs(offset) - self._obstacles.half_size
-        positive = np.maximum(excess, 0.0)
-        outside = np.sqrt(np.einsum("...i,...i->...", positive, positive))
-        return outside + np.minimum(excess.max(axis=-1), 0.0) - sphere_radii
-
-    def _nearest_pairs(self, centers: FloatArray, radii: FloatArray) -> tuple[IntArray, IntArray]:
-        """(sphere, obstacle) index pairs: the max_per_sphere nearest within the activation.
-
-        One k-nearest-neighbour call for all spheres, within the search radius
-        :math:`r_j = \\varrho_j + a + \\rho` of sphere j (no obstacle beyond it is within the
-        activation distance a). For spheres the k = max_per_sphere nearest centres are the
-        nearest obstacles. For boxes k = 4 max_per_sphere; since the box distance lies in
-        :math:`[\\sigma - \\rho, \\sigma - s/2] - \\varrho_j` (:math:`\\sigma` the centre
-        distance), an obstacle beyond the k-th neighbour (centre distance :math:`\\sigma_k`) is
-        at least :math:`\\sigma_k - \\rho - \\varrho_j` away; when that is not more than the
-        max_per_sphere-th best distance found (capped by a), the sphere falls back to an
-        exhaustive ball query.
-        """
-        assert self._tree is not None
-        num_spheres = centers.shape[0]
-        search_radii = radii + (self._activation + self._obstacles.radius)
-        count = min(self._neighbours, len(self._obstacles))
-        center_distance, index = self._tree.query(
-            centers, k=count, distance_upper_bound=float(search_radii.max())
-        )
-        center_distance = center_distance.reshape(num_spheres, count)
-        index = index.reshape(num_spheres, count)
-        valid = center_distance <= search_radii[:, None]
-        if not valid.any():
-            # no obstacle centre within any search radius: no pair, and no unsure sphere
-            # (unsure needs a valid last neighbour)
-            empty = np.zeros(0, dtype=np.intp)
-            return empty, empty.copy()
-        kept = min(self._max_per_sphere, count)
-        if self._obstacles.kind == "spheres":
-            # equal obstacle radii: the signed distance is the centre distance minus a constant
-            # per sphere, so the neighbours come ranked already (ties in tree order, as the
-            # stable sort below would keep them); keep those within the activation distance
-            ranked = center_distance[:, :kept] - (self._obstacles.radius + radii[:, None])
-            rows, columns = np.nonzero(valid[:, :kept] & (ranked <= self._activation))
-            return rows.astype(np.intp), index[rows, columns].astype(np.intp)
-        index = np.where(valid, index, 0)
-        offset = centers[:, None, :] - self._obstacles.centers[index]
-        distance = self._pair_distance(offset, radii[:, None])
-        distance[~valid] = np.inf
-        if count == len(self._obstacles):
-            unsure = np.zeros(num_spheres, dtype=bool)
-        else:
-            cutoff = np.minimum(
-                np.partition(distance, kept - 1, axis=1)[:, kept - 1], self._activation
-            )
-            beyond = center_distance[:, -1] - self._obstacles.radius - radii
-            unsure = valid[:, -1] & (beyond <= cutoff)
-        distance[distance > self._activation] = np.inf
-        best = np.argsort(distance, axis=1, kind="stable")[:, :kept]
-        best_distance = distance[np.arange(num_spheres)[:, None], best]
-        best_distance[unsure] = np.inf
-        rows, columns = np.nonzero(np.isfinite(best_distance))
-        sphere_index = rows.astype(np.intp)
-        obstacle_index = index[rows, best[rows, columns]].astype(np.intp)
-        if not np.any(unsure):
-            return sphere_index, obstacle_index
-        parts = [(sphere_index, obstacle_index)]
-        for sphere in np.flatnonzero(unsure):
-            ball = np.asarray(
-                self._tree.query_ball_point(centers[sphere], search_radii[sphere]), dtype=np.intp
-            )
-            ball_distance = self._pair_distance(
-                centers[sphere] - self._obstacles.centers[ball], radii[sphere]
-            )
-            inside = ball_distance <= self._activation
-            ball, ball_distance = ball[inside], ball_distance[inside]
-            nearest = ball[np.lexsort((ball, ball_distance))[: self._max_per_sphere]]
-            parts.append((np.full(nearest.size, sphere, dtype=np.intp), nearest))
-        sphere_index = np.concatenate([part[0] for part in parts])
-        obstacle_index = np.concatenate([part[1] for part in parts])
-        order = np.argsort(sphere_index, kind="stable")
-        return sphere_index[order], obstacle_index[order]
