@@ -36,6 +36,7 @@ from typing import TYPE_CHECKING, Any, Literal
 import numpy as np
 import pinocchio as pin
 
+from tpqp import sphere_kernels
 from tpqp.errors import ConfigurationError, ModelFileError, SphereModeError, UnknownFrameError
 from tpqp.finite import all_finite, is_real
 from tpqp.spheres import SphereSet, sphere_definitions
@@ -63,11 +64,6 @@ GIRONA500_BASE_VELOCITY = np.array([0.5, 0.25, 0.4, 0.3])
 FREE_BASE_VELOCITY = np.array([0.5, 0.25, 0.4, 0.3, 0.3, 0.3])
 #: Joint velocity [rad/s or m/s] used when a URDF joint has no positive finite ``velocity``.
 DEFAULT_JOINT_VELOCITY = 1.0
-# _CROSS_MATRIX[j, 3 i + k] = eps_ijk: r @ _CROSS_MATRIX is [r]_x (row-major 3x3), r x w = [r]_x w
-_LEVI_CIVITA = np.zeros((3, 3, 3))
-for _i, _j, _k in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
-    _LEVI_CIVITA[_i, _j, _k], _LEVI_CIVITA[_i, _k, _j] = 1.0, -1.0
-_CROSS_MATRIX = _LEVI_CIVITA.transpose(1, 0, 2).reshape(3, 9)
 #: Most ``pin.Data`` objects a robot keeps for reuse by new states.
 DATA_POOL_SIZE = 8
 
@@ -217,6 +213,8 @@ class Robot:
         self._collision_objects: tuple[tuple[str, coal.CollisionGeometry], ...] | None = None
         # pin.Data of states that no longer exist, reused by new states (see RobotState)
         self._data_pool: list[pin.Data] = []
+        # frame ids of the distinct frames of each sphere set, by frame names
+        self._sphere_frame_ids: dict[tuple[str, ...], tuple[int, ...]] = {}
 
         lower = np.array(model.lowerPositionLimit, dtype=float)
         upper = np.array(model.upperPositionLimit, dtype=float)
@@ -582,37 +580,45 @@ class RobotState:
         )
 
     # -- spheres ----------------------------------------------------------------------------------
-    def _sphere_frames(self, spheres: SphereSet) -> tuple[np.ndarray, np.ndarray]:
-        """Rotations (k, 3, 3) and origins (k, 3) of the frame each sphere rides on."""
-        frame_id = self._robot.frame_id
+    def _sphere_frame_ids(self, spheres: SphereSet) -> tuple[int, ...]:
+        """Frame ids of ``spheres.unique_frames`` (looked up once per sphere set)."""
+        frames = spheres.unique_frames
+        cache = self._robot._sphere_frame_ids
+        ids = cache.get(frames)
+        if ids is None:
+            ids = cache[frames] = tuple(self._robot.frame_id(f) for f in frames)
+        return ids
+
+    def _sphere_placements(self, ids: tuple[int, ...]) -> np.ndarray:
+        """(f, 4, 4) homogeneous world placements [R p; 0 1] of frames ``ids`` (one binding
+        call per frame)."""
         placements = self._data.oMf
-        # one binding call per frame: the homogeneous matrices [R p; 0 1]
-        homogeneous = np.array([placements[frame_id(f)].homogeneous for f in spheres.unique_frames])
-        frames = homogeneous[spheres.frame_index]
-        return frames[:, :3, :3], frames[:, :3, 3]
+        return np.array([placements[i].homogeneous for i in ids])
 
     def sphere_centers(self, spheres: SphereSet) -> np.ndarray:
         """(k, 3) world centres :math:`c_k = p_{F_k} + R_{F_k} o_k` of the spheres."""
-        rotations, origins = self._sphere_frames(spheres)
-        return origins + np.einsum("kij,kj->ki", rotations, spheres.offsets)
+        homogeneous = self._sphere_placements(self._sphere_frame_ids(spheres))
+        return sphere_kernels.sphere_centers(homogeneous, spheres.frame_index, spheres.offsets)
+
+    def sphere_kinematics(self, spheres: SphereSet) -> tuple[np.ndarray, np.ndarray]:
+        """(k, 3) centres and (k, 3, nv) centre Jacobians of the spheres, in one pass (what
+        the obstacle task needs every control step; see :meth:`sphere_jacobians`)."""
+        robot = self._robot
+        model, data = robot.model, self._data
+        ids = self._sphere_frame_ids(spheres)
+        frame_jacobians = np.array([pin.getFrameJacobian(model, data, i, _LWA) for i in ids])
+        return sphere_kernels.sphere_kinematics(
+            self._sphere_placements(ids), frame_jacobians, spheres.frame_index, spheres.offsets
+        )
 
     def sphere_jacobians(self, spheres: SphereSet) -> np.ndarray:
         """(k, 3, nv) Jacobians of the sphere centres.
 
         With :math:`r_k = R_{F_k} o_k` and the frame Jacobian :math:`[J_v; J_\\omega]`,
-        :math:`J_{c_k} = J_v - [r_k]_\\times J_\\omega` (one Pinocchio call per distinct frame).
+        :math:`J_{c_k} = J_v - [r_k]_\\times J_\\omega` (one Pinocchio call per distinct frame,
+        the arithmetic in :func:`tpqp.sphere_kernels.sphere_kinematics`).
         """
-        robot = self._robot
-        model, data = robot.model, self._data
-        ids = [robot.frame_id(f) for f in spheres.unique_frames]
-        frame_jacobians = np.array([pin.getFrameJacobian(model, data, i, _LWA) for i in ids])
-        frame_rotations = np.array([data.oMf[i].rotation for i in ids])
-        index = spheres.frame_index
-        jacobians = frame_jacobians[index]
-        arms = np.einsum("kij,kj->ki", frame_rotations[index], spheres.offsets)
-        # [r]_x per sphere, (k, 3, 3), from one product: ([r]_x)_ik = eps_ijk r_j
-        cross = (arms @ _CROSS_MATRIX).reshape(-1, 3, 3)
-        return jacobians[:, :3, :] - cross @ jacobians[:, 3:, :]
+        return self.sphere_kinematics(spheres)[1]
 
     # -- collision geometry -----------------------------------------------------------------------
     def collision_placements(self) -> list[tuple[str, coal.CollisionGeometry, pin.SE3]]:

@@ -106,6 +106,8 @@ class StateLike(Protocol):
 
     def sphere_jacobians(self, spheres: Any) -> np.ndarray: ...
 
+    def sphere_kinematics(self, spheres: Any) -> tuple[np.ndarray, np.ndarray]: ...
+
 
 def validate_gain(gain: float, task_name: str) -> float:
     """Return ``gain`` as a float after checking that it is finite and strictly positive.

@@ -49,6 +49,7 @@ from tpqp.tasks.base import (
     StateLike,
     check_finite,
 )
+from tpqp.tasks.obstacle_kernels import obstacle_rows
 
 
 class ProximityLike(Protocol):
@@ -214,29 +215,45 @@ class ObstacleAvoidance(SetBasedTask):
         """
         return self._rows(state, pairs)[0]
 
-    def _rows(self, state: StateLike, pairs: ProximityLike) -> tuple[Level, ObstacleRows]:
+    def _rows(
+        self, state: StateLike, pairs: ProximityLike, sphere_jacobians: FloatArray | None = None
+    ) -> tuple[Level, ObstacleRows]:
+        """The level of ``pairs`` and its record; ``sphere_jacobians`` (k, 3, nv) of the state
+        when the caller has them already (:meth:`compile`)."""
         value, border = self._value_and_border(pairs)
         if value.size == 0:
             return Level.empty(state.robot.nv, self._name), ObstacleRows(pairs, value, border)
-        jacobian = check_finite(self.jacobian_from_pairs(state, pairs), self._name, "Jacobian")
-        upper = np.full(value.shape, np.inf)
-        damper_border = border
+        normal = check_finite(
+            np.ascontiguousarray(pairs.normal, dtype=np.float64), self._name, "normals"
+        )
+        if sphere_jacobians is None:
+            sphere_jacobians = state.sphere_jacobians(self._spheres)
+        held = _NOTHING_HELD
         if self._hysteresis > 0.0 and self._held.size:
             held = np.isin(_pair_keys(pairs.sphere_index, pairs.obstacle_index), self._held)
-            damper_border = border + self._hysteresis * held
+        jacobian, lower, finite = obstacle_rows(
+            normal,
+            np.ascontiguousarray(pairs.sphere_index, dtype=np.int64),
+            np.ascontiguousarray(sphere_jacobians, dtype=np.float64),
+            np.ascontiguousarray(value),
+            np.ascontiguousarray(border),
+            held,
+            self._hysteresis,
+            self._gain,
+        )
+        if not finite:
+            check_finite(jacobian, self._name, "Jacobian")  # raises, naming the task
         # the Jacobian is checked finite above (naming the task); the level checks the bounds
         level = Level.from_finite_rows(
-            np.asarray(jacobian, dtype=np.float64),
-            np.asarray(self._gain * (damper_border - value), dtype=np.float64),
-            upper,
-            self._name,
-            matrix_checked=True,
+            jacobian, lower, _unbounded(value.size), self._name, fresh=True, matrix_checked=True
         )
         return level, ObstacleRows(pairs, value, border)
 
     def compile(self, state: StateLike) -> Level:
-        """Query the pairs, record them in :attr:`last_rows` and compile their rows."""
-        level, rows = self._rows(state, self.pairs(state))
+        """Query the pairs, record them in :attr:`last_rows` and compile their rows (the
+        sphere centres and Jacobians in one pass: :meth:`RobotState.sphere_kinematics`)."""
+        centers, sphere_jacobians = state.sphere_kinematics(self._spheres)
+        level, rows = self._rows(state, self._query.query(centers, self._radii), sphere_jacobians)
         self._last_rows = rows
         return level
 
@@ -253,6 +270,20 @@ class ObstacleAvoidance(SetBasedTask):
     def compute_jacobian(self, state: StateLike) -> FloatArray:
         """Rows of the current pairs ``(p, nv)``."""
         return self.jacobian_from_pairs(state, self.pairs(state))
+
+
+_NOTHING_HELD = np.zeros(0, dtype=np.bool_)
+_UNBOUNDED: dict[int, FloatArray] = {}
+
+
+def _unbounded(count: int) -> FloatArray:
+    """A read-only ``+inf`` vector of ``count`` entries (the rows' upper bounds), one per size,
+    shared between compiles (a level shares read-only arrays rather than copying them)."""
+    upper = _UNBOUNDED.get(count)
+    if upper is None:
+        upper = _UNBOUNDED[count] = np.full(count, np.inf)
+        upper.setflags(write=False)
+    return upper
 
 
 def _pair_keys(sphere_index: np.ndarray, obstacle_index: np.ndarray) -> np.ndarray:

@@ -1,0 +1,68 @@
+"""Compiled kernel of the obstacle rows (Simoni et al., eqs. 9-12), one row per pair.
+
+:class:`tpqp.tasks.obstacle_avoidance.ObstacleAvoidance` hands the pairs of its proximity query
+(sphere index, unit normal, task value, border) and the sphere-centre Jacobians of the state to
+:func:`obstacle_rows`, which assembles
+
+.. math:: A_r = n_r^T J^{j_r}_{pos}, \\qquad l_r = K\\,(b_r + h\\,[r \\text{ held}] - \\sigma_r)
+
+in one pass, in numpy's arithmetic order (``einsum("pi,piv->pv")`` sums the three products
+left to right), so the rows equal the numpy ones bit for bit and ``NUMBA_DISABLE_JIT=1`` runs
+the same source as plain Python.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from tpqp.jit import kernel
+
+__all__ = ["obstacle_rows"]
+
+
+@kernel
+def obstacle_rows(
+    normal: np.ndarray,
+    sphere_index: np.ndarray,
+    sphere_jacobians: np.ndarray,
+    value: np.ndarray,
+    border: np.ndarray,
+    held: np.ndarray,
+    hysteresis: float,
+    gain: float,
+) -> tuple[np.ndarray, np.ndarray, bool]:
+    """Rows ``A`` (p, nv) and lower bounds ``l`` (p,) of the pairs, and whether every entry
+    of ``A`` is finite.
+
+    Args:
+        normal: (p, 3) unit normals from the obstacle to the sphere.
+        sphere_index: (p,) sphere of each pair, into ``sphere_jacobians`` (k, 3, nv).
+        value, border: (p,) task values :math:`\\sigma` and borders :math:`b`.
+        held: (p,) pairs given the border ``b + hysteresis``, or an empty array for none.
+        hysteresis, gain: the band :math:`h` and the damper gain :math:`K`.
+    """
+    count = normal.shape[0]
+    nv = sphere_jacobians.shape[2]
+    rows = np.empty((count, nv))
+    lower = np.empty(count)
+    finite = True
+    with_band = held.shape[0] == count
+    for pair in range(count):
+        sphere = sphere_index[pair]
+        n0 = normal[pair, 0]
+        n1 = normal[pair, 1]
+        n2 = normal[pair, 2]
+        for column in range(nv):
+            entry = (
+                n0 * sphere_jacobians[sphere, 0, column] + n1 * sphere_jacobians[sphere, 1, column]
+            ) + n2 * sphere_jacobians[sphere, 2, column]
+            rows[pair, column] = entry
+            if not math.isfinite(entry):
+                finite = False
+        damper_border = border[pair]
+        if with_band:
+            damper_border = damper_border + hysteresis * (1.0 if held[pair] else 0.0)
+        lower[pair] = gain * (damper_border - value[pair])
+    return rows, lower, finite
