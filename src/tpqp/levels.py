@@ -26,6 +26,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from tpqp.errors import LevelError
+from tpqp.level_kernels import rows_valid
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -225,11 +226,8 @@ class Level:
     ) -> Level:
         """A level from read-only arrays known valid, bypassing :meth:`__post_init__`."""
         level = object.__new__(cls)
-        object.__setattr__(level, "A", A)
-        object.__setattr__(level, "lower", lower)
-        object.__setattr__(level, "upper", upper)
-        object.__setattr__(level, "name", name)
-        object.__setattr__(level, "_equality_mask", equality)
+        # one dict update instead of five frozen-dataclass setattrs (a level per task per step)
+        level.__dict__.update(A=A, lower=lower, upper=upper, name=name, _equality_mask=equality)
         return level
 
     @classmethod
@@ -321,6 +319,18 @@ class Level:
         m = A.shape[0] if A.ndim else 0
         if A.ndim != 2 or lower.shape != (m,) or upper.shape != (m,):
             return cls(A, lower, upper, name)
+        if A.flags.c_contiguous and lower.flags.c_contiguous and upper.flags.c_contiguous:
+            # the control step's case: one compiled pass over the rows (tpqp.level_kernels)
+            valid, equality_mask = rows_valid(A, lower, upper, MAX_MAGNITUDE)
+            if not valid:
+                return cls(A, lower, upper, name)
+            A = _read_only(A, fresh=False)
+            if lower is upper:
+                lower = upper = _read_only(lower, fresh)
+            else:
+                lower, upper = _read_only(lower, fresh), _read_only(upper, fresh)
+            equality_mask.setflags(write=False)
+            return cls._assemble(A, lower, upper, name, equality_mask)
         if not _moderate(A):
             return cls(A, lower, upper, name)
         if lower is upper:

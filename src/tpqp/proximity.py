@@ -75,13 +75,21 @@ class Proximity(NamedTuple):
         return int(self.sphere_index.shape[0])
 
 
-def _empty_proximity() -> Proximity:
+def _build_empty_proximity() -> Proximity:
     empty_index = np.zeros(0, dtype=np.intp)
     empty = np.zeros(0)
-    return Proximity(
-        empty_index, empty_index, empty, empty, np.zeros((0, 3)), np.zeros((0, 3)),
-        np.zeros((0, 3)), empty,
-    )  # fmt: skip
+    points = np.zeros((0, 3))
+    for array in (empty_index, empty, points):
+        array.setflags(write=False)
+    return Proximity(empty_index, empty_index, empty, empty, points, points, points, empty)
+
+
+_EMPTY_PROXIMITY = _build_empty_proximity()
+
+
+def _empty_proximity() -> Proximity:
+    """The answer without pairs (immutable: one, shared by every query)."""
+    return _EMPTY_PROXIMITY
 
 
 def sphere_sphere_pairs(

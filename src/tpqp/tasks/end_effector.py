@@ -28,6 +28,7 @@ import pinocchio as pin
 from numpy.typing import ArrayLike
 
 from tpqp.errors import TaskError
+from tpqp.finite import all_finite
 from tpqp.quaternions import as_unit_quaternion, unit_quaternion_to_rotation
 from tpqp.tasks.base import FloatArray, StateLike, Task
 
@@ -45,7 +46,7 @@ def _finite_vector(values: ArrayLike | None, size: int, what: str) -> FloatArray
         raise TaskError(f"{what}: cannot read {values!r} as {size} numbers") from exc
     if array.shape != (size,):
         raise TaskError(f"{what}: expected {size} numbers, got {array.size}")
-    if not np.all(np.isfinite(array)):
+    if not all_finite(array):
         raise TaskError(f"{what}: NaN or inf entry in {array.tolist()}")
     return array
 

@@ -133,7 +133,7 @@ class ObstacleAvoidance(SetBasedTask):
                 f"task '{name}': hysteresis must be finite and >= 0, got {hysteresis!r}"
             )
         self._hysteresis = band
-        self._held = np.zeros(0, dtype=np.int64)
+        self._held = _NO_KEYS
         radii = np.array(spheres.radii, dtype=float).reshape(-1)
         radii.setflags(write=False)
         self._spheres = spheres
@@ -174,6 +174,9 @@ class ObstacleAvoidance(SetBasedTask):
         """The (sphere, obstacle) pairs whose rows were active: the next compiles give them the
         border ``b + hysteresis`` (no effect with ``hysteresis == 0``). Replaces the previous
         set; empty arrays release every pair."""
+        if len(sphere_index) == 0 and len(obstacle_index) == 0:
+            self._held = _NO_KEYS  # what the controller passes on every mode switch
+            return
         self._held = np.unique(_pair_keys(sphere_index, obstacle_index))
 
     # -- the pairs ---------------------------------------------------------------------------
@@ -273,6 +276,8 @@ class ObstacleAvoidance(SetBasedTask):
 
 
 _NOTHING_HELD = np.zeros(0, dtype=np.bool_)
+_NO_KEYS = np.zeros(0, dtype=np.int64)
+_NO_KEYS.setflags(write=False)
 _UNBOUNDED: dict[int, FloatArray] = {}
 
 
