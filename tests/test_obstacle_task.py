@@ -202,6 +202,33 @@ def test_bad_inputs(robot: Robot, spheres: SphereSet) -> None:
     with pytest.raises(TaskError, match="'oa'.*distances"):
         task.compile(state)
 
+    class NaNNormalQuery(BruteForceSphereQuery):
+        def query(self, sphere_centers, sphere_radii):
+            pairs = super().query(sphere_centers, sphere_radii)
+            return pairs._replace(normal=np.full_like(pairs.normal, np.nan))
+
+    task = ObstacleAvoidance(spheres, NaNNormalQuery([wrist + 0.2], [RHO], 0.3, 1), name="oa")
+    with pytest.raises(TaskError, match="'oa'.*normals"):
+        task.compile(state)
+
+    class StraySphereQuery(BruteForceSphereQuery):
+        def query(self, sphere_centers, sphere_radii):
+            pairs = super().query(sphere_centers, sphere_radii)
+            return pairs._replace(sphere_index=np.full_like(pairs.sphere_index, 7))
+
+    task = ObstacleAvoidance(spheres, StraySphereQuery([wrist + 0.2], [RHO], 0.3, 1), name="oa")
+    with pytest.raises(TaskError, match="'oa'.*sphere index is outside 0..2"):
+        task.compile(state)
+
+    class FlatNormalQuery(BruteForceSphereQuery):
+        def query(self, sphere_centers, sphere_radii):
+            pairs = super().query(sphere_centers, sphere_radii)
+            return pairs._replace(normal=pairs.normal[:, :2])
+
+    task = ObstacleAvoidance(spheres, FlatNormalQuery([wrist + 0.2], [RHO], 0.3, 1), name="oa")
+    with pytest.raises(TaskError, match="'oa'.*normals of shape"):
+        task.compile(state)
+
 
 @pytest.mark.parametrize("kind", ["spheres", "boxes"])
 @pytest.mark.parametrize("seed", [0, 1])

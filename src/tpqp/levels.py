@@ -273,6 +273,16 @@ class Level:
             array.setflags(write=False)
         return cls._assemble(A, lower, upper, name, equality_mask)
 
+    def renamed(self, name: str) -> Level:
+        """The same rows (shared read-only arrays) under the name ``name``.
+
+        Raises:
+            LevelError: ``name`` is not a string.
+        """
+        if not isinstance(name, str):
+            raise LevelError(f"level name must be a string, got {name!r}")
+        return self._assemble(self.A, self.lower, self.upper, name, self._equality_mask)
+
     @classmethod
     def from_finite_rows(
         cls,

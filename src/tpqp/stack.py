@@ -213,8 +213,10 @@ class TaskStack:
                 stop = start + part.A.shape[0]
                 ranges.append(self._task_rows(task.name, start, stop))
                 start = stop
-            if len(parts) == 1 and parts[0].name == level_name:
-                level = parts[0]  # a task named after its level: its level as it is
+            if len(parts) == 1:
+                part = parts[0]
+                # a task named after its level: its level as it is; else the same rows renamed
+                level = part if part.name == level_name else part.renamed(level_name)
             else:
                 # the parts are validated Levels of the same width: stack them without re-checks
                 level = Level.stack(parts, level_name)

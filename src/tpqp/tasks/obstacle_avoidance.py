@@ -49,7 +49,7 @@ from tpqp.tasks.base import (
     StateLike,
     check_finite,
 )
-from tpqp.tasks.obstacle_kernels import obstacle_rows
+from tpqp.tasks.obstacle_kernels import BAD_SPHERE_INDEX, ROWS_FINITE, obstacle_rows
 
 
 class ProximityLike(Protocol):
@@ -223,29 +223,46 @@ class ObstacleAvoidance(SetBasedTask):
     ) -> tuple[Level, ObstacleRows]:
         """The level of ``pairs`` and its record; ``sphere_jacobians`` (k, 3, nv) of the state
         when the caller has them already (:meth:`compile`)."""
-        value, border = self._value_and_border(pairs)
+        if self._measure == "center":
+            value = np.ascontiguousarray(pairs.center_distance, dtype=np.float64)
+            border = np.ascontiguousarray(pairs.threshold, dtype=np.float64)
+        else:
+            value = np.ascontiguousarray(pairs.distance, dtype=np.float64)
+            border = np.zeros(value.shape)
         if value.size == 0:
+            self._value_and_border(pairs)  # names NaN/inf in malformed empty answers
             return Level.empty(state.robot.nv, self._name), ObstacleRows(pairs, value, border)
-        normal = check_finite(
-            np.ascontiguousarray(pairs.normal, dtype=np.float64), self._name, "normals"
-        )
+        normal = np.ascontiguousarray(pairs.normal, dtype=np.float64)
+        sphere_index = np.ascontiguousarray(pairs.sphere_index, dtype=np.int64)
+        if normal.shape != (value.size, 3) or sphere_index.shape != value.shape:
+            raise TaskError(
+                f"task '{self._name}': {value.size} pairs with normals of shape {normal.shape} "
+                f"and sphere indices of shape {sphere_index.shape}"
+            )
         if sphere_jacobians is None:
             sphere_jacobians = state.sphere_jacobians(self._spheres)
         held = _NOTHING_HELD
         if self._hysteresis > 0.0 and self._held.size:
             held = np.isin(_pair_keys(pairs.sphere_index, pairs.obstacle_index), self._held)
-        jacobian, lower, finite = obstacle_rows(
+        jacobian, lower, status = obstacle_rows(
             normal,
-            np.ascontiguousarray(pairs.sphere_index, dtype=np.int64),
+            sphere_index,
             np.ascontiguousarray(sphere_jacobians, dtype=np.float64),
-            np.ascontiguousarray(value),
-            np.ascontiguousarray(border),
+            value,
+            border,
             held,
             self._hysteresis,
             self._gain,
         )
-        if not finite:
-            check_finite(jacobian, self._name, "Jacobian")  # raises, naming the task
+        if status == BAD_SPHERE_INDEX:
+            raise TaskError(
+                f"task '{self._name}': a pair's sphere index is outside 0..{len(self._radii) - 1}"
+            )
+        if status != ROWS_FINITE:
+            # name what is not finite, in the order of the checks (the last one raises)
+            self._value_and_border(pairs)
+            check_finite(normal, self._name, "normals")
+            check_finite(jacobian, self._name, "Jacobian")
         # the Jacobian is checked finite above (naming the task); the level checks the bounds
         level = Level.from_finite_rows(
             jacobian, lower, _unbounded(value.size), self._name, fresh=True, matrix_checked=True

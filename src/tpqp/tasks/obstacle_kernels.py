@@ -19,7 +19,11 @@ import numpy as np
 
 from tpqp.jit import kernel
 
-__all__ = ["obstacle_rows"]
+__all__ = ["BAD_SPHERE_INDEX", "NOT_FINITE", "ROWS_FINITE", "obstacle_rows"]
+
+ROWS_FINITE = 0
+NOT_FINITE = 1
+BAD_SPHERE_INDEX = 2
 
 
 @kernel
@@ -32,9 +36,11 @@ def obstacle_rows(
     held: np.ndarray,
     hysteresis: float,
     gain: float,
-) -> tuple[np.ndarray, np.ndarray, bool]:
-    """Rows ``A`` (p, nv) and lower bounds ``l`` (p,) of the pairs, and whether every entry
-    of ``A`` is finite.
+) -> tuple[np.ndarray, np.ndarray, int]:
+    """Rows ``A`` (p, nv) and lower bounds ``l`` (p,) of the pairs, and a status:
+    :data:`ROWS_FINITE`, :data:`NOT_FINITE` (an entry of ``A``, of the normals, the values or
+    the borders is NaN or inf) or :data:`BAD_SPHERE_INDEX` (a sphere index out of range; the
+    rows are then unfinished).
 
     Args:
         normal: (p, 3) unit normals from the obstacle to the sphere.
@@ -47,10 +53,13 @@ def obstacle_rows(
     nv = sphere_jacobians.shape[2]
     rows = np.empty((count, nv))
     lower = np.empty(count)
-    finite = True
+    status = ROWS_FINITE
     with_band = held.shape[0] == count
+    spheres = sphere_jacobians.shape[0]
     for pair in range(count):
         sphere = sphere_index[pair]
+        if sphere < 0 or sphere >= spheres:
+            return rows, lower, BAD_SPHERE_INDEX
         n0 = normal[pair, 0]
         n1 = normal[pair, 1]
         n2 = normal[pair, 2]
@@ -60,9 +69,17 @@ def obstacle_rows(
             ) + n2 * sphere_jacobians[sphere, 2, column]
             rows[pair, column] = entry
             if not math.isfinite(entry):
-                finite = False
+                status = NOT_FINITE
+        if not (
+            math.isfinite(n0)
+            and math.isfinite(n1)
+            and math.isfinite(n2)
+            and math.isfinite(value[pair])
+            and math.isfinite(border[pair])
+        ):
+            status = NOT_FINITE
         damper_border = border[pair]
         if with_band:
             damper_border = damper_border + hysteresis * (1.0 if held[pair] else 0.0)
         lower[pair] = gain * (damper_border - value[pair])
-    return rows, lower, finite
+    return rows, lower, status
