@@ -112,6 +112,7 @@ class TaskStack:
         }
         self._enabled = dict.fromkeys(tasks, True)
         self._task_rows_cache: dict[tuple[str, int, int], TaskRows] = {}
+        self._single_rows_cache: dict[tuple[str, int], tuple[TaskRows, ...]] = {}
         # per level, its enabled tasks; rebuilt by the next compile after an enable/disable
         self._plan: tuple[tuple[str, tuple[Task, ...]], ...] | None = None
         for name in disabled:
@@ -201,28 +202,53 @@ class TaskStack:
                 levels.append(Level.empty(nv, level_name))
                 rows.append(())
                 continue
+            if len(group) == 1:
+                # the usual level: one enabled task
+                task = group[0]
+                part = task.compile(state)
+                shape = part.A.shape
+                if shape[1] != nv:
+                    self._raise_width(task, part, level_name, nv)
+                rows.append(self._single_task_rows(task.name, shape[0]))
+                # a task named after its level: its level as it is; else the same rows renamed
+                levels.append(part if part.name == level_name else part.renamed(level_name))
+                continue
             parts = [task.compile(state) for task in group]
             ranges: list[TaskRows] = []
             start = 0
             for task, part in zip(group, parts, strict=True):
                 if part.A.shape[1] != nv:
-                    raise TaskError(
-                        f"task '{task.name}' in level {level_name!r} compiled {part.n} columns, "
-                        f"the robot has nv = {nv}"
-                    )
+                    self._raise_width(task, part, level_name, nv)
                 stop = start + part.A.shape[0]
                 ranges.append(self._task_rows(task.name, start, stop))
                 start = stop
-            if len(parts) == 1:
-                part = parts[0]
-                # a task named after its level: its level as it is; else the same rows renamed
-                level = part if part.name == level_name else part.renamed(level_name)
+            # rows come only from the parts that have some: stacking the others adds nothing
+            filled = [part for part in parts if part.A.shape[0]]
+            if len(filled) == 1:
+                level = filled[0].renamed(level_name)
+            elif not filled:
+                level = Level.empty(nv, level_name)
             else:
                 # the parts are validated Levels of the same width: stack them without re-checks
-                level = Level.stack(parts, level_name)
+                level = Level.stack(filled, level_name)
             levels.append(level)
             rows.append(tuple(ranges))
         return CompiledStack(tuple(levels), self._level_names, tuple(rows))
+
+    @staticmethod
+    def _raise_width(task: Task, part: Level, level_name: str, nv: int) -> None:
+        raise TaskError(
+            f"task '{task.name}' in level {level_name!r} compiled {part.n} columns, "
+            f"the robot has nv = {nv}"
+        )
+
+    def _single_task_rows(self, task_name: str, stop: int) -> tuple[TaskRows, ...]:
+        """``(TaskRows(task_name, 0, stop),)``, shared between compiles (it is immutable)."""
+        key = (task_name, stop)
+        ranges = self._single_rows_cache.get(key)
+        if ranges is None:
+            ranges = self._single_rows_cache[key] = (self._task_rows(task_name, 0, stop),)
+        return ranges
 
     def _task_rows(self, task_name: str, start: int, stop: int) -> TaskRows:
         """``TaskRows(task_name, start, stop)``, shared between compiles (it is immutable)."""
