@@ -153,6 +153,15 @@ def sphere_box_pairs(
     return distance, center_distance, normal, point_on_sphere, point_on_obstacle
 
 
+def _check_spheres(centers: FloatArray, radii: FloatArray) -> None:
+    """Raise ObstacleError for NaN/inf centres or radii, or a radius that is not > 0."""
+    if not (all_finite(centers) and all_finite(radii) and radii.min(initial=1.0) > 0.0):
+        if not (np.isfinite(centers).all() and np.isfinite(radii).all()):
+            raise ObstacleError("sphere centres or radii contain NaN or inf")
+        if (radii <= 0.0).any():
+            raise ObstacleError(f"sphere radii must be > 0, got {radii}")
+
+
 class ProximityQuery:
     """Nearby obstacles of a set of safety spheres; built once per obstacle set.
 
@@ -203,6 +212,8 @@ class ProximityQuery:
         self._size_parameter = (
             obstacles.radius if obstacles.kind == "spheres" else obstacles.half_size
         )
+        self._tolerance_radius = obstacles.radius
+        self._boxes = obstacles.kind == "boxes"
 
     @property
     def obstacles(self) -> ObstacleSet:
@@ -236,27 +247,32 @@ class ProximityQuery:
                 f"sphere centres must be (s, 3) and radii (s,), got {centers.shape} and "
                 f"{radii.shape}"
             )
-        if not (all_finite(centers) and all_finite(radii) and radii.min(initial=1.0) > 0.0):
-            if not (np.isfinite(centers).all() and np.isfinite(radii).all()):
-                raise ObstacleError("sphere centres or radii contain NaN or inf")
-            if (radii <= 0.0).any():
-                raise ObstacleError(f"sphere radii must be > 0, got {radii}")
         if len(self._obstacles) == 0 or centers.shape[0] == 0:
+            _check_spheres(centers, radii)
             return _empty_proximity()
-        sphere_index, obstacle_index, distance, center_distance, normal, on_sphere, on_obstacle = (
-            nearest_pairs(
-                centers,
-                radii,
-                self._obstacles.centers,
-                self._sorted_x,
-                self._x_order,
-                self._activation,
-                self._obstacles.radius,
-                self._size_parameter,
-                self._obstacles.kind == "boxes",
-                self._max_per_sphere,
-            )
+        (
+            sphere_index,
+            obstacle_index,
+            distance,
+            center_distance,
+            normal,
+            on_sphere,
+            on_obstacle,
+            spheres_valid,
+        ) = nearest_pairs(
+            centers,
+            radii,
+            self._obstacles.centers,
+            self._sorted_x,
+            self._x_order,
+            self._activation,
+            self._tolerance_radius,
+            self._size_parameter,
+            self._boxes,
+            self._max_per_sphere,
         )
+        if not spheres_valid:
+            _check_spheres(centers, radii)  # raises, naming what is wrong
         if sphere_index.size == 0:
             return _empty_proximity()
         return Proximity(

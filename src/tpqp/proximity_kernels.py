@@ -15,6 +15,7 @@ The arithmetic is that of :func:`tpqp.proximity.sphere_sphere_pairs` and
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 
@@ -60,8 +61,8 @@ def nearest_pairs(  # noqa: PLR0913, PLR0915 - one kernel for the whole query
     size: float,
     boxes: bool,
     max_per_sphere: int,
-) -> tuple[np.ndarray, ...]:
-    """The pairs of the query and their geometry.
+) -> tuple[Any, ...]:
+    """The pairs of the query and their geometry, after a check of the spheres.
 
     Args:
         centers, radii: (s, 3) sphere centres and (s,) radii.
@@ -75,10 +76,24 @@ def nearest_pairs(  # noqa: PLR0913, PLR0915 - one kernel for the whole query
 
     Returns:
         sphere_index, obstacle_index (int64), distance, center_distance, normal (p, 3),
-        point_on_sphere (p, 3), point_on_obstacle (p, 3): grouped by sphere, nearest first.
+        point_on_sphere (p, 3), point_on_obstacle (p, 3): grouped by sphere, nearest first;
+        and whether every centre and radius is finite and every radius > 0 (when not, no
+        pairs: the caller names the problem).
     """
     num_spheres = centers.shape[0]
     keep = max_per_sphere
+    for sphere in range(num_spheres):
+        if not (
+            math.isfinite(centers[sphere, 0])
+            and math.isfinite(centers[sphere, 1])
+            and math.isfinite(centers[sphere, 2])
+            and math.isfinite(radii[sphere])
+            and radii[sphere] > 0.0
+        ):
+            nothing = np.zeros(0, dtype=np.int64)
+            none = np.zeros(0)
+            points = np.zeros((0, 3))
+            return nothing, nothing, none, none, points, points, points, False
     best_distance = np.full((num_spheres, keep), np.inf)
     best_index = np.full((num_spheres, keep), -1, dtype=np.int64)
     counts = np.zeros(num_spheres, dtype=np.int64)
@@ -200,4 +215,5 @@ def nearest_pairs(  # noqa: PLR0913, PLR0915 - one kernel for the whole query
         normal,
         on_sphere,
         on_obstacle,
+        True,
     )
