@@ -40,6 +40,7 @@ from numpy.typing import NDArray
 from tpqp.errors import TaskError
 from tpqp.finite import all_finite, is_real
 from tpqp.levels import Level
+from tpqp.tasks.damper_kernels import damper_bounds
 
 if TYPE_CHECKING:
     import pinocchio as pin
@@ -263,13 +264,19 @@ def velocity_damper_level(
     if not checked:
         check_finite(value, name, "task value")
         check_jacobian(jacobian, value.shape[0], jacobian.shape[1], name)
-    active = (value - value_min <= buffer) | (value_max - value <= buffer)
-    if not active.any():
-        return Level.empty(jacobian.shape[1], name)
-    rows = active.nonzero()[0]
-    kept_value = value[rows]
-    lower = np.asarray(gain * (value_min[rows] - kept_value), dtype=np.float64)
-    upper = np.asarray(gain * (value_max[rows] - kept_value), dtype=np.float64)
+    if isinstance(buffer, float) and _plain_vectors(value, value_min, value_max):
+        # the control step's case (a scalar buffer, float64 vectors): one compiled pass
+        rows, lower, upper = damper_bounds(value, value_min, value_max, buffer, float(gain))
+        if rows.size == 0:
+            return Level.empty(jacobian.shape[1], name)
+    else:
+        active = (value - value_min <= buffer) | (value_max - value <= buffer)
+        if not active.any():
+            return Level.empty(jacobian.shape[1], name)
+        rows = active.nonzero()[0]
+        kept_value = value[rows]
+        lower = np.asarray(gain * (value_min[rows] - kept_value), dtype=np.float64)
+        upper = np.asarray(gain * (value_max[rows] - kept_value), dtype=np.float64)
     # the Jacobian is checked finite above (naming the task); the bounds are temporaries
     return Level.from_finite_rows(
         np.asarray(jacobian[rows], dtype=np.float64),
@@ -278,6 +285,21 @@ def velocity_damper_level(
         name,
         fresh=True,
         matrix_checked=True,
+    )
+
+
+def _plain_vectors(*arrays: object) -> bool:
+    """Whether every argument is a contiguous float64 vector of one common length."""
+    first = arrays[0]
+    if not isinstance(first, np.ndarray):
+        return False
+    shape = first.shape
+    return len(shape) == 1 and all(
+        isinstance(array, np.ndarray)
+        and array.dtype == np.float64
+        and array.shape == shape
+        and array.flags.c_contiguous
+        for array in arrays
     )
 
 
