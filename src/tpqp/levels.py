@@ -316,6 +316,24 @@ class Level:
         Raises:
             LevelError: as the constructor, for anything that fails these checks.
         """
+        level = cls.try_finite_rows(A, lower, upper, name, fresh=fresh)
+        if level is None:
+            return cls(A, lower, upper, name)  # raises the LevelError naming the row
+        return level
+
+    @classmethod
+    def try_finite_rows(
+        cls,
+        A: FloatArray,
+        lower: FloatArray,
+        upper: FloatArray,
+        name: str = "",
+        *,
+        fresh: bool = False,
+    ) -> Level | None:
+        """The level of :meth:`from_finite_rows` when its fast checks accept the arrays, else
+        ``None`` (the caller then names what is wrong: a task its NaN, the constructor the
+        row). What a task tries first every control step, before any check of its own."""
         if not (
             isinstance(A, np.ndarray)
             and isinstance(lower, np.ndarray)
@@ -325,15 +343,15 @@ class Level:
             and upper.dtype is _FLOAT64
             and isinstance(name, str)
         ):
-            return cls(A, lower, upper, name)
+            return None
         m = A.shape[0] if A.ndim else 0
         if A.ndim != 2 or lower.shape != (m,) or upper.shape != (m,):
-            return cls(A, lower, upper, name)
+            return None
         if A.flags.c_contiguous and lower.flags.c_contiguous and upper.flags.c_contiguous:
             # the control step's case: one compiled pass over the rows (tpqp.level_kernels)
             valid, equality_mask = rows_valid(A, lower, upper, MAX_MAGNITUDE)
             if not valid:
-                return cls(A, lower, upper, name)
+                return None
             A = _read_only(A, fresh=False)
             if lower is upper:
                 lower = upper = _read_only(lower, fresh)
@@ -342,13 +360,13 @@ class Level:
             equality_mask.setflags(write=False)
             return cls._assemble(A, lower, upper, name, equality_mask)
         if not _moderate(A):
-            return cls(A, lower, upper, name)
+            return None
         if lower is upper:
             # equality rows: valid exactly when every target is finite and moderate
             if not _moderate(lower):
-                return cls(A, lower, upper, name)
+                return None
         elif not _bounds_valid(lower, upper):
-            return cls(A, lower, upper, name)
+            return None
         A = _read_only(A, fresh=False)
         if lower is upper:
             lower = upper = _read_only(lower, fresh)

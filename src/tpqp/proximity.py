@@ -171,9 +171,10 @@ class ProximityQuery:
     distance; both obstacle kinds fit in their tolerance sphere, so nothing beyond it can be
     within a), keeps the nearest ``max_per_sphere`` by exact signed distance and computes their
     geometry (the arithmetic of :func:`sphere_sphere_pairs` / :func:`sphere_box_pairs`).
-    Measured on the BOP (2 cores, medians): 3 spheres vs the 186 mode-1 cells and 11 spheres vs
-    the 1952 mode-2 cells a few microseconds each, where the ``scipy.spatial.cKDTree`` k-NN
-    query and its numpy bookkeeping it replaces took 40-90 us. Alternatives measured and
+    Measured on the BOP (2 cores, medians, logged states): 3 spheres vs the 186 mode-1 cells
+    6 us a query (4 us in the kernel), 11 spheres vs the 1952 mode-2 cells 8 us (6 us), where
+    the ``scipy.spatial.cKDTree`` k-NN query and its numpy bookkeeping it replaces took 50-90
+    us. Alternatives measured and
     rejected before: a ball query returning index lists (250-300 us in mode 2), numpy brute
     force over all cells (about 300 us in mode 2); a Coal broad-phase manager or a Coal
     ``OcTree`` costs a Python call per pair or per sphere and Coal's OcTree distance is wrong on

@@ -210,18 +210,18 @@ class Task(ABC):
         if feedforward is not None:
             feedforward = np.asarray(feedforward, dtype=float)
             target_velocity = target_velocity + feedforward
-        if not (
-            jacobian.shape == (error.shape[0], state.robot.nv)
-            and all_finite(target_velocity)
-            and all_finite(jacobian)
-        ):
-            # name what is wrong (a target that only overflowed is the level's to report)
-            check_finite(error, self._name, "error")
-            check_jacobian(jacobian, error.shape[0], state.robot.nv, self._name)
-            if feedforward is not None:
-                check_finite(feedforward, self._name, "feed-forward velocity")
-        # the Jacobian is checked finite above (naming the task); the level checks only the
-        # (shared) bounds, a temporary of this call
+        if jacobian.shape == (error.shape[0], state.robot.nv):
+            # the level's one pass proves the rows and the (shared) target finite and moderate
+            level = Level.try_finite_rows(
+                jacobian, target_velocity, target_velocity, self._name, fresh=True
+            )
+            if level is not None:
+                return level
+        # name what is wrong (a target that only overflowed is the level's to report)
+        check_finite(error, self._name, "error")
+        check_jacobian(jacobian, error.shape[0], state.robot.nv, self._name)
+        if feedforward is not None:
+            check_finite(feedforward, self._name, "feed-forward velocity")
         return Level.from_finite_rows(
             jacobian, target_velocity, target_velocity, self._name, fresh=True, matrix_checked=True
         )
