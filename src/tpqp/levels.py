@@ -30,7 +30,8 @@ from tpqp.level_kernels import rows_valid
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
-_FLOAT64 = np.dtype(np.float64)  # native float64; other byte orders take the validating path
+_FLOAT64 = np.dtype(np.float64)  # native float64 (== is False for other byte orders, which take
+# the validating path; ``is`` would also send the equal dtype objects of numba's arrays there)
 
 __all__ = ["Level", "MAX_MAGNITUDE", "check_levels"]
 
@@ -338,9 +339,9 @@ class Level:
             isinstance(A, np.ndarray)
             and isinstance(lower, np.ndarray)
             and isinstance(upper, np.ndarray)
-            and A.dtype is _FLOAT64
-            and lower.dtype is _FLOAT64
-            and upper.dtype is _FLOAT64
+            and A.dtype == _FLOAT64
+            and lower.dtype == _FLOAT64
+            and upper.dtype == _FLOAT64
             and isinstance(name, str)
         ):
             return None
