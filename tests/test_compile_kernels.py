@@ -178,3 +178,19 @@ def test_kernels_agree_with_their_python_source() -> None:
             if name == "obstacles":
                 obstacle_rows += A.shape[0]
     assert obstacle_rows > 20
+
+
+def test_kernel_arrays_take_the_levels_fast_path() -> None:
+    """Arrays made by a kernel (numba's float64 dtype object is equal to numpy's, not the same
+    object) are accepted by the level's one-pass check, not sent to the validating
+    constructor (which the control step would then pay for every tick)."""
+    from tpqp.levels import Level
+    from tpqp.tasks.damper_kernels import damper_bounds
+
+    value = np.array([0.0, 0.95, -0.95])
+    rows, lower, upper = damper_bounds(value, np.full(3, -1.0), np.full(3, 1.0), 0.1, 2.0)
+    np.testing.assert_array_equal(rows, [1, 2])
+    level = Level.try_finite_rows(np.eye(3)[rows], lower, upper, "limits", fresh=True)
+    assert level is not None
+    np.testing.assert_array_equal(level.lower, 2.0 * (np.array([-1.0, -1.0]) - value[rows]))
+    np.testing.assert_array_equal(level.upper, 2.0 * (np.array([1.0, 1.0]) - value[rows]))
