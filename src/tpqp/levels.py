@@ -26,10 +26,12 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from tpqp.errors import LevelError
+from tpqp.level_kernels import rows_valid
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
-_FLOAT64 = np.dtype(np.float64)  # native float64; other byte orders take the validating path
+_FLOAT64 = np.dtype(np.float64)  # native float64 (== is False for other byte orders, which take
+# the validating path; ``is`` would also send the equal dtype objects of numba's arrays there)
 
 __all__ = ["Level", "MAX_MAGNITUDE", "check_levels"]
 
@@ -225,11 +227,8 @@ class Level:
     ) -> Level:
         """A level from read-only arrays known valid, bypassing :meth:`__post_init__`."""
         level = object.__new__(cls)
-        object.__setattr__(level, "A", A)
-        object.__setattr__(level, "lower", lower)
-        object.__setattr__(level, "upper", upper)
-        object.__setattr__(level, "name", name)
-        object.__setattr__(level, "_equality_mask", equality)
+        # one dict update instead of five frozen-dataclass setattrs (a level per task per step)
+        level.__dict__.update(A=A, lower=lower, upper=upper, name=name, _equality_mask=equality)
         return level
 
     @classmethod
@@ -275,6 +274,16 @@ class Level:
             array.setflags(write=False)
         return cls._assemble(A, lower, upper, name, equality_mask)
 
+    def renamed(self, name: str) -> Level:
+        """The same rows (shared read-only arrays) under the name ``name``.
+
+        Raises:
+            LevelError: ``name`` is not a string.
+        """
+        if not isinstance(name, str):
+            raise LevelError(f"level name must be a string, got {name!r}")
+        return self._assemble(self.A, self.lower, self.upper, name, self._equality_mask)
+
     @classmethod
     def from_finite_rows(
         cls,
@@ -308,27 +317,57 @@ class Level:
         Raises:
             LevelError: as the constructor, for anything that fails these checks.
         """
+        level = cls.try_finite_rows(A, lower, upper, name, fresh=fresh)
+        if level is None:
+            return cls(A, lower, upper, name)  # raises the LevelError naming the row
+        return level
+
+    @classmethod
+    def try_finite_rows(
+        cls,
+        A: FloatArray,
+        lower: FloatArray,
+        upper: FloatArray,
+        name: str = "",
+        *,
+        fresh: bool = False,
+    ) -> Level | None:
+        """The level of :meth:`from_finite_rows` when its fast checks accept the arrays, else
+        ``None`` (the caller then names what is wrong: a task its NaN, the constructor the
+        row). What a task tries first every control step, before any check of its own."""
         if not (
             isinstance(A, np.ndarray)
             and isinstance(lower, np.ndarray)
             and isinstance(upper, np.ndarray)
-            and A.dtype is _FLOAT64
-            and lower.dtype is _FLOAT64
-            and upper.dtype is _FLOAT64
+            and A.dtype == _FLOAT64
+            and lower.dtype == _FLOAT64
+            and upper.dtype == _FLOAT64
             and isinstance(name, str)
         ):
-            return cls(A, lower, upper, name)
+            return None
         m = A.shape[0] if A.ndim else 0
         if A.ndim != 2 or lower.shape != (m,) or upper.shape != (m,):
-            return cls(A, lower, upper, name)
+            return None
+        if A.flags.c_contiguous and lower.flags.c_contiguous and upper.flags.c_contiguous:
+            # the control step's case: one compiled pass over the rows (tpqp.level_kernels)
+            valid, equality_mask = rows_valid(A, lower, upper, MAX_MAGNITUDE)
+            if not valid:
+                return None
+            A = _read_only(A, fresh=False)
+            if lower is upper:
+                lower = upper = _read_only(lower, fresh)
+            else:
+                lower, upper = _read_only(lower, fresh), _read_only(upper, fresh)
+            equality_mask.setflags(write=False)
+            return cls._assemble(A, lower, upper, name, equality_mask)
         if not _moderate(A):
-            return cls(A, lower, upper, name)
+            return None
         if lower is upper:
             # equality rows: valid exactly when every target is finite and moderate
             if not _moderate(lower):
-                return cls(A, lower, upper, name)
+                return None
         elif not _bounds_valid(lower, upper):
-            return cls(A, lower, upper, name)
+            return None
         A = _read_only(A, fresh=False)
         if lower is upper:
             lower = upper = _read_only(lower, fresh)

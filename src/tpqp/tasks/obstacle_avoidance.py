@@ -49,6 +49,7 @@ from tpqp.tasks.base import (
     StateLike,
     check_finite,
 )
+from tpqp.tasks.obstacle_kernels import BAD_SPHERE_INDEX, ROWS_FINITE, obstacle_rows
 
 
 class ProximityLike(Protocol):
@@ -132,7 +133,7 @@ class ObstacleAvoidance(SetBasedTask):
                 f"task '{name}': hysteresis must be finite and >= 0, got {hysteresis!r}"
             )
         self._hysteresis = band
-        self._held = np.zeros(0, dtype=np.int64)
+        self._held = _NO_KEYS
         radii = np.array(spheres.radii, dtype=float).reshape(-1)
         radii.setflags(write=False)
         self._spheres = spheres
@@ -173,6 +174,9 @@ class ObstacleAvoidance(SetBasedTask):
         """The (sphere, obstacle) pairs whose rows were active: the next compiles give them the
         border ``b + hysteresis`` (no effect with ``hysteresis == 0``). Replaces the previous
         set; empty arrays release every pair."""
+        if len(sphere_index) == 0 and len(obstacle_index) == 0:
+            self._held = _NO_KEYS  # what the controller passes on every mode switch
+            return
         self._held = np.unique(_pair_keys(sphere_index, obstacle_index))
 
     # -- the pairs ---------------------------------------------------------------------------
@@ -214,29 +218,62 @@ class ObstacleAvoidance(SetBasedTask):
         """
         return self._rows(state, pairs)[0]
 
-    def _rows(self, state: StateLike, pairs: ProximityLike) -> tuple[Level, ObstacleRows]:
-        value, border = self._value_and_border(pairs)
+    def _rows(
+        self, state: StateLike, pairs: ProximityLike, sphere_jacobians: FloatArray | None = None
+    ) -> tuple[Level, ObstacleRows]:
+        """The level of ``pairs`` and its record; ``sphere_jacobians`` (k, 3, nv) of the state
+        when the caller has them already (:meth:`compile`)."""
+        if self._measure == "center":
+            value = np.ascontiguousarray(pairs.center_distance, dtype=np.float64)
+            border = np.ascontiguousarray(pairs.threshold, dtype=np.float64)
+        else:
+            value = np.ascontiguousarray(pairs.distance, dtype=np.float64)
+            border = np.zeros(value.shape)
         if value.size == 0:
+            self._value_and_border(pairs)  # names NaN/inf in malformed empty answers
             return Level.empty(state.robot.nv, self._name), ObstacleRows(pairs, value, border)
-        jacobian = check_finite(self.jacobian_from_pairs(state, pairs), self._name, "Jacobian")
-        upper = np.full(value.shape, np.inf)
-        damper_border = border
+        normal = np.ascontiguousarray(pairs.normal, dtype=np.float64)
+        sphere_index = np.ascontiguousarray(pairs.sphere_index, dtype=np.int64)
+        if normal.shape != (value.size, 3) or sphere_index.shape != value.shape:
+            raise TaskError(
+                f"task '{self._name}': {value.size} pairs with normals of shape {normal.shape} "
+                f"and sphere indices of shape {sphere_index.shape}"
+            )
+        if sphere_jacobians is None:
+            sphere_jacobians = state.sphere_jacobians(self._spheres)
+        held = _NOTHING_HELD
         if self._hysteresis > 0.0 and self._held.size:
             held = np.isin(_pair_keys(pairs.sphere_index, pairs.obstacle_index), self._held)
-            damper_border = border + self._hysteresis * held
+        jacobian, lower, status = obstacle_rows(
+            normal,
+            sphere_index,
+            np.ascontiguousarray(sphere_jacobians, dtype=np.float64),
+            value,
+            border,
+            held,
+            self._hysteresis,
+            self._gain,
+        )
+        if status == BAD_SPHERE_INDEX:
+            raise TaskError(
+                f"task '{self._name}': a pair's sphere index is outside 0..{len(self._radii) - 1}"
+            )
+        if status != ROWS_FINITE:
+            # name what is not finite, in the order of the checks (the last one raises)
+            self._value_and_border(pairs)
+            check_finite(normal, self._name, "normals")
+            check_finite(jacobian, self._name, "Jacobian")
         # the Jacobian is checked finite above (naming the task); the level checks the bounds
         level = Level.from_finite_rows(
-            np.asarray(jacobian, dtype=np.float64),
-            np.asarray(self._gain * (damper_border - value), dtype=np.float64),
-            upper,
-            self._name,
-            matrix_checked=True,
+            jacobian, lower, _unbounded(value.size), self._name, fresh=True, matrix_checked=True
         )
         return level, ObstacleRows(pairs, value, border)
 
     def compile(self, state: StateLike) -> Level:
-        """Query the pairs, record them in :attr:`last_rows` and compile their rows."""
-        level, rows = self._rows(state, self.pairs(state))
+        """Query the pairs, record them in :attr:`last_rows` and compile their rows (the
+        sphere centres and Jacobians in one pass: :meth:`RobotState.sphere_kinematics`)."""
+        centers, sphere_jacobians = state.sphere_kinematics(self._spheres)
+        level, rows = self._rows(state, self._query.query(centers, self._radii), sphere_jacobians)
         self._last_rows = rows
         return level
 
@@ -253,6 +290,22 @@ class ObstacleAvoidance(SetBasedTask):
     def compute_jacobian(self, state: StateLike) -> FloatArray:
         """Rows of the current pairs ``(p, nv)``."""
         return self.jacobian_from_pairs(state, self.pairs(state))
+
+
+_NOTHING_HELD = np.zeros(0, dtype=np.bool_)
+_NO_KEYS = np.zeros(0, dtype=np.int64)
+_NO_KEYS.setflags(write=False)
+_UNBOUNDED: dict[int, FloatArray] = {}
+
+
+def _unbounded(count: int) -> FloatArray:
+    """A read-only ``+inf`` vector of ``count`` entries (the rows' upper bounds), one per size,
+    shared between compiles (a level shares read-only arrays rather than copying them)."""
+    upper = _UNBOUNDED.get(count)
+    if upper is None:
+        upper = _UNBOUNDED[count] = np.full(count, np.inf)
+        upper.setflags(write=False)
+    return upper
 
 
 def _pair_keys(sphere_index: np.ndarray, obstacle_index: np.ndarray) -> np.ndarray:
