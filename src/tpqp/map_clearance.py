@@ -21,10 +21,28 @@ import numpy.typing as npt
 import pinocchio as pin
 from scipy.spatial import cKDTree
 
+from tpqp.clearance_kernels import (
+    KIND_BOX,
+    KIND_CAPSULE,
+    KIND_CYLINDER,
+    KIND_OTHER,
+    KIND_SPHERE,
+    cell_signed_distances,
+    displacement_bound,
+)
 from tpqp.errors import ObstacleError, OctreeError
 from tpqp.octree import OctreeMap
 
-__all__ = ["Clearance", "ClearanceQuery", "Placement", "clearance", "placement_displacement"]
+__all__ = [
+    "Clearance",
+    "ClearanceQuery",
+    "GeometryTable",
+    "PlacedGeometries",
+    "Placement",
+    "clearance",
+    "geometry_table",
+    "placement_displacement",
+]
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -70,25 +88,57 @@ def _rotation_translation(placement: object) -> tuple[FloatArray, FloatArray]:
     )
 
 
-def _point_signed_distance(
-    geometry: coal.CollisionGeometry, points: FloatArray
-) -> FloatArray | None:
-    """Exact signed distance of points (geometry frame) to a primitive; None if not a primitive."""
+class PlacedGeometries(NamedTuple):
+    """Collision geometries placed in the world, as arrays (what a step measures).
+
+    The form :meth:`tpqp.robot.RobotState.collision_placement_arrays` gives without building a
+    ``pin.SE3`` per geometry; :func:`clearance` and :func:`placement_displacement` take it as
+    well as a list of :data:`Placement`.
+
+    Attributes:
+        names: ``(g,)`` geometry names.
+        geometries: ``(g,)`` Coal geometries, in the same order.
+        rotations: ``(g, 3, 3)`` world rotations (float64, C order).
+        translations: ``(g, 3)`` world translations [m].
+    """
+
+    names: tuple[str, ...]
+    geometries: tuple[coal.CollisionGeometry, ...]
+    rotations: FloatArray
+    translations: FloatArray
+
+
+class GeometryTable(NamedTuple):
+    """What the clearance needs of each geometry, read once per set of geometries.
+
+    Attributes:
+        kinds: ``(g,)`` primitive kind (``tpqp.clearance_kernels.KIND_*``; ``KIND_OTHER`` for a
+            mesh or a convex hull).
+        parameters: ``(g, 3)`` the primitive's sizes (see the ``KIND_*`` constants) [m].
+        local_centers: ``(g, 3)`` centre of each bounding sphere in the geometry frame [m].
+        radii: ``(g,)`` radius of each bounding sphere [m].
+        offset: ``(g,)`` True where the bounding sphere is not centred on the frame origin.
+    """
+
+    kinds: npt.NDArray[np.int64]
+    parameters: FloatArray
+    local_centers: FloatArray
+    radii: FloatArray
+    offset: npt.NDArray[np.bool_]
+
+
+def _primitive(geometry: coal.CollisionGeometry) -> tuple[int, tuple[float, float, float]]:
+    """Kind and parameters of a primitive, ``KIND_OTHER`` for anything else."""
     if isinstance(geometry, coal.Sphere):
-        return np.sqrt(np.einsum("ij,ij->i", points, points)) - geometry.radius
+        return KIND_SPHERE, (float(geometry.radius), 0.0, 0.0)
     if isinstance(geometry, coal.Box):
-        excess = np.abs(points) - np.asarray(geometry.halfSide)
-        outside = np.linalg.norm(np.maximum(excess, 0.0), axis=1)
-        return outside + np.minimum(excess.max(axis=1), 0.0)
+        x, y, z = (float(value) for value in geometry.halfSide)
+        return KIND_BOX, (x, y, z)
     if isinstance(geometry, coal.Cylinder):
-        radial = np.hypot(points[:, 0], points[:, 1]) - geometry.radius
-        axial = np.abs(points[:, 2]) - geometry.halfLength
-        outside = np.hypot(np.maximum(radial, 0.0), np.maximum(axial, 0.0))
-        return outside + np.minimum(np.maximum(radial, axial), 0.0)
+        return KIND_CYLINDER, (float(geometry.radius), float(geometry.halfLength), 0.0)
     if isinstance(geometry, coal.Capsule):
-        axial = points[:, 2] - np.clip(points[:, 2], -geometry.halfLength, geometry.halfLength)
-        return np.sqrt(points[:, 0] ** 2 + points[:, 1] ** 2 + axial**2) - geometry.radius
-    return None
+        return KIND_CAPSULE, (float(geometry.radius), float(geometry.halfLength), 0.0)
+    return KIND_OTHER, (0.0, 0.0, 0.0)
 
 
 _ORIGIN = np.zeros(3)
@@ -107,6 +157,53 @@ def _bounding_sphere(geometry: coal.CollisionGeometry) -> tuple[FloatArray, floa
         return _ORIGIN, float(geometry.radius + geometry.halfLength)
     geometry.computeLocalAABB()
     return np.asarray(geometry.aabb_center, dtype=np.float64), float(geometry.aabb_radius)
+
+
+_TABLE_CACHE_SIZE = 32
+# geometry ids -> (the geometries, kept alive so that no id is reused, and their table)
+_TABLES: dict[tuple[int, ...], tuple[tuple[coal.CollisionGeometry, ...], GeometryTable]] = {}
+
+
+def geometry_table(geometries: Sequence[coal.CollisionGeometry]) -> GeometryTable:
+    """The :class:`GeometryTable` of ``geometries``, built on the first call for these objects.
+
+    A robot's geometries are the same objects every step (``Robot.collision_objects``), so the
+    type checks and the bounding spheres are paid once per robot, not once per step. A
+    geometry's sizes are read when its table is built: resize a geometry, and pass a new one.
+    """
+    key = tuple(id(geometry) for geometry in geometries)
+    cached = _TABLES.get(key)
+    if cached is not None:
+        return cached[1]
+    kinds = np.empty(len(geometries), dtype=np.int64)
+    parameters = np.zeros((len(geometries), 3))
+    local_centers = np.zeros((len(geometries), 3))
+    radii = np.empty(len(geometries))
+    for index, geometry in enumerate(geometries):
+        kinds[index], parameters[index] = _primitive(geometry)
+        local_centers[index], radii[index] = _bounding_sphere(geometry)
+    offset = np.any(local_centers != 0.0, axis=1)
+    table = GeometryTable(kinds, parameters, local_centers, radii, offset)
+    if len(_TABLES) >= _TABLE_CACHE_SIZE:
+        del _TABLES[next(iter(_TABLES))]  # the oldest
+    _TABLES[key] = (tuple(geometries), table)
+    return table
+
+
+def _as_placed(placements: Sequence[Placement] | PlacedGeometries) -> PlacedGeometries:
+    """``placements`` as arrays (a list of :data:`Placement` is converted, validated)."""
+    if isinstance(placements, PlacedGeometries):
+        return placements
+    count = len(placements)
+    rotations = np.empty((count, 3, 3))
+    translations = np.empty((count, 3))
+    names: list[str] = []
+    geometries: list[coal.CollisionGeometry] = []
+    for index, (name, geometry, placement) in enumerate(placements):
+        rotations[index], translations[index] = _rotation_translation(placement)
+        names.append(name)
+        geometries.append(geometry)
+    return PlacedGeometries(tuple(names), tuple(geometries), rotations, translations)
 
 
 class ClearanceQuery:
@@ -149,14 +246,15 @@ class ClearanceQuery:
 
     def query(
         self,
-        placements: Sequence[Placement],
+        placements: Sequence[Placement] | PlacedGeometries,
         max_distance: float = 0.5,
         exclude: Sequence[tuple[npt.ArrayLike, float]] = (),
     ) -> Clearance:
         """Clearance of the placed geometries (see :class:`ClearanceQuery`).
 
         Args:
-            placements: ``(name, coal geometry, pin.SE3 or coal.Transform3s)`` in the world.
+            placements: ``(name, coal geometry, pin.SE3 or coal.Transform3s)`` in the world,
+                or the same as :class:`PlacedGeometries` arrays.
             max_distance: distances above this are not computed [m] (returned as a bound).
             exclude: balls ``(centre (3,), radius)``; cells centred in any of them are ignored
                 (e.g. a valve handle the tool is meant to touch).
@@ -167,33 +265,30 @@ class ClearanceQuery:
         if not (math.isfinite(max_distance) and max_distance >= 0):
             raise ObstacleError(f"clearance max_distance must be >= 0, got {max_distance}")
         balls = _exclusion_balls(exclude)
+        placed = _as_placed(placements)
         best = _NearestCell(max_distance)
         nearest_bound = math.inf
-        placed: list[tuple[str, coal.CollisionGeometry, FloatArray, FloatArray, FloatArray, float]]
-        placed = []
-        for name, geometry, placement in placements:
-            rotation, translation = _rotation_translation(placement)
-            local_center, bounding_radius = _bounding_sphere(geometry)
-            world_center = rotation @ local_center + translation
-            placed.append((name, geometry, rotation, translation, world_center, bounding_radius))
-        if placed:
+        if placed.names:
+            table = geometry_table(placed.geometries)
+            # world centres of the bounding spheres: the translation itself for a primitive
+            centers = placed.translations.copy()
+            for index in np.flatnonzero(table.offset).tolist():
+                rotation = placed.rotations[index]
+                centers[index] = rotation @ table.local_centers[index] + placed.translations[index]
             # One nearest-cell call for every geometry gives each a lower bound (nearest cell
             # centre minus bounding radius and cell half diagonal); geometries are measured
             # from the most threatened on, so the best distance found early shrinks the
             # search balls of the others, and those whose bound exceeds it are skipped. When
             # every bound exceeds the cap, this one call is the whole query.
-            centers = np.array([entry[4] for entry in placed])
-            radii = np.array([entry[5] for entry in placed])
             # unbounded: far from the map the nearest cell still gives a useful lower bound
             nearest, _ = self._tree.query(centers, k=1)
-            lower = np.asarray(nearest) - radii - self._half_diagonal
+            lower = np.asarray(nearest) - table.radii - self._half_diagonal
             nearest_bound = float(lower.min())
             order: list[int] = np.argsort(lower, kind="stable").tolist()
             for index in order:
                 if lower[index] > best.bound:
                     break
-                name, geometry, rotation, translation, center, radius = placed[index]
-                self._measure(name, geometry, rotation, translation, center, radius, best, balls)
+                self._measure(placed, table, index, centers[index], best, balls)
         if best.name is None or best.distance > max_distance:
             nan = np.full(3, np.nan)
             bound = max(float(max_distance), nearest_bound)
@@ -205,37 +300,42 @@ class ClearanceQuery:
 
     def _measure(
         self,
-        name: str,
-        geometry: coal.CollisionGeometry,
-        rotation: FloatArray,
-        translation: FloatArray,
+        placed: PlacedGeometries,
+        table: GeometryTable,
+        index: int,
         world_center: FloatArray,
-        bounding_radius: float,
         best: _NearestCell,
         balls: tuple[FloatArray, FloatArray],
     ) -> None:
-        """Lower ``best`` with the exact distance of one geometry if it is smaller."""
+        """Lower ``best`` with the exact distance of geometry ``index`` if it is smaller."""
+        geometry = placed.geometries[index]
+        rotation, translation = placed.rotations[index], placed.translations[index]
+        kind, parameters = int(table.kinds[index]), table.parameters[index]
+        primitive = kind != KIND_OTHER
         if best.bound > _LARGE_SEARCH:  # tighten a loose cap with the nearest few cells first
             _, nearest = self._tree.query(world_center, k=min(16, len(self._centers)))
             nearest_centers = _outside_balls(self._centers[np.atleast_1d(nearest)], balls)
-            if nearest_centers.shape[0]:
-                upper = _point_signed_distance(geometry, (nearest_centers - translation) @ rotation)
-                if upper is not None:
-                    best.bound = min(best.bound, float(upper.min()))
-        search = bounding_radius + best.bound + self._half_diagonal
+            if nearest_centers.shape[0] and primitive:
+                upper = cell_signed_distances(
+                    nearest_centers, rotation, translation, kind, parameters
+                )
+                best.bound = min(best.bound, float(upper.min()))
+        search = table.radii[index] + best.bound + self._half_diagonal
         candidates = np.asarray(self._tree.query_ball_point(world_center, search), dtype=np.intp)
         if candidates.size == 0:
             return
         cell_centers = _outside_balls(self._centers[candidates], balls)
         if cell_centers.shape[0] == 0:
             return
-        point_distance = _point_signed_distance(geometry, (cell_centers - translation) @ rotation)
-        if point_distance is None:
-            gap = np.linalg.norm(cell_centers - world_center, axis=1) - bounding_radius
-            lower = gap - self._half_diagonal
-        else:
+        if primitive:
+            point_distance = cell_signed_distances(
+                cell_centers, rotation, translation, kind, parameters
+            )
             lower = point_distance - self._half_diagonal
             best.bound = min(best.bound, float(point_distance.min()))
+        else:
+            gap = np.linalg.norm(cell_centers - world_center, axis=1) - table.radii[index]
+            lower = gap - self._half_diagonal
         possible = np.flatnonzero(lower <= best.bound)
         if possible.size == 0:
             return
@@ -253,14 +353,15 @@ class ClearanceQuery:
             if distance < best.distance:
                 best.distance = float(distance)
                 best.bound = min(best.bound, best.distance)
-                best.name = name
+                best.name = placed.names[index]
                 best.point_on_geometry = np.array(result.getNearestPoint1(), dtype=np.float64)
                 best.point_on_map = np.array(result.getNearestPoint2(), dtype=np.float64)
                 best.cell_center = cell_centers[row].copy()
 
 
 def placement_displacement(
-    placements: Sequence[Placement], reference: Sequence[Placement]
+    placements: Sequence[Placement] | PlacedGeometries,
+    reference: Sequence[Placement] | PlacedGeometries,
 ) -> float:
     """Largest distance any point of the geometries moved between two placements [m].
 
@@ -269,28 +370,30 @@ def placement_displacement(
     :math:`\\|(R_2 c + t_2) - (R_1 c + t_1)\\| + \\|R_2 - R_1\\|_2\\, r`, with
     :math:`\\|R_2 - R_1\\|_2 = 2 \\sin(\theta / 2)` for the angle :math:`\theta` of
     :math:`R_2 R_1^T`. A clearance is 1-Lipschitz in that motion: it changed by at most this.
+    The arithmetic is the kernel :func:`tpqp.clearance_kernels.displacement_bound`, over the
+    arrays of both placements.
 
     Raises:
         ObstacleError: the two lists do not hold the same geometries, or a bad placement.
     """
-    if len(placements) != len(reference):
+    now, before = _as_placed(placements), _as_placed(reference)
+    if len(now.names) != len(before.names):
         raise ObstacleError(
-            f"placement_displacement: {len(placements)} placements vs {len(reference)} reference"
+            f"placement_displacement: {len(now.names)} placements vs {len(before.names)} reference"
         )
-    largest = 0.0
-    for (name, geometry, placement), (other, _, placed_before) in zip(
-        placements, reference, strict=True
-    ):
-        if name != other:
-            raise ObstacleError(f"placement_displacement: geometry {name!r} vs {other!r}")
-        rotation, translation = _rotation_translation(placement)
-        rotation_before, translation_before = _rotation_translation(placed_before)
-        local_center, radius = _bounding_sphere(geometry)
-        shift = (rotation - rotation_before) @ local_center + translation - translation_before
-        cosine = (float(np.trace(rotation @ rotation_before.T)) - 1.0) / 2.0
-        turn = 2.0 * math.sin(math.acos(min(1.0, max(-1.0, cosine))) / 2.0)
-        largest = max(largest, float(np.linalg.norm(shift)) + turn * radius)
-    return largest
+    if now.names != before.names:
+        for name, other in zip(now.names, before.names, strict=True):
+            if name != other:
+                raise ObstacleError(f"placement_displacement: geometry {name!r} vs {other!r}")
+    if not now.names:
+        return 0.0
+    table = geometry_table(now.geometries)
+    return float(
+        displacement_bound(
+            now.rotations, now.translations, before.rotations, before.translations,
+            table.local_centers, table.radii,
+        )
+    )  # fmt: skip
 
 
 def _outside_balls(points: FloatArray, balls: tuple[FloatArray, FloatArray]) -> FloatArray:
@@ -344,7 +447,7 @@ _CLEARANCE_QUERIES: weakref.WeakKeyDictionary[OctreeMap, ClearanceQuery] = (
 
 def clearance(
     octree_map: OctreeMap,
-    placements: Sequence[Placement],
+    placements: Sequence[Placement] | PlacedGeometries,
     max_distance: float = 0.5,
     exclude: Sequence[tuple[npt.ArrayLike, float]] = (),
 ) -> Clearance:
@@ -359,7 +462,7 @@ def clearance(
     Args:
         octree_map: the map (its depth-16 cells are the obstacles).
         placements: ``(name, geometry, pin.SE3 or coal.Transform3s)`` in the world, as
-            ``RobotState.collision_placements()`` returns them.
+            ``RobotState.collision_placements()`` returns them, or :class:`PlacedGeometries`.
         max_distance: beyond this the clearance is reported as ``max_distance``, a lower bound,
             with ``in_range`` False [m].
         exclude: balls ``(centre, radius)`` whose cells are ignored (intended contact, e.g.

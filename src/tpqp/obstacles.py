@@ -17,6 +17,7 @@ from tpqp.errors import ObstacleError
 from tpqp.map_clearance import (
     Clearance,
     ClearanceQuery,
+    PlacedGeometries,
     Placement,
     clearance,
     placement_displacement,
@@ -31,6 +32,7 @@ __all__ = [
     "ObstacleError",
     "ObstacleKind",
     "ObstacleSet",
+    "PlacedGeometries",
     "Placement",
     "Proximity",
     "ProximityQuery",

@@ -617,19 +617,37 @@ class RobotState:
     # -- collision geometry -----------------------------------------------------------------------
     def collision_placements(self) -> list[tuple[str, coal.CollisionGeometry, pin.SE3]]:
         """World placement of every collision geometry object: (name, geometry, placement)."""
-        robot = self._robot
+        placements = self._placed_geometry_data().oMg
+        return [
+            (name, geometry, pin.SE3(placements[i]))
+            for i, (name, geometry) in enumerate(self._robot.collision_objects)
+        ]
+
+    def collision_placement_arrays(self) -> tuple[np.ndarray, np.ndarray]:
+        """World placements of the collision geometry objects as ``(g, 3, 3)`` rotations and
+        ``(g, 3)`` translations, in ``Robot.collision_objects`` order.
+
+        The same numbers as :meth:`collision_placements` without a ``pin.SE3`` per geometry:
+        the form the clearance judge reads every step. Fresh arrays, the caller's to keep.
+        """
+        placements = self._placed_geometry_data().oMg
+        rotations = np.array([placement.rotation for placement in placements], dtype=np.float64)
+        translations = np.array(
+            [placement.translation for placement in placements], dtype=np.float64
+        )
+        return rotations.reshape(-1, 3, 3), translations.reshape(-1, 3)
+
+    def _placed_geometry_data(self) -> pin.GeometryData:
+        """The collision model's placements at this state (computed on the first call)."""
         geometry_data = self._geometry_data
         if geometry_data is None:
+            robot = self._robot
             geometry_data = pin.GeometryData(robot.collision_model)
             pin.updateGeometryPlacements(
                 robot.model, self._data, robot.collision_model, geometry_data
             )
             object.__setattr__(self, "_geometry_data", geometry_data)
-        placements = geometry_data.oMg
-        return [
-            (name, geometry, pin.SE3(placements[i]))
-            for i, (name, geometry) in enumerate(robot.collision_objects)
-        ]
+        return geometry_data
 
     # -- motion -----------------------------------------------------------------------------------
     def integrate(self, dq: Sequence[float] | np.ndarray, dt: float) -> RobotState:

@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from tpqp.obstacles import clearance, placement_displacement
+from tpqp.obstacles import PlacedGeometries, clearance, placement_displacement
 from tpqp.octree import OctreeMap
 from tpqp.robot import RobotState
 
@@ -41,6 +41,10 @@ CLEARANCE_TOLERANCE = 1e-3
 much below the minimum reported."""
 
 
+_SplitObjects = tuple[tuple[tuple[str, Any], ...], tuple[str, ...], tuple[Any, ...]]
+"""A robot's ``collision_objects``, their names and their geometries."""
+
+
 class ClearanceMonitor:
     """The clearance of each step of one run, exact where it can hold the run's minimum.
 
@@ -61,7 +65,11 @@ class ClearanceMonitor:
         self.cap = float(cap)
         self.smallest = math.inf  # smallest exact clearance of the run so far [m]
         # the last step queried: its placements and a lower bound of its clearance [m]
-        self.queried: tuple[list[Any], float] | None = None
+        self.queried: tuple[PlacedGeometries, float] | None = None
+        # the robot's collision objects and their names and geometries, split once per robot
+        self._objects: (
+            tuple[tuple[tuple[str, Any], ...], tuple[str, ...], tuple[Any, ...]] | None
+        ) = None
 
     def limit(self) -> float:
         """How far this step's clearance is measured exactly [m].
@@ -74,10 +82,20 @@ class ClearanceMonitor:
         band = min(CLEARANCE_EXACT_BAND, self.cap)
         return max(band, min(self.cap, self.smallest))
 
+    def placements(self, state: RobotState) -> PlacedGeometries:
+        """The collision geometries of ``state`` placed in the world, as arrays."""
+        objects = state.robot.collision_objects
+        if self._objects is None or self._objects[0] is not objects:
+            names = tuple(name for name, _ in objects)
+            self._objects = (objects, names, tuple(geometry for _, geometry in objects))
+        rotations, translations = state.collision_placement_arrays()
+        _, names, geometries = self._objects
+        return PlacedGeometries(names, geometries, rotations, translations)
+
     def measure(self, state: RobotState) -> tuple[float, bool]:
         """This step's clearance [m] (at most the cap) and whether it is exact (else a lower
         bound)."""
-        placements = list(state.collision_placements())
+        placements = self.placements(state)
         limit = self.limit()
         if self.queried is not None:
             before, bound_before = self.queried
