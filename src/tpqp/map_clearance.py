@@ -13,6 +13,7 @@ from __future__ import annotations
 import math
 import weakref
 from collections.abc import Sequence
+from types import ModuleType
 from typing import NamedTuple
 
 import coal
@@ -21,15 +22,6 @@ import numpy.typing as npt
 import pinocchio as pin
 from scipy.spatial import cKDTree
 
-from tpqp.clearance_kernels import (
-    KIND_BOX,
-    KIND_CAPSULE,
-    KIND_CYLINDER,
-    KIND_OTHER,
-    KIND_SPHERE,
-    cell_signed_distances,
-    displacement_bound,
-)
 from tpqp.errors import ObstacleError, OctreeError
 from tpqp.octree import OctreeMap
 
@@ -47,6 +39,27 @@ __all__ = [
 FloatArray = npt.NDArray[np.float64]
 
 _LARGE_SEARCH = 1.0  # [m] clearance caps above this are first tightened with a k-NN bound
+
+# The primitive kinds of a GeometryTable (the kernels of tpqp.clearance_kernels read them).
+KIND_OTHER = -1
+"""A geometry that is not a primitive (a mesh, a convex hull): bounded by its sphere only."""
+KIND_SPHERE = 0
+"""Parameters ``(radius, 0, 0)``."""
+KIND_BOX = 1
+"""Parameters: the three half sides."""
+KIND_CYLINDER = 2
+"""Parameters ``(radius, half length, 0)``, axis z."""
+KIND_CAPSULE = 3
+"""Parameters ``(radius, half length, 0)``, axis z."""
+
+
+def _kernels() -> ModuleType:
+    """:mod:`tpqp.clearance_kernels`, imported on the first measurement: numba's import (0.5 to
+    2 s) is paid by the processes that measure a clearance, not by every one that imports
+    tpqp."""
+    import tpqp.clearance_kernels
+
+    return tpqp.clearance_kernels
 
 
 class Clearance(NamedTuple):
@@ -112,8 +125,8 @@ class GeometryTable(NamedTuple):
     """What the clearance needs of each geometry, read once per set of geometries.
 
     Attributes:
-        kinds: ``(g,)`` primitive kind (``tpqp.clearance_kernels.KIND_*``; ``KIND_OTHER`` for a
-            mesh or a convex hull).
+        kinds: ``(g,)`` primitive kind (the ``KIND_*`` constants; ``KIND_OTHER`` for a mesh or
+            a convex hull).
         parameters: ``(g, 3)`` the primitive's sizes (see the ``KIND_*`` constants) [m].
         local_centers: ``(g, 3)`` centre of each bounding sphere in the geometry frame [m].
         radii: ``(g,)`` radius of each bounding sphere [m].
@@ -316,7 +329,7 @@ class ClearanceQuery:
             _, nearest = self._tree.query(world_center, k=min(16, len(self._centers)))
             nearest_centers = _outside_balls(self._centers[np.atleast_1d(nearest)], balls)
             if nearest_centers.shape[0] and primitive:
-                upper = cell_signed_distances(
+                upper = _kernels().cell_signed_distances(
                     nearest_centers, rotation, translation, kind, parameters
                 )
                 best.bound = min(best.bound, float(upper.min()))
@@ -328,7 +341,7 @@ class ClearanceQuery:
         if cell_centers.shape[0] == 0:
             return
         if primitive:
-            point_distance = cell_signed_distances(
+            point_distance = _kernels().cell_signed_distances(
                 cell_centers, rotation, translation, kind, parameters
             )
             lower = point_distance - self._half_diagonal
@@ -389,7 +402,7 @@ def placement_displacement(
         return 0.0
     table = geometry_table(now.geometries)
     return float(
-        displacement_bound(
+        _kernels().displacement_bound(
             now.rotations, now.translations, before.rotations, before.translations,
             table.local_centers, table.radii,
         )
