@@ -21,6 +21,7 @@ import json
 import math
 import os
 import platform
+import subprocess
 import sys
 import tempfile
 import time
@@ -68,10 +69,21 @@ class Budget:
     state_stride: int
     heavy_repeat: int
     mission_repeat: int
+    random_missions: int  # random BOP missions whose logged states the control step runs on
+    sequence_window: int  # at most this many consecutive ticks per mode sequence (0: all)
+    drifting_stacks: int  # the drifting 4-level stacks solved in order
+    fuzz_stacks: int  # random fuzz stacks (tests/fuzz_stacks.py)
+    cli_runs: bool  # end to end through `tpqp run` subprocesses (else the logged runs' wall_s)
 
 
-QUICK = Budget(repeat=60, warmup=10, state_stride=25, heavy_repeat=3, mission_repeat=0)
-FULL = Budget(repeat=1000, warmup=100, state_stride=2, heavy_repeat=10, mission_repeat=3)
+QUICK = Budget(
+    repeat=60, warmup=10, state_stride=25, heavy_repeat=3, mission_repeat=0,
+    random_missions=1, sequence_window=120, drifting_stacks=150, fuzz_stacks=200, cli_runs=False,
+)  # fmt: skip
+FULL = Budget(
+    repeat=1000, warmup=100, state_stride=2, heavy_repeat=10, mission_repeat=3,
+    random_missions=20, sequence_window=0, drifting_stacks=500, fuzz_stacks=2000, cli_runs=True,
+)  # fmt: skip
 
 
 # -- timing ----------------------------------------
@@ -137,8 +149,8 @@ class LoggedRun:
     summary: dict[str, Any]
 
 
-def logged_run(solver: str) -> LoggedRun:
-    """Run ``bop`` with ``solver`` and record every control step."""
+def logged_run(solver: str, mission: str | Path = "bop") -> LoggedRun:
+    """Run ``mission`` with ``solver`` and record every control step."""
     captured: list[Controller] = []
     ticks: list[Tick] = []
     original = simulate_module.build_controller
@@ -170,7 +182,7 @@ def logged_run(solver: str) -> LoggedRun:
     simulate_module.build_controller = capture  # type: ignore[assignment]
     try:
         start = time.perf_counter()
-        run = simulate_module.simulate("bop", solver=solver)
+        run = simulate_module.simulate(mission, solver=solver)
         wall = time.perf_counter() - start
     finally:
         simulate_module.build_controller = original  # type: ignore[assignment]
@@ -481,7 +493,7 @@ def run_benchmarks(budget: Budget) -> dict[str, Any]:
     results["hqp_backends"] = backends
 
     # issue 11: worst case on random 8-column stacks (tests/fuzz_stacks.py, up to ~60 rows)
-    results["worst_case_fuzz"] = worst_case_fuzz(200 if budget is QUICK else 2000)
+    results["worst_case_fuzz"] = worst_case_fuzz(budget.fuzz_stacks)
 
     # issue 4: map loading and cells
     results["octree"] = octree_figures(budget, robot, controller)
@@ -505,8 +517,405 @@ def run_benchmarks(budget: Budget) -> dict[str, Any]:
             "all_reached": bool(run.summary["all_reached"]),
         }
     results["mission_wall"] = mission
+    results.update(speed_issue_figures(budget, robot, runs, scene, contact, sample_q))
     results["ratios"] = ratios(results)
     return results
+
+
+# -- the speed issue: every target figure, each timed alternately with Pink ---------------------
+# Targets (medians, ratios to Pink solve_ik timed alternately in the same process).
+TARGET_STEP_RATIO = {
+    ("recursive", 1): 0.5, ("hqp", 1): 0.75, ("recursive", 2): 1.0, ("hqp", 2): 1.0,
+}  # fmt: skip
+TARGET_DRIFT_RATIO = {"recursive": 0.5, "hqp": 1.0}
+TARGET_FUZZ_P99_US = 1000.0
+TARGET_FUZZ_MAX_US = 5000.0
+TARGET_RUN_WALL_S = 2.0
+DRIFT_OBSTACLE_ROWS = 20
+
+
+class PinkClock:
+    """One ``pink.solve_ik`` per call (the baseline of :func:`pink_baseline`), cycling over its
+    setups: called between two tpqp calls, so that both feel the same load of the machine."""
+
+    def __init__(self, robot: Robot, configurations: list[np.ndarray]) -> None:
+        import pink
+        from pink.tasks import FrameTask, PostureTask
+
+        self._pink = pink
+        data = robot.model.createData()
+        self._frame_task = FrameTask("tool", position_cost=1.0, orientation_cost=1.0)
+        self._posture_task = PostureTask(cost=1e-3)
+        self._posture_task.set_target(robot.neutral())
+        self._setups = []
+        for q in configurations:
+            configuration = pink.Configuration(robot.model, data, q)
+            target = configuration.get_transform_frame_to_world("tool").copy()
+            target.translation = target.translation + np.array([0.2, -0.1, 0.1])
+            self._frame_task.set_target(target)
+            try:  # as in pink_baseline: the few configurations proxqp fails on are left out
+                self._solve(configuration)
+            except pink.exceptions.NoSolutionFound:
+                continue
+            self._setups.append((configuration, target))
+        self._next = 0
+
+    def _solve(self, configuration: Any) -> None:
+        tasks = [self._frame_task, self._posture_task]
+        self._pink.solve_ik(configuration, tasks, dt=0.1, solver="proxqp")
+
+    def __call__(self) -> int:
+        """Nanoseconds of one ``solve_ik``."""
+        configuration, target = self._setups[self._next % len(self._setups)]
+        self._next += 1
+        self._frame_task.set_target(target)
+        start = time.perf_counter_ns()
+        self._solve(configuration)
+        return time.perf_counter_ns() - start
+
+
+def alternate_with_pink(
+    count: int,
+    prepare_call: Callable[[int], Callable[[], object]],
+    pink: PinkClock,
+) -> tuple[list[int], list[int]]:
+    """Nanoseconds of ``prepare_call(i)()`` for ``i`` in order, each followed by one Pink solve
+    (its own nanoseconds). ``prepare_call`` does the untimed set-up of item ``i``."""
+    samples, baseline = [], []
+    clock = time.perf_counter_ns
+    for index in range(count):
+        call = prepare_call(index)
+        start = clock()
+        call()
+        samples.append(clock() - start)
+        baseline.append(pink())
+    return samples, baseline
+
+
+def ratio_figure(samples: Sequence[int], baseline: Sequence[int]) -> dict[str, Any]:
+    """Median and p95 [us] of ``samples``, Pink's median of the same run, and their ratio."""
+    values = np.asarray(samples, dtype=np.float64) / 1e3
+    pink = np.asarray(baseline, dtype=np.float64) / 1e3
+    return {
+        "median_us": float(np.median(values)),
+        "p95_us": float(np.percentile(values, 95)),
+        "n": int(values.size),
+        "pink_median_us": float(np.median(pink)),
+        "ratio_to_pink": float(np.median(values) / np.median(pink)),
+    }
+
+
+def mode_sequences(run: LoggedRun, window: int) -> dict[int, list[Tick]]:
+    """The ticks of each mode in trajectory order (the first ``window`` of them, 0: all)."""
+    sequences: dict[int, list[Tick]] = {}
+    for tick in run.ticks:
+        sequences.setdefault(tick.mode, []).append(tick)
+    return {mode: ticks[:window] if window else ticks for mode, ticks in sequences.items()}
+
+
+def control_step_sequence(
+    run: LoggedRun, ticks: list[Tick], pink: PinkClock
+) -> tuple[list[int], list[int]]:
+    """``robot.state(q)`` + ``Controller.step`` (stack compile + solve) along ``ticks`` in
+    order, with a fresh solver of the run's kind reused along them (warm starts act as in the
+    run); the tick's mode, reference and enabled tasks are set untimed before each step."""
+    controller = run.controller
+    robot = controller.robot
+    original = controller.solver
+    try:
+        controller.solver = solver_factories()[run.solver]()  # warm-up of the code paths
+        for tick in ticks[:5]:
+            apply_tick(controller, tick)
+            controller.step(robot.state(tick.q))
+        controller.solver = solver_factories()[run.solver]()
+
+        def prepare_call(index: int) -> Callable[[], object]:
+            tick = ticks[index]
+            apply_tick(controller, tick)
+            return lambda: controller.step(robot.state(tick.q))
+
+        return alternate_with_pink(len(ticks), prepare_call, pink)
+    finally:
+        controller.solver = original
+
+
+def control_step_figures(
+    budget: Budget, runs: dict[str, LoggedRun], pink: PinkClock
+) -> dict[str, Any]:
+    """The control step on the logged states of ``bop`` and of random BOP missions, per solver
+    and mode, in trajectory order (a fresh solver per sequence), alternately with Pink."""
+    figures: dict[str, Any] = {}
+    for name, run in runs.items():
+        for mode, ticks in sorted(mode_sequences(run, budget.sequence_window).items()):
+            samples, baseline = control_step_sequence(run, ticks, pink)
+            figures[f"bop_{name}_mode{mode}"] = ratio_figure(samples, baseline)
+    from tpqp.mission_gen import generate_missions
+
+    with tempfile.TemporaryDirectory() as folder:
+        paths = generate_missions("bop", budget.random_missions, 0, folder).paths
+        pooled: dict[str, tuple[list[int], list[int]]] = {}
+        steps = 0
+        for path in paths:
+            for name in runs:
+                run = logged_run(name, path)
+                steps += len(run.ticks)
+                for mode, ticks in mode_sequences(run, budget.sequence_window).items():
+                    samples, baseline = control_step_sequence(run, ticks, pink)
+                    pool = pooled.setdefault(f"random_{name}_mode{mode}", ([], []))
+                    pool[0].extend(samples)
+                    pool[1].extend(baseline)
+    for key in sorted(pooled):
+        figures[key] = ratio_figure(*pooled[key])
+        figures[key]["missions"] = len(paths)
+    return figures
+
+
+def drifting_stacks(robot: Robot, count: int, seed: int = 2) -> list[list[Level]]:
+    """``count`` 4-level stacks of a robot drifting slowly (a 10 Hz step of a slow motion):
+    joint limits, 20 obstacle rows on the mode-2 spheres, the 6-D tool pose, the posture.
+
+    The rows bind: each normal is turned against the sphere's motion under the pose task alone
+    (at the first stack), with a bound between 5 mm/s of approach and 1 cm/s of retreat, so
+    the pose task pushes the robot into every row. The first arm joint stays within the buffer
+    of its lower limit, so the limits level has a row. No two stacks are equal: the
+    configuration, the normals and the bounds all drift.
+    """
+    rng = np.random.default_rng(seed)
+    q = sample_configurations(robot, 1, seed=seed)[0]
+    q[4] = robot.position_lower[4] + 0.05  # the first arm joint held within its limit's buffer
+    tasks = girona_tasks(robot, q)
+    spheres = robot.safety_spheres(2)
+    rows = DRIFT_OBSTACLE_ROWS
+    sphere = rng.integers(0, len(spheres.radii), size=rows)
+    normal = rng.normal(size=(rows, 3))
+    first = robot.state(q)
+    pose = tasks["pose"].compile(first)
+    pose_motion = np.linalg.lstsq(pose.A, pose.lower, rcond=None)[0]
+    sphere_motion = first.sphere_jacobians(spheres)[sphere] @ pose_motion  # (rows, 3)
+    normal *= -np.sign(np.einsum("pi,pi->p", normal, sphere_motion))[:, None]
+    turn = rng.normal(scale=0.005, size=(rows, 3))
+    lower = rng.uniform(-0.005, 0.01, size=rows)
+    velocity = np.concatenate([rng.normal(scale=0.01, size=4), rng.normal(scale=0.005, size=4)])
+    velocity[4] = 0.0
+    stacks = []
+    for _ in range(count):
+        state = robot.state(q)
+        unit = normal / np.linalg.norm(normal, axis=1, keepdims=True)
+        A = np.einsum("pi,piv->pv", unit, state.sphere_jacobians(spheres)[sphere])
+        obstacles = Level(A, lower.copy(), np.full(rows, np.inf), name="obstacles")
+        limits, pose, posture = (tasks[n].compile(state) for n in ("limits", "pose", "posture"))
+        stacks.append([level for level in (limits, obstacles, pose, posture) if level.m > 0])
+        q = np.clip(q + velocity, robot.position_lower, robot.position_upper)
+        normal = normal + turn
+        lower = np.clip(lower + rng.normal(scale=5e-4, size=rows), -0.005, 0.01)
+    return stacks
+
+
+def drifting_solve_figures(budget: Budget, robot: Robot, pink: PinkClock) -> dict[str, Any]:
+    """Solve alone on the drifting stacks, in order (one solver each, reused), alternately with
+    Pink: the recursion, the HQP and the recursion with the paper's activation rule."""
+    stacks = drifting_stacks(robot, budget.drifting_stacks)
+    solvers: dict[str, Callable[[], Solver]] = {
+        "recursive": RecursiveSolver,
+        "hqp": HQPSolver,
+        "recursive_paper": lambda: RecursiveSolver(activation="paper"),
+    }
+    figures: dict[str, Any] = {}
+    for name, factory in solvers.items():
+        warm = factory()
+        for levels in stacks[:5]:
+            warm.solve(levels)
+        solver = factory()
+        solutions: list[np.ndarray] = []
+
+        def prepare_call(
+            index: int, s: Solver = solver, out: list[np.ndarray] = solutions
+        ) -> Callable[[], object]:
+            return lambda: out.append(s.solve(stacks[index]).dq)
+
+        samples, baseline = alternate_with_pink(len(stacks), prepare_call, pink)
+        figures[name] = ratio_figure(samples, baseline)
+        # how many of the 20 obstacle rows bind at the solution (at or below their bound)
+        rows_of = [next(lv for lv in levels if lv.name == "obstacles") for levels in stacks]
+        binding = [
+            int(np.count_nonzero(level.A @ dq <= level.lower + 1e-6))
+            for level, dq in zip(rows_of, solutions, strict=True)
+        ]
+        figures[name]["binding_rows_median"] = float(np.median(binding))
+    figures["levels"] = len(stacks[0])
+    figures["stacks"] = len(stacks)
+    figures["obstacle_rows"] = DRIFT_OBSTACLE_ROWS
+    return figures
+
+
+def clearance_monitor_figures(
+    budget: Budget, robot: Robot, runs: dict[str, LoggedRun], scene: Any, contact: Any
+) -> dict[str, Any]:
+    """The clearance monitor of a run on its logged states in order, and the judge as it was
+    before its kernels (``tests/clearance_reference.py``), step by step alternately; also
+    whether both logged the same values."""
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+    from clearance_reference import ReferenceMonitor
+
+    figures: dict[str, Any] = {}
+    clock = time.perf_counter_ns
+    for name, run in runs.items():
+        ticks = run.ticks if not budget.sequence_window else run.ticks[: 4 * budget.sequence_window]
+        monitor = monitor_module.ClearanceMonitor(scene.octree, contact)
+        reference = ReferenceMonitor(scene.octree, contact)
+        now, before, same = [], [], True
+        for tick in ticks:
+            state, other = robot.state(tick.q), robot.state(tick.q)
+            start = clock()
+            logged = monitor.measure(state)
+            now.append(clock() - start)
+            start = clock()
+            expected = reference.measure(other)
+            before.append(clock() - start)
+            same = same and logged == expected
+        for key, samples in ((f"{name}_monitor", now), (f"{name}_before_kernels", before)):
+            values = np.asarray(samples, dtype=np.float64) / 1e3
+            figures[key] = {
+                "median_us": float(np.median(values)),
+                "p95_us": float(np.percentile(values, 95)),
+                "n": int(values.size),
+                "total_s": float(values.sum() / 1e6),
+            }
+        figures[f"{name}_same_values"] = bool(same)
+    return figures
+
+
+def run_wall_figures(budget: Budget, runs: dict[str, LoggedRun]) -> dict[str, Any]:
+    """``wall_s`` of ``tpqp run bop`` per solver: through the CLI in a subprocess (full run),
+    or the summary of the logged in-process runs (--quick); the process wall time too."""
+    figures: dict[str, Any] = {}
+    for name, run in runs.items():
+        if not budget.cli_runs:
+            wall = float(run.summary["wall_s"])
+            figures[name] = {"median_s": wall, "max_s": wall, "n": 1, "source": "in process"}
+            continue
+        walls, process = [], []
+        for _ in range(max(1, budget.mission_repeat)):
+            with tempfile.TemporaryDirectory() as folder:
+                start = time.perf_counter()
+                subprocess.run(
+                    [sys.executable, "-m", "tpqp", "run", "bop", "--solver", name, "--out",
+                     folder, "--no-replay", "--no-report", "--quiet"],
+                    check=True, capture_output=True, env=_child_environment(),
+                )  # fmt: skip
+                process.append(time.perf_counter() - start)
+                summary = json.loads((Path(folder) / "summary.json").read_text())
+                walls.append(float(summary["wall_s"]))
+        figures[name] = {
+            "median_s": float(np.median(walls)),
+            "max_s": float(np.max(walls)),
+            "n": len(walls),
+            "process_median_s": float(np.median(process)),
+            "source": "tpqp run",
+        }
+    return figures
+
+
+_FIRST_SOLVE_PROBE = """
+import time
+start = time.perf_counter()
+import numpy as np
+from tpqp.obstacles import clearance, placement_displacement
+from tpqp.octree import OctreeMap
+from tpqp.simulation import default_robot
+from tpqp.solvers import HQPSolver, RecursiveSolver
+from tpqp.tasks import JointLimits, Posture
+robot = default_robot()
+state = robot.state(robot.neutral())
+levels = [JointLimits(robot).compile(state), Posture(robot, robot.neutral()).compile(state)]
+RecursiveSolver().solve(levels)
+HQPSolver().solve(levels)
+# a wall 0.3 m beside the robot: the exact phase of the clearance runs
+placements = state.collision_placements()
+tool = state.frame_position("tool")
+wall = np.stack(np.meshgrid(np.arange(-1, 1, 0.05), [0.0], np.arange(-1, 1, 0.05)), -1)
+octree = OctreeMap.from_points(wall.reshape(-1, 3) + tool + [0.0, 0.3, 0.0], resolution=0.05)
+clearance(octree, placements, 2.0)
+placement_displacement(placements, robot.state(robot.neutral() + 0.01).collision_placements())
+print(time.perf_counter() - start)
+"""
+
+
+def _child_environment(**extra: str) -> dict[str, str]:
+    """The environment of a child process: this one's, with tpqp's sources on the path."""
+    environment = dict(os.environ, **extra)
+    source = str(Path(__file__).resolve().parents[1] / "src")
+    environment["PYTHONPATH"] = os.pathsep.join(
+        [source, *filter(None, [environment.get("PYTHONPATH")])]
+    )
+    return environment
+
+
+def jit_cost_figures() -> dict[str, Any]:
+    """The JIT's cost: a process that imports tpqp, solves once with each solver and measures
+    one clearance, first with an empty numba cache (``NUMBA_CACHE_DIR`` a fresh folder: every
+    kernel compiles), then again (the kernels load from that cache)."""
+    figures: dict[str, Any] = {}
+    with tempfile.TemporaryDirectory() as cache:
+        for key in ("first_process_empty_cache", "later_process_cached"):
+            start = time.perf_counter()
+            completed = subprocess.run(
+                [sys.executable, "-c", _FIRST_SOLVE_PROBE],
+                check=True, capture_output=True, text=True,
+                env=_child_environment(NUMBA_CACHE_DIR=cache),
+            )  # fmt: skip
+            process = time.perf_counter() - start
+            inside = float(completed.stdout.strip().splitlines()[-1])
+            figures[key] = {"median_s": process, "max_s": process, "n": 1, "in_script_s": inside}
+    return figures
+
+
+def speed_issue_figures(
+    budget: Budget,
+    robot: Robot,
+    runs: dict[str, LoggedRun],
+    scene: Any,
+    contact: Any,
+    configurations: list[np.ndarray],
+) -> dict[str, Any]:
+    """Every figure of the speed issue's targets (see :func:`speed_targets`)."""
+    pink = PinkClock(robot, configurations)
+    return {
+        "issue_control_step": control_step_figures(budget, runs, pink),
+        "issue_drifting_solve": drifting_solve_figures(budget, robot, pink),
+        "issue_clearance_monitor": clearance_monitor_figures(budget, robot, runs, scene, contact),
+        "issue_run_wall": run_wall_figures(budget, runs),
+        "issue_jit_cost": jit_cost_figures(),
+    }
+
+
+def speed_targets(results: dict[str, Any]) -> list[dict[str, Any]]:
+    """The speed issue's targets: each figure, its limit, met or missed."""
+    rows: list[dict[str, Any]] = []
+
+    def row(target: str, value: float, limit: float) -> None:
+        rows.append({"target": target, "value": value, "limit": limit, "met": value <= limit})
+
+    steps = results["issue_control_step"]
+    for (name, mode), limit in TARGET_STEP_RATIO.items():
+        key = f"bop_{name}_mode{mode}"
+        if key in steps:
+            value = steps[key]["ratio_to_pink"]
+            row(f"control step, bop, {name}, mode {mode} / Pink <= {limit:g}", value, limit)
+    drift = results["issue_drifting_solve"]
+    for name, limit in TARGET_DRIFT_RATIO.items():
+        value = drift[name]["ratio_to_pink"]
+        row(f"solve, {drift['stacks']} drifting stacks, {name} / Pink <= {limit:g}", value, limit)
+    for name, entry in results["worst_case_fuzz"].items():
+        n = entry["n"]
+        row(f"fuzz ({n} stacks), {name}, p99 <= {TARGET_FUZZ_P99_US:g} us", entry["p99_us"],
+            TARGET_FUZZ_P99_US)  # fmt: skip
+        row(f"fuzz ({n} stacks), {name}, max <= {TARGET_FUZZ_MAX_US:g} us", entry["max_us"],
+            TARGET_FUZZ_MAX_US)  # fmt: skip
+    for name, entry in results["issue_run_wall"].items():
+        row(f"tpqp run bop wall_s, {name} <= {TARGET_RUN_WALL_S:g} s ({entry['source']})",
+            entry["median_s"], TARGET_RUN_WALL_S)  # fmt: skip
+    return rows
 
 
 def worst_case_fuzz(count: int) -> dict[str, Any]:
@@ -644,6 +1053,11 @@ def ratios(results: dict[str, Any]) -> dict[str, float]:
     for group in ("issue3_four_levels", "issue3_four_levels_30_obstacle_rows"):
         for key, value in results[group].items():
             out[f"{group}_{key}"] = value["median_us"] / pink
+    # the speed issue's figures carry their own ratio: to Pink timed alternately with them
+    for group in ("issue_control_step", "issue_drifting_solve"):
+        for key, value in results.get(group, {}).items():
+            if isinstance(value, dict) and "ratio_to_pink" in value:
+                out[f"{group}_{key}"] = value["ratio_to_pink"]
     return out
 
 
@@ -765,7 +1179,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     budget = QUICK if args.quick else FULL
     start = time.perf_counter()
     results = run_benchmarks(budget)
-    results["targets"] = targets(results)
+    results["targets"] = targets(results) + speed_targets(results)
     results["machine"] = machine_info()
     results["machine"]["benchmark_wall_s"] = time.perf_counter() - start
     results["machine"]["quick"] = bool(args.quick)

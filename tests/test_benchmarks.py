@@ -64,7 +64,15 @@ SECTIONS = {
     "pink": ["solve_ik", "configuration_and_solve_ik"],
     "mission_wall": ["recursive", "hqp"],
     "worst_case_fuzz": ["recursive", "hqp"],
-}
+    "issue_control_step": [
+        "bop_recursive_mode1", "bop_recursive_mode2", "bop_hqp_mode1", "bop_hqp_mode2",
+        "random_recursive_mode1", "random_hqp_mode1",
+    ],
+    "issue_drifting_solve": ["recursive", "hqp", "recursive_paper"],
+    "issue_clearance_monitor": ["recursive_monitor", "recursive_before_kernels", "hqp_monitor"],
+    "issue_run_wall": ["recursive", "hqp"],
+    "issue_jit_cost": ["first_process_empty_cache", "later_process_cached"],
+}  # fmt: skip
 
 
 @pytest.mark.parametrize("section", sorted(SECTIONS))
@@ -88,7 +96,33 @@ def test_step_parts_and_targets(figures: dict) -> None:
     for part in ("step", "clearance", "step_and_clearance", "state_and_step"):
         assert step[part]["p95_us"] >= step[part]["median_us"]
     assert {row["met"] for row in figures["targets"]} <= {True, False}
-    assert len(figures["targets"]) == 9
+    # 9 of the earlier issues; the speed issue's: 4 control steps, 2 drifting solves, 4 fuzz
+    # figures, 2 end-to-end walls
+    assert len(figures["targets"]) == 21
+    for row in figures["targets"]:
+        assert row["met"] == (row["value"] <= row["limit"]), row["target"]
+
+
+def test_speed_figures_are_ratios_to_pink_of_the_same_run(figures: dict) -> None:
+    for section in ("issue_control_step", "issue_drifting_solve"):
+        for key, entry in figures[section].items():
+            if not isinstance(entry, dict):
+                continue
+            assert entry["pink_median_us"] > 0.0, key
+            assert entry["ratio_to_pink"] == pytest.approx(
+                entry["median_us"] / entry["pink_median_us"]
+            )
+            assert figures["ratios"][f"{section}_{key}"] == entry["ratio_to_pink"]
+    assert figures["issue_drifting_solve"]["obstacle_rows"] == 20
+    assert figures["issue_drifting_solve"]["levels"] == 4
+    assert figures["issue_drifting_solve"]["recursive"]["binding_rows_median"] >= 1.0
+
+
+def test_clearance_monitor_logs_the_values_of_the_judge_before_its_kernels(
+    figures: dict,
+) -> None:
+    monitor = figures["issue_clearance_monitor"]
+    assert monitor["recursive_same_values"] and monitor["hqp_same_values"]
 
 
 def test_machine_and_versions(figures: dict) -> None:
