@@ -78,7 +78,7 @@ class Budget:
 
 QUICK = Budget(
     repeat=60, warmup=10, state_stride=25, heavy_repeat=3, mission_repeat=0,
-    random_missions=1, sequence_window=120, drifting_stacks=150, fuzz_stacks=200, cli_runs=False,
+    random_missions=1, sequence_window=80, drifting_stacks=100, fuzz_stacks=200, cli_runs=False,
 )  # fmt: skip
 FULL = Budget(
     repeat=1000, warmup=100, state_stride=2, heavy_repeat=10, mission_repeat=3,
@@ -328,6 +328,7 @@ def solver_factories() -> dict[str, Callable[[], Solver]]:
 
 def run_benchmarks(budget: Budget) -> dict[str, Any]:
     """Every figure of the benchmark (nested dict of medians/p95 in us, walls in s)."""
+    begun = time.perf_counter()
     results: dict[str, Any] = {}
     runs = {name: logged_run(name) for name in ("recursive", "hqp")}
     robot = runs["recursive"].controller.robot  # the run's robot (its base box is the map's)
@@ -517,7 +518,10 @@ def run_benchmarks(budget: Budget) -> dict[str, Any]:
             "all_reached": bool(run.summary["all_reached"]),
         }
     results["mission_wall"] = mission
-    results.update(speed_issue_figures(budget, robot, runs, scene, contact, sample_q))
+    results["issue_benchmark_wall_s"] = {"before_the_speed_figures": time.perf_counter() - begun}
+    issue = speed_issue_figures(budget, robot, runs, scene, contact, sample_q)
+    results["issue_benchmark_wall_s"].update(issue.pop("issue_benchmark_wall_s"))
+    results.update(issue)
     results["ratios"] = ratios(results)
     return results
 
@@ -760,7 +764,7 @@ def clearance_monitor_figures(
     figures: dict[str, Any] = {}
     clock = time.perf_counter_ns
     for name, run in runs.items():
-        ticks = run.ticks if not budget.sequence_window else run.ticks[: 4 * budget.sequence_window]
+        ticks = run.ticks if not budget.sequence_window else run.ticks[: 3 * budget.sequence_window]
         monitor = monitor_module.ClearanceMonitor(scene.octree, contact)
         reference = ReferenceMonitor(scene.octree, contact)
         now, before, same = [], [], True
@@ -880,13 +884,23 @@ def speed_issue_figures(
 ) -> dict[str, Any]:
     """Every figure of the speed issue's targets (see :func:`speed_targets`)."""
     pink = PinkClock(robot, configurations)
-    return {
-        "issue_control_step": control_step_figures(budget, runs, pink),
-        "issue_drifting_solve": drifting_solve_figures(budget, robot, pink),
-        "issue_clearance_monitor": clearance_monitor_figures(budget, robot, runs, scene, contact),
-        "issue_run_wall": run_wall_figures(budget, runs),
-        "issue_jit_cost": jit_cost_figures(),
+    parts: dict[str, Callable[[], dict[str, Any]]] = {
+        "issue_control_step": lambda: control_step_figures(budget, runs, pink),
+        "issue_drifting_solve": lambda: drifting_solve_figures(budget, robot, pink),
+        "issue_clearance_monitor": lambda: clearance_monitor_figures(
+            budget, robot, runs, scene, contact
+        ),
+        "issue_run_wall": lambda: run_wall_figures(budget, runs),
+        "issue_jit_cost": jit_cost_figures,
     }
+    figures: dict[str, Any] = {}
+    walls: dict[str, float] = {}  # what each part of the benchmark itself took [s]
+    for key, part in parts.items():
+        start = time.perf_counter()
+        figures[key] = part()
+        walls[key] = time.perf_counter() - start
+    figures["issue_benchmark_wall_s"] = walls
+    return figures
 
 
 def speed_targets(results: dict[str, Any]) -> list[dict[str, Any]]:
