@@ -23,11 +23,30 @@ import numpy as np
 import numpy.typing as npt
 
 from tpqp.jit import kernel
-from tpqp.map_clearance import KIND_BOX, KIND_CAPSULE, KIND_CYLINDER, KIND_SPHERE
 
-__all__ = ["cell_signed_distances", "displacement_bound"]
+__all__ = [
+    "KIND_BOX",
+    "KIND_CAPSULE",
+    "KIND_CYLINDER",
+    "KIND_OTHER",
+    "KIND_SPHERE",
+    "cell_signed_distances",
+    "displacement_bound",
+]
 
 FloatArray = npt.NDArray[np.float64]
+
+# The primitive kinds of a tpqp.map_clearance.GeometryTable.
+KIND_OTHER = -1
+"""A geometry that is not a primitive (a mesh, a convex hull): bounded by its sphere only."""
+KIND_SPHERE = 0
+"""Parameters ``(radius, 0, 0)``."""
+KIND_BOX = 1
+"""Parameters: the three half sides."""
+KIND_CYLINDER = 2
+"""Parameters ``(radius, half length, 0)``, axis z."""
+KIND_CAPSULE = 3
+"""Parameters ``(radius, half length, 0)``, axis z."""
 
 
 @kernel
@@ -70,8 +89,8 @@ def cell_signed_distances(
     """Exact signed distance [m] of world points (n, 3) to one placed primitive (n,).
 
     The points are taken to the geometry frame (``(p - t) R``) and measured against the
-    primitive ``kind`` with ``parameters`` (the ``KIND_*`` constants of
-    :mod:`tpqp.map_clearance`); any other kind gets NaN (the caller bounds it by its sphere).
+    primitive ``kind`` with ``parameters`` (see the ``KIND_*`` constants); any other kind gets
+    NaN (the caller bounds it by its sphere instead).
     """
     count = cell_centers.shape[0]
     points = np.ascontiguousarray(cell_centers - translation) @ np.ascontiguousarray(rotation)

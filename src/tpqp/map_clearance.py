@@ -40,18 +40,6 @@ FloatArray = npt.NDArray[np.float64]
 
 _LARGE_SEARCH = 1.0  # [m] clearance caps above this are first tightened with a k-NN bound
 
-# The primitive kinds of a GeometryTable (the kernels of tpqp.clearance_kernels read them).
-KIND_OTHER = -1
-"""A geometry that is not a primitive (a mesh, a convex hull): bounded by its sphere only."""
-KIND_SPHERE = 0
-"""Parameters ``(radius, 0, 0)``."""
-KIND_BOX = 1
-"""Parameters: the three half sides."""
-KIND_CYLINDER = 2
-"""Parameters ``(radius, half length, 0)``, axis z."""
-KIND_CAPSULE = 3
-"""Parameters ``(radius, half length, 0)``, axis z."""
-
 
 def _kernels() -> ModuleType:
     """:mod:`tpqp.clearance_kernels`, imported on the first measurement: numba's import (0.5 to
@@ -125,8 +113,8 @@ class GeometryTable(NamedTuple):
     """What the clearance needs of each geometry, read once per set of geometries.
 
     Attributes:
-        kinds: ``(g,)`` primitive kind (the ``KIND_*`` constants; ``KIND_OTHER`` for a mesh or
-            a convex hull).
+        kinds: ``(g,)`` primitive kind (``tpqp.clearance_kernels.KIND_*``; ``KIND_OTHER`` for a
+            mesh or a convex hull).
         parameters: ``(g, 3)`` the primitive's sizes (see the ``KIND_*`` constants) [m].
         local_centers: ``(g, 3)`` centre of each bounding sphere in the geometry frame [m].
         radii: ``(g,)`` radius of each bounding sphere [m].
@@ -141,17 +129,19 @@ class GeometryTable(NamedTuple):
 
 
 def _primitive(geometry: coal.CollisionGeometry) -> tuple[int, tuple[float, float, float]]:
-    """Kind and parameters of a primitive, ``KIND_OTHER`` for anything else."""
+    """Kind (``tpqp.clearance_kernels.KIND_*``) and parameters of a primitive; ``KIND_OTHER``
+    for anything else."""
+    kernels = _kernels()
     if isinstance(geometry, coal.Sphere):
-        return KIND_SPHERE, (float(geometry.radius), 0.0, 0.0)
+        return kernels.KIND_SPHERE, (float(geometry.radius), 0.0, 0.0)
     if isinstance(geometry, coal.Box):
         x, y, z = (float(value) for value in geometry.halfSide)
-        return KIND_BOX, (x, y, z)
+        return kernels.KIND_BOX, (x, y, z)
     if isinstance(geometry, coal.Cylinder):
-        return KIND_CYLINDER, (float(geometry.radius), float(geometry.halfLength), 0.0)
+        return kernels.KIND_CYLINDER, (float(geometry.radius), float(geometry.halfLength), 0.0)
     if isinstance(geometry, coal.Capsule):
-        return KIND_CAPSULE, (float(geometry.radius), float(geometry.halfLength), 0.0)
-    return KIND_OTHER, (0.0, 0.0, 0.0)
+        return kernels.KIND_CAPSULE, (float(geometry.radius), float(geometry.halfLength), 0.0)
+    return kernels.KIND_OTHER, (0.0, 0.0, 0.0)
 
 
 _ORIGIN = np.zeros(3)
@@ -324,7 +314,7 @@ class ClearanceQuery:
         geometry = placed.geometries[index]
         rotation, translation = placed.rotations[index], placed.translations[index]
         kind, parameters = int(table.kinds[index]), table.parameters[index]
-        primitive = kind != KIND_OTHER
+        primitive = kind != _kernels().KIND_OTHER
         if best.bound > _LARGE_SEARCH:  # tighten a loose cap with the nearest few cells first
             _, nearest = self._tree.query(world_center, k=min(16, len(self._centers)))
             nearest_centers = _outside_balls(self._centers[np.atleast_1d(nearest)], balls)
