@@ -229,3 +229,36 @@ def test_bop_run_logs_the_reference_clearance_on_every_step(solver: str) -> None
     assert run.summary["min_clearance_m"] == pytest.approx(
         {"recursive": 0.010, "hqp": 0.006}[solver], abs=6e-4
     )
+
+
+_WALK_SCRIPT = """
+import json, sys
+import numpy as np
+sys.path.insert(0, {tests!r})
+from test_clearance_monitor import monitor_pair, panel_walk
+monitor, _ = monitor_pair()
+print(json.dumps([monitor.measure(state) for state in panel_walk(80)]))
+"""
+
+
+def panel_walk(steps: int) -> list:
+    """States of a slow walk 1.3 m in front of the valve-2 handle (in and out of contact)."""
+    robot = Robot.girona500()
+    start = np.array(load_mission("bop").start, dtype=float)
+    start[:3] = bop_layout().handle_tip("valve2") + np.array([1.3, 0.0, 0.0])
+    return [robot.state(q) for q in random_walk(robot, start, steps, 5)]
+
+
+def test_monitor_logs_the_same_values_with_its_kernels_run_as_plain_python() -> None:
+    monitor, _ = monitor_pair()
+    compiled = [list(monitor.measure(state)) for state in panel_walk(80)]
+    environment = dict(os.environ, PYTHONPATH=str(ROOT / "src"), NUMBA_DISABLE_JIT="1")
+    completed = subprocess.run(
+        [sys.executable, "-c", _WALK_SCRIPT.format(tests=str(ROOT / "tests"))],
+        capture_output=True,
+        text=True,
+        env=environment,
+        timeout=600,
+        check=True,
+    )
+    assert json.loads(completed.stdout.strip().splitlines()[-1]) == compiled
