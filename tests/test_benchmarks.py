@@ -29,7 +29,7 @@ def figures(tmp_path_factory: pytest.TempPathFactory) -> dict:
         [sys.executable, str(SCRIPT), "--quick", "--json", str(out)],
         capture_output=True,
         text=True,
-        timeout=180,
+        timeout=420,  # about 35 s of CPU; a loaded 2-core machine stretches it 2 to 5 times
         check=False,
     )
     assert completed.returncode == 0, completed.stderr[-3000:]
