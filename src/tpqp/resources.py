@@ -1,8 +1,9 @@
-"""Locate files that ship with tpqp (the GIRONA 500 URDF, bundled missions and maps).
+"""Locate files that ship with tpqp (the bundled robots' URDFs, missions and maps).
 
-The URDF lives at ``urdf/girona500_arm.urdf`` in the source tree; wheels carry it as
-``tpqp/urdf/girona500_arm.urdf`` (hatch ``force-include``). Editable installs find the
-source-tree copy.
+The URDFs live in ``urdf/`` in the source tree (``girona500_arm.urdf``, the GIRONA 500 I-AUV;
+``bluerov2_alpha5.urdf``, a BlueROV2-Heavy-class vehicle with a Reach-Alpha-5-class arm); wheels
+carry them as ``tpqp/urdf/`` (hatch ``force-include``). Editable installs find the source-tree
+copy. :func:`bundled_robots` maps the names a mission's ``robot.urdf`` may use to the files.
 """
 
 from __future__ import annotations
@@ -26,6 +27,21 @@ def urdf_dir() -> Path:
 def girona500_urdf() -> Path:
     """Path of ``girona500_arm.urdf``."""
     return urdf_dir() / "girona500_arm.urdf"
+
+
+def bluerov2_urdf() -> Path:
+    """Path of ``bluerov2_alpha5.urdf``."""
+    return urdf_dir() / "bluerov2_alpha5.urdf"
+
+
+#: Bundled robot names (a mission's ``robot.urdf`` may give one instead of a path).
+BUNDLED_ROBOTS = ("girona500_arm", "bluerov2_alpha5")
+
+
+def bundled_robots() -> dict[str, Path]:
+    """Bundled robot name -> URDF path."""
+    folder = urdf_dir()
+    return {name: folder / f"{name}.urdf" for name in BUNDLED_ROBOTS}
 
 
 def missions_dir() -> Path:

@@ -305,6 +305,14 @@ class Robot:
 
         return cls.from_urdf(girona500_urdf(), base="planar4", workspace=workspace)
 
+    @classmethod
+    def bluerov2(cls, workspace: WorkspaceBox | None = None) -> Robot:
+        """The bundled BlueROV2-Heavy-class vehicle with a 4-DOF Reach-Alpha-5-class arm
+        (``urdf/bluerov2_alpha5.urdf``, ``nq = nv = 8``)."""
+        from tpqp.resources import bluerov2_urdf
+
+        return cls.from_urdf(bluerov2_urdf(), base="planar4", workspace=workspace)
+
     # -- properties -------------------------------------------------------------------------------
     @property
     def model(self) -> pin.Model:
