@@ -42,13 +42,12 @@ def dh_transform(theta: float, d: float, a: float, alpha: float) -> np.ndarray:
 
 @pytest.fixture(scope="module")
 def rov() -> Robot:
-    return Robot.bluerov2()
+    return Robot.from_urdf(bluerov2_urdf(), base="planar4")
 
 
 def test_bundled_and_loadable_with_planar4(rov: Robot) -> None:
     assert bundled_robots()["bluerov2_alpha5"] == bluerov2_urdf()
-    again = Robot.from_urdf(bluerov2_urdf(), base="planar4")
-    assert again.name == rov.name == "bluerov2_alpha5"
+    assert rov.name == "bluerov2_alpha5"
     assert rov.nq == rov.nv == 8
     assert rov.dof_names == ["base_x", "base_y", "base_z", "base_yaw", *ARM_JOINTS]
 

@@ -193,7 +193,7 @@ def load_campaign_missions(paths: Sequence[str | Path]) -> list[_Mission]:
         CampaignError: no mission, two missions with one name, or a bad mission (the message
             names its file).
     """
-    from tpqp.simulation import check_against_scene, default_robot
+    from tpqp.simulation import check_against_scene, default_robot, mission_robot
 
     if not paths:
         raise CampaignError("a campaign needs at least one mission")
@@ -205,7 +205,7 @@ def load_campaign_missions(paths: Sequence[str | Path]) -> list[_Mission]:
         try:
             mission = load_mission(path, nq=robot.nq)
             scene = scenes.scene(mission.scene, mission.scene_dir)
-            check_against_scene(mission, scene, robot)
+            check_against_scene(mission, scene, mission_robot(mission))
         except TpqpError as exc:
             text = str(exc)
             raise CampaignError(text if str(path) in text else f"{path}: {text}") from None

@@ -229,8 +229,15 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
 def _cmd_info(args: argparse.Namespace) -> int:
     from tpqp.robot import Robot
+    from tpqp.robot_section import build_robot, parse_robot_section
 
-    robot = Robot.girona500()
+    if args.robot is None:
+        robot = Robot.girona500()
+    else:
+        raw: dict[str, Any] = {"urdf": args.robot}
+        if args.spheres is not None:
+            raw["spheres"] = args.spheres
+        robot = build_robot(parse_robot_section(raw, None), require_tool=False)
     state = robot.state(robot.neutral())
     info = {
         "urdf": str(robot.urdf_path),
@@ -254,7 +261,10 @@ def _cmd_info(args: argparse.Namespace) -> int:
         "frames": {
             name: np.round(state.frame_position(name), 4).tolist()
             for name in ("base_link", "end_effector", "tool")
+            if robot.has_frame(name)
         },
+        "robot": robot.name,
+        "exempt_frames": list(robot.exempt_frames),
         "safety_spheres": {
             str(mode): [
                 {
@@ -265,7 +275,7 @@ def _cmd_info(args: argparse.Namespace) -> int:
                 }
                 for s in robot.safety_spheres(mode).spheres
             ]
-            for mode in (1, 2)
+            for mode in robot.sphere_modes
         },
     }
     if args.json:
@@ -277,8 +287,36 @@ def _cmd_info(args: argparse.Namespace) -> int:
 
         path = Path(args.html)
         path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(robot_scene_html(robot, spheres_modes=(1, 2)))
+        path.write_text(robot_scene_html(robot, spheres_modes=robot.sphere_modes))
         print(f"robot with both sphere sets written to {path}")
+    return 0
+
+
+def _cmd_spheres_fit(args: argparse.Namespace) -> int:
+    from tpqp.resources import bundled_robots
+    from tpqp.sphere_fitting import FitSettings, fit_spheres, parse_plan
+    from tpqp.spheres import sphere_file_text
+
+    plans = {1: parse_plan(args.mode1, "--mode1"), 2: parse_plan(args.mode2, "--mode2")}
+    defaults = FitSettings()
+    settings = FitSettings(
+        vehicle_spacing=args.vehicle_spacing or defaults.vehicle_spacing,
+        arm_spacing=args.arm_spacing or defaults.arm_spacing,
+        joint_step=args.joint_step or defaults.joint_step,
+    )
+    urdf = bundled_robots().get(args.urdf, Path(args.urdf))
+    fit = fit_spheres(urdf, plans, args.exempt, settings, args.package_dir, log=True)
+    print(fit.summary())
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    header = (
+        f"Safety spheres of {fit.robot} ({Path(urdf).name}), fitted by `tpqp spheres fit` "
+        f"(--mode1 {args.mode1} --mode2 {args.mode2}, base {args.base}).\n"
+        "Every point of every collision body lies inside the mode's spheres for every "
+        "configuration\nwithin the joint limits (mode 2 leaves the exempt frames out)."
+    )
+    out.write_text(sphere_file_text(fit.sphere_file(), header), encoding="utf-8")
+    print(f"spheres written to {out}")
     return 0
 
 
@@ -400,7 +438,8 @@ def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``tpqp`` command."""
     parser = argparse.ArgumentParser(
         prog="tpqp",
-        description="Set-based task-priority control of the GIRONA 500 I-AUV.",
+        description="Set-based task-priority control of an I-AUV (the GIRONA 500, a "
+        "BlueROV2-class vehicle, or your own URDF).",
     )
     parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
     commands = parser.add_subparsers(dest="command", required=True)
@@ -496,9 +535,54 @@ def build_parser() -> argparse.ArgumentParser:
     export.set_defaults(func=_cmd_export)
 
     info = commands.add_parser("info", help="print the robot's joints, frames, limits, spheres")
+    info.add_argument(
+        "--robot",
+        metavar="FILE",
+        help="a URDF file or a bundled robot name (default: the GIRONA 500)",
+    )
+    info.add_argument(
+        "--spheres",
+        metavar="FILE.yaml",
+        help="its sphere file (default: the bundled sets, or <urdf stem>.spheres.yaml beside it)",
+    )
     info.add_argument("--json", action="store_true", help="print JSON (for programs)")
     info.add_argument("--html", help="also write a MeshCat HTML page of the robot and spheres")
     info.set_defaults(func=_cmd_info)
+
+    spheres = commands.add_parser("spheres", help="safety spheres: fit them to a URDF")
+    sphere_commands = spheres.add_subparsers(dest="spheres_command", required=True)
+    fit = sphere_commands.add_parser(
+        "fit",
+        help="fit the safety spheres of both modes to a URDF's collision bodies",
+        description="Fit the mode-1 and mode-2 safety spheres to every collision body of URDF "
+        "(boxes, cylinders, spheres, meshes) over the joint ranges, print their margins and "
+        "volumes and write a YAML file that a mission's robot.spheres reads "
+        "(tpqp.sphere_fitting, docs/robots.md).",
+    )
+    fit.add_argument("urdf", metavar="URDF", help="URDF file, or a bundled robot name")
+    fit.add_argument(
+        "--base",
+        choices=("planar4", "free", "fixed"),
+        default="planar4",
+        help="the base the robot will run with (the fit itself is on the URDF's root link)",
+    )
+    fit.add_argument("--mode1", default="2+1", help="vehicle+arm spheres of mode 1 (2+1)")
+    fit.add_argument("--mode2", default="9+2", help="vehicle+arm spheres of mode 2 (9+2)")
+    fit.add_argument(
+        "--exempt",
+        nargs="*",
+        default=[],
+        metavar="LINK",
+        help="links mode 2 leaves outside: the parts beyond the tool frame that may touch a valve",
+    )
+    fit.add_argument("--vehicle-spacing", type=float, default=None, help="lattice cell [m] (0.01)")
+    fit.add_argument("--arm-spacing", type=float, default=None, help="lattice cell [m] (0.005)")
+    fit.add_argument("--joint-step", type=float, default=None, help="joint grid step [rad] (0.005)")
+    fit.add_argument(
+        "--package-dir", action="append", default=None, help="folder for package:// meshes"
+    )
+    fit.add_argument("--out", required=True, metavar="FILE.yaml", help="sphere file to write")
+    fit.set_defaults(func=_cmd_spheres_fit)
 
     missions = commands.add_parser("missions", help="mission generators")
     generators = missions.add_subparsers(dest="generator", required=True)

@@ -37,6 +37,17 @@ class SphereDefinitionError(TpqpError, ValueError):
     """A safety sphere with a non-positive radius, a bad offset or an empty set."""
 
 
+class SphereFileError(SphereDefinitionError):
+    """A safety-sphere YAML file that cannot be read, is malformed (the message names the file
+    and the field), or was fitted to another robot (frames the robot does not have)."""
+
+
+class SphereFitError(TpqpError, ValueError):
+    """Sphere fitting cannot run on this robot or with these settings (a mode plan such as
+    ``2+1`` that does not parse or needs more arm joints than the robot has, an exempt link it
+    lacks, a collision shape it cannot sample, an arm that is not one serial chain)."""
+
+
 # -- levels, tasks and solvers ---------------------------------------------------------------
 class LevelError(TpqpError, ValueError):
     """A priority level with inconsistent shapes, NaN entries or lower > upper."""

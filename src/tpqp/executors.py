@@ -28,6 +28,7 @@ import numpy as np
 from tpqp.errors import CampaignError, CampaignInterruptedError
 from tpqp.mission import Mission
 from tpqp.robot import Robot, WorkspaceBox
+from tpqp.robot_section import RobotSection, build_robot
 from tpqp.scenes import SCENES, Scene, resolve_scene
 
 
@@ -89,7 +90,7 @@ class WorkerContext:
     """
 
     def __init__(self) -> None:
-        self._robots: dict[tuple[float, ...], Robot] = {}
+        self._robots: dict[tuple[Any, ...], Robot] = {}
         self._scenes: dict[str, Scene] = {}
         self.robot_builds = 0
         self.scene_builds: dict[str, int] = {}
@@ -99,11 +100,14 @@ class WorkerContext:
         """The GIRONA 500 with its default workspace box."""
         return self.robot_for(WorkspaceBox())
 
-    def robot_for(self, box: WorkspaceBox) -> Robot:
-        """The GIRONA 500 with its base limited to ``box``."""
-        key = (*box.lower, *box.upper, *box.yaw)
+    def robot_for(self, box: WorkspaceBox, section: RobotSection | None = None) -> Robot:
+        """The mission's robot (``section``; None: the GIRONA 500) with its base in ``box``."""
+        key = (*box.lower, *box.upper, *box.yaw, section)
         if key not in self._robots:
-            self._robots[key] = Robot.girona500(workspace=box)
+            if section is None:
+                self._robots[key] = Robot.girona500(workspace=box)
+            else:
+                self._robots[key] = build_robot(section, box)
             self.robot_builds += 1
         return self._robots[key]
 
@@ -120,7 +124,7 @@ class WorkerContext:
         from tpqp.simulation import mission_workspace
 
         scene = self.scene(mission.scene, mission.scene_dir)
-        return self.robot_for(mission_workspace(mission, scene)), scene
+        return self.robot_for(mission_workspace(mission, scene), mission.robot), scene
 
 
 _LOCAL = threading.local()

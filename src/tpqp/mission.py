@@ -87,6 +87,7 @@ from tpqp.errors import MissionError, RunError, TpqpWarning
 from tpqp.octree import DEFAULT_INTERVENTION_RADIUS
 from tpqp.quaternions import rotation_to_quaternion
 from tpqp.resources import missions_dir
+from tpqp.robot_section import RobotSection, build_robot, parse_robot_section, section_to_dict
 
 KINDS = ("inspection", "intervention")
 MODE_OF_KIND = {"inspection": 1, "intervention": 2}
@@ -218,6 +219,7 @@ class Mission:
         mode_cell_size: obstacle cell sides (mode 1, mode 2) [m]; None: the paper's 0.96 m and
             0.12 m (:func:`tpqp.octree.mode_depths`).
         workspace_margin: margin around the map's bounds of the base's workspace box [m].
+        robot: the ``robot:`` section (None: the GIRONA 500), :mod:`tpqp.robot_section`.
     """
 
     name: str
@@ -231,6 +233,7 @@ class Mission:
     valves: Mapping[str, Valve] = field(default_factory=dict)
     mode_cell_size: tuple[float, float] | None = None
     workspace_margin: float = DEFAULT_WORKSPACE_MARGIN
+    robot: RobotSection | None = None
 
     @property
     def scene_dir(self) -> Path | None:
@@ -547,13 +550,20 @@ def _route(value: Any, kind: str, where: str) -> str:
     return str(value)
 
 
-def mission_from_dict(data: Any, source: Path | None = None, nq: int = 8) -> Mission:
+def mission_from_dict(
+    data: Any,
+    source: Path | None = None,
+    nq: int = 8,
+    robot_lines: Mapping[str, int] | None = None,
+) -> Mission:
     """Validate a parsed mission document.
 
     Args:
         data: the parsed YAML document.
         source: file it came from (for messages).
-        nq: size of the robot configuration the start vector must have.
+        nq: size of the robot configuration the start vector must have (without a ``robot:``
+            section; with one, the robot's own ``nq``).
+        robot_lines: line of each key of the ``robot:`` section (for messages).
 
     Raises:
         MissionError: naming the first invalid field.
@@ -575,8 +585,16 @@ def mission_from_dict(data: Any, source: Path | None = None, nq: int = 8) -> Mis
             "valves",
             "mode_cell_size",
             "workspace_margin",
+            "robot",
         }
         _check_keys(data, allowed, "mission")
+        section = None
+        frame_default = "tool"
+        if "robot" in data:
+            folder = source.parent if source is not None else None
+            section = parse_robot_section(data["robot"], folder, robot_lines)
+            nq = build_robot(section).nq
+            frame_default = section.tool_frame
         scene = _require(data, "scene", "mission")
         if not isinstance(scene, str) or not scene.strip():
             raise MissionError(f"scene: expected a scene name or a .bt file path, got {scene!r}")
@@ -604,13 +622,13 @@ def mission_from_dict(data: Any, source: Path | None = None, nq: int = 8) -> Mis
         if len(raw_waypoints) == 0:
             raise MissionError("waypoints: a mission needs at least one waypoint")
         waypoints = tuple(_parse_waypoint(raw, i, defaults) for i, raw in enumerate(raw_waypoints))
-        frame = data.get("frame", "tool")
+        frame = data.get("frame", frame_default)
         if not isinstance(frame, str):
             raise MissionError(f"frame: expected a frame name, got {frame!r}")
         mission = Mission(
             name=str(data.get("name", source.stem if source else "mission")),
             scene=scene,
-            start=_vector(_require(data, "start", "mission"), nq, "start"),
+            start=_vector(_require(data, "start", "mission"), nq, _start_label(section, nq)),
             waypoints=waypoints,
             control_period=_control_period(data.get("control_period", 0.1)),
             frame=frame,
@@ -626,6 +644,7 @@ def mission_from_dict(data: Any, source: Path | None = None, nq: int = 8) -> Mis
             workspace_margin=_positive(
                 data.get("workspace_margin", DEFAULT_WORKSPACE_MARGIN), "workspace_margin"
             ),
+            robot=section,
         )
         _check_budget(mission, MissionError)
         return mission
@@ -633,6 +652,12 @@ def mission_from_dict(data: Any, source: Path | None = None, nq: int = 8) -> Mis
         if origin:
             raise MissionError(f"{origin}{exc}") from None
         raise
+
+
+def _start_label(section: RobotSection | None, nq: int) -> str:
+    if section is None:
+        return "start"
+    return f"start (robot {section.name}: {nq} coordinates)"
 
 
 def mission_to_dict(mission: Mission) -> dict[str, Any]:
@@ -678,6 +703,8 @@ def mission_to_dict(mission: Mission) -> dict[str, Any]:
         }
     if mission.mode_cell_size is not None:
         document["mode_cell_size"] = [float(v) for v in mission.mode_cell_size]
+    if mission.robot is not None:
+        document["robot"] = section_to_dict(mission.robot)
     document["start"] = [float(v) for v in mission.start]
     document["waypoints"] = waypoints
     return document
@@ -727,7 +754,25 @@ def load_mission(name_or_path: str | Path, nq: int = 8) -> Mission:
         raise MissionError(f"{path}: not valid YAML: {exc}") from None
     except MissionError as exc:
         raise MissionError(f"{path}: {exc}") from None
-    return mission_from_dict(data, source=path, nq=nq)
+    return mission_from_dict(data, source=path, nq=nq, robot_lines=_section_lines(text, "robot"))
+
+
+def _section_lines(text: str, section: str) -> dict[str, int]:
+    """Line (1-based) of ``section`` (key ``""``) and of each key inside it."""
+    try:
+        root = yaml.compose(text, Loader=yaml.SafeLoader)
+    except yaml.YAMLError:
+        return {}
+    lines: dict[str, int] = {}
+    if isinstance(root, yaml.MappingNode):
+        for key, value in root.value:
+            if isinstance(key, yaml.ScalarNode) and key.value == section:
+                lines[""] = key.start_mark.line + 1
+                if isinstance(value, yaml.MappingNode):
+                    for sub_key, _ in value.value:
+                        if isinstance(sub_key, yaml.ScalarNode):
+                            lines[str(sub_key.value)] = sub_key.start_mark.line + 1
+    return lines
 
 
 class _UniqueKeyLoader(yaml.SafeLoader):

@@ -36,9 +36,21 @@ from typing import TYPE_CHECKING, Any, Literal
 import numpy as np
 import pinocchio as pin
 
-from tpqp.errors import ConfigurationError, ModelFileError, SphereModeError, UnknownFrameError
+from tpqp.errors import (
+    ConfigurationError,
+    ModelFileError,
+    SphereFileError,
+    SphereModeError,
+    UnknownFrameError,
+)
 from tpqp.finite import all_finite, is_real
-from tpqp.spheres import SphereSet, sphere_definitions
+from tpqp.spheres import (
+    GIRONA500_JAW_FRAME,
+    SafetySphere,
+    SphereFile,
+    SphereSet,
+    sphere_definitions,
+)
 from tpqp.urdf_parsing import build_models, check_urdf_file, example_robot_urdf, root_joint
 
 if TYPE_CHECKING:
@@ -202,6 +214,7 @@ class Robot:
         visual_model: pin.GeometryModel,
         workspace: WorkspaceBox,
         velocity_limit: np.ndarray | None,
+        spheres: SphereFile | None = None,
     ) -> None:
         """Assemble a robot from parsed models (use :meth:`from_urdf` instead)."""
         self._urdf_path = urdf_path
@@ -214,6 +227,9 @@ class Robot:
         for frame_id, frame in enumerate(model.frames):
             self._frame_ids.setdefault(frame.name, frame_id)
         self._sphere_cache: dict[int, SphereSet] = {}
+        self._sphere_file = spheres
+        if spheres is not None:
+            self._check_sphere_frames(spheres)
         self._collision_objects: tuple[tuple[str, coal.CollisionGeometry], ...] | None = None
         # pin.Data of states that no longer exist, reused by new states (see RobotState)
         self._data_pool: list[pin.Data] = []
@@ -275,6 +291,7 @@ class Robot:
         package_dirs: Sequence[str | Path] | None = None,
         workspace: WorkspaceBox | None = None,
         velocity_limit: Sequence[float] | np.ndarray | None = None,
+        spheres: SphereFile | None = None,
     ) -> Robot:
         """Load a robot from a URDF file.
 
@@ -284,10 +301,13 @@ class Robot:
             package_dirs: Folders that ``package://`` mesh URIs resolve against.
             workspace: Base position box (default :class:`WorkspaceBox()`).
             velocity_limit: Optional (nv,) velocity limits replacing the defaults.
+            spheres: Safety spheres fitted to this URDF (:func:`tpqp.spheres.read_sphere_file`);
+                without them the bundled sets of the robot's name are used, if any.
 
         Raises:
             ModelFileError: Missing file, not XML, no <robot>, or a Pinocchio parse failure.
             ConfigurationError: Unknown base kind or a bad ``velocity_limit``.
+            SphereFileError: ``spheres`` ride on frames this robot does not have.
         """
         if not isinstance(path, (str, os.PathLike)):
             raise ModelFileError(f"URDF path must be a str or a Path, got {path!r}")
@@ -296,7 +316,16 @@ class Robot:
         check_urdf_file(urdf_path)
         model, collision, visual = build_models(urdf_path, base, package_dirs)
         velocity = None if velocity_limit is None else np.asarray(velocity_limit, dtype=float)
-        return cls(urdf_path, base, model, collision, visual, workspace or WorkspaceBox(), velocity)
+        return cls(
+            urdf_path,
+            base,
+            model,
+            collision,
+            visual,
+            workspace or WorkspaceBox(),
+            velocity,
+            spheres,
+        )
 
     @classmethod
     def girona500(cls, workspace: WorkspaceBox | None = None) -> Robot:
@@ -308,10 +337,14 @@ class Robot:
     @classmethod
     def bluerov2(cls, workspace: WorkspaceBox | None = None) -> Robot:
         """The bundled BlueROV2-Heavy-class vehicle with a 4-DOF Reach-Alpha-5-class arm
-        (``urdf/bluerov2_alpha5.urdf``, ``nq = nv = 8``)."""
+        (``urdf/bluerov2_alpha5.urdf``, ``nq = nv = 8``) and its fitted safety spheres
+        (``urdf/bluerov2_alpha5.spheres.yaml``, written by ``tpqp spheres fit``)."""
         from tpqp.resources import bluerov2_urdf
+        from tpqp.spheres import read_sphere_file
 
-        return cls.from_urdf(bluerov2_urdf(), base="planar4", workspace=workspace)
+        urdf = bluerov2_urdf()
+        spheres = read_sphere_file(urdf.with_suffix(".spheres.yaml"))
+        return cls.from_urdf(urdf, base="planar4", workspace=workspace, spheres=spheres)
 
     # -- properties -------------------------------------------------------------------------------
     @property
@@ -459,17 +492,53 @@ class Robot:
             ) from None
 
     # -- safety spheres ---------------------------------------------------------------------------
+    def _check_sphere_frames(self, spheres: SphereFile) -> None:
+        frames = {s.frame for sets in spheres.sets.values() for s in sets} | set(spheres.exempt)
+        missing = sorted(f for f in frames if f not in self._frame_ids)
+        if missing:
+            raise SphereFileError(
+                f"the safety spheres (fitted to robot '{spheres.robot}') ride on frames "
+                f"{missing} that robot '{self.name}' does not have; its frames: "
+                + ", ".join(sorted(self._frame_ids))
+            )
+
+    @property
+    def sphere_file(self) -> SphereFile | None:
+        """The sphere file this robot was loaded with (None: the bundled sets of its name)."""
+        return self._sphere_file
+
+    @property
+    def sphere_modes(self) -> tuple[int, ...]:
+        """Modes that have a safety-sphere set for this robot (empty: none)."""
+        definitions = self._sphere_definitions()
+        return tuple(sorted(definitions)) if definitions else ()
+
+    @property
+    def exempt_frames(self) -> tuple[str, ...]:
+        """Frames whose geometry mode 2 leaves outside the spheres (intended contact)."""
+        if self._sphere_file is not None:
+            return self._sphere_file.exempt
+        if sphere_definitions(self.name) is not None:
+            return (GIRONA500_JAW_FRAME,)
+        return ()
+
+    def _sphere_definitions(self) -> dict[int, tuple[SafetySphere, ...]] | None:
+        if self._sphere_file is not None:
+            return self._sphere_file.sets
+        return sphere_definitions(self.name)
+
     def safety_spheres(self, mode: int) -> SphereSet:
         """The paper's safety spheres for ``mode`` (1 navigation/inspection, 2 intervention).
 
         Raises:
             SphereModeError: Unknown mode, or no sphere set is defined for this robot.
         """
-        definitions = sphere_definitions(self.name)
+        definitions = self._sphere_definitions()
         if definitions is None:
             raise SphereModeError(
                 f"no safety-sphere set is defined for robot '{self.name}' "
-                "(sphere sets exist for girona500_arm only)"
+                "(bundled sets exist for girona500_arm; fit a set to any URDF with "
+                "`tpqp spheres fit URDF --out FILE.yaml` and load it with spheres=...)"
             )
         if isinstance(mode, bool) or not isinstance(mode, int) or mode not in definitions:
             raise SphereModeError(

@@ -31,12 +31,14 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterator, Sequence
-from dataclasses import dataclass
-from typing import overload
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, overload
 
 import numpy as np
+import yaml
 
-from tpqp.errors import SphereDefinitionError
+from tpqp.errors import SphereDefinitionError, SphereFileError
 
 __all__ = [
     "SafetySphere",
@@ -45,6 +47,9 @@ __all__ = [
     "GIRONA500_SPHERES",
     "GIRONA500_JAW_FRAME",
     "sphere_definitions",
+    "SphereFile",
+    "read_sphere_file",
+    "sphere_file_text",
 ]
 
 
@@ -222,3 +227,130 @@ def sphere_definitions(robot_name: str) -> dict[int, tuple[SafetySphere, ...]] |
     if robot_name == "girona500_arm":
         return GIRONA500_SPHERES
     return None
+
+
+# -- sphere files (written by `tpqp spheres fit`, read by a mission's `robot.spheres`) ----------
+SPHERE_FILE_KEYS = {"robot", "exempt", "modes", "fit"}
+
+
+@dataclass(frozen=True)
+class SphereFile:
+    """The content of a safety-sphere YAML file.
+
+    Attributes:
+        robot: ``<robot name>`` of the URDF the spheres were fitted to.
+        sets: Spheres per mode.
+        exempt: Frames whose geometry mode 2 leaves outside (the parts that may touch a valve).
+        fit: What the fit reported (margins [m], volumes [m^3]); informative only.
+    """
+
+    robot: str
+    sets: dict[int, tuple[SafetySphere, ...]]
+    exempt: tuple[str, ...] = ()
+    fit: dict[str, Any] = field(default_factory=dict)
+
+
+def _format_number(value: float) -> str:
+    """Millimetre figures as the fit rounds them (``-0.000`` printed as ``0.000``)."""
+    return f"{value + 0.0:.3f}" if abs(value) >= 5e-4 else "0.000"
+
+
+def _flow(value: Any) -> str:
+    """A number, a text or a list of them as one YAML flow line."""
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_flow(v) for v in value) + "]"
+    return repr(value) if isinstance(value, float) else str(value)
+
+
+def sphere_file_text(content: SphereFile, header: str = "") -> str:
+    """The YAML text of a sphere file (one sphere a line, 1 mm figures, stable order)."""
+    lines = [f"# {line}" if line else "#" for line in header.splitlines()]
+    lines.append(f"robot: {content.robot}")
+    lines.append("exempt: [" + ", ".join(content.exempt) + "]")
+    lines.append("modes:")
+    for mode, spheres in sorted(content.sets.items()):
+        lines.append(f"  {mode}:")
+        for sphere in spheres:
+            offset = ", ".join(_format_number(v) for v in sphere.offset)
+            lines.append(
+                f"    - {{name: {sphere.name}, frame: {sphere.frame}, offset: [{offset}], "
+                f"radius: {sphere.radius:.3f}}}"
+            )
+    if content.fit:
+        lines.append("fit:")
+        for key, value in content.fit.items():
+            lines.append(f"  {key}: {_flow(value)}")
+    return "\n".join(lines) + "\n"
+
+
+def read_sphere_file(path: str | Path) -> SphereFile:
+    """Read a sphere file written by ``tpqp spheres fit``.
+
+    Raises:
+        SphereFileError: Missing or unreadable file, not YAML, an unknown key, a mode that is
+            not a positive integer, a sphere without ``name``, ``frame``, ``offset`` or
+            ``radius``, or a bad value (the message names the file and the field).
+    """
+    file = Path(path)
+    if not file.is_file():
+        raise SphereFileError(f"sphere file not found: {file}")
+    try:
+        data = yaml.safe_load(file.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
+        raise SphereFileError(f"sphere file {file} cannot be read as YAML: {exc}") from exc
+    if not isinstance(data, dict):
+        raise SphereFileError(f"sphere file {file} must be a mapping with robot and modes")
+    unknown = sorted(set(map(str, data)) - SPHERE_FILE_KEYS)
+    if unknown:
+        raise SphereFileError(
+            f"sphere file {file}: unknown keys {unknown}; allowed: {sorted(SPHERE_FILE_KEYS)}"
+        )
+    robot = data.get("robot")
+    if not isinstance(robot, str) or not robot:
+        raise SphereFileError(f"sphere file {file}: 'robot' must be the URDF's robot name")
+    exempt = data.get("exempt") or []
+    if not isinstance(exempt, list) or not all(isinstance(e, str) for e in exempt):
+        raise SphereFileError(f"sphere file {file}: 'exempt' must be a list of frame names")
+    modes = data.get("modes")
+    if not isinstance(modes, dict) or not modes:
+        raise SphereFileError(f"sphere file {file}: 'modes' must map a mode number to spheres")
+    sets: dict[int, tuple[SafetySphere, ...]] = {}
+    for mode, entries in modes.items():
+        where = f"sphere file {file}: modes.{mode}"
+        if isinstance(mode, bool) or not isinstance(mode, int) or mode < 1:
+            raise SphereFileError(f"{where}: a mode is a positive integer")
+        if not isinstance(entries, list) or not entries:
+            raise SphereFileError(f"{where} must be a non-empty list of spheres")
+        spheres = []
+        for index, entry in enumerate(entries):
+            spheres.append(_sphere_entry(entry, f"{where}[{index}]"))
+        try:
+            SphereSet(mode, spheres)
+        except SphereDefinitionError as exc:
+            raise SphereFileError(f"{where}: {exc}") from exc
+        sets[mode] = tuple(spheres)
+    fit = data.get("fit") or {}
+    if not isinstance(fit, dict):
+        raise SphereFileError(f"sphere file {file}: 'fit' must be a mapping")
+    return SphereFile(robot, sets, tuple(exempt), fit)
+
+
+def _sphere_entry(entry: Any, where: str) -> SafetySphere:
+    keys = {"name", "frame", "offset", "radius"}
+    if not isinstance(entry, dict) or set(map(str, entry)) != keys:
+        raise SphereFileError(f"{where} must be a mapping with exactly {sorted(keys)}")
+    name, frame, offset, radius = (entry[k] for k in ("name", "frame", "offset", "radius"))
+    if not isinstance(name, str) or not isinstance(frame, str):
+        raise SphereFileError(f"{where}: name and frame must be text")
+    if (
+        not isinstance(offset, list)
+        or len(offset) != 3
+        or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in offset)
+    ):
+        raise SphereFileError(f"{where}.offset must be 3 numbers [m], got {offset!r}")
+    if isinstance(radius, bool) or not isinstance(radius, (int, float)):
+        raise SphereFileError(f"{where}.radius must be a number [m], got {radius!r}")
+    try:
+        return SafetySphere(name, frame, (offset[0], offset[1], offset[2]), float(radius))
+    except SphereDefinitionError as exc:
+        raise SphereFileError(f"{where}: {exc}") from exc

@@ -714,7 +714,8 @@ def write_bag(
         run_dir: a folder written by ``tpqp run ... --out DIR`` (docs/run_format.md).
         out: the bag folder to create; ``run_dir/bag`` by default.
         distro: ROS 2 distro of the message definitions: ``"humble"`` or ``"jazzy"``.
-        robot: the run's robot; ``Robot.girona500()`` by default.
+        robot: the run's robot; by default the one its ``mission.yaml`` names (the GIRONA
+            500 without a ``robot:`` section).
         octree: the run's map, if already in memory (else read from ``scene.bt``).
         replace: replace an existing bag folder at ``out`` (``tpqp run --bag`` does); by
             default an existing ``out`` is an error.
@@ -737,9 +738,9 @@ def write_bag(
     check_destination(target, replace)
     run = load_run(run_dir)
     if robot is None:
-        from tpqp.robot import Robot
+        from tpqp.viz.replay import run_robot
 
-        robot = Robot.girona500()
+        robot = run_robot(run)
     factory = MessageFactory(typestore(distro))
     content = _collect(run, robot, _scene(run, octree))
     try:

@@ -63,6 +63,7 @@ from tpqp.simulation.run import (
     build_controller,
     default_robot,
     dof_units,
+    mission_robot,
     mission_scene,
     mission_workspace,
     robot_in_workspace,
@@ -91,6 +92,7 @@ __all__ = [
     "intended_contact",
     "mission_scene",
     "mission_workspace",
+    "mission_robot",
     "robot_in_workspace",
     "simulate",
 ]

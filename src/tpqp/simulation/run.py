@@ -31,6 +31,7 @@ from tpqp.mission import (
 )
 from tpqp.octree import mode_depths
 from tpqp.robot import Robot, WorkspaceBox
+from tpqp.robot_section import RobotSection, build_robot, rest_posture
 from tpqp.routes import RouteSettings
 from tpqp.runs import prepare_run_dir, write_record
 from tpqp.scenes import MapLayout, Scene, resolve_scene
@@ -48,9 +49,20 @@ def default_robot() -> Robot:
 
 
 @lru_cache(maxsize=4)
-def robot_in_workspace(box: WorkspaceBox) -> Robot:
-    """The GIRONA 500 with its base limited to ``box`` (built once per box)."""
+def robot_in_workspace(box: WorkspaceBox, section: RobotSection | None = None) -> Robot:
+    """The mission's robot (``section``; None: the GIRONA 500) with its base limited to ``box``
+    (built once per robot and box)."""
+    if section is not None:
+        return build_robot(section, box)
     return Robot.girona500(workspace=box)
+
+
+def mission_robot(mission: Mission, box: WorkspaceBox | None = None) -> Robot:
+    """The robot of ``mission`` (its ``robot:`` section, or the GIRONA 500), its base in
+    ``box`` (None: the default box)."""
+    if box is None:
+        return build_robot(mission.robot) if mission.robot is not None else default_robot()
+    return robot_in_workspace(box, mission.robot)
 
 
 def mission_scene(mission: Mission, scene: str | Path | Scene | None = None) -> Scene:
@@ -134,7 +146,12 @@ def build_controller(
             depth=depths[2],
         )
     return Controller(
-        robot, solver, modes, frame=mission.frame, q_posture=mission.start, settings=settings
+        robot,
+        solver,
+        modes,
+        frame=mission.frame,
+        q_posture=rest_posture(mission.robot, robot, mission.start),
+        settings=settings,
     )
 
 
@@ -196,7 +213,7 @@ def simulate(
         mission = load_mission(mission, nq=robot.nq if robot is not None else 8)
     check_run_budget(mission)
     scene_obj = mission_scene(mission, scene)
-    robot = robot or robot_in_workspace(mission_workspace(mission, scene_obj))
+    robot = robot or robot_in_workspace(mission_workspace(mission, scene_obj), mission.robot)
     check_against_scene(mission, scene_obj, robot)
     solver_obj = make_solver(solver) if isinstance(solver, str) else solver
     other = make_solver(compare) if isinstance(compare, str) else compare

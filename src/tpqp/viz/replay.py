@@ -104,6 +104,25 @@ def pooled_any(flags: np.ndarray, indices: np.ndarray) -> np.ndarray:
     return np.logical_or.reduceat(flags, indices, axis=0)
 
 
+def run_robot(run: RunRecord) -> Any:
+    """The robot of a run: its ``mission.yaml``'s ``robot:`` section, else the GIRONA 500.
+
+    Raises:
+        RunFileError: ``mission.yaml`` is there but cannot be read, or names a robot that
+            cannot be built.
+    """
+    from tpqp.robot import Robot
+    from tpqp.robot_section import build_robot
+
+    mission = saved_mission(run, 8)
+    if mission is None or mission.robot is None:
+        return Robot.girona500()
+    try:
+        return build_robot(mission.robot)
+    except MissionError as exc:
+        raise RunFileError(f"run file mission.yaml: its robot cannot be built: {exc}") from None
+
+
 def saved_mission(run: RunRecord, nq: int) -> Mission | None:
     """The run's ``mission.yaml`` as a :class:`~tpqp.mission.Mission` (None when absent).
 
@@ -425,9 +444,7 @@ def replay_html(
     """The replay page of a run folder as a string (see :func:`write_replay`)."""
     run = load_run(run_dir)
     if robot is None:
-        from tpqp.robot import Robot
-
-        robot = Robot.girona500()
+        robot = run_robot(run)
     viewer, _, keys = build_replay(
         run, robot, max_fps=max_fps, max_keyframes=max_keyframes, path_mode=path_mode
     )
@@ -455,7 +472,8 @@ def write_replay(
     Args:
         run_dir: folder written by ``tpqp run ... --out DIR``.
         out_path: output file; ``run_dir/replay.html`` by default.
-        robot: the robot of the run; ``Robot.girona500()`` by default.
+        robot: the robot of the run; by default the one its ``mission.yaml`` names
+            (:func:`run_robot`: the GIRONA 500 without a ``robot:`` section).
         max_fps: keyframes per simulated second, at most.
         max_keyframes: keyframes in total, at most.
         path_mode: ``"grow"`` (the end-effector path appears as the tool moves) or ``"whole"``.
