@@ -174,3 +174,42 @@ def test_build_robot_is_cached(world: Path) -> None:
     mission = load_mission(write_mission(world, mission_document(world)))
     assert mission.robot is not None
     assert build_robot(mission.robot) is build_robot(mission.robot)
+
+
+BUNDLED_STARTS = {
+    "girona500_arm": ([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0], "tool", 0.8),
+    "bluerov2_alpha5": ([0.0, 0.0, 0.0, 0.0, 3.0, 1.5, 1.5, 0.5], "tool", 1.0),
+}
+
+
+@pytest.mark.parametrize("name", sorted(BUNDLED_STARTS))
+@pytest.mark.parametrize("solver", ["recursive", "hqp"])
+def test_both_bundled_robots_run_a_mission_by_name(world: Path, name: str, solver: str) -> None:
+    start, frame, base_x = BUNDLED_STARTS[name]
+    robot = Robot.girona500() if name == "girona500_arm" else Robot.bluerov2()
+    q = np.array(start)
+    q[0] = base_x
+    placement = robot.state(q).frame_placement(frame)
+    document = {
+        "name": f"{name}_pillar",
+        "scene": "pillar.bt",
+        "workspace_margin": 4.0,
+        "robot": {"urdf": name},
+        "start": start,
+        "waypoints": [
+            {
+                "name": "ahead",
+                "kind": "inspection",
+                "position": placement.translation.tolist(),
+                "quaternion": [float(v) for v in rotation_to_quaternion(placement.rotation)],
+                "speed": 0.3,
+                "timeout": 40.0,
+                "route": "direct",
+            }
+        ],
+    }
+    mission = load_mission(write_mission(world, document, f"{name}.yaml"))
+    assert mission_robot(mission).name == name
+    run = simulate(mission, solver=solver)
+    assert run.summary["all_reached"], run.summary["failure"]
+    assert run.summary["collisions"] == 0 and run.summary["solver_failures"] == 0

@@ -211,3 +211,23 @@ def test_cli_fit_missing_urdf_exit_2(tmp_path: Path, capsys: pytest.CaptureFixtu
     code = main(["spheres", "fit", str(tmp_path / "none.urdf"), "--out", str(tmp_path / "x.yaml")])
     assert code == 2
     assert "URDF file not found" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("mode", [1, 2])
+def test_bundled_bluerov2_spheres_wrap_its_bodies(mode: int) -> None:
+    robot = Robot.bluerov2()
+    assert robot.exempt_frames == ("jaw",)
+    worst, worst_exempt = worst_depth(robot, mode, seed=20 + mode)
+    assert worst <= 1e-12, f"mode {mode}: a point lies {worst * 1000:.2f} mm outside"
+    assert worst > -0.03
+    if mode == 2:
+        assert worst_exempt > 0.0
+
+
+def test_bluerov2_sphere_file_is_the_fit_of_its_urdf() -> None:
+    """The bundled file records its fit: the mode-2 vehicle is tighter than mode 1's."""
+    content = read_sphere_file(bluerov2_urdf().with_suffix(".spheres.yaml"))
+    assert content.robot == "bluerov2_alpha5"
+    ratio = content.fit["vehicle_volume_ratio_mode2_over_mode1"]
+    assert 0.0 < ratio < 0.8
+    assert [len(content.sets[m]) for m in (1, 2)] == [3, 11]
