@@ -122,6 +122,7 @@ def test_girona_by_name_is_the_default_robot(world: Path) -> None:
         ({"valve_joint": "wrist"}, r"'wrist' is not a joint of torpedo5; its joints: yaw_joint"),
         ({"valve_joint": "lift"}, r"the axis of 'lift' is not the z axis of 'tip'"),
         ({"posture": {"knee": 0.3}}, r"robot.posture.knee: not a joint of torpedo5"),
+        ({"posture": {"lift": 5.0}}, r"robot.posture.lift: 5 rad is outside .*\[-0.3, 1.2\]"),
         ({"posture": {"lift": "high"}}, r"robot.posture \(line \d+\).lift: expected a number"),
         ({"velocity_limits": {"base_q": 0.3}}, r"not a degree of freedom of torpedo5"),
         ({"velocity_limits": {"lift": -1.0}}, r"velocity_limits \(line \d+\).lift: must be"),

@@ -284,10 +284,17 @@ def build_robot(
                 f"robot.valve_joint: the axis of '{section.valve_joint}' is not the z axis of "
                 f"'{section.tool_frame}' (a valve is turned about the tool's z)"
             )
-    for name, _ in section.posture:
+    for name, angle in section.posture:
         if name not in arm:
             raise MissionError(
                 f"robot.posture.{name}: not a joint of {robot.name}; its joints: {_names(arm)}"
+            )
+        index = robot.coordinate_names.index(name)
+        lower, upper = robot.position_lower[index], robot.position_upper[index]
+        if not lower <= angle <= upper:
+            raise MissionError(
+                f"robot.posture.{name}: {angle:g} rad is outside the joint's range "
+                f"[{lower:g}, {upper:g}]"
             )
     if section.velocity_limits:
         velocity = np.array(robot.velocity_limit, dtype=float)
