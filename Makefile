@@ -11,7 +11,7 @@ UV_VERSION := $(shell sed -n 's/^uv==\([0-9.]*\).*/\1/p' $(LOCK))
 # Tests marked slow (whole mission campaigns) run in `make test`, not in `make check`.
 PYTEST := $(BIN)/python -m pytest -n 2 -q
 
-.PHONY: demo test check lint unit unit-fast venv lock fresh bench results clean
+.PHONY: demo test check lint unit unit-fast refit-check venv lock fresh bench results clean
 
 $(STAMP): pyproject.toml $(LOCK)
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -42,7 +42,12 @@ unit: $(STAMP)
 	$(PYTEST)
 
 unit-fast: $(STAMP)
-	$(PYTEST) -m "not slow"
+	$(PYTEST) -m "not slow and not refit"
+
+# The full-precision sphere fits (tpqp.sphere_fitting reproduces the bundled GIRONA 500 sets):
+# over 20 minutes, so not in `make test`; run it after a change to the fitting.
+refit-check: $(STAMP)
+	$(PYTEST) -m refit
 
 # The full suite that CI runs (.ci/run): lint, types, contracts, every test, the notebooks.
 test: lint unit
