@@ -24,6 +24,7 @@ frame or joint the URDF lacks, the names it has (:class:`~tpqp.errors.MissionErr
 from __future__ import annotations
 
 import math
+import sys
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from functools import lru_cache
@@ -225,14 +226,22 @@ def _sphere_content(section: RobotSection) -> Any:
             content = read_sphere_file(cache)
             if tuple(content.exempt) == section.exempt:
                 return content
+        print(
+            f"tpqp: fitting the safety spheres of {section.urdf.name} (robot.spheres: fit); "
+            f"a full fit can take tens of minutes, once: it is cached in {cache.name} "
+            "(or run `tpqp spheres fit` once and name its file in robot.spheres)",
+            file=sys.stderr,
+        )
         fit = fit_spheres(section.urdf, exempt=section.exempt)
         content = fit.sphere_file()
-        cache.write_text(
+        partial = cache.with_name(f".{cache.name}.partial")
+        partial.write_text(
             sphere_file_text(
                 content, f"Fitted at load by a mission (robot.spheres: fit): {fit.robot}"
             ),
             encoding="utf-8",
         )
+        partial.replace(cache)  # a killed fit leaves no half-written cache
         return content
     if isinstance(section.spheres, Path):
         return read_sphere_file(section.spheres)
