@@ -25,6 +25,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numpy.typing import NDArray
 
 from tpqp.jit import kernel
 from tpqp.levels import BoolArray, FloatArray
@@ -116,6 +117,24 @@ def _step(
 
 
 @kernel
+def _rows_and_errors(
+    A: FloatArray, target: FloatArray, rows: NDArray[np.int64], dq: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """The rows ``A[rows]`` and their errors ``target[rows] - A[rows] dq`` (the product as a
+    loop, in column order)."""
+    n = A.shape[1]
+    J = np.empty((rows.size, n))
+    error = np.empty(rows.size)
+    for g in range(rows.size):
+        J[g] = A[rows[g]]
+        total = 0.0
+        for c in range(n):
+            total += J[g, c] * dq[c]
+        error[g] = target[rows[g]] - total
+    return J, error
+
+
+@kernel
 def recurse_levels(
     A: FloatArray,
     target: FloatArray,
@@ -178,17 +197,12 @@ def recurse_levels(
                 if stage[row] == index:
                     group.append(row)
                 row += 1
-            J = np.empty((len(group), n))
-            error = np.empty(len(group))
+            rows = np.array(group)
+            J, error = _rows_and_errors(A, target, rows, dq)
             scale = 0.0
-            for g in range(len(group)):
-                J[g] = A[group[g]]
-                total = 0.0
-                for c in range(n):
-                    total += J[g, c] * dq[c]
-                error[g] = target[group[g]] - total
-                if norms[group[g]] > scale:
-                    scale = norms[group[g]]
+            for r in rows:
+                if norms[r] > scale:
+                    scale = float(norms[r])
             delta, basis_t = _step(J, error, basis_t, identity, damping, rank_tolerance * scale)
             identity = False
             dq = dq + delta
@@ -204,19 +218,12 @@ def recurse_levels(
                 scale = 0.0
                 for r in own:
                     if norms[r] > scale:
-                        scale = norms[r]
+                        scale = float(norms[r])
         else:
             own = np.arange(first, last)
         exhausted = not identity and basis_t.shape[0] == 0
         if (own.size or not mixed[index]) and not exhausted:
-            J = np.empty((own.size, n))
-            error = np.empty(own.size)
-            for g in range(own.size):
-                J[g] = A[own[g]]
-                total = 0.0
-                for c in range(n):
-                    total += J[g, c] * dq[c]
-                error[g] = target[own[g]] - total
+            J, error = _rows_and_errors(A, target, own, dq)
             delta, basis_t = _step(J, error, basis_t, identity, damping, rank_tolerance * scale)
             identity = False
             dq = dq + delta

@@ -54,6 +54,31 @@ def _all_finite(matrix: FloatArray) -> bool:
 
 
 @kernel
+def _failed(
+    y: FloatArray,
+    held_binding: NDArray[np.bool_],
+    own_binding: NDArray[np.bool_],
+    coordinates: FloatArray,
+    next_S: NDArray[np.int8],
+    next_H: NDArray[np.int8],
+    cautious_H: NDArray[np.int8],
+) -> _Outcome:
+    """The outcome of a guess that leads nowhere (:data:`FAILED`), with the arrays as they are."""
+    return (
+        FAILED,
+        y,
+        held_binding,
+        own_binding,
+        coordinates,
+        BASIS_NONE,
+        next_S,
+        next_H,
+        cautious_H,
+        False,
+    )
+
+
+@kernel
 def try_guess(
     eq_rows: FloatArray,
     eq_target: FloatArray,
@@ -121,18 +146,7 @@ def try_guess(
         if sign_H[i] != 0:
             k += 1
     if k > r:
-        return (
-            FAILED,
-            y,
-            held_binding,
-            own_binding,
-            coordinates,
-            BASIS_NONE,
-            next_S,
-            next_H,
-            cautious_H,
-            False,
-        )
+        return _failed(y, held_binding, own_binding, coordinates, next_S, next_H, cautious_H)
     active = np.empty(k, dtype=np.int64)
     j = 0
     for i in range(n_held):
@@ -153,32 +167,10 @@ def try_guess(
             N[j] = held_rows[i]
             d[j] = (held_upper[i] if sign_H[i] > 0 else held_lower[i]) - held_value[i]
         if not _all_finite(N):
-            return (
-                FAILED,
-                y,
-                held_binding,
-                own_binding,
-                coordinates,
-                BASIS_NONE,
-                next_S,
-                next_H,
-                cautious_H,
-                False,
-            )
+            return _failed(y, held_binding, own_binding, coordinates, next_S, next_H, cautious_H)
         U_N, s_N, Vt_N = np.linalg.svd(N, True)
         if not s_N[k - 1] > max(rank_tolerance, s_N[0] / CONDITION_LIMIT):
-            return (
-                FAILED,
-                y,
-                held_binding,
-                own_binding,
-                coordinates,
-                BASIS_NONE,
-                next_S,
-                next_H,
-                cautious_H,
-                False,
-            )
+            return _failed(y, held_binding, own_binding, coordinates, next_S, next_H, cautious_H)
         free_t = np.ascontiguousarray(Vt_N[k:])
         scaled = np.empty(k)
         for i in range(k):
@@ -214,18 +206,7 @@ def try_guess(
     inner_t = np.zeros((0, columns))  # rows: null space of the reduced rows
     if m and columns:
         if not _all_finite(reduced):
-            return (
-                FAILED,
-                y,
-                held_binding,
-                own_binding,
-                coordinates,
-                BASIS_NONE,
-                next_S,
-                next_H,
-                cautious_H,
-                False,
-            )
+            return _failed(y, held_binding, own_binding, coordinates, next_S, next_H, cautious_H)
         U_R, s_R, Vt_R = np.linalg.svd(reduced, True)
         q = s_R.size
         rank = 0
@@ -260,18 +241,7 @@ def try_guess(
     else:
         y[:] = u
     if not _all_finite(y):
-        return (
-            FAILED,
-            y,
-            held_binding,
-            own_binding,
-            coordinates,
-            BASIS_NONE,
-            next_S,
-            next_H,
-            cautious_H,
-            False,
-        )
+        return _failed(y, held_binding, own_binding, coordinates, next_S, next_H, cautious_H)
     # stationarity: the reduced gradient vanishes; the active rows' multipliers from it
     stationary = True
     multipliers = np.zeros(k)
@@ -432,18 +402,7 @@ def try_guess(
         if next_H[i] != sign_H[i]:
             same_H = False
     if same_H and not any_bad:
-        return (
-            FAILED,
-            y,
-            held_binding,
-            own_binding,
-            coordinates,
-            BASIS_NONE,
-            next_S,
-            next_H,
-            cautious_H,
-            False,
-        )
+        return _failed(y, held_binding, own_binding, coordinates, next_S, next_H, cautious_H)
     return (
         NEXT_GUESS,
         y,
