@@ -3,7 +3,7 @@
 Every figure comes from the project's own commands, run in this interpreter's environment
 (``sys.executable -m tpqp``, with this tree's ``src`` first on ``PYTHONPATH``)::
 
-    python scripts/measure_results.py                       # all three parts
+    python scripts/measure_results.py                       # every part
     python scripts/measure_results.py --only missions --missions iauv_testmap
     python scripts/measure_results.py --only bench,random --results /tmp/results
 
@@ -15,9 +15,15 @@ Parts (``--only``, comma-separated; default: all):
   that the tables show. ``--missions`` restricts the missions (their variants follow them).
 * ``bench`` -> ``results/solve_times.json``: ``benchmarks/solve_times.py --quick --json``
   (its JSON as written, see benchmarks/README.md).
-* ``random`` -> ``results/random20.json``: ``tpqp missions random --scene bop --count 20 --seed 0``
-  then ``tpqp campaign`` of those missions with both solvers and routes ``direct,auto``
-  (``--workers``, default 2); the campaign's ``summary.json`` as written.
+* the random-mission campaigns (:data:`CAMPAIGNS`): ``tpqp missions random`` then ``tpqp
+  campaign`` of those missions with both solvers (``--workers``, default 2); the campaign's
+  ``summary.json`` as written, with the scene, the robot and the count on top:
+
+  * ``random`` -> ``results/random20.json``: 20 missions on ``bop``, routes ``direct,auto``;
+  * ``random1000`` -> ``results/random1000.json``: 1,000 missions on ``bop``, routes ``auto``
+    (about 15 minutes on 2 cores);
+  * ``random_bluerov2`` -> ``results/random_bluerov2.json``: 20 missions of the BlueROV2-class
+    vehicle (``--robot bluerov2_alpha5``) on the manifold map, routes ``direct,auto``.
 
 Every JSON also records ``commit`` (``git rev-parse HEAD``, ``-dirty`` when tracked files
 other than the generated ones, results/, docs/results.md and README.md, differ from it),
@@ -39,22 +45,47 @@ import sys
 import tempfile
 import time
 from collections.abc import Sequence
+from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
 MISSIONS_DIR = ROOT / "src" / "tpqp" / "missions"
-PARTS = ("missions", "bench", "random")
 SOLVERS = ("recursive", "hqp")
+
+
+@dataclass(frozen=True)
+class Campaign:
+    """A random-mission campaign of the results: what ``tpqp missions random`` draws and how
+    ``tpqp campaign`` runs it."""
+
+    file: str  # under results/
+    scene: str  # a registered scene or a map file relative to the checkout
+    count: int
+    routes: str
+    robot: str | None = None  # ``--robot`` of ``tpqp missions random`` (None: the GIRONA 500)
+    seed: int = 0
+
+
+CAMPAIGNS = {
+    "random": Campaign("random20.json", "bop", 20, "direct,auto"),
+    "random1000": Campaign("random1000.json", "bop", 1000, "auto"),
+    "random_bluerov2": Campaign(
+        "random_bluerov2.json",
+        "src/tpqp/maps/bluerov2_manifold.bt",
+        20,
+        "direct,auto",
+        robot="bluerov2_alpha5",
+    ),
+}
+PARTS = ("missions", "bench", *CAMPAIGNS)
 #: Extra runs of a bundled mission, with both solvers: what the avoidance and the escape do.
 VARIANTS: dict[str, tuple[tuple[str, ...], ...]] = {
     "bop": (("--no-avoidance",),),
     "trap": (("--no-random-noise",),),
 }
 SEED = 0
-RANDOM_SCENE, RANDOM_COUNT, RANDOM_SEED = "bop", 20, 0
-RANDOM_ROUTES = "direct,auto"
 #: The fields of a run's summary.json copied into results/missions.json.
 SUMMARY_FIELDS = (
     "mission",
@@ -200,20 +231,28 @@ def measure_bench(tmp: Path, stamp: dict[str, str]) -> dict[str, Any]:
     return {**figures, **meta}
 
 
-def measure_random(tmp: Path, stamp: dict[str, str], workers: int) -> dict[str, Any]:
+def measure_random(tmp: Path, stamp: dict[str, str], part: str, workers: int) -> dict[str, Any]:
+    campaign_spec = CAMPAIGNS[part]
     recorder = Recorder(tmp)
     missions, campaign = tmp / "m", tmp / "c"
+    robot = ["--robot", campaign_spec.robot] if campaign_spec.robot else []
     recorder.run(
-        tpqp("missions", "random", "--scene", RANDOM_SCENE, "--count", str(RANDOM_COUNT))
-        + ["--seed", str(RANDOM_SEED), "--out", str(missions)]
+        tpqp("missions", "random", "--scene", campaign_spec.scene)
+        + ["--count", str(campaign_spec.count), "--seed", str(campaign_spec.seed), *robot]
+        + ["--out", str(missions)]
     )
     files = sorted(str(path) for path in missions.glob("*.yaml"))
     recorder.run(
-        tpqp("campaign", *files, "--solvers", ",".join(SOLVERS), "--routes", RANDOM_ROUTES)
+        tpqp("campaign", *files, "--solvers", ",".join(SOLVERS), "--routes", campaign_spec.routes)
         + ["--workers", str(workers), "--out", str(campaign), "--quiet"]
     )
     summary = json.loads((campaign / "summary.json").read_text())
-    return {**header(stamp, recorder.commands, "random"), **summary}
+    drawn = {
+        "scene": campaign_spec.scene,
+        "robot": campaign_spec.robot or "girona500",
+        "count": campaign_spec.count,
+    }
+    return {**header(stamp, recorder.commands, part), **drawn, **summary}
 
 
 def write(path: Path, data: dict[str, Any]) -> None:
@@ -249,11 +288,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         "missions": "python scripts/measure_results.py --only missions"
         + (f" --missions {','.join(missions)}" if args.missions else ""),
         "bench": "python scripts/measure_results.py --only bench",
-        "random": f"python scripts/measure_results.py --only random --workers {args.workers}",
+        **{
+            part: f"python scripts/measure_results.py --only {part} --workers {args.workers}"
+            for part in CAMPAIGNS
+        },
     }
     tmp = Path(tempfile.mkdtemp(prefix="tpqp-results-"))
     try:
-        for part in ("missions", "bench", "random"):
+        for part in PARTS:
             if part in parts:
                 (tmp / part).mkdir()
         if "missions" in parts:
@@ -261,9 +303,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             write(args.results / "missions.json", data)
         if "bench" in parts:
             write(args.results / "solve_times.json", measure_bench(tmp / "bench", stamp))
-        if "random" in parts:
-            data = measure_random(tmp / "random", stamp, args.workers)
-            write(args.results / "random20.json", data)
+        for part, campaign in CAMPAIGNS.items():
+            if part in parts:
+                data = measure_random(tmp / part, stamp, part, args.workers)
+                write(args.results / campaign.file, data)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     return 0

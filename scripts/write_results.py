@@ -26,6 +26,14 @@ SOURCES = {
     "missions": ("missions.json", "Bundled missions"),
     "bench": ("solve_times.json", "Solve times"),
     "random": ("random20.json", "Random missions"),
+    "random1000": ("random1000.json", "1,000 random missions"),
+    "random_bluerov2": ("random_bluerov2.json", "Random BlueROV2 missions"),
+}
+#: The random-mission campaigns among the parts, and what their missions are.
+CAMPAIGN_PARTS = {
+    "random": "random BOP inspections",
+    "random1000": "random BOP inspections",
+    "random_bluerov2": "random inspections of the BlueROV2-class vehicle on the manifold map",
 }
 NOT_MEASURED = "not measured on this revision"
 BEGIN, END = "<!-- results:begin -->", "<!-- results:end -->"
@@ -271,12 +279,14 @@ def _group_rows(data: dict[str, Any]) -> list[list[object]]:
     return rows
 
 
-def random_section(data: dict[str, Any] | None) -> list[str]:
-    lines = ["## Random missions", ""]
+def random_section(data: dict[str, Any] | None, part: str = "random") -> list[str]:
+    title = SOURCES[part][1]
+    lines = [f"## {title}", ""]
     if data is None:
-        return lines + [f"The random-mission campaign: {NOT_MEASURED}.", ""]
+        return lines + [f"The campaign: {NOT_MEASURED}.", ""]
+    scene = f" (scene `{data['scene']}`, robot `{data['robot']}`)" if "scene" in data else ""
     lines += [
-        f"{data.get('missions')} random BOP inspections (`tpqp missions random`, "
+        f"{data.get('missions')} {CAMPAIGN_PARTS[part]}{scene} (`tpqp missions random`, "
         "[campaigns.md](campaigns.md))"
         f" x solvers {', '.join(data.get('solvers', []))} x routes "
         f"{', '.join(data.get('routes', []))}, seeds {', '.join(map(str, data.get('seeds', [])))}: "
@@ -310,10 +320,11 @@ def render_doc(data: dict[str, dict[str, Any] | None]) -> str:
         "Every figure here was measured by `scripts/measure_results.py`, which writes "
         "`results/*.json`, and written into this page (and the README's results block) by "
         "`scripts/write_results.py` (`make results`). A part whose JSON is missing says "
-        f'"{NOT_MEASURED}". To measure everything again (a few minutes on 2 cores):',
+        f'"{NOT_MEASURED}". To measure everything again (about 25 minutes on 2 cores, 15 of them '
+        "the 1,000-mission campaign):",
         "",
         "```",
-        "python scripts/measure_results.py          # or --only missions,bench,random",
+        "python scripts/measure_results.py   # or --only " + ",".join(SOURCES),
         "python scripts/write_results.py",
         "```",
         "",
@@ -342,7 +353,8 @@ def render_doc(data: dict[str, dict[str, Any] | None]) -> str:
     ]
     lines += missions_section(data.get("missions"))
     lines += bench_section(data.get("bench"))
-    lines += random_section(data.get("random"))
+    for part in CAMPAIGN_PARTS:
+        lines += random_section(data.get(part), part)
     return "\n".join(lines).rstrip("\n") + "\n"
 
 
@@ -370,7 +382,7 @@ def _leaf(data: dict[str, Any] | None, *path: str) -> dict[str, Any] | None:
 
 def render_readme_block(data: dict[str, dict[str, Any] | None]) -> str:
     """The README's results block, markers included: a few headline figures per solver."""
-    missions, bench, campaign = data.get("missions"), data.get("bench"), data.get("random")
+    missions, bench = data.get("missions"), data.get("bench")
 
     def bop_outcome(solver: str) -> str | None:
         run = _mission_run(missions, "bop", solver)
@@ -385,9 +397,9 @@ def render_readme_block(data: dict[str, dict[str, Any] | None]) -> str:
         run = _mission_run(missions, "bop", solver)
         return None if run is None else f"{_s(run.get('sim_time_s'))} / {_s(run.get('wall_s'))}"
 
-    def completed(route: str) -> Any:
+    def completed(part: str, route: str) -> Any:
         def cell(solver: str) -> str | None:
-            group = _group(campaign, solver, route)
+            group = _group(data.get(part), solver, route)
             if group is None:
                 return None
             lo, hi = group.get("ci95", [0.0, 0.0])
@@ -406,12 +418,25 @@ def render_readme_block(data: dict[str, dict[str, Any] | None]) -> str:
         leaf = _leaf(bench, "control_step", f"{solver}_mode1", "state_and_step")
         return None if leaf is None else _us(leaf["median_us"])
 
-    count = (campaign or {}).get("missions", 20)
+    def count(part: str, default: int) -> int:
+        return int((data.get(part) or {}).get("missions", default))
+
     rows = [
         ("`bop`: waypoints, steps in collision, min clearance", bop_outcome),
         ("`bop`: simulated / wall time", bop_times),
-        (f"{count} random BOP missions, straight legs: completed [95 % CI]", completed("direct")),
-        ("the same, routes planned where blocked (`auto`)", completed("auto")),
+        (
+            f"{count('random', 20)} random BOP missions, straight legs: completed [95 % CI]",
+            completed("random", "direct"),
+        ),
+        (
+            f"{count('random1000', 1000):,} random BOP missions, routes planned where blocked "
+            "(`auto`): completed [95 % CI]",
+            completed("random1000", "auto"),
+        ),
+        (
+            f"{count('random_bluerov2', 20)} random BlueROV2-class missions, `auto`: completed",
+            completed("random_bluerov2", "auto"),
+        ),
         ("solve, default hierarchy, `bop` mode-1 states (median)", solve),
         ("control step (state + compile + solve), mode 1 (median)", step),
     ]
@@ -420,7 +445,7 @@ def render_readme_block(data: dict[str, dict[str, Any] | None]) -> str:
         [[label, *[cell(s) or NOT_MEASURED for s in SOLVERS]] for label, cell in rows],
     )
     stamps = [
-        f"{title.lower()} at `{_commit(item)}` ({item.get('date', '?')[:10]})"
+        f"{title[0].lower() + title[1:]} at `{_commit(item)}` ({item.get('date', '?')[:10]})"
         for part, (_, title) in SOURCES.items()
         if (item := data.get(part)) is not None
     ]

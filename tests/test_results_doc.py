@@ -143,11 +143,30 @@ RANDOM = {
 }
 
 
+RANDOM1000 = {
+    **RANDOM,
+    "missions": 1000,
+    "routes": ["auto"],
+    "runs_total": 2000,
+    "scene": "bop",
+    "robot": "girona500",
+    "groups": [
+        {**group, "route": "auto", "runs": 1000, "completed": 997, "ci95": [0.9912, 0.999]}
+        for group in RANDOM["groups"]
+    ],
+}
+RANDOM_BLUEROV2 = {
+    **RANDOM,
+    "scene": "src/tpqp/maps/bluerov2_manifold.bt",
+    "robot": "bluerov2_alpha5",
+    "groups": [{**group, "route": "auto", "completed": 17} for group in RANDOM["groups"]],
+}
+
+
 def _results(folder: Path, **parts: dict[str, Any]) -> Path:
     folder.mkdir(parents=True, exist_ok=True)
-    names = {"missions": "missions.json", "bench": "solve_times.json", "random": "random20.json"}
     for part, data in parts.items():
-        (folder / names[part]).write_text(json.dumps(data, indent=2))
+        (folder / writer.SOURCES[part][0]).write_text(json.dumps(data, indent=2))
     return folder
 
 
@@ -159,7 +178,14 @@ def _section(doc: str, title: str) -> str:
 
 @pytest.fixture
 def full_doc(tmp_path: Path) -> str:
-    folder = _results(tmp_path / "results", missions=MISSIONS, bench=BENCH, random=RANDOM)
+    folder = _results(
+        tmp_path / "results",
+        missions=MISSIONS,
+        bench=BENCH,
+        random=RANDOM,
+        random1000=RANDOM1000,
+        random_bluerov2=RANDOM_BLUEROV2,
+    )
     return writer.render_doc(writer.load(folder))
 
 
@@ -170,7 +196,7 @@ def test_header_names_commit_date_and_machine_of_each_json(full_doc: str) -> Non
     )
     assert "`222222222222-dirty` | 2032-02-03T04:05:06+00:00" in full_doc
     assert "`333333333333` | 2033-03-04T05:06:07+00:00" in full_doc
-    assert full_doc.count("3 cores, Python 3.99.1, Plan9-x") == 3
+    assert full_doc.count("3 cores, Python 3.99.1, Plan9-x") == 5
     assert NOT_MEASURED not in full_doc.split("## Bundled missions")[1]
 
 
@@ -220,6 +246,24 @@ def test_random_campaign_table_has_rates_with_wilson_intervals(full_doc: str) ->
     ) in section
     assert "| hqp | auto | 20/20 | 100 % [84 %, 100 %] | 1 (16 steps) | 0 |" in section
     assert "80 runs, 0 errors, 301 s of wall time" in section
+    thousand = _section(full_doc, "1,000 random missions")
+    assert "1000 random BOP inspections (scene `bop`, robot `girona500`)" in thousand
+    assert "| hqp | auto | 997/1000 | 100 % [99 %, 100 %] |" in thousand
+    rov = _section(full_doc, "Random BlueROV2 missions")
+    assert "robot `bluerov2_alpha5`" in rov and "| hqp | auto | 17/20 |" in rov
+
+
+def test_readme_block_shows_each_campaign(tmp_path: Path) -> None:
+    folder = _results(
+        tmp_path / "results", random=RANDOM, random1000=RANDOM1000, random_bluerov2=RANDOM_BLUEROV2
+    )
+    block = writer.render_readme_block(writer.load(folder))
+    assert "| 1,000 random BOP missions, routes planned where blocked (`auto`): completed" in block
+    assert "| 997/1000 [99 %, 100 %] |" in block
+    assert (
+        "| 20 random BlueROV2-class missions, `auto`: completed | 17/20 [26 %, 66 %] | "
+        "17/20 [84 %, 100 %] |"
+    ) in block
 
 
 def test_missing_json_says_not_measured_and_shows_no_figures(tmp_path: Path) -> None:
@@ -234,9 +278,9 @@ def test_missing_json_says_not_measured_and_shows_no_figures(tmp_path: Path) -> 
     for figure in ("175.0 s", "0.012 m", "9/20", "45 %", "111111111111"):
         assert figure not in doc
     nothing = writer.render_doc(writer.load(tmp_path / "empty"))
-    assert nothing.count(NOT_MEASURED) >= 6 and "µs" not in nothing
+    assert nothing.count(NOT_MEASURED) >= 10 and "µs" not in nothing
     block = writer.render_readme_block(writer.load(tmp_path / "empty"))
-    assert block.count(NOT_MEASURED) == 12 and " s /" not in block
+    assert block.count(NOT_MEASURED) == 14 and " s /" not in block
 
 
 def test_readme_block_is_replaced_and_cites_the_json(tmp_path: Path) -> None:
