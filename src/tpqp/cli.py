@@ -329,7 +329,7 @@ SPEC_OPTIONS = (
     ("start_depth", "LO,HI", "start (vehicle) depth [m]"),
     ("intervention", "P", "probability of ending with a valve turn (default 0)"),
     ("turn_deg", "LO,HI", "valve rotation [deg] (default 45,90)"),
-    ("speed", "V", "reference speed of the inspection legs [m/s] (default 0.3)"),
+    ("speed", "V", "reference speed of the inspection legs [m/s] (default 0.3, less if slower)"),
     ("timeout", "S", "per-waypoint timeout of the inspection legs [s] (default 120)"),
 )
 
@@ -339,9 +339,12 @@ def _cmd_missions_random(args: argparse.Namespace) -> int:
 
     base = load_spec(args.spec) if args.spec else RandomMissionSpec()
     spec = spec_from_mapping({name: getattr(args, name) for name, _, _ in SPEC_OPTIONS}, base)
-    result = generate_missions(args.scene, args.count, args.seed, args.out, spec)
+    result = generate_missions(args.scene, args.count, args.seed, args.out, spec, args.robot)
+    robot = ""
+    if args.robot is not None and result.robot is not None:
+        robot = f" for {result.robot.robot.name} (scale {result.robot.scale:.3f})"
     print(
-        f"wrote {len(result.paths)} missions to {args.out}/ "
+        f"wrote {len(result.paths)} missions{robot} to {args.out}/ "
         f"({result.viewpoint_redraws} viewpoint redraws, {result.start_redraws} start redraws "
         "rejected by the validator)"
     )
@@ -591,13 +594,18 @@ def build_parser() -> argparse.ArgumentParser:
         help="write N valid random missions on a scene (ranges: tpqp.mission_gen)",
         description="Viewpoints on a ring around the structure, facing it; a random start; "
         "optionally a valve turn. Ranges come from --spec FILE (YAML with the option names) and "
-        "the options below (which win); unset ranges are derived from the scene.",
+        "the options below (which win); unset ranges are derived from the scene and the robot.",
     )
     random.add_argument("--scene", required=True, help="scene name (or file) to generate on")
     random.add_argument("--count", type=int, required=True, help="number of missions")
     random.add_argument("--seed", type=int, default=0, help="seed (same seed, same files)")
     random.add_argument("--out", required=True, help="output folder")
     random.add_argument("--spec", help="YAML file with the ranges below")
+    random.add_argument(
+        "--robot",
+        help="the I-AUV: a bundled robot (girona500_arm, the default; bluerov2_alpha5), a URDF, "
+        "or a YAML file with a robot: section (docs/robots.md)",
+    )
     for name, metavar, text in SPEC_OPTIONS:
         random.add_argument("--" + name.replace("_", "-"), dest=name, metavar=metavar, help=text)
     random.set_defaults(func=_cmd_missions_random)

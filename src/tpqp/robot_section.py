@@ -32,13 +32,21 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import yaml
 
 from tpqp.errors import MissionError, TpqpError
 from tpqp.resources import bundled_robots
 from tpqp.robot import BaseKind, Robot, WorkspaceBox
 from tpqp.spheres import read_sphere_file, sphere_file_text
 
-__all__ = ["RobotSection", "parse_robot_section", "build_robot", "section_to_dict"]
+__all__ = [
+    "RobotSection",
+    "parse_robot_section",
+    "build_robot",
+    "section_to_dict",
+    "load_robot_section",
+    "rest_configuration",
+]
 
 SECTION_KEYS = {
     "urdf",
@@ -352,3 +360,76 @@ def rest_posture(section: RobotSection | None, robot: Robot, start: np.ndarray) 
     for name, angle in section.posture:
         q[names.index(name)] = angle
     return q
+
+
+def load_robot_section(robot: str | Path) -> RobotSection:
+    """The robot a command names (``tpqp missions random --robot ROBOT``).
+
+    ``robot`` is a bundled robot name (:func:`tpqp.resources.bundled_robots`), a URDF file, or
+    a YAML file holding a ``robot:`` section (its fields as in a mission file, paths relative
+    to that file). Checked as a mission's section is (:func:`parse_robot_section`; the URDF
+    itself is checked by :func:`build_robot`).
+
+    Raises:
+        MissionError: neither a bundled name nor a file, an unreadable file or invalid YAML, a
+            YAML file without a ``robot:`` mapping, or a bad field (the message names the file).
+    """
+    text = str(robot)
+    bundled = bundled_robots()
+    if text in bundled:
+        return parse_robot_section({"urdf": text}, None)
+    path = Path(text).expanduser()
+    if not path.is_file():
+        raise MissionError(
+            f"robot {text!r} is neither a bundled robot ({', '.join(sorted(bundled))}) nor a "
+            "URDF or YAML file"
+        )
+    try:
+        content = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise MissionError(f"{path}: cannot be read: {exc}") from None
+    if path.suffix.lower() in (".urdf", ".xml") or content.lstrip().startswith("<"):
+        return parse_robot_section({"urdf": str(path.resolve())}, None)
+    try:
+        data = yaml.safe_load(content)
+    except yaml.YAMLError as exc:
+        raise MissionError(f"{path}: not valid YAML: {exc}") from None
+    if not isinstance(data, Mapping) or "robot" not in data:
+        raise MissionError(
+            f"{path}: expected a URDF, or a YAML file with a robot: section "
+            "(urdf, base, tool_frame, ...: docs/robots.md)"
+        )
+    try:
+        return parse_robot_section(data["robot"], path.resolve().parent, _robot_lines(content))
+    except MissionError as exc:
+        raise MissionError(f"{path}: {exc}") from None
+
+
+def _robot_lines(text: str) -> dict[str, int]:
+    """Line (1-based) of the ``robot`` key (key ``""``) and of each key inside it."""
+    root = yaml.compose(text, Loader=yaml.SafeLoader)
+    lines: dict[str, int] = {}
+    for key, value in root.value if isinstance(root, yaml.MappingNode) else ():
+        if isinstance(key, yaml.ScalarNode) and key.value == "robot":
+            lines[""] = key.start_mark.line + 1
+            for sub_key, _ in value.value if isinstance(value, yaml.MappingNode) else ():
+                lines[str(sub_key.value)] = sub_key.start_mark.line + 1
+    return lines
+
+
+def rest_configuration(robot: Robot, section: RobotSection | None = None) -> np.ndarray:
+    """A configuration of ``robot`` with the arm at rest, inside its joint limits.
+
+    The section's ``posture`` joints take their angles; every other arm coordinate keeps its
+    neutral value (0) when that lies strictly inside the joint's limits, else takes the middle
+    of its range (the Alpha 5's joints all start at 0, their lower limit). The base
+    coordinates keep their neutral values.
+    """
+    q = robot.neutral()
+    lower, upper = robot.position_lower, robot.position_upper
+    for index, name in enumerate(robot.coordinate_names):
+        if name.startswith("base_") or lower[index] < q[index] < upper[index]:
+            continue
+        if math.isfinite(lower[index]) and math.isfinite(upper[index]):
+            q[index] = 0.5 * (lower[index] + upper[index])
+    return rest_posture(section, robot, q)
