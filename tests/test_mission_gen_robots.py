@@ -144,6 +144,22 @@ def test_bluerov2_missions_on_its_manifold_map(tmp_path: Path) -> None:
             assert _heading(view.quaternion, measures) @ inward == pytest.approx(1.0, abs=1e-6)
 
 
+def test_the_tours_stay_centred_in_the_yaw_joint(tmp_path: Path) -> None:
+    """The start's yaw is shifted by 2 pi k so that the vehicle's headings along the tour
+    (arm at rest) stay within half a turn of the middle of its yaw joint."""
+    result = generate_missions(str(MANIFOLD), 20, 0, tmp_path, robot="bluerov2_alpha5")
+    measures = result.robot
+    assert measures is not None
+    for path in result.paths:
+        mission = load_mission(path)
+        headings = [math.atan2(h[1], h[0]) for h in
+                    (_heading(w.quaternion, measures) for w in mission.waypoints)]  # fmt: skip
+        yaws = np.unwrap([mission.start[3], *headings])
+        middle = 0.5 * (yaws.min() + yaws.max())
+        assert abs(middle - measures.yaw_middle) <= math.pi + 1e-9
+        assert yaws.max() - yaws.min() <= measures.yaw_span_deg / 2.0 * math.pi / 180.0
+
+
 def test_girona_by_name_gives_the_default_files_and_its_section(tmp_path: Path) -> None:
     spec = RandomMissionSpec(intervention=0.5)
     default = generate_missions("bop", 3, 3, tmp_path / "a", spec)

@@ -596,7 +596,7 @@ def _draw_mission(
         error = check(start, waypoints)
         if error is not None:
             raise MissionError(f"random missions: the intervention on {valve} is invalid: {error}")
-    start = _center_yaw(start, waypoints, measures.yaw_middle)
+    start = _center_yaw(start, waypoints, measures)
     return _document(name, scene_field, start, waypoints, spec, measures)
 
 
@@ -705,9 +705,14 @@ def _intervention(
     ]  # fmt: skip
 
 
-def _waypoint_yaw(waypoint: Mapping[str, Any]) -> float:
+def _waypoint_yaw(waypoint: Mapping[str, Any], measures: RobotMeasures) -> float:
+    """The vehicle's heading at a waypoint (that of the arm at rest, for a tool not aligned
+    with the vehicle; else the tool's forward axis: its x, or its z when that is horizontal)."""
     x, y, z, w = waypoint["quaternion"]
     rotation = _rotation(x, y, z, w)
+    if not measures.tool_aligned:
+        rotation = rotation @ measures.tool_rotation.T
+        return math.atan2(rotation[1, 0], rotation[0, 0])
     forward = rotation[:, 0] if abs(rotation[2, 2]) > 0.5 else rotation[:, 2]
     return math.atan2(forward[1], forward[0])
 
@@ -719,17 +724,16 @@ def _rotation(x: float, y: float, z: float, w: float) -> np.ndarray:
 
 
 def _center_yaw(
-    start: list[float], waypoints: list[dict[str, Any]], middle_of_joint: float = 0.0
+    start: list[float], waypoints: list[dict[str, Any]], measures: RobotMeasures
 ) -> list[float]:
     """Shift the start yaw by 2 pi k so that the tour's yaw stays mid-range of the joint.
 
     The controller turns by the shortest rotation on every leg, so the yaw joint follows the
     unwrapped sequence of yaws; a tour that keeps going one way would otherwise run into the
-    joint's limits. The yaws are those of the tool's forward axis (its x, or its z when that
-    is horizontal), within a few degrees of the vehicle's heading.
+    joint's limits.
     """
-    yaws = np.unwrap([start[3], *(_waypoint_yaw(w) for w in waypoints)])
-    middle = 0.5 * (float(np.min(yaws)) + float(np.max(yaws))) - middle_of_joint
+    yaws = np.unwrap([start[3], *(_waypoint_yaw(w, measures) for w in waypoints)])
+    middle = 0.5 * (float(np.min(yaws)) + float(np.max(yaws))) - measures.yaw_middle
     shift = -2.0 * math.pi * round(middle / (2.0 * math.pi))
     return [*start[:3], float(start[3] + shift), *start[4:]]
 
