@@ -212,6 +212,18 @@ def test_a_robot_file_with_relative_paths_posture_and_slower_limits(
         )
 
 
+def test_spec_options_override_the_robot_derived_ranges(tmp_path: Path) -> None:
+    spec = RandomMissionSpec(radius=(2.6, 2.7), speed=0.25, timeout=60.0, viewpoints=(1, 1))
+    result = generate_missions(str(MANIFOLD), 2, 1, tmp_path, spec, robot="bluerov2_alpha5")
+    assert result.spec is not None and result.robot is not None
+    assert result.spec.radius == (2.6, 2.7) and result.spec.speed == 0.25
+    s = result.robot.scale
+    assert result.spec.start_radius == pytest.approx((2.7 + s, 2.7 + 3.0 * s))
+    for path in result.paths:
+        document = yaml.safe_load(path.read_text())
+        assert document["defaults"]["inspection"] == {"timeout": 60.0, "speed": 0.25}
+
+
 def test_a_urdf_path_is_a_robot(tmp_path: Path) -> None:
     """A bare URDF path: its spheres are read beside it (``<stem>.spheres.yaml``)."""
     shutil.copy(bluerov2_urdf(), tmp_path / "rov.urdf")
@@ -266,7 +278,7 @@ def test_a_yaw_span_from_the_robot(tmp_path: Path) -> None:
 @pytest.mark.parametrize(
     ("robot", "message"),
     [
-        ("girona500", "neither a bundled robot"),
+        ("nautilus", "neither a bundled robot"),
         ("missing/rov.urdf", "nor a URDF or YAML file"),
         ("no_section.yaml", "with a robot: section"),
         ("bad_field.yaml", "unknown fields"),
@@ -289,7 +301,7 @@ def test_bad_robots_are_named(
     }
     for name, text in files.items():
         (tmp_path / name).write_text(text)
-    path = robot if robot == "girona500" else str(tmp_path / robot)
+    path = robot if robot == "nautilus" else str(tmp_path / robot)
     with pytest.raises(MissionError, match=message):
         generate_missions("trap", 1, 0, tmp_path / "out", robot=path)
     args = ["missions", "random", "--scene", "trap", "--count", "1", "--robot", path]

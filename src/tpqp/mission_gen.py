@@ -206,6 +206,9 @@ def robot_measures(robot: Robot, section: RobotSection | None = None) -> RobotMe
     lower, upper = float(robot.position_lower[3]), float(robot.position_upper[3])
     bounded = math.isfinite(lower) and math.isfinite(upper) and max(-lower, upper) < _UNBOUNDED
     ratios = np.asarray(robot.velocity_limit[:4], dtype=float) / GIRONA500_BASE_VELOCITY
+    tool_rotation = np.array(state.frame_rotation(frame), dtype=float)
+    for array in (rest, tool_rotation):
+        array.flags.writeable = False
     return RobotMeasures(
         robot=robot,
         section=section,
@@ -213,7 +216,7 @@ def robot_measures(robot: Robot, section: RobotSection | None = None) -> RobotMe
         rest=rest,
         length=length,
         scale=length / _girona_length(),
-        tool_rotation=np.array(state.frame_rotation(frame), dtype=float),
+        tool_rotation=tool_rotation,
         yaw_span_deg=round(math.degrees(upper - lower), 6) if bounded else None,
         speed_factor=min(1.0, float(np.min(ratios))),
     )
