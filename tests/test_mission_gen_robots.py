@@ -104,7 +104,8 @@ def _heading(quaternion: np.ndarray, measures: RobotMeasures) -> np.ndarray:
 
 def test_bluerov2_missions_on_its_manifold_map(tmp_path: Path) -> None:
     result = generate_missions(str(MANIFOLD), 4, 0, tmp_path / "a", robot="bluerov2_alpha5")
-    again = generate_missions(str(MANIFOLD), 4, 0, tmp_path / "b", robot="bluerov2_alpha5")
+    section = load_robot_section("bluerov2_alpha5")  # a RobotSection gives the same files
+    again = generate_missions(str(MANIFOLD), 4, 0, tmp_path / "b", robot=section)
     assert [p.read_text() for p in result.paths] == [p.read_text() for p in again.paths]
     spec, measures = result.spec, result.robot
     assert spec is not None and measures is not None and spec.radius and spec.depth
