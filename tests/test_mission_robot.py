@@ -171,6 +171,23 @@ def test_info_for_another_robot(world: Path, capsys: pytest.CaptureFixture[str])
     assert main(["info", "--robot", str(world / "none.urdf")]) == 2
 
 
+def test_info_reads_a_robot_file(world: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """``tpqp info --robot FILE.yaml``: the robot: section of a file, paths relative to it."""
+    robot_file = world / "my_torpedo.yaml"
+    robot_file.write_text(
+        "robot:\n  urdf: robots/torpedo5.urdf\n  tool_frame: tip\n"
+        "  velocity_limits: {base_x: 0.2}\n"
+    )
+    assert main(["info", "--robot", str(robot_file), "--json"]) == 0
+    info = yaml.safe_load(capsys.readouterr().out)
+    assert info["robot"] == "torpedo5" and info["nq"] == 9
+    limits = {dof["name"]: dof["velocity_limit"] for dof in info["dofs"]}
+    assert limits["base_x"] == 0.2
+    (world / "no_section.yaml").write_text("urdf: robots/torpedo5.urdf\n")
+    assert main(["info", "--robot", str(world / "no_section.yaml")]) == 2
+    assert "robot:" in capsys.readouterr().err
+
+
 def test_build_robot_is_cached(world: Path) -> None:
     mission = load_mission(write_mission(world, mission_document(world)))
     assert mission.robot is not None

@@ -228,16 +228,19 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
 
 def _cmd_info(args: argparse.Namespace) -> int:
+    import dataclasses
+
     from tpqp.robot import Robot
-    from tpqp.robot_section import build_robot, parse_robot_section
+    from tpqp.robot_section import build_robot, load_robot_section
 
     if args.robot is None:
         robot = Robot.girona500()
     else:
-        raw: dict[str, Any] = {"urdf": args.robot}
+        section = load_robot_section(args.robot)
         if args.spheres is not None:
-            raw["spheres"] = args.spheres
-        robot = build_robot(parse_robot_section(raw, None), require_tool=False)
+            spheres = "fit" if args.spheres == "fit" else Path(args.spheres).resolve()
+            section = dataclasses.replace(section, spheres=spheres)
+        robot = build_robot(section, require_tool=False)
     state = robot.state(robot.neutral())
     info = {
         "urdf": str(robot.urdf_path),
@@ -541,7 +544,8 @@ def build_parser() -> argparse.ArgumentParser:
     info.add_argument(
         "--robot",
         metavar="FILE",
-        help="a URDF file or a bundled robot name (default: the GIRONA 500)",
+        help="a bundled robot name, a URDF file, or a YAML file with a robot: section "
+        "(default: the GIRONA 500)",
     )
     info.add_argument(
         "--spheres",
