@@ -212,7 +212,7 @@ def test_a_row_equals_what_tpqp_run_gives(pool_campaign: dict, tmp_path: Path) -
     assert row["completed"] == (summary["all_reached"] and summary["collisions"] == 0)
     run_dir = pool_campaign["out"] / "runs" / "short_b" / "hqp_direct_seed1"
     saved = json.loads((run_dir / "summary.json").read_text())
-    timing = {"wall_s", "solver_time_ms"}
+    timing = {"wall_s", "solver_time_ms", "kernel_load_s", "kernel_compiles"}
     assert {k: v for k, v in saved.items() if k not in timing} == {
         k: v for k, v in summary.items() if k not in timing
     }

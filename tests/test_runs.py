@@ -133,3 +133,41 @@ def test_a_record_without_time_is_refused(tmp_path: Path) -> None:
     write_record(out, {}, {"q": np.zeros((3, 8))})
     with pytest.raises(RunFileError, match="no time array 't'"):
         load_run(out)
+
+
+def test_the_kernel_load_is_its_own_field(short_run: tuple[MissionRun, Path]) -> None:
+    run, folder = short_run
+    summary = run.summary
+    assert summary["kernel_load_s"] >= 0.0 and isinstance(summary["kernel_compiles"], int)
+    assert json.loads((folder / "summary.json").read_text())["kernel_load_s"] >= 0.0
+
+
+def test_wall_s_excludes_the_kernel_load(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import time
+
+    import tpqp.simulation.run as run_module
+    from tpqp.jit import KernelLoad, load_cached_kernels
+
+    def slow_load() -> KernelLoad:
+        start = time.perf_counter()
+        load_cached_kernels()
+        time.sleep(0.5)
+        return KernelLoad(time.perf_counter() - start, 0)
+
+    monkeypatch.setattr(run_module, "load_cached_kernels", slow_load)
+    mission = tmp_path / "short.yaml"
+    mission.write_text(yaml.safe_dump(SHORT_MISSION))
+    start = time.perf_counter()
+    summary = tpqp.simulate(mission, seed=1).summary
+    elapsed = time.perf_counter() - start
+    assert summary["kernel_load_s"] >= 0.5
+    # the load and the clock of wall_s are disjoint parts of the call
+    assert summary["wall_s"] + summary["kernel_load_s"] <= elapsed
+
+
+def test_the_cached_kernels_load_once() -> None:
+    from tpqp.jit import load_cached_kernels
+
+    load_cached_kernels()
+    again = load_cached_kernels()
+    assert again.loaded == 0 and again.seconds >= 0.0

@@ -3,6 +3,7 @@ and sums it up; :class:`MissionRun` is the result and writes the run folder."""
 
 from __future__ import annotations
 
+import importlib
 import math
 import time
 from dataclasses import dataclass, field, replace
@@ -22,6 +23,7 @@ from tpqp.controller import (
     workspace_box,
 )
 from tpqp.errors import MissionError
+from tpqp.jit import KernelLoad, compiles_so_far, load_cached_kernels
 from tpqp.mission import (
     ROUTE_CHOICES,
     Mission,
@@ -39,7 +41,7 @@ from tpqp.simulation.checks import check_against_scene, check_seed, intended_con
 from tpqp.simulation.clearance_monitor import DEFAULT_CLEARANCE_CAP
 from tpqp.simulation.legs import LegRoutes
 from tpqp.simulation.loop import MissionLoop, ProgressCallback
-from tpqp.solvers import Solver, make_solver
+from tpqp.solvers import RecursiveSolver, Solver, make_solver
 
 
 @lru_cache(maxsize=1)
@@ -205,18 +207,21 @@ def simulate(
         SceneError, OctreeError: the scene is unknown or its map file cannot be used.
         RouteError: a planned leg for which no route was found (the message names it).
     """
-    wall_start = time.perf_counter()
     seed = check_seed(seed)
     if not (math.isfinite(clearance_cap) and clearance_cap >= 0.0):
         raise MissionError(f"clearance_cap must be a finite number >= 0 m, got {clearance_cap!r}")
+    solver_obj = make_solver(solver) if isinstance(solver, str) else solver
+    other = make_solver(compare) if isinstance(compare, str) else compare
+    # the kernels load before the clock starts: wall_s is the mission's set-up and loop
+    kernels = load_run_kernels(solver_obj, other)
+    compiles_before = compiles_so_far()
+    wall_start = time.perf_counter()
     if not isinstance(mission, Mission):
         mission = load_mission(mission, nq=robot.nq if robot is not None else 8)
     check_run_budget(mission)
     scene_obj = mission_scene(mission, scene)
     robot = robot or robot_in_workspace(mission_workspace(mission, scene_obj), mission.robot)
     check_against_scene(mission, scene_obj, robot)
-    solver_obj = make_solver(solver) if isinstance(solver, str) else solver
-    other = make_solver(compare) if isinstance(compare, str) else compare
     # a solver shared by runs (warm starts) starts each one cold: the run does not depend on
     # what it solved before
     solver_obj.reset()
@@ -240,6 +245,8 @@ def simulate(
     arrays["active_row_keys"] = pad_keys(loop.active_rows)
     arrays.update(routes.arrays())
     summary = _summary(loop, solver_obj, seed, random_noise, time.perf_counter() - wall_start)
+    summary["kernel_load_s"] = kernels.seconds
+    summary["kernel_compiles"] = compiles_so_far() - compiles_before
     summary["activation_toggles_per_s"] = toggles_per_s(arrays["active_row_keys"], arrays["t"])
     summary["velocity_limits"] = controller.velocity_mode
     summary["dof_names"] = list(robot.dof_names)
@@ -251,6 +258,17 @@ def simulate(
     if other is not None:
         summary["compare_solver"] = other.name
     return MissionRun(mission, scene_obj, summary, arrays, controller.level_names)
+
+
+def load_run_kernels(*solvers: Solver | None) -> KernelLoad:
+    """Load from numba's cache the kernels a run calls (:func:`tpqp.jit.load_cached_kernels`):
+    those of the modules imported so far (levels, tasks, proximity, spheres, the HQP), the
+    true-clearance judge's and, when a solver is the recursion, the recursion's (their modules
+    are otherwise imported at first use). Its time is the summary's ``kernel_load_s``."""
+    importlib.import_module("tpqp.clearance_kernels")
+    if any(isinstance(solver, RecursiveSolver) for solver in solvers):
+        importlib.import_module("tpqp.solvers.recursion_kernels")
+    return load_cached_kernels()
 
 
 def dof_units(robot: Robot) -> list[str]:
