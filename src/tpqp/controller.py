@@ -44,9 +44,9 @@ from typing import Literal, NamedTuple
 import numpy as np
 import pinocchio as pin
 
-from tpqp.activity import KIND_JOINT_LIMIT, KIND_OBSTACLE, decode_keys, row_keys
+from tpqp.activity import KIND_JOINT_LIMIT, KIND_OBSTACLE, row_keys
 from tpqp.errors import TaskError, TpqpError
-from tpqp.finite import is_real
+from tpqp.finite import all_finite, is_real
 from tpqp.levels import Level
 from tpqp.obstacles import ObstacleSet, ProximityQuery
 from tpqp.octree import OctreeMap, mode_depths
@@ -306,6 +306,7 @@ class Controller:
             )
             for mode, data in self.modes.items()
         }
+        self._mode_of = {task.name: mode for mode, task in self.obstacle_tasks.items()}
         self.noise = RandomNoise(
             frame=s.noise_frame or frame,
             rand_min=s.noise_rand_min,
@@ -394,24 +395,27 @@ class Controller:
         levels: list[Level] = [level for level in compiled.levels if level.m > 0]
         result = self.solver.solve(levels)
         dq = self.limit_velocity(result.dq)
-        active_keys = self.active_row_keys(compiled, result)
         task = self.obstacle_tasks[self._mode]
-        if task.hysteresis > 0.0:
-            identity = decode_keys(active_keys)
-            mine = (identity.kind == KIND_OBSTACLE) & (identity.group == self._mode)
-            task.hold(identity.a[mine], identity.b[mine])
+        active_keys, on = self._active_keys(compiled, result, task)
         rows = task.last_rows if self.stack.is_enabled(task.name) else None
+        if task.hysteresis > 0.0:
+            # the pairs of this mode's active obstacle rows (what decoding their keys gives)
+            if on is not None and rows is not None:
+                pairs = rows.pairs
+                task.hold(
+                    np.asarray(pairs.sphere_index, dtype=np.int64)[on],
+                    np.asarray(pairs.obstacle_index, dtype=np.int64)[on],
+                )
+            else:
+                task.hold(_NO_INDICES, _NO_INDICES)
         n_spheres = len(self.modes[self._mode].spheres.radii)
         sphere_active = np.zeros(n_spheres, dtype=bool)
         obstacle_rows = 0
         if rows is not None:
             obstacle_rows = len(rows.value)
-            report = _report_of(result, levels, compiled, DEFAULT_LEVELS.index("obstacles"))
-            if report is not None and obstacle_rows:
-                start, stop = _rows_of(compiled, DEFAULT_LEVELS.index("obstacles"), task.name)
-                active_rows = np.asarray(report.active, dtype=bool)[start:stop]
+            if on is not None:
                 sphere_index = np.asarray(rows.pairs.sphere_index, dtype=np.intp)
-                sphere_active[sphere_index[active_rows]] = True
+                sphere_active[sphere_index[on]] = True
         return StepOutput(
             dq=dq,
             result=result,
@@ -428,7 +432,7 @@ class Controller:
         for ``"level"``: a failed solve or round-off). The same handling is given to the other
         solver of a ``--compare`` run, so that the two commands compare like with like."""
         command = np.asarray(dq, dtype=float)
-        if not np.all(np.isfinite(command)):
+        if not all_finite(command):
             command = np.zeros_like(command)
         ratio = float(np.max(np.abs(command) / self._velocity_limit))
         if ratio > 1.0:
@@ -441,23 +445,41 @@ class Controller:
         Obstacle rows are keyed by (mode, sphere, cell), joint-limit rows by (dof, side), the
         side being the bound the row's velocity ``A dq`` is nearer to (:mod:`tpqp.activity`).
         """
-        levels = [level for level in compiled.levels if level.m > 0]
-        dq = np.asarray(result.dq, dtype=float)
+        return self._active_keys(compiled, result, None)[0]
+
+    def _active_keys(
+        self, compiled: CompiledStack, result: SolveResult, watched: ObstacleAvoidance | None
+    ) -> tuple[np.ndarray, np.ndarray | None]:
+        """:meth:`active_row_keys`, and the active rows of the obstacle task ``watched`` (a
+        boolean mask over its rows; None when none is active or it compiled none)."""
+        dq: np.ndarray | None = None
         parts: list[np.ndarray] = []
+        watched_on: np.ndarray | None = None
+        reports = result.levels
+        position = 0  # the solver's report of the next non-empty stack level
         for index, level in enumerate(compiled.levels):
-            report = _report_of(result, levels, compiled, index)
-            if report is None:
+            if level.m == 0:
                 continue
-            active = np.asarray(report.active, dtype=bool)
+            if position >= len(reports):
+                break
+            report = reports[position]
+            position += 1
+            active: np.ndarray | None = None
             for task_rows in compiled.rows[index]:
                 start, stop = task_rows.start, task_rows.stop
-                if stop <= start or not active[start:stop].any():
+                if stop <= start:
                     continue
                 task = self.stack.tasks[task_rows.task]
+                if not isinstance(task, (ObstacleAvoidance, JointLimits)):
+                    continue  # no identity keys: the rows of other tasks are not logged
+                if active is None:
+                    active = np.asarray(report.active, dtype=bool)
                 on = active[start:stop]
+                if not on.any():
+                    continue
                 if isinstance(task, ObstacleAvoidance) and task.last_rows is not None:
                     pairs = task.last_rows.pairs
-                    mode = next(m for m, t in self.obstacle_tasks.items() if t is task)
+                    mode = self._mode_of[task.name]
                     parts.append(
                         row_keys(
                             KIND_OBSTACLE,
@@ -466,8 +488,12 @@ class Controller:
                             np.asarray(pairs.obstacle_index)[on],
                         )
                     )
+                    if task is watched:
+                        watched_on = on
                 elif isinstance(task, JointLimits):
                     # the rows are selectors e_i (JointLimits): the dof is the column of the 1
+                    if dq is None:
+                        dq = np.asarray(result.dq, dtype=float)
                     rows = slice(start, stop)
                     value = level.A[rows] @ dq
                     with np.errstate(invalid="ignore"):
@@ -477,8 +503,16 @@ class Controller:
                     dof = np.argmax(level.A[rows] != 0.0, axis=1)
                     parts.append(row_keys(KIND_JOINT_LIMIT, 0, dof[on], upper[on].astype(int)))
         if not parts:
-            return np.zeros(0, dtype=np.int64)
-        return np.unique(np.concatenate(parts))  # sorted, each row once
+            return _NO_KEYS, watched_on
+        if len(parts) == 1:
+            return np.unique(parts[0]), watched_on
+        return np.unique(np.concatenate(parts)), watched_on  # sorted, each row once
+
+
+_NO_INDICES = np.zeros(0, dtype=np.int64)
+_NO_INDICES.setflags(write=False)
+_NO_KEYS = np.zeros(0, dtype=np.int64)
+_NO_KEYS.setflags(write=False)
 
 
 def _velocity_mode(setting: str, solver: Solver) -> str:
@@ -488,21 +522,6 @@ def _velocity_mode(setting: str, solver: Solver) -> str:
     if setting not in ("level", "scale"):
         raise TpqpError(f"velocity_limits must be 'auto', 'level' or 'scale', got {setting!r}")
     return setting
-
-
-def _report_of(result: SolveResult, levels: list[Level], compiled: CompiledStack, index: int):
-    """The solver's report of stack level ``index`` (solvers only see non-empty levels)."""
-    if compiled.levels[index].m == 0:
-        return None
-    position = sum(1 for level in compiled.levels[:index] if level.m > 0)
-    return result.levels[position] if position < len(result.levels) else None
-
-
-def _rows_of(compiled: CompiledStack, index: int, task_name: str) -> tuple[int, int]:
-    for rows in compiled.rows[index]:
-        if rows.task == task_name:
-            return rows.start, rows.stop
-    return 0, 0
 
 
 def pose_error(

@@ -21,6 +21,7 @@ from numpy.typing import NDArray
 from tpqp.errors import SolverSettingsError
 from tpqp.finite import all_finite
 from tpqp.levels import BoolArray, FloatArray, Level
+from tpqp.solvers.report_kernels import row_violations
 
 __all__ = ["LevelReport", "SolveResult", "Solver", "build_result"]
 
@@ -173,28 +174,33 @@ def build_result(
     reports = []
     unmet_level: int | None = None
     unmet_by = 0.0
-    with np.errstate(invalid="ignore", over="ignore"):  # inf - inf never happens: A dq is finite
-        # every level at once: one product, one violation vector, one activity mask
-        value = A @ solution
-        below = value - lower
-        above = value - upper
-        violation = np.minimum(below, 0.0) + np.maximum(above, 0.0)
-        squares = violation * violation
-        near = (np.abs(below) <= tolerance) | (np.abs(above) <= tolerance)
-        active_all = ((violation != 0.0) | near) & ~equality
-        totals = per_level(np.add, squares, bounds)  # one sum of squares per level
-        for index, level in enumerate(level_list):
-            start, stop = bounds[index], bounds[index + 1]
-            total = totals[index]
-            # |v_r| near or above 1e150: the scaled norm
-            residual = math.sqrt(total) if total < 1e300 else _safe_norm(violation[start:stop])
-            active = active_all[start:stop]
-            active.setflags(write=False)
-            satisfied = residual <= tolerance
-            if not satisfied and unmet_level is None:
-                unmet_level, unmet_by = index, residual
-            reports.append(LevelReport(level.name, residual, active, satisfied))
-    return SolveResult(
+    # every level at once: one product, then one compiled pass for the violations and the
+    # activity of every row (the numpy expressions' entries, bitwise), one sum per level
+    value = A @ solution
+    if _plain_rows(value, lower, upper, equality):
+        violation, squares, active_all = row_violations(
+            value, lower, upper, equality, float(tolerance)
+        )
+    else:
+        violation, squares, active_all = _row_violations_numpy(
+            value, lower, upper, equality, tolerance
+        )
+    active_all.setflags(write=False)  # its per-level slices are the reports' read-only masks
+    totals = per_level(np.add, squares, bounds)  # one sum of squares per level
+    for index, level in enumerate(level_list):
+        start, stop = bounds[index], bounds[index + 1]
+        total = totals[index]
+        # |v_r| near or above 1e150: the scaled norm
+        if total < 1e300:
+            residual = math.sqrt(total)
+        else:
+            with np.errstate(over="ignore"):
+                residual = _safe_norm(violation[start:stop])
+        satisfied = residual <= tolerance
+        if not satisfied and unmet_level is None:
+            unmet_level, unmet_by = index, residual
+        reports.append(_level_report(level.name, residual, active_all[start:stop], satisfied))
+    return _solve_result(
         dq=solution,
         levels=tuple(reports),
         status=status,
@@ -206,6 +212,56 @@ def build_result(
         message=failure,
         fallbacks=tuple(fallbacks),
     )
+
+
+def _plain_rows(
+    value: NDArray[Any], lower: NDArray[Any], upper: NDArray[Any], equality: Any
+) -> bool:
+    """Whether the stacked rows are the kernel's one argument type: contiguous float64 (and
+    bool) vectors of one length (what the solvers' levels always give)."""
+    m = value.shape[0]
+    return (
+        lower.dtype == _FLOAT64
+        and upper.dtype == _FLOAT64
+        and equality.dtype == np.bool_
+        and lower.shape == upper.shape == equality.shape == (m,)
+        and lower.flags.c_contiguous
+        and upper.flags.c_contiguous
+        and equality.flags.c_contiguous
+    )
+
+
+def _row_violations_numpy(
+    value: FloatArray, lower: FloatArray, upper: FloatArray, equality: BoolArray, tolerance: float
+) -> tuple[FloatArray, FloatArray, BoolArray]:
+    """:func:`tpqp.solvers.report_kernels.row_violations` in numpy (any array layout)."""
+    with np.errstate(invalid="ignore", over="ignore"):  # inf - inf never happens: A dq is finite
+        below = value - lower
+        above = value - upper
+        violation = np.minimum(below, 0.0) + np.maximum(above, 0.0)
+        squares = violation * violation
+        near = (np.abs(below) <= tolerance) | (np.abs(above) <= tolerance)
+        active = ((violation != 0.0) | near) & ~np.asarray(equality, dtype=bool)
+    return violation, squares, active
+
+
+_FLOAT64 = np.dtype(np.float64)
+
+
+def _level_report(name: str, residual: float, active: BoolArray, satisfied: bool) -> LevelReport:
+    """``LevelReport(name, residual, active, satisfied)`` without the frozen dataclass's four
+    checked setattrs (one report per level per solve)."""
+    report = object.__new__(LevelReport)
+    report.__dict__.update(name=name, residual=residual, active=active, satisfied=satisfied)
+    return report
+
+
+def _solve_result(**values: Any) -> SolveResult:
+    """``SolveResult(**values)`` (every field given) without the frozen dataclass's ten
+    checked setattrs (one result per solve)."""
+    result = object.__new__(SolveResult)
+    result.__dict__.update(values)
+    return result
 
 
 def per_level(ufunc: np.ufunc, values: NDArray[Any], bounds: list[int]) -> list[Any]:

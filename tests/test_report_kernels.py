@@ -1,0 +1,112 @@
+"""The compiled row checks of a solution (:mod:`tpqp.solvers.report_kernels`) against numpy.
+
+``build_result`` computes every row's violation, its square and its activity in one compiled
+pass; the numpy expressions it replaces (``tpqp.solvers.base._row_violations_numpy``) must give
+the same bits, on rows with infinite bounds, equality rows and values exactly at the binding
+tolerance. The kernel's source run as plain Python (``NUMBA_DISABLE_JIT=1``, a subprocess)
+agrees too, and a whole ``build_result`` gives the same reports on both paths.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tpqp.levels import Level
+from tpqp.solvers.base import _row_violations_numpy, build_result
+from tpqp.solvers.report_kernels import row_violations
+
+SRC = Path(__file__).resolve().parents[1] / "src"
+TOLERANCE = 1e-6
+
+
+def _rows(seed: int) -> tuple[np.ndarray, ...]:
+    rng = np.random.default_rng(seed)
+    m = int(rng.integers(0, 40))
+    value = rng.normal(size=m)
+    lower = value + rng.choice([-1.0, 0.0, 1.0, TOLERANCE, -TOLERANCE], size=m) * rng.random(m)
+    upper = lower + rng.choice([0.0, 1.0, 1e-7], size=m) * rng.random(m)
+    lower[rng.random(m) < 0.2] = -np.inf
+    upper[rng.random(m) < 0.2] = np.inf
+    at = rng.random(m) < 0.2  # exactly at the tolerance from a bound
+    lower[at] = value[at] - TOLERANCE
+    equality = lower == upper
+    return value, lower, upper, equality
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_the_kernel_gives_the_bits_of_the_numpy_expressions(seed: int) -> None:
+    value, lower, upper, equality = _rows(seed)
+    compiled = row_violations(value, lower, upper, equality, TOLERANCE)
+    reference = _row_violations_numpy(value, lower, upper, equality, TOLERANCE)
+    for got, expected in zip(compiled, reference, strict=True):
+        assert got.dtype == expected.dtype
+        assert np.array_equal(got, expected)
+
+
+def test_build_result_takes_the_numpy_path_for_other_layouts() -> None:
+    A = np.array([[1.0, 0.0], [0.0, 1.0], [1.0, 1.0]])
+    levels = [
+        Level(A[:2], np.array([-1.0, 0.5]), np.array([1.0, 0.5]), "a"),
+        Level(A[2:], np.array([0.0]), np.array([np.inf]), "b"),
+    ]
+    dq = np.array([1.0, 0.25])
+    stacked_rows = np.concatenate([level.A for level in levels])
+    lower = np.concatenate([level.lower for level in levels])
+    upper = np.concatenate([level.upper for level in levels])
+    equality = np.concatenate([level.equality_mask for level in levels])
+    fast = build_result(levels, dq, solver="x", tolerance=TOLERANCE, started=0.0, iterations=0)
+    # a strided lower bound: not the kernel's array type, the same reports
+    strided = np.repeat(lower, 2)[::2]
+    slow = build_result(
+        levels,
+        dq,
+        solver="x",
+        tolerance=TOLERANCE,
+        started=0.0,
+        iterations=0,
+        stacked=(stacked_rows, strided, upper, equality, [0, 2, 3]),
+    )
+    for first, second in zip(fast.levels, slow.levels, strict=True):
+        assert first.residual == second.residual
+        assert np.array_equal(first.active, second.active)
+        assert not first.active.flags.writeable
+    assert fast.levels[0].active.tolist() == [True, False]  # dq[0] on its upper bound
+    assert fast.unmet_level == 0 and fast.levels[0].residual == pytest.approx(0.25)
+
+
+_SCRIPT = """
+import json, sys
+sys.path.insert(0, {tests!r})
+from test_report_kernels import _rows, TOLERANCE
+from tpqp.jit import JIT_DISABLED
+from tpqp.solvers.report_kernels import row_violations
+out = []
+for seed in range(40):
+    violation, squares, active = row_violations(*_rows(seed), TOLERANCE)
+    out.append([violation.tolist(), squares.tolist(), active.tolist()])
+print(json.dumps({{"jit_disabled": JIT_DISABLED, "rows": out}}))
+"""
+
+
+def _run(disable_jit: bool) -> dict[str, object]:
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join([str(SRC), env.get("PYTHONPATH", "")])
+    env["NUMBA_DISABLE_JIT"] = "1" if disable_jit else "0"
+    script = _SCRIPT.format(tests=str(Path(__file__).resolve().parent))
+    done = subprocess.run(
+        [sys.executable, "-c", script], env=env, capture_output=True, text=True, check=True
+    )
+    return json.loads(done.stdout.strip().splitlines()[-1])  # type: ignore[no-any-return]
+
+
+def test_the_kernel_agrees_with_its_python_source() -> None:
+    compiled, reference = _run(disable_jit=False), _run(disable_jit=True)
+    assert compiled["jit_disabled"] is False and reference["jit_disabled"] is True
+    assert compiled["rows"] == reference["rows"]
