@@ -475,7 +475,7 @@ class Controller:
                 if active is None:
                     active = np.asarray(report.active, dtype=bool)
                 on = active[start:stop]
-                if not on.any():
+                if not np.count_nonzero(on):
                     continue
                 if isinstance(task, ObstacleAvoidance) and task.last_rows is not None:
                     pairs = task.last_rows.pairs

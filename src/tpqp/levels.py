@@ -419,7 +419,7 @@ class Level:
     @property
     def is_equality(self) -> bool:
         """True when every row is an equality (also for an empty level)."""
-        return bool(self._equality_mask.all())
+        return int(np.count_nonzero(self._equality_mask)) == self._equality_mask.size
 
     # -- evaluation ---------------------------------------------------------------------------
     def violation(self, dq: ArrayLike) -> FloatArray:

@@ -45,6 +45,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from tpqp.finite import all_finite
 from tpqp.levels import FloatArray
 from tpqp.solvers.hqp import kernels
 from tpqp.solvers.hqp.kernels import CONDITION_LIMIT
@@ -271,7 +272,7 @@ class ClosedForm:
         if (
             n_set
             and not n_eq
-            and bool(((set_value >= rows.l_set) & (set_value <= rows.u_set)).all())
+            and np.count_nonzero((set_value >= rows.l_set) & (set_value <= rows.u_set)) == n_set
         ):
             # a set-based level whose rows hold at dq: y = 0 has objective 0 and keeps every
             # held row where it is (within its bounds)
@@ -313,7 +314,7 @@ class ClosedForm:
                 step = Vt[:k].T @ (gains * (U[:, :k].T @ target))
             else:
                 step = Vt[:rank].T @ ((U[:, :rank].T @ target) / singular[:rank])
-            if not np.isfinite(step).all():
+            if not all_finite(step):
                 return None, 1 + stage_tries
             if n_held:
                 value = problem.held_value + problem.held_rows @ step
@@ -443,7 +444,9 @@ class ClosedForm:
                     multipliers = solved[1]
                     on_upper = warm[1][active] > 0
                     right_signs = not bool(
-                        np.where(on_upper, multipliers < -tol_dual, multipliers > tol_dual).any()
+                        np.count_nonzero(
+                            np.where(on_upper, multipliers < -tol_dual, multipliers > tol_dual)
+                        )
                     )
                     if right_signs and max(float(below.max()), float(above.max())) <= tol:
                         self.stage_counts["closed_form"] += 1
@@ -521,7 +524,7 @@ class ClosedForm:
             return None
         rank = int(np.count_nonzero(s > max(self.rank_tolerance, s[0] / CONDITION_LIMIT)))
         y = Vt[:rank].T @ ((U[:, :rank].T @ d) / s[:rank])
-        if not np.isfinite(y).all():
+        if not all_finite(y):
             return None
         if float(np.abs(N @ y - d).max()) > self._tol_primal:
             return y, _EMPTY, int(active[np.argmax(np.abs(d))])
@@ -538,7 +541,7 @@ class ClosedForm:
         """
         p.tries += 1
         sign_S, sign_H = guess
-        norm = p.norm_bound() if sign_H.any() else 0.0
+        norm = p.norm_bound() if np.count_nonzero(sign_H) else 0.0
         try:
             code, y, held, own, coordinates, basis, next_S, next_H, cautious_H, cautious = (
                 kernels.try_guess(
@@ -567,13 +570,13 @@ class ClosedForm:
         if code == kernels.FAILED:
             return None
         if code == kernels.CERTIFIED:
-            k = bool(sign_H.any())
+            k = np.count_nonzero(sign_H) > 0
             if k:
                 self.stage_counts["active_set"] += 1
             return Stage(
                 y,
                 held if k else None,
-                own if sign_S.any() else None,
+                own if np.count_nonzero(sign_S) else None,
                 p.tries,
                 coordinates if basis == kernels.BASIS_KNOWN else None,
             )
@@ -586,6 +589,11 @@ def _writable(array: FloatArray) -> FloatArray:
     if array.flags.c_contiguous and array.flags.writeable:
         return array
     return np.array(array, order="C")
+
+
+def _all(mask: NDArray[np.bool_]) -> bool:
+    """``bool(mask.all())`` for a small boolean vector (one C call instead of a reduction)."""
+    return int(np.count_nonzero(mask)) == mask.size
 
 
 def _same_guess(first: Guess, second: Guess) -> bool:
@@ -601,9 +609,9 @@ def _strictly_complementary(stage: Stage, guess: Guess) -> bool:
     ``bop`` state), and the cold sequence may settle on the other point."""
     sign_S, sign_H = guess
     held, own = stage.held_binding, stage.own_binding
-    if sign_H.any() and (held is None or not bool(held[sign_H != 0].all())):
+    if np.count_nonzero(sign_H) and (held is None or not _all(held[sign_H != 0])):
         return False
-    return not (sign_S.any() and (own is None or not bool(own[sign_S != 0].all())))
+    return not (np.count_nonzero(sign_S) and (own is None or not _all(own[sign_S != 0])))
 
 
 def guess_from_qp(x: FloatArray, z: FloatArray, r: int, n_held: int, threshold: float) -> Guess:

@@ -261,9 +261,9 @@ class HQPSolver(Solver):
                     # this is a choice, as in the recursion: lower levels may not move a binding
                     # row back inside its set; it removes degenerate stages)
                     fixed = [rows.A_eq] if rows.A_eq.shape[0] else []
-                    if stage.held_binding is not None and stage.held_binding.any():
+                    if stage.held_binding is not None and np.count_nonzero(stage.held_binding):
                         fixed.append(held.release(stage.held_binding))
-                    if stage.own_binding is not None and stage.own_binding.any():
+                    if stage.own_binding is not None and np.count_nonzero(stage.own_binding):
                         fixed.append(A_set[stage.own_binding])
                         free = ~stage.own_binding
                         A_set, l_set, u_set = A_set[free], l_set[free], u_set[free]

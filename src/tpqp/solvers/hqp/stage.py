@@ -36,16 +36,17 @@ class LevelRows:
     def __init__(self, level: Level) -> None:
         self.name = level.name
         equality = level.equality_mask
-        if equality.all():
+        n_equality = np.count_nonzero(equality)
+        if n_equality == equality.size:
             self.A_eq, self.b_eq = level.A, level.lower
             self.A_set, self.l_set, self.u_set = level.A[:0], _EMPTY, _EMPTY
             return
         set_rows = ~equality & (np.isfinite(level.lower) | np.isfinite(level.upper))
-        if equality.any():
+        if n_equality:
             self.A_eq, self.b_eq = level.A[equality], level.lower[equality]
         else:
             self.A_eq, self.b_eq = level.A[:0], _EMPTY
-        if set_rows.all():
+        if np.count_nonzero(set_rows) == set_rows.size:
             self.A_set, self.l_set, self.u_set = level.A, level.lower, level.upper
         else:
             self.A_set = level.A[set_rows]
@@ -85,7 +86,7 @@ class HeldRows:
             return
         norms = np.sqrt(np.einsum("ij,ij->i", A, A))
         kept = norms > 0.0
-        if not kept.all():
+        if np.count_nonzero(kept) < kept.size:
             A, lower, upper = A[kept], lower[kept], upper[kept]
             reached, norms = reached[kept], norms[kept]
         start, stop = self.count, self.count + A.shape[0]
