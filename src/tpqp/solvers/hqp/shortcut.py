@@ -80,6 +80,21 @@ class Stage:
     next_basis: FloatArray | None
 
 
+# the ten arrays of a stage as the guess kernel takes them (Certified.kernel_arrays)
+_KernelArrays = tuple[
+    FloatArray,
+    FloatArray,
+    FloatArray,
+    FloatArray,
+    FloatArray,
+    FloatArray,
+    FloatArray,
+    FloatArray,
+    FloatArray,
+    FloatArray,
+]
+
+
 @dataclass
 class Certified:
     """One stage in null-space coordinates ``y``, for the closed-form (KKT-certified) solve:
@@ -102,6 +117,25 @@ class Certified:
     held_upper: FloatArray
     tries: int = 0
     _norm: float = -1.0
+    _arrays: _KernelArrays | None = None
+
+    def kernel_arrays(self) -> _KernelArrays:
+        """The ten arrays in the kernel's one array type (:func:`_writable`), made once per
+        stage rather than once per guess."""
+        if self._arrays is None:
+            self._arrays = (
+                _writable(self.eq_rows),
+                _writable(self.eq_target),
+                _writable(self.set_rows),
+                _writable(self.set_value),
+                _writable(self.set_lower),
+                _writable(self.set_upper),
+                _writable(self.held_rows),
+                _writable(self.held_value),
+                _writable(self.held_lower),
+                _writable(self.held_upper),
+            )
+        return self._arrays
 
     def norm_bound(self) -> float:
         """Upper bound of the spectral norm of every least-squares matrix of the guesses."""
@@ -545,16 +579,7 @@ class ClosedForm:
         try:
             code, y, held, own, coordinates, basis, next_S, next_H, cautious_H, cautious = (
                 kernels.try_guess(
-                    _writable(p.eq_rows),
-                    _writable(p.eq_target),
-                    _writable(p.set_rows),
-                    _writable(p.set_value),
-                    _writable(p.set_lower),
-                    _writable(p.set_upper),
-                    _writable(p.held_rows),
-                    _writable(p.held_value),
-                    _writable(p.held_lower),
-                    _writable(p.held_upper),
+                    *p.kernel_arrays(),
                     sign_S,
                     sign_H,
                     self._weight,
