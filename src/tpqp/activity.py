@@ -65,7 +65,11 @@ def row_keys(kind: int, group: ArrayLike, a: ArrayLike, b: ArrayLike) -> IntArra
         (_KIND_BITS, _GROUP_BITS, _A_BITS, _B_BITS),
         strict=True,
     ):
-        if value.size and (value.min() < 0 or value.max() >= (1 << bits)):
+        if value.ndim == 0:  # the kind and the group of a control step: one number each
+            number = int(value)
+            if number < 0 or number >= (1 << bits):
+                raise TpqpError(f"row identity field {name} out of range [0, {1 << bits}): {value}")
+        elif value.size and (value.min() < 0 or value.max() >= (1 << bits)):
             raise TpqpError(f"row identity field {name} out of range [0, {1 << bits}): {value}")
     kind_v, group_v, a_v, b_v = fields
     keys = (

@@ -314,13 +314,14 @@ class HQPSolver(Solver):
     ) -> Stage:
         """Optimum of one stage: closed form when certified, else the QP chain."""
         r = basis.shape[1]
-        label = _stage_label(index, rows.name)
-        self._check_budget(budget, label)
+        if budget.left <= 0:
+            self._check_budget(budget, _stage_label(index, rows.name))
         if self._shortcuts:
             stage, tries = self._closed.level(index, rows, held, dq, basis)
             budget.spend(tries)
             if stage is not None:
                 return stage
+        label = _stage_label(index, rows.name)  # the QP path's notes and errors name the stage
         if not rows.A_set.shape[0]:
             projected = rows.A_eq @ basis
             if not projected.size or spectral_norm(projected) <= self.rank_tolerance:
