@@ -9,7 +9,8 @@ the guess sequence).
 The products are written as loops (the matrices are too small for BLAS to pay), the SVDs are
 LAPACK's ``dgesdd`` through ``np.linalg.svd`` as in :func:`tpqp.solvers.linalg.full_svd`: with
 ``NUMBA_DISABLE_JIT=1`` the very same source runs as Python, the reference path
-(``tests/test_hqp_kernels.py`` compares the two).
+(``tests/test_hqp_kernels.py`` compares the two). :func:`hold_rows` appends a stage's rows to
+the held rows of the cascade in one pass.
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ from numpy.typing import NDArray
 from tpqp.jit import kernel
 from tpqp.levels import FloatArray
 
-__all__ = ["CERTIFIED", "FAILED", "NEXT_GUESS", "load", "try_guess"]
+__all__ = ["CERTIFIED", "FAILED", "NEXT_GUESS", "hold_rows", "load", "try_guess"]
 
 CERTIFIED = 0  # the guess is a KKT point of the stage
 NEXT_GUESS = 1  # not certified: the next guess (and maybe a cautious one) returned
@@ -434,3 +435,35 @@ def load() -> None:
         signs, signs, 0.0, 1e-10, 1e-10, 1e-9, 1e-7, 0.0,
     )  # fmt: skip
     _loaded[0] = True
+
+
+@kernel
+def hold_rows(
+    rows: FloatArray,
+    lower: FloatArray,
+    upper: FloatArray,
+    stages: FloatArray,
+    start: int,
+    A: FloatArray,
+    A_lower: FloatArray,
+    A_upper: FloatArray,
+    reached: FloatArray,
+    norms: FloatArray,
+    stage: float,
+) -> int:
+    """Append the rows of ``A`` with a norm > 0 to the held rows from row ``start`` on, as
+    :meth:`tpqp.solvers.hqp.stage.HeldRows.keep` states them: ``A_i / |A_i|`` with bounds
+    ``min(l_i, a_i) / |A_i|`` and ``max(u_i, a_i) / |A_i|`` (the same operations per entry as
+    the numpy expressions); returns the new number of held rows."""
+    count = start
+    for i in range(A.shape[0]):
+        norm = norms[i]
+        if not norm > 0.0:
+            continue  # a zero row cannot change: dropped
+        for j in range(A.shape[1]):
+            rows[count, j] = A[i, j] / norm
+        lower[count] = np.minimum(A_lower[i], reached[i]) / norm
+        upper[count] = np.maximum(A_upper[i], reached[i]) / norm
+        stages[count] = stage
+        count += 1
+    return count

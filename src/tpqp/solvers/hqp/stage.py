@@ -21,6 +21,7 @@ import numpy as np
 
 from tpqp.levels import FloatArray, Level
 from tpqp.solvers.backends import QPProblem
+from tpqp.solvers.hqp import kernels
 
 __all__ = ["HeldRows", "LevelRows", "least_norm_qp", "level_qp"]
 
@@ -85,18 +86,20 @@ class HeldRows:
         if not A.shape[0]:
             return
         norms = np.sqrt(np.einsum("ij,ij->i", A, A))
-        kept = norms > 0.0
-        if np.count_nonzero(kept) < kept.size:
-            A, lower, upper = A[kept], lower[kept], upper[kept]
-            reached, norms = reached[kept], norms[kept]
-        start, stop = self.count, self.count + A.shape[0]
-        self._rows[start:stop] = A / norms[:, None]
-        np.minimum(lower, reached, out=self._lower[start:stop])
-        np.maximum(upper, reached, out=self._upper[start:stop])
-        self._lower[start:stop] /= norms
-        self._upper[start:stop] /= norms
-        self._stage[start:stop] = stage
-        self.count = stop
+        # the normalised rows and bounds in one compiled pass (zero rows dropped)
+        self.count = kernels.hold_rows(
+            self._rows,
+            self._lower,
+            self._upper,
+            self._stage,
+            self.count,
+            A,
+            lower,
+            upper,
+            reached,
+            norms,
+            float(stage),
+        )
 
     def include(self, dq: FloatArray) -> None:
         """Widen the bounds so that ``dq`` is inside every held row."""
