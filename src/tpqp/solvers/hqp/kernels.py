@@ -418,25 +418,6 @@ def try_guess(
     )
 
 
-_loaded = [False]
-
-
-def load() -> None:
-    """Compile (or load from the cache) :func:`try_guess` now, once per process: a solver's
-    first closed-form stage then costs what the others cost, not the load of the kernel
-    (about 0.5 s, more on a first compile)."""
-    if _loaded[0]:
-        return
-    rows = np.zeros((0, 1))
-    empty = np.zeros(0)
-    signs = np.zeros(0, dtype=np.int8)
-    try_guess(
-        np.ones((1, 1)), np.ones(1), rows, empty, empty, empty, rows, empty, empty, empty,
-        signs, signs, 0.0, 1e-10, 1e-10, 1e-9, 1e-7, 0.0,
-    )  # fmt: skip
-    _loaded[0] = True
-
-
 @kernel
 def hold_rows(
     rows: FloatArray,
@@ -467,3 +448,29 @@ def hold_rows(
         stages[count] = stage
         count += 1
     return count
+
+
+_loaded = [False]
+
+
+def load() -> None:
+    """Compile (or load from the cache) :func:`try_guess` and :func:`hold_rows` now, once per
+    process: a solver's first closed-form stage then costs what the others cost, not the load
+    of the kernels (about 0.5 s, more on a first compile)."""
+    if _loaded[0]:
+        return
+    rows = np.zeros((0, 1))
+    empty = np.zeros(0)
+    signs = np.zeros(0, dtype=np.int8)
+    try_guess(
+        np.ones((1, 1)), np.ones(1), rows, empty, empty, empty, rows, empty, empty, empty,
+        signs, signs, 0.0, 1e-10, 1e-10, 1e-9, 1e-7, 0.0,
+    )  # fmt: skip
+    # a stage's rows as a level holds them (read-only) and as a selection of them (fresh)
+    for read_only in (True, False):
+        A, bound = np.ones((1, 1)), np.zeros(1)
+        A.setflags(write=not read_only)
+        bound.setflags(write=not read_only)
+        held, values = np.empty((1, 1)), np.empty(1)
+        hold_rows(held, values, values, values, 0, A, bound, bound, np.zeros(1), np.ones(1), 0.0)
+    _loaded[0] = True
