@@ -210,10 +210,13 @@ def simulate(
     seed = check_seed(seed)
     if not (math.isfinite(clearance_cap) and clearance_cap >= 0.0):
         raise MissionError(f"clearance_cap must be a finite number >= 0 m, got {clearance_cap!r}")
+    # the solvers (the HQP loads its kernels when built) and every other kernel of the run load
+    # before the clock starts: wall_s is the mission's set-up and loop, kernel_load_s the rest
+    load_start = time.perf_counter()
     solver_obj = make_solver(solver) if isinstance(solver, str) else solver
     other = make_solver(compare) if isinstance(compare, str) else compare
-    # the kernels load before the clock starts: wall_s is the mission's set-up and loop
-    kernels = load_run_kernels(solver_obj, other)
+    load_run_kernels(solver_obj, other)
+    kernel_load_s = time.perf_counter() - load_start
     compiles_before = compiles_so_far()
     wall_start = time.perf_counter()
     if not isinstance(mission, Mission):
@@ -245,7 +248,7 @@ def simulate(
     arrays["active_row_keys"] = pad_keys(loop.active_rows)
     arrays.update(routes.arrays())
     summary = _summary(loop, solver_obj, seed, random_noise, time.perf_counter() - wall_start)
-    summary["kernel_load_s"] = kernels.seconds
+    summary["kernel_load_s"] = kernel_load_s
     summary["kernel_compiles"] = compiles_so_far() - compiles_before
     summary["activation_toggles_per_s"] = toggles_per_s(arrays["active_row_keys"], arrays["t"])
     summary["velocity_limits"] = controller.velocity_mode
@@ -264,7 +267,7 @@ def load_run_kernels(*solvers: Solver | None) -> KernelLoad:
     """Load from numba's cache the kernels a run calls (:func:`tpqp.jit.load_cached_kernels`):
     those of the modules imported so far (levels, tasks, proximity, spheres, the HQP), the
     true-clearance judge's and, when a solver is the recursion, the recursion's (their modules
-    are otherwise imported at first use). Its time is the summary's ``kernel_load_s``."""
+    are otherwise imported at first use). Its time is part of the summary's ``kernel_load_s``."""
     importlib.import_module("tpqp.clearance_kernels")
     if any(isinstance(solver, RecursiveSolver) for solver in solvers):
         importlib.import_module("tpqp.solvers.recursion_kernels")
