@@ -57,3 +57,27 @@ def test_held_rows_are_the_numpy_statement_of_them(seed: int) -> None:
     assert np.array_equal(low, np.concatenate(expected_lower))
     assert np.array_equal(high, np.concatenate(expected_upper))
     assert held.layout() == np.concatenate(expected_stage).tobytes()
+
+
+def test_widened_bounds_are_the_numpy_statement_of_them() -> None:
+    rng = np.random.default_rng(7)
+    held = HeldRows(8, 20)
+    for stage in range(3):
+        A = rng.normal(size=(4, 8))
+        lower = rng.normal(size=4) - 1.0
+        upper = lower + rng.random(4)
+        lower[0], upper[1] = -np.inf, np.inf
+        held.keep(A, lower, upper, A @ rng.normal(size=8), stage)
+    lower_before, upper_before = held.stacked(0, 0.0)[1:]  # margin 0: the bounds themselves
+    dq = rng.normal(size=8) * 3.0
+    value = held.rows @ dq
+    held.include(dq)
+    _, lower_after, upper_after = held.stacked(0, 0.0)
+    assert np.array_equal(lower_after, np.minimum(lower_before, value))
+    assert np.array_equal(upper_after, np.maximum(upper_before, value))
+    margin = 1e-7
+    stages = np.frombuffer(held.layout(), dtype=np.float64)
+    widening = margin * (5 - stages)
+    _, lower_wide, upper_wide = held.stacked(5, margin)
+    assert np.array_equal(lower_wide, lower_after - widening)
+    assert np.array_equal(upper_wide, upper_after + widening)

@@ -10,7 +10,8 @@ The products are written as loops (the matrices are too small for BLAS to pay), 
 LAPACK's ``dgesdd`` through ``np.linalg.svd`` as in :func:`tpqp.solvers.linalg.full_svd`: with
 ``NUMBA_DISABLE_JIT=1`` the very same source runs as Python, the reference path
 (``tests/test_hqp_kernels.py`` compares the two). :func:`hold_rows` appends a stage's rows to
-the held rows of the cascade in one pass.
+the held rows of the cascade in one pass, :func:`widen_bounds` and :func:`widened_bounds` widen
+their bounds.
 """
 
 from __future__ import annotations
@@ -21,7 +22,16 @@ from numpy.typing import NDArray
 from tpqp.jit import kernel
 from tpqp.levels import FloatArray
 
-__all__ = ["CERTIFIED", "FAILED", "NEXT_GUESS", "hold_rows", "load", "try_guess"]
+__all__ = [
+    "CERTIFIED",
+    "FAILED",
+    "NEXT_GUESS",
+    "hold_rows",
+    "load",
+    "try_guess",
+    "widen_bounds",
+    "widened_bounds",
+]
 
 CERTIFIED = 0  # the guess is a KKT point of the stage
 NEXT_GUESS = 1  # not certified: the next guess (and maybe a cautious one) returned
@@ -450,6 +460,36 @@ def hold_rows(
     return count
 
 
+@kernel
+def widen_bounds(lower: FloatArray, upper: FloatArray, value: FloatArray) -> None:
+    """Widen the first ``value.size`` held bounds in place so that they contain ``value``:
+    ``lower = min(lower, value)``, ``upper = max(upper, value)`` (numpy's minimum and maximum
+    per entry, :meth:`tpqp.solvers.hqp.stage.HeldRows.include`)."""
+    for i in range(value.shape[0]):
+        lower[i] = np.minimum(lower[i], value[i])
+        upper[i] = np.maximum(upper[i], value[i])
+
+
+@kernel
+def widened_bounds(
+    lower: FloatArray,
+    upper: FloatArray,
+    stages: FloatArray,
+    count: int,
+    stage: float,
+    margin: float,
+) -> tuple[FloatArray, FloatArray]:
+    """The first ``count`` held bounds widened for ``stage`` by ``margin * (stage - j)``, ``j``
+    the stage each row came from (:meth:`tpqp.solvers.hqp.stage.HeldRows.stacked`)."""
+    widened_lower = np.empty(count)
+    widened_upper = np.empty(count)
+    for i in range(count):
+        widening = margin * (stage - stages[i])
+        widened_lower[i] = lower[i] - widening
+        widened_upper[i] = upper[i] + widening
+    return widened_lower, widened_upper
+
+
 _loaded = [False]
 
 
@@ -473,4 +513,7 @@ def load() -> None:
         bound.setflags(write=not read_only)
         held, values = np.empty((1, 1)), np.empty(1)
         hold_rows(held, values, values, values, 0, A, bound, bound, np.zeros(1), np.ones(1), 0.0)
+    values = np.zeros(1)
+    widen_bounds(values, values, values)
+    widened_bounds(values, values, values, 1, 0.0, 0.0)
     _loaded[0] = True

@@ -105,9 +105,7 @@ class HeldRows:
         """Widen the bounds so that ``dq`` is inside every held row."""
         count = self.count
         if count:
-            value = self._rows[:count] @ dq
-            np.minimum(self._lower[:count], value, out=self._lower[:count])
-            np.maximum(self._upper[:count], value, out=self._upper[:count])
+            kernels.widen_bounds(self._lower, self._upper, self._rows[:count] @ dq)
 
     def violation(self, dq: FloatArray) -> float:
         """Largest amount by which ``dq`` leaves a held row's bounds (0 inside all)."""
@@ -141,8 +139,10 @@ class HeldRows:
     def stacked(self, stage: int, margin: float) -> tuple[FloatArray, FloatArray, FloatArray]:
         """``(C, l, u)`` over ``dq`` for ``stage``, widened by ``margin * (stage - j)``."""
         count = self.count
-        widening = margin * (stage - self._stage[:count])
-        return self._rows[:count], self._lower[:count] - widening, self._upper[:count] + widening
+        lower, upper = kernels.widened_bounds(
+            self._lower, self._upper, self._stage, count, float(stage), float(margin)
+        )
+        return self._rows[:count], lower, upper
 
 
 def level_qp(
