@@ -9,7 +9,9 @@ the guess sequence).
 The products are written as loops (the matrices are too small for BLAS to pay), the SVDs are
 LAPACK's ``dgesdd`` through ``np.linalg.svd`` as in :func:`tpqp.solvers.linalg.full_svd`: with
 ``NUMBA_DISABLE_JIT=1`` the very same source runs as Python, the reference path
-(``tests/test_hqp_kernels.py`` compares the two).
+(``tests/test_hqp_kernels.py`` compares the two). :func:`hold_rows` appends a stage's rows to
+the held rows of the cascade in one pass, :func:`widen_bounds` and :func:`widened_bounds` widen
+their bounds.
 """
 
 from __future__ import annotations
@@ -20,7 +22,16 @@ from numpy.typing import NDArray
 from tpqp.jit import kernel
 from tpqp.levels import FloatArray
 
-__all__ = ["CERTIFIED", "FAILED", "NEXT_GUESS", "load", "try_guess"]
+__all__ = [
+    "CERTIFIED",
+    "FAILED",
+    "NEXT_GUESS",
+    "hold_rows",
+    "load",
+    "try_guess",
+    "widen_bounds",
+    "widened_bounds",
+]
 
 CERTIFIED = 0  # the guess is a KKT point of the stage
 NEXT_GUESS = 1  # not certified: the next guess (and maybe a cautious one) returned
@@ -417,13 +428,75 @@ def try_guess(
     )
 
 
+@kernel
+def hold_rows(
+    rows: FloatArray,
+    lower: FloatArray,
+    upper: FloatArray,
+    stages: FloatArray,
+    start: int,
+    A: FloatArray,
+    A_lower: FloatArray,
+    A_upper: FloatArray,
+    reached: FloatArray,
+    norms: FloatArray,
+    stage: float,
+) -> int:
+    """Append the rows of ``A`` with a norm > 0 to the held rows from row ``start`` on, as
+    :meth:`tpqp.solvers.hqp.stage.HeldRows.keep` states them: ``A_i / |A_i|`` with bounds
+    ``min(l_i, a_i) / |A_i|`` and ``max(u_i, a_i) / |A_i|`` (the same operations per entry as
+    the numpy expressions); returns the new number of held rows."""
+    count = start
+    for i in range(A.shape[0]):
+        norm = norms[i]
+        if not norm > 0.0:
+            continue  # a zero row cannot change: dropped
+        for j in range(A.shape[1]):
+            rows[count, j] = A[i, j] / norm
+        lower[count] = np.minimum(A_lower[i], reached[i]) / norm
+        upper[count] = np.maximum(A_upper[i], reached[i]) / norm
+        stages[count] = stage
+        count += 1
+    return count
+
+
+@kernel
+def widen_bounds(lower: FloatArray, upper: FloatArray, value: FloatArray) -> None:
+    """Widen the first ``value.size`` held bounds in place so that they contain ``value``:
+    ``lower = min(lower, value)``, ``upper = max(upper, value)`` (numpy's minimum and maximum
+    per entry, :meth:`tpqp.solvers.hqp.stage.HeldRows.include`)."""
+    for i in range(value.shape[0]):
+        lower[i] = np.minimum(lower[i], value[i])
+        upper[i] = np.maximum(upper[i], value[i])
+
+
+@kernel
+def widened_bounds(
+    lower: FloatArray,
+    upper: FloatArray,
+    stages: FloatArray,
+    count: int,
+    stage: float,
+    margin: float,
+) -> tuple[FloatArray, FloatArray]:
+    """The first ``count`` held bounds widened for ``stage`` by ``margin * (stage - j)``, ``j``
+    the stage each row came from (:meth:`tpqp.solvers.hqp.stage.HeldRows.stacked`)."""
+    widened_lower = np.empty(count)
+    widened_upper = np.empty(count)
+    for i in range(count):
+        widening = margin * (stage - stages[i])
+        widened_lower[i] = lower[i] - widening
+        widened_upper[i] = upper[i] + widening
+    return widened_lower, widened_upper
+
+
 _loaded = [False]
 
 
 def load() -> None:
-    """Compile (or load from the cache) :func:`try_guess` now, once per process: a solver's
-    first closed-form stage then costs what the others cost, not the load of the kernel
-    (about 0.5 s, more on a first compile)."""
+    """Compile (or load from the cache) :func:`try_guess` and :func:`hold_rows` now, once per
+    process: a solver's first closed-form stage then costs what the others cost, not the load
+    of the kernels (about 0.5 s, more on a first compile)."""
     if _loaded[0]:
         return
     rows = np.zeros((0, 1))
@@ -433,4 +506,14 @@ def load() -> None:
         np.ones((1, 1)), np.ones(1), rows, empty, empty, empty, rows, empty, empty, empty,
         signs, signs, 0.0, 1e-10, 1e-10, 1e-9, 1e-7, 0.0,
     )  # fmt: skip
+    # a stage's rows as a level holds them (read-only) and as a selection of them (fresh)
+    for read_only in (True, False):
+        A, bound = np.ones((1, 1)), np.zeros(1)
+        A.setflags(write=not read_only)
+        bound.setflags(write=not read_only)
+        held, values = np.empty((1, 1)), np.empty(1)
+        hold_rows(held, values, values, values, 0, A, bound, bound, np.zeros(1), np.ones(1), 0.0)
+    values = np.zeros(1)
+    widen_bounds(values, values, values)
+    widened_bounds(values, values, values, 1, 0.0, 0.0)
     _loaded[0] = True

@@ -261,9 +261,9 @@ class HQPSolver(Solver):
                     # this is a choice, as in the recursion: lower levels may not move a binding
                     # row back inside its set; it removes degenerate stages)
                     fixed = [rows.A_eq] if rows.A_eq.shape[0] else []
-                    if stage.held_binding is not None and stage.held_binding.any():
+                    if stage.held_binding is not None and np.count_nonzero(stage.held_binding):
                         fixed.append(held.release(stage.held_binding))
-                    if stage.own_binding is not None and stage.own_binding.any():
+                    if stage.own_binding is not None and np.count_nonzero(stage.own_binding):
                         fixed.append(A_set[stage.own_binding])
                         free = ~stage.own_binding
                         A_set, l_set, u_set = A_set[free], l_set[free], u_set[free]
@@ -314,13 +314,14 @@ class HQPSolver(Solver):
     ) -> Stage:
         """Optimum of one stage: closed form when certified, else the QP chain."""
         r = basis.shape[1]
-        label = _stage_label(index, rows.name)
-        self._check_budget(budget, label)
+        if budget.left <= 0:
+            self._check_budget(budget, _stage_label(index, rows.name))
         if self._shortcuts:
             stage, tries = self._closed.level(index, rows, held, dq, basis)
             budget.spend(tries)
             if stage is not None:
                 return stage
+        label = _stage_label(index, rows.name)  # the QP path's notes and errors name the stage
         if not rows.A_set.shape[0]:
             projected = rows.A_eq @ basis
             if not projected.size or spectral_norm(projected) <= self.rank_tolerance:

@@ -21,6 +21,7 @@ import numpy as np
 
 from tpqp.levels import FloatArray, Level
 from tpqp.solvers.backends import QPProblem
+from tpqp.solvers.hqp import kernels
 
 __all__ = ["HeldRows", "LevelRows", "least_norm_qp", "level_qp"]
 
@@ -36,16 +37,17 @@ class LevelRows:
     def __init__(self, level: Level) -> None:
         self.name = level.name
         equality = level.equality_mask
-        if equality.all():
+        n_equality = np.count_nonzero(equality)
+        if n_equality == equality.size:
             self.A_eq, self.b_eq = level.A, level.lower
             self.A_set, self.l_set, self.u_set = level.A[:0], _EMPTY, _EMPTY
             return
         set_rows = ~equality & (np.isfinite(level.lower) | np.isfinite(level.upper))
-        if equality.any():
+        if n_equality:
             self.A_eq, self.b_eq = level.A[equality], level.lower[equality]
         else:
             self.A_eq, self.b_eq = level.A[:0], _EMPTY
-        if set_rows.all():
+        if np.count_nonzero(set_rows) == set_rows.size:
             self.A_set, self.l_set, self.u_set = level.A, level.lower, level.upper
         else:
             self.A_set = level.A[set_rows]
@@ -84,26 +86,26 @@ class HeldRows:
         if not A.shape[0]:
             return
         norms = np.sqrt(np.einsum("ij,ij->i", A, A))
-        kept = norms > 0.0
-        if not kept.all():
-            A, lower, upper = A[kept], lower[kept], upper[kept]
-            reached, norms = reached[kept], norms[kept]
-        start, stop = self.count, self.count + A.shape[0]
-        self._rows[start:stop] = A / norms[:, None]
-        np.minimum(lower, reached, out=self._lower[start:stop])
-        np.maximum(upper, reached, out=self._upper[start:stop])
-        self._lower[start:stop] /= norms
-        self._upper[start:stop] /= norms
-        self._stage[start:stop] = stage
-        self.count = stop
+        # the normalised rows and bounds in one compiled pass (zero rows dropped)
+        self.count = kernels.hold_rows(
+            self._rows,
+            self._lower,
+            self._upper,
+            self._stage,
+            self.count,
+            A,
+            lower,
+            upper,
+            reached,
+            norms,
+            float(stage),
+        )
 
     def include(self, dq: FloatArray) -> None:
         """Widen the bounds so that ``dq`` is inside every held row."""
         count = self.count
         if count:
-            value = self._rows[:count] @ dq
-            np.minimum(self._lower[:count], value, out=self._lower[:count])
-            np.maximum(self._upper[:count], value, out=self._upper[:count])
+            kernels.widen_bounds(self._lower, self._upper, self._rows[:count] @ dq)
 
     def violation(self, dq: FloatArray) -> float:
         """Largest amount by which ``dq`` leaves a held row's bounds (0 inside all)."""
@@ -137,8 +139,10 @@ class HeldRows:
     def stacked(self, stage: int, margin: float) -> tuple[FloatArray, FloatArray, FloatArray]:
         """``(C, l, u)`` over ``dq`` for ``stage``, widened by ``margin * (stage - j)``."""
         count = self.count
-        widening = margin * (stage - self._stage[:count])
-        return self._rows[:count], self._lower[:count] - widening, self._upper[:count] + widening
+        lower, upper = kernels.widened_bounds(
+            self._lower, self._upper, self._stage, count, float(stage), float(margin)
+        )
+        return self._rows[:count], lower, upper
 
 
 def level_qp(
