@@ -16,7 +16,14 @@ from tpqp.levels import BoolArray, FloatArray, Level
 from tpqp.solvers.base import stack_levels
 from tpqp.solvers.linalg import full_svd, numerical_rank
 
-__all__ = ["Activity", "RecursionState", "StackedProblem", "identity_step", "vector_norm"]
+__all__ = [
+    "Activity",
+    "PackedState",
+    "RecursionState",
+    "StackedProblem",
+    "identity_step",
+    "vector_norm",
+]
 
 
 def vector_norm(vector: FloatArray) -> float:
@@ -42,6 +49,10 @@ def identity_step(
     else:
         coordinates = Vt[:rank].T @ ((U[:, :rank].T @ error) / s[:rank])
     return coordinates, Vt[rank:].T
+
+
+# a RecursionState as the kernels' arrays (RecursionState.packed)
+PackedState = tuple[FloatArray, FloatArray, FloatArray, np.ndarray, FloatArray, np.ndarray]
 
 
 @dataclasses.dataclass
@@ -73,6 +84,36 @@ class RecursionState:
     def assign(self, other: RecursionState) -> None:
         self.dq_after, self.basis_after = other.dq_after, other.basis_after
         self.dq_entry, self.basis_entry = other.dq_entry, other.basis_entry
+
+    @classmethod
+    def from_packed(cls, packed: PackedState) -> RecursionState:
+        """The state of a packed one (views of its arrays, which are not to be written after)."""
+        dq_after, dq_entry, basis_after, width_after, basis_entry, width_entry = packed
+        after_widths, entry_widths = width_after.tolist(), width_entry.tolist()
+        return cls(
+            list(dq_after),
+            [None if w < 0 else basis_after[i, :w].T for i, w in enumerate(after_widths)],
+            list(dq_entry),
+            [None if w < 0 else basis_entry[i, :w].T for i, w in enumerate(entry_widths)],
+        )
+
+    def packed(self) -> PackedState:
+        """The state as the kernels' arrays (new ones, the kernels may write them): the
+        velocities after and at the entry of each level ``(count, n)``, and the transposed
+        bases ``(count, n, n)`` with their widths (-1: the identity), as
+        :func:`tpqp.solvers.recursion_kernels.recurse_levels` returns them."""
+        count, n = len(self.dq_after), self.dq_after[0].shape[0]
+        arrays: list[np.ndarray] = [np.array(self.dq_after), np.array(self.dq_entry)]
+        for bases in (self.basis_after, self.basis_entry):
+            packed_bases = np.zeros((count, n, n))
+            widths = np.full(count, -1, dtype=np.int64)
+            for index, basis in enumerate(bases):
+                if basis is not None:
+                    widths[index] = basis.shape[1]
+                    packed_bases[index, : basis.shape[1]] = basis.T
+            arrays += [packed_bases, widths]
+        dq_after, dq_entry, basis_after, width_after, basis_entry, width_entry = arrays
+        return dq_after, dq_entry, basis_after, width_after, basis_entry, width_entry
 
 
 class StackedProblem:
@@ -169,6 +210,16 @@ class Activity:
             if not self.held[stage]:
                 del self.held[stage]
         self.stage[row], self.side[row], self.target[row] = -1, 0, 0.0
+
+    def rebuild_held(self, problem: StackedProblem) -> None:
+        """``held`` from the stages (after a kernel changed them in place): the rows of each
+        stage that come from a higher level, in row order."""
+        held: dict[int, list[int]] = {}
+        level = problem.row_level_list
+        for row, stage in enumerate(self.stage.tolist()):
+            if stage > level[row]:
+                held.setdefault(stage, []).append(row)
+        self.held = held
 
     @property
     def active(self) -> BoolArray:

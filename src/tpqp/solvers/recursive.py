@@ -96,6 +96,7 @@ from tpqp.solvers.base import (
 )
 from tpqp.solvers.recursion_state import (
     Activity,
+    PackedState,
     RecursionState,
     StackedProblem,
     vector_norm,
@@ -232,6 +233,33 @@ class RecursiveSolver(Solver):
         if key and problem.memo is not None:
             problem.memo[key] = state.copy()
 
+    def _first_pass(
+        self, problem: StackedProblem, activity: Activity, state: RecursionState
+    ) -> PackedState | None:
+        """The first pass (no set-based row active): as the kernels' arrays, which the
+        activation search then works on, or into ``state`` on the reference path (None)."""
+        if self._reference:
+            self._recurse(problem, activity, 0, state)
+            return None
+        packed: PackedState = _kernels().recurse_levels(
+            problem.A,
+            activity.target,
+            activity.stage,
+            problem.row_level,
+            problem.bounds_array,
+            problem.norms,
+            problem.level_scale_array,
+            problem.mixed_array,
+            self.damping,
+            self.rank_tolerance,
+            0,
+            problem.count,
+            np.zeros(problem.n),
+            problem.no_basis,
+            True,
+        )
+        return packed
+
     def _recurse_levels(
         self,
         problem: StackedProblem,
@@ -360,12 +388,18 @@ class RecursiveSolver(Solver):
         capped = -1  # after the pass cap: the deepest level of the sets projected on
         cap_note = ""
         try:
-            self._recurse(problem, activity, 0, state)
+            packed = self._first_pass(problem, activity, state)
             passes = 1
-            if not all_finite(state.dq):
+            searched = packed is not None and problem.any_inequality
+            if searched and packed is not None and not all_finite(packed[0][-1]):
+                searched = False
+            if packed is not None and not searched:
+                state.assign(RecursionState.from_packed(packed))
+            # (else the search below takes the packed state and sets ``state``)
+            if not searched and not all_finite(state.dq):
                 failure = "non-finite velocity in pass 1"
             elif problem.any_inequality:
-                passes, failure, stranded = self._activate(problem, activity, state, passes)
+                passes, failure, stranded = self._activate(problem, activity, state, passes, packed)
                 if failure.startswith(CAP_PREFIX) and self.activation == "tangent_cone":
                     capped = self._safe_projection(problem, state)
                     if capped >= 0:
@@ -558,23 +592,108 @@ class RecursiveSolver(Solver):
                 return True, passes
         return False, passes
 
+    def _pass_cap(self, problem: StackedProblem) -> int:
+        """``max_passes``, or by default ``5 m_inequality + 1`` (``"tangent_cone"``) and
+        ``3 m_inequality + 1`` (``"paper"``)."""
+        if self.max_passes is not None:
+            return self.max_passes
+        m_inequality = int(problem.inequality.sum())
+        return (5 if self.activation == "tangent_cone" else 3) * m_inequality + 1
+
     def _activate(
         self,
         problem: StackedProblem,
         activity: Activity,
         state: RecursionState,
         passes: int,
+        packed: PackedState | None = None,
     ) -> tuple[int, str, np.ndarray]:
         """Run the activation rule on ``state`` in place; return the passes, a failure message
-        and the set-based rows left outside their sets that their level could still move."""
+        and the set-based rows left outside their sets that their level could still move.
+
+        The search between two exchanges is one compiled call
+        (:func:`tpqp.solvers.recursion_kernels.activation_search`, on the state ``packed``
+        when given, else on ``state``'s); the exchanges, which are rare, and the end
+        (:meth:`_settle`) stay here. :meth:`_activate_reference` is the same loop in Python
+        (``_reference = True``; the tests compare the two bitwise)."""
+        if self._reference:
+            return self._activate_reference(problem, activity, state, passes)
+        kernels = _kernels()
+        max_passes = self._pass_cap(problem)
+        exchanges = min(int(problem.inequality.sum()), MAX_EXCHANGES)  # of dependent rows
+        let_go_count = np.zeros(problem.A.shape[0], dtype=np.int64)  # times each row was let go
+        if packed is None:
+            packed = state.packed()
+        while True:
+            try:
+                outcome, passes, counter, rows, history = kernels.activation_search(
+                    problem.A,
+                    problem.lower,
+                    problem.upper,
+                    problem.inequality,
+                    problem.norms,
+                    problem.lower_size,
+                    problem.upper_size,
+                    problem.row_level,
+                    problem.bounds_array,
+                    problem.level_scale_array,
+                    problem.mixed_array,
+                    activity.stage,
+                    activity.target,
+                    activity.side,
+                    activity.order,
+                    activity.tested,
+                    let_go_count,
+                    *packed,
+                    self.activation == "tangent_cone",
+                    self.damping,
+                    self.rank_tolerance,
+                    self.activation_tolerance,
+                    MULTIPLIER_TOLERANCE,
+                    MAX_LET_GO,
+                    activity.counter,
+                    passes,
+                    max_passes,
+                    problem.memo is not None,
+                )
+            finally:
+                # the kernel wrote the activity's arrays and the packed state in place
+                state.assign(RecursionState.from_packed(packed))
+                activity.rebuild_held(problem)
+            activity.counter = counter
+            if history:
+                problem.memo = None  # the state depends on the history (see below)
+            if outcome == kernels.SEARCH_CAPPED:
+                return passes, self._cap_message(max_passes, rows), np.zeros(0, dtype=np.intp)
+            if outcome == kernels.SEARCH_NONFINITE:
+                return passes, f"non-finite velocity in pass {passes}", np.zeros(0, dtype=np.intp)
+            if outcome == kernels.SEARCH_CLEAN and self.tolerance >= self.activation_tolerance:
+                # no row outside its set: nothing to exchange, activate or report (_settle's
+                # answer, without its sets tests)
+                return passes, "", np.zeros(0, dtype=np.intp)
+            if not exchanges or not rows:  # (an exchange needs an inactive row outside)
+                break
+            exchanged, used = self._exchange(problem, activity, state)
+            passes += used
+            if not exchanged:
+                break
+            exchanges -= 1
+            packed = state.packed()
+        stranded, extra = self._settle(problem, activity, state)
+        return passes + extra, "", stranded
+
+    def _activate_reference(
+        self,
+        problem: StackedProblem,
+        activity: Activity,
+        state: RecursionState,
+        passes: int,
+    ) -> tuple[int, str, np.ndarray]:
+        """:meth:`_activate` as a Python loop over the kernels of its steps (the reference the
+        compiled search is compared with)."""
         m_inequality = int(problem.inequality.sum())
         tangent = self.activation == "tangent_cone"
-        if self.max_passes is not None:
-            max_passes = self.max_passes
-        elif tangent:
-            max_passes = 5 * m_inequality + 1
-        else:
-            max_passes = 3 * m_inequality + 1
+        max_passes = self._pass_cap(problem)
         tolerance = self.activation_tolerance
         skipped = np.zeros(problem.A.shape[0], dtype=bool)  # dependent rows, until dq changes
         exchanges = min(m_inequality, MAX_EXCHANGES)  # budget of exchanges of dependent rows
