@@ -3,8 +3,9 @@
 ``tpqp.solvers.recursion_kernels`` is compiled by numba; ``NUMBA_DISABLE_JIT=1`` runs the very
 same source as plain Python (the reference path). A few random stacks of ``fuzz_stacks.py``
 (moderate magnitudes, so that LAPACK builds with different rounding cannot flip a rank
-decision) and GIRONA 500 stacks like the ``bop`` control step (joint limits, 20 obstacle rows
-of which some bind, the tool pose, the yaw, the posture) are solved here, compiled, and in a
+decision), GIRONA 500 stacks like the ``bop`` control step (joint limits, 20 obstacle rows
+of which some bind, the tool pose, the yaw, the posture) and box stacks whose rows are held,
+let go and released (the whole activation search is one kernel) are solved here, compiled, and in a
 subprocess with the JIT disabled: the velocities agree to 1e-9 (relative to their size) and
 the statuses, passes and messages are the same, for both activation rules and with damping.
 """
@@ -29,6 +30,7 @@ SETTINGS: list[dict[str, object]] = [
 FUZZ_SEEDS = [seed for seed in range(40) if seed % 5 in (0, 3)]  # filtered to moderate below
 GIRONA_SEEDS = range(4)
 OBSTACLE_ROWS = 20
+HELD_ROW_STACKS = 4
 
 
 def fuzz_stacks() -> list[list[Level]]:
@@ -79,6 +81,25 @@ def girona_stacks() -> list[list[Level]]:
     return stacks
 
 
+def held_row_stacks() -> list[list[Level]]:
+    """Box rows of a high level that the lower tasks push out: held rows, letting go by
+    multipliers and release tests, many passes of the activation search
+    (:func:`tpqp.solvers.recursion_kernels.activation_search`)."""
+    rng = np.random.default_rng(7)
+    stacks = []
+    for _ in range(HELD_ROW_STACKS):
+        n = 6
+        stacks.append(
+            [
+                Level(np.eye(n), -0.2 * np.ones(n), 0.2 * np.ones(n), name="box"),
+                Level(rng.normal(size=(4, n)), -rng.uniform(0, 0.5, 4), np.full(4, np.inf)),
+                Level.equality(rng.normal(size=(3, n)), 3.0 * rng.normal(size=3), name="task"),
+                Level.equality(np.eye(n), rng.normal(size=n), name="posture"),
+            ]
+        )
+    return stacks
+
+
 def solve_all() -> dict[str, object]:
     """Every stack under every setting: velocities, statuses, passes and messages."""
     from tpqp.jit import JIT_DISABLED
@@ -87,7 +108,7 @@ def solve_all() -> dict[str, object]:
     results: list[dict[str, object]] = []
     for settings in SETTINGS:
         solver = RecursiveSolver(**settings)  # type: ignore[arg-type]
-        for levels in fuzz_stacks() + girona_stacks():
+        for levels in fuzz_stacks() + girona_stacks() + held_row_stacks():
             result = solver.solve(levels)
             results.append(
                 {
@@ -115,7 +136,7 @@ def test_compiled_kernels_match_the_python_reference() -> None:
     assert compiled["jit_disabled"] is False
     assert reference["jit_disabled"] is True
     pairs = list(zip(compiled["results"], reference["results"], strict=True))  # type: ignore[call-overload]
-    assert len(pairs) == len(SETTINGS) * 10
+    assert len(pairs) == len(SETTINGS) * (10 + HELD_ROW_STACKS)
     for index, (fast, slow) in enumerate(pairs):
         assert fast["status"] == slow["status"], index
         assert fast["iterations"] == slow["iterations"], index

@@ -1,9 +1,12 @@
-"""The recursion's reuse within a solve gives the numbers of the straightforward path.
+"""The compiled activation search and its reuse within a solve give the numbers of the
+straightforward Python path.
 
-``RecursiveSolver`` keeps, within one solve, the state of every activity it has recursed (a
-release test that restores an activity met before takes its state instead of a pass) and the
-sets test of the last velocity. The private switch ``_reference = True`` recomputes everything;
-both paths must give the same velocity bitwise, the same status, passes and message, on random
+``RecursiveSolver`` runs its activation search as one compiled kernel
+(``recursion_kernels.activation_search``), which keeps, within one solve, the state of every
+activity it has recursed (a release test that restores an activity met before takes its state
+instead of a pass). The private switch ``_reference = True`` runs the search as the Python loop
+over the step kernels (``_activate_reference``) and recomputes every pass and sets test; both
+paths must give the same velocity bitwise, the same status, passes and message, on random
 stacks of ``fuzz_stacks.py`` and on stacks whose activations go through held rows and releases.
 """
 

@@ -102,7 +102,7 @@ from tpqp.solvers.recursion_state import (
     vector_norm,
 )
 
-__all__ = ["ACTIVATIONS", "RecursiveSolver", "SolverSettingsError"]
+__all__ = ["ACTIVATIONS", "RecursiveSolver", "SolverSettingsError", "iteration_bound"]
 
 ACTIVATIONS: tuple[str, ...] = ("tangent_cone", "paper")
 # exchanges of a dependent violated row per solve, and rows tried per exchange (bounded time)
@@ -118,6 +118,21 @@ CAP_PREFIX = "max_passes"  # how a failure at the pass cap begins
 EXACT_QP = QPSettings(
     eps_abs=1e-12, duality_gap=1e-12, max_iter=REPAIR_ITERATIONS, regularization=0.0
 )
+
+
+def iteration_bound(max_passes: int, count: int) -> int:
+    """The most passes (``SolveResult.iterations``) a solve of ``count`` levels can report with
+    the pass cap ``max_passes`` (``5 m_inequality + 1`` or ``3 m_inequality + 1`` by default).
+
+    The activation search stops at the cap (an activation or a release test beyond it gives
+    the cap's failure; letting go needs ``2 passes < max_passes``). After it come at most
+    ``MAX_EXCHANGES`` exchanges of ``MAX_EXCHANGE_TRIALS`` passes each and one pass that
+    settles the rows left outside; a stranded level is repaired at most once, with one pass
+    for its exact active set and a new search (which stops at the cap at once when the passes
+    are past it), exchanges and settling. Every pass is one sweep over at most ``count``
+    levels, so a solve's work is bounded by its rows, never by luck."""
+    after_search = MAX_EXCHANGES * MAX_EXCHANGE_TRIALS + 1
+    return max_passes + after_search + count * (1 + after_search)
 
 
 @functools.cache
