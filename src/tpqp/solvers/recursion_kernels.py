@@ -947,6 +947,168 @@ def _paper_pick(
 
 
 @kernel
+def lexicographically_better(
+    A: FloatArray,
+    first: FloatArray,
+    second: FloatArray,
+    lower: FloatArray,
+    upper: FloatArray,
+    bounds: np.ndarray,
+    tolerance: float,
+) -> bool:
+    """Whether ``first`` has a lexicographically smaller residual vector than ``second``
+    (:func:`level_residuals`; levels within ``tolerance^2 max(1, a, b)`` tie):
+    :meth:`tpqp.solvers.recursive.RecursiveSolver._better`."""
+    ours = level_residuals(A, first, lower, upper, bounds)
+    theirs = level_residuals(A, second, lower, upper, bounds)
+    for level in range(ours.size):
+        a, b = ours[level], theirs[level]
+        margin = tolerance * tolerance * max(1.0, max(a, b))
+        if abs(a - b) > margin:
+            return a < b
+    return False
+
+
+@kernel
+def _exchange_dependent_row(
+    A: FloatArray,
+    lower: FloatArray,
+    upper: FloatArray,
+    inequality: BoolArray,
+    norms: FloatArray,
+    lower_size: FloatArray,
+    upper_size: FloatArray,
+    row_level: np.ndarray,
+    bounds: np.ndarray,
+    level_scale: FloatArray,
+    mixed: BoolArray,
+    stage: np.ndarray,
+    target: FloatArray,
+    side: np.ndarray,
+    order: np.ndarray,
+    counter: int,
+    dq_after: FloatArray,
+    dq_entry: FloatArray,
+    basis_after: FloatArray,
+    width_after: np.ndarray,
+    basis_entry: FloatArray,
+    width_entry: np.ndarray,
+    tangent: bool,
+    damping: float,
+    rank_tolerance: float,
+    tolerance: float,
+    report_tolerance: float,
+    max_trials: int,
+    memo: tuple,  # type: ignore[type-arg]
+    use_memo: bool,
+) -> tuple[bool, int, int]:
+    """One exchange for the most violated inactive row outside its set:
+    :meth:`tpqp.solvers.recursive.RecursiveSolver._exchange` (activate it instead of one of
+    the set-based rows of its block it depends on, the largest least-squares coefficient
+    first, up to ``max_trials`` rows; keep the first lexicographically better one). The
+    activity and the packed state are updated in place when it is kept. Returns
+    ``(exchanged, passes, counter)``."""
+    count = bounds.size - 1
+    dq = dq_after[count - 1]
+    below, above, distance = outside_sets(
+        A, dq, norms, lower, upper, lower_size, upper_size, inequality, tolerance
+    )
+    outside = _rows_where((below | above) & (stage < 0))
+    if outside.size == 0:
+        return False, 0, counter
+    row = int(outside[np.argmax(distance[outside])])
+    level = row_level[row]
+    row_stage = level
+    if tangent:
+        upper_side = above[row]
+        bound = upper[row] if upper_side else lower[row]
+        row_stage = violation_stages(
+            A,
+            np.array([row], dtype=np.int64),
+            np.array([level], dtype=np.int64),
+            np.array([bound]),
+            np.array([upper_side]),
+            dq_after,
+            count,
+        )[0]
+    if level < row_stage:
+        block = _rows_where((stage == row_stage) & (row_level < row_stage) & (row_level <= level))
+        basis, width = basis_after[row_stage - 1], width_after[row_stage - 1]
+    else:
+        start = bounds[row_stage]
+        block = _rows_where(stage[start : bounds[row_stage + 1]] == row_stage) + start
+        basis, width = basis_entry[row_stage], width_entry[row_stage]
+    if block.size == 0 or width == 0:
+        return False, 0, counter
+    rows = A[block]
+    if width < 0:
+        M, vector = rows, A[row].copy()
+    else:
+        Z = np.ascontiguousarray(basis[:width]).T  # the basis, (n, width)
+        M, vector = np.dot(rows, Z), np.dot(A[row], Z)
+    transposed = M.T
+    rcond = np.finfo(np.float64).eps * max(transposed.shape[0], transposed.shape[1])
+    coefficients = np.linalg.lstsq(transposed, vector, rcond)[0]
+    size = np.abs(coefficients) * norms[block]
+    ranking = np.argsort(-size, kind="mergesort")
+    passes = 0
+    for index in ranking[:max_trials]:
+        drop = block[index]
+        if not inequality[drop] or size[index] <= rank_tolerance * norms[row]:
+            continue
+        trial_stage, trial_target = stage.copy(), target.copy()
+        trial_side, trial_order = side.copy(), order.copy()
+        trial_stage[drop], trial_side[drop], trial_target[drop] = -1, 0, 0.0
+        low = below[row]
+        trial_stage[row] = row_stage
+        trial_side[row] = -1 if low else 1
+        trial_target[row] = lower[row] if low else upper[row]
+        trial_counter = counter + 1
+        trial_order[row] = trial_counter
+        trial_after, trial_entry = dq_after.copy(), dq_entry.copy()
+        trial_basis, trial_width = basis_after.copy(), width_after.copy()
+        trial_basis_in, trial_width_in = basis_entry.copy(), width_entry.copy()
+        _recurse_with_memo(
+            A,
+            trial_target,
+            trial_stage,
+            row_level,
+            bounds,
+            norms,
+            level_scale,
+            mixed,
+            damping,
+            rank_tolerance,
+            min(row_stage, stage[drop]),
+            trial_after,
+            trial_entry,
+            trial_basis,
+            trial_width,
+            trial_basis_in,
+            trial_width_in,
+            memo,
+            use_memo,
+        )
+        passes += 1
+        trial_dq = trial_after[count - 1]
+        if _finite(trial_dq) and lexicographically_better(
+            A, trial_dq, dq, lower, upper, bounds, report_tolerance
+        ):
+            stage[:] = trial_stage
+            target[:] = trial_target
+            side[:] = trial_side
+            order[:] = trial_order
+            dq_after[:] = trial_after
+            dq_entry[:] = trial_entry
+            basis_after[:] = trial_basis
+            width_after[:] = trial_width
+            basis_entry[:] = trial_basis_in
+            width_entry[:] = trial_width_in
+            return True, passes, trial_counter
+    return False, passes, counter
+
+
+@kernel
 def _search_done(
     A: FloatArray,
     dq: FloatArray,
@@ -1013,6 +1175,9 @@ def activation_search(
     passes: int,
     max_passes: int,
     use_memo: bool,
+    report_tolerance: float,
+    max_exchanges: int,
+    max_trials: int,
 ) -> tuple[int, int, int, int, bool]:
     """The loop of :meth:`tpqp.solvers.recursive.RecursiveSolver._activate` up to its first
     exchange, in one call: activations (the scan, the stages, the independence test), the
@@ -1044,146 +1209,183 @@ def activation_search(
             basis_entry,
             width_entry,
         )
-    skipped = np.zeros(m, dtype=np.bool_)  # dependent rows, until dq changes
-    kept = False  # the last release test kept its row: nothing the scan reads changed
     history = False
-    while True:
-        unchanged = kept
-        chosen = np.zeros(0, dtype=np.int64)
-        next_stage = -1
-        below = skipped  # (unread when nothing is chosen)
-        if not kept:
-            if tangent:
-                next_stage, chosen, below = _tangent_cone_pick(
+    exchanges = max_exchanges
+    while True:  # the search, then an exchange of a dependent row and the search again
+        skipped = np.zeros(m, dtype=np.bool_)  # dependent rows, until dq changes
+        kept = False  # the last release test kept its row: nothing the scan reads changed
+        while True:
+            unchanged = kept
+            chosen = np.zeros(0, dtype=np.int64)
+            next_stage = -1
+            below = skipped  # (unread when nothing is chosen)
+            if not kept:
+                if tangent:
+                    next_stage, chosen, below = _tangent_cone_pick(
+                        A,
+                        norms,
+                        lower,
+                        upper,
+                        lower_size,
+                        upper_size,
+                        inequality,
+                        row_level,
+                        bounds,
+                        stage,
+                        skipped,
+                        dq_after,
+                        basis_after,
+                        width_after,
+                        basis_entry,
+                        width_entry,
+                        tolerance,
+                        rank_tolerance,
+                    )
+                else:
+                    next_stage, chosen, below = _paper_pick(
+                        A,
+                        norms,
+                        lower,
+                        upper,
+                        lower_size,
+                        upper_size,
+                        inequality,
+                        row_level,
+                        bounds,
+                        stage,
+                        skipped,
+                        dq_after[count - 1],
+                        basis_entry,
+                        width_entry,
+                        tolerance,
+                        rank_tolerance,
+                    )
+            kept = False
+            if chosen.size:
+                if passes >= max_passes:
+                    return SEARCH_CAPPED, passes, counter, chosen.size, history
+                for index in range(chosen.size):
+                    row = int(chosen[index])
+                    low = below[row]
+                    stage[row] = next_stage
+                    side[row] = -1 if low else 1
+                    target[row] = lower[row] if low else upper[row]
+                    counter += 1
+                    order[row] = counter
+                # rows held by lower stages were chosen in a null space that shrinks now: let the
+                # next scans find them again
+                source = row_level[chosen[0]]
+                for row in range(m):
+                    held = stage[row]
+                    if held > row_level[row] and (held > next_stage or row_level[row] > source):
+                        stage[row], side[row], target[row] = -1, 0, 0.0
+                        if held < next_stage:
+                            history = True
+                _recurse_with_memo(
                     A,
-                    norms,
-                    lower,
-                    upper,
-                    lower_size,
-                    upper_size,
-                    inequality,
+                    target,
+                    stage,
                     row_level,
                     bounds,
-                    stage,
-                    skipped,
+                    norms,
+                    level_scale,
+                    mixed,
+                    damping,
+                    rank_tolerance,
+                    next_stage,
                     dq_after,
+                    dq_entry,
                     basis_after,
                     width_after,
                     basis_entry,
                     width_entry,
-                    tolerance,
-                    rank_tolerance,
+                    memo,
+                    use_memo and not history,
                 )
-            else:
-                next_stage, chosen, below = _paper_pick(
+                passes += 1
+                skipped[:] = False
+                if not _finite(dq_after[count - 1]):
+                    return SEARCH_NONFINITE, passes, counter, 0, history
+                continue
+            if not tangent:
+                break
+            # a held row that its stage's level pulls inward (wrong-signed multiplier) is let go
+            # first, in the first half of the pass budget
+            row = -1
+            if 2 * passes < max_passes and not unchanged:
+                judged = inequality & (stage > row_level) & (let_go_count < max_let_go)
+                if judged.any():
+                    row = wrong_signed_row(
+                        A,
+                        norms,
+                        stage,
+                        row_level,
+                        target,
+                        side,
+                        judged,
+                        dq_after,
+                        bounds,
+                        level_scale,
+                        rank_tolerance,
+                        multiplier_tolerance,
+                    )
+            if row >= 0:
+                let_go_count[row] += 1
+                row_stage = stage[row]
+                stage[row], side[row], target[row] = -1, 0, 0.0
+                _recurse_with_memo(
                     A,
-                    norms,
-                    lower,
-                    upper,
-                    lower_size,
-                    upper_size,
-                    inequality,
+                    target,
+                    stage,
                     row_level,
                     bounds,
-                    stage,
-                    skipped,
-                    dq_after[count - 1],
+                    norms,
+                    level_scale,
+                    mixed,
+                    damping,
+                    rank_tolerance,
+                    row_stage,
+                    dq_after,
+                    dq_entry,
+                    basis_after,
+                    width_after,
                     basis_entry,
                     width_entry,
-                    tolerance,
-                    rank_tolerance,
+                    memo,
+                    use_memo and not history,
                 )
-        kept = False
-        if chosen.size:
+                passes += 1
+                skipped[:] = False
+                if not _finite(dq_after[count - 1]):
+                    return SEARCH_NONFINITE, passes, counter, 0, history
+                continue
+            # tangent-cone test of one activated row not tested yet: the largest stage first and,
+            # within it, the most recently activated
+            row = -1
+            for r in range(m):
+                testable = stage[r] >= 0 and inequality[r] and not tested[r]
+                if testable and (
+                    row < 0
+                    or stage[r] > stage[row]
+                    or (stage[r] == stage[row] and order[r] > order[row])
+                ):
+                    row = r
+            if row < 0:
+                break
             if passes >= max_passes:
-                return SEARCH_CAPPED, passes, counter, chosen.size, history
-            for index in range(chosen.size):
-                row = int(chosen[index])
-                low = below[row]
-                stage[row] = next_stage
-                side[row] = -1 if low else 1
-                target[row] = lower[row] if low else upper[row]
-                counter += 1
-                order[row] = counter
-            # rows held by lower stages were chosen in a null space that shrinks now: let the
-            # next scans find them again
-            source = row_level[chosen[0]]
-            for row in range(m):
-                held = stage[row]
-                if held > row_level[row] and (held > next_stage or row_level[row] > source):
-                    stage[row], side[row], target[row] = -1, 0, 0.0
-                    if held < next_stage:
-                        history = True
-            _recurse_with_memo(
-                A,
-                target,
-                stage,
-                row_level,
-                bounds,
-                norms,
-                level_scale,
-                mixed,
-                damping,
-                rank_tolerance,
-                next_stage,
-                dq_after,
-                dq_entry,
-                basis_after,
-                width_after,
-                basis_entry,
-                width_entry,
-                memo,
-                use_memo and not history,
-            )
-            passes += 1
-            skipped[:] = False
-            if not _finite(dq_after[count - 1]):
-                return SEARCH_NONFINITE, passes, counter, 0, history
-            continue
-        if not tangent:
-            return _search_done(
-                A,
-                dq_after[count - 1],
-                norms,
-                lower,
-                upper,
-                lower_size,
-                upper_size,
-                inequality,
-                stage,
-                tolerance,
-                passes,
-                counter,
-                history,
-            )
-        # a held row that its stage's level pulls inward (wrong-signed multiplier) is let go
-        # first, in the first half of the pass budget
-        row = -1
-        if 2 * passes < max_passes and not unchanged:
-            judged = inequality & (stage > row_level) & (let_go_count < max_let_go)
-            if judged.any():
-                row = wrong_signed_row(
-                    A,
-                    norms,
-                    stage,
-                    row_level,
-                    target,
-                    side,
-                    judged,
-                    dq_after,
-                    bounds,
-                    level_scale,
-                    rank_tolerance,
-                    multiplier_tolerance,
-                )
-        if row >= 0:
-            let_go_count[row] += 1
+                return SEARCH_CAPPED, passes, counter, 0, history
+            tested[row] = True
             row_stage = stage[row]
-            stage[row], side[row], target[row] = -1, 0, 0.0
+            row_side, bound = side[row], target[row]
+            trial_stage, trial_target = stage.copy(), target.copy()
+            trial_stage[row], trial_target[row] = -1, 0.0
+            trial_after, trial_entry = dq_after.copy(), dq_entry.copy()
+            trial_basis, trial_width = basis_after.copy(), width_after.copy()
+            trial_basis_in, trial_width_in = basis_entry.copy(), width_entry.copy()
             _recurse_with_memo(
                 A,
-                target,
-                stage,
+                trial_target,
+                trial_stage,
                 row_level,
                 bounds,
                 norms,
@@ -1192,91 +1394,80 @@ def activation_search(
                 damping,
                 rank_tolerance,
                 row_stage,
+                trial_after,
+                trial_entry,
+                trial_basis,
+                trial_width,
+                trial_basis_in,
+                trial_width_in,
+                memo,
+                use_memo and not history,
+            )
+            passes += 1
+            dq = trial_after[count - 1]
+            value = np.dot(A[row], dq)
+            margin = tolerance * max(norms[row] * math.sqrt(np.dot(dq, dq)), abs(bound))
+            inward = value <= bound + margin if row_side > 0 else value >= bound - margin
+            if inward and _finite(dq):
+                stage[row], side[row], target[row] = -1, 0, 0.0
+                dq_after[:] = trial_after
+                dq_entry[:] = trial_entry
+                basis_after[:] = trial_basis
+                width_after[:] = trial_width
+                basis_entry[:] = trial_basis_in
+                width_entry[:] = trial_width_in
+                skipped[:] = False
+            else:
+                kept = True
+        if exchanges > 0:
+            exchanged, used, counter = _exchange_dependent_row(
+                A,
+                lower,
+                upper,
+                inequality,
+                norms,
+                lower_size,
+                upper_size,
+                row_level,
+                bounds,
+                level_scale,
+                mixed,
+                stage,
+                target,
+                side,
+                order,
+                counter,
                 dq_after,
                 dq_entry,
                 basis_after,
                 width_after,
                 basis_entry,
                 width_entry,
+                tangent,
+                damping,
+                rank_tolerance,
+                tolerance,
+                report_tolerance,
+                max_trials,
                 memo,
                 use_memo and not history,
             )
-            passes += 1
-            skipped[:] = False
-            if not _finite(dq_after[count - 1]):
-                return SEARCH_NONFINITE, passes, counter, 0, history
-            continue
-        # tangent-cone test of one activated row not tested yet: the largest stage first and,
-        # within it, the most recently activated
-        row = -1
-        for r in range(m):
-            testable = stage[r] >= 0 and inequality[r] and not tested[r]
-            if testable and (
-                row < 0
-                or stage[r] > stage[row]
-                or (stage[r] == stage[row] and order[r] > order[row])
-            ):
-                row = r
-        if row < 0:
-            return _search_done(
-                A,
-                dq_after[count - 1],
-                norms,
-                lower,
-                upper,
-                lower_size,
-                upper_size,
-                inequality,
-                stage,
-                tolerance,
-                passes,
-                counter,
-                history,
-            )
-        if passes >= max_passes:
-            return SEARCH_CAPPED, passes, counter, 0, history
-        tested[row] = True
-        row_stage = stage[row]
-        row_side, bound = side[row], target[row]
-        trial_stage, trial_target = stage.copy(), target.copy()
-        trial_stage[row], trial_target[row] = -1, 0.0
-        trial_after, trial_entry = dq_after.copy(), dq_entry.copy()
-        trial_basis, trial_width = basis_after.copy(), width_after.copy()
-        trial_basis_in, trial_width_in = basis_entry.copy(), width_entry.copy()
-        _recurse_with_memo(
+            passes += used
+            if exchanged:
+                exchanges -= 1
+                continue
+        return _search_done(
             A,
-            trial_target,
-            trial_stage,
-            row_level,
-            bounds,
+            dq_after[count - 1],
             norms,
-            level_scale,
-            mixed,
-            damping,
-            rank_tolerance,
-            row_stage,
-            trial_after,
-            trial_entry,
-            trial_basis,
-            trial_width,
-            trial_basis_in,
-            trial_width_in,
-            memo,
-            use_memo and not history,
+            lower,
+            upper,
+            lower_size,
+            upper_size,
+            inequality,
+            stage,
+            tolerance,
+            passes,
+            counter,
+            history,
         )
-        passes += 1
-        dq = trial_after[count - 1]
-        value = np.dot(A[row], dq)
-        margin = tolerance * max(norms[row] * math.sqrt(np.dot(dq, dq)), abs(bound))
-        inward = value <= bound + margin if row_side > 0 else value >= bound - margin
-        if inward and _finite(dq):
-            stage[row], side[row], target[row] = -1, 0, 0.0
-            dq_after[:] = trial_after
-            dq_entry[:] = trial_entry
-            basis_after[:] = trial_basis
-            width_after[:] = trial_width
-            basis_entry[:] = trial_basis_in
-            width_entry[:] = trial_width_in
-            skipped[:] = False
-        else:
-            kept = True

@@ -626,74 +626,67 @@ class RecursiveSolver(Solver):
         """Run the activation rule on ``state`` in place; return the passes, a failure message
         and the set-based rows left outside their sets that their level could still move.
 
-        The search between two exchanges is one compiled call
+        The search with its exchanges is one compiled call
         (:func:`tpqp.solvers.recursion_kernels.activation_search`, on the state ``packed``
-        when given, else on ``state``'s); the exchanges, which are rare, and the end
-        (:meth:`_settle`) stay here. :meth:`_activate_reference` is the same loop in Python
-        (``_reference = True``; the tests compare the two bitwise)."""
+        when given, else on ``state``'s); the end (:meth:`_settle`) stays here.
+        :meth:`_activate_reference` is the same loop in Python (``_reference = True``; the
+        tests compare the two bitwise)."""
         if self._reference:
             return self._activate_reference(problem, activity, state, passes)
         kernels = _kernels()
         max_passes = self._pass_cap(problem)
-        exchanges = min(int(problem.inequality.sum()), MAX_EXCHANGES)  # of dependent rows
         let_go_count = np.zeros(problem.A.shape[0], dtype=np.int64)  # times each row was let go
         if packed is None:
             packed = state.packed()
-        while True:
-            try:
-                outcome, passes, counter, rows, history = kernels.activation_search(
-                    problem.A,
-                    problem.lower,
-                    problem.upper,
-                    problem.inequality,
-                    problem.norms,
-                    problem.lower_size,
-                    problem.upper_size,
-                    problem.row_level,
-                    problem.bounds_array,
-                    problem.level_scale_array,
-                    problem.mixed_array,
-                    activity.stage,
-                    activity.target,
-                    activity.side,
-                    activity.order,
-                    activity.tested,
-                    let_go_count,
-                    *packed,
-                    self.activation == "tangent_cone",
-                    self.damping,
-                    self.rank_tolerance,
-                    self.activation_tolerance,
-                    MULTIPLIER_TOLERANCE,
-                    MAX_LET_GO,
-                    activity.counter,
-                    passes,
-                    max_passes,
-                    problem.memo is not None,
-                )
-            finally:
-                # the kernel wrote the activity's arrays and the packed state in place
-                state.assign(RecursionState.from_packed(packed))
-                activity.rebuild_held(problem)
-            activity.counter = counter
-            if history:
-                problem.memo = None  # the state depends on the history (see below)
-            if outcome == kernels.SEARCH_CAPPED:
-                return passes, self._cap_message(max_passes, rows), np.zeros(0, dtype=np.intp)
-            if outcome == kernels.SEARCH_NONFINITE:
-                return passes, f"non-finite velocity in pass {passes}", np.zeros(0, dtype=np.intp)
-            if outcome == kernels.SEARCH_CLEAN and self.tolerance >= self.activation_tolerance:
-                # no row outside its set: nothing to exchange, activate or report (_settle's
-                # answer, without its sets tests)
-                return passes, "", np.zeros(0, dtype=np.intp)
-            if not exchanges or not rows:  # (an exchange needs an inactive row outside)
-                break
-            exchanged, used = self._exchange(problem, activity, state)
-            passes += used
-            if not exchanged:
-                break
-            exchanges -= 1
-            packed = state.packed()
+        try:
+            outcome, passes, counter, rows, history = kernels.activation_search(
+                problem.A,
+                problem.lower,
+                problem.upper,
+                problem.inequality,
+                problem.norms,
+                problem.lower_size,
+                problem.upper_size,
+                problem.row_level,
+                problem.bounds_array,
+                problem.level_scale_array,
+                problem.mixed_array,
+                activity.stage,
+                activity.target,
+                activity.side,
+                activity.order,
+                activity.tested,
+                let_go_count,
+                *packed,
+                self.activation == "tangent_cone",
+                self.damping,
+                self.rank_tolerance,
+                self.activation_tolerance,
+                MULTIPLIER_TOLERANCE,
+                MAX_LET_GO,
+                activity.counter,
+                passes,
+                max_passes,
+                problem.memo is not None,
+                self.tolerance,
+                min(int(problem.inequality.sum()), MAX_EXCHANGES),  # of dependent rows
+                MAX_EXCHANGE_TRIALS,
+            )
+        finally:
+            # the kernel wrote the activity's arrays and the packed state in place
+            state.assign(RecursionState.from_packed(packed))
+            activity.rebuild_held(problem)
+        activity.counter = counter
+        if history:
+            problem.memo = None  # the state depends on the history (see _activate_reference)
+        if outcome == kernels.SEARCH_CAPPED:
+            return passes, self._cap_message(max_passes, rows), np.zeros(0, dtype=np.intp)
+        if outcome == kernels.SEARCH_NONFINITE:
+            return passes, f"non-finite velocity in pass {passes}", np.zeros(0, dtype=np.intp)
+        if outcome == kernels.SEARCH_CLEAN and self.tolerance >= self.activation_tolerance:
+            # no row outside its set: nothing to activate or report (_settle's answer,
+            # without its sets tests)
+            return passes, "", np.zeros(0, dtype=np.intp)
         stranded, extra = self._settle(problem, activity, state)
         return passes + extra, "", stranded
 
