@@ -568,10 +568,9 @@ def row_facts(
 
 # -- the activation search: one compiled call per solve --------------------------------------
 # outcomes of :func:`activation_search`
-SEARCH_DONE = 0  # no row to activate, let go or test: the exchanges (Python) or the end
+SEARCH_DONE = 0  # the search ended: no row to activate, let go, test or exchange
 SEARCH_CAPPED = 1  # the pass cap was reached
 SEARCH_NONFINITE = 2  # a pass gave a non-finite velocity
-SEARCH_CLEAN = 3  # done, and no set-based row is outside its set (nothing to exchange or settle)
 
 
 @kernel
@@ -1109,7 +1108,7 @@ def _exchange_dependent_row(
 
 
 @kernel
-def _search_done(
+def stranded_rows(
     A: FloatArray,
     dq: FloatArray,
     norms: FloatArray,
@@ -1118,26 +1117,142 @@ def _search_done(
     lower_size: FloatArray,
     upper_size: FloatArray,
     inequality: BoolArray,
-    stage: np.ndarray,
+    row_level: np.ndarray,
+    basis_after: FloatArray,
+    width_after: np.ndarray,
     tolerance: float,
-    passes: int,
-    counter: int,
-    history: bool,
-) -> tuple[int, int, int, int, bool]:
-    """The end of :func:`activation_search`: ``SEARCH_CLEAN`` when no set-based row is outside
-    its set at ``dq``, else ``SEARCH_DONE`` with the number of inactive rows outside (those an
-    exchange or the end of :meth:`tpqp.solvers.recursive.RecursiveSolver._activate` reads)."""
+    report_tolerance: float,
+    rank_tolerance: float,
+) -> np.ndarray:
+    """Set-based rows outside their sets at ``dq`` beyond ``report_tolerance`` although the
+    levels above leave them freedom to move (their projection on the null space after the
+    level above is not zero): :meth:`tpqp.solvers.recursive.RecursiveSolver._stranded` with
+    no row exempt."""
+    m = A.shape[0]
+    if report_tolerance >= tolerance:
+        # a row outside beyond the larger margin is outside beyond the smaller one
+        below, above, _ = outside_sets(
+            A, dq, norms, lower, upper, lower_size, upper_size, inequality, tolerance
+        )
+        if not (below.any() or above.any()):
+            return np.zeros(0, dtype=np.int64)
+    below, above, _ = outside_sets(
+        A, dq, norms, lower, upper, lower_size, upper_size, inequality, report_tolerance
+    )
+    stranded = np.zeros(m, dtype=np.int64)
+    found = 0
+    for row in range(m):
+        if not (below[row] or above[row]):
+            continue
+        level = row_level[row]
+        width = -1 if level == 0 else width_after[level - 1]
+        if width < 0:
+            vector = A[row].copy()
+        else:
+            vector = np.dot(A[row], np.ascontiguousarray(basis_after[level - 1, :width]).T)
+        if math.sqrt(np.dot(vector, vector)) > rank_tolerance * norms[row]:
+            stranded[found] = row
+            found += 1
+    return stranded[:found]
+
+
+@kernel
+def _settle_dependent_rows(
+    A: FloatArray,
+    lower: FloatArray,
+    upper: FloatArray,
+    inequality: BoolArray,
+    norms: FloatArray,
+    lower_size: FloatArray,
+    upper_size: FloatArray,
+    row_level: np.ndarray,
+    bounds: np.ndarray,
+    level_scale: FloatArray,
+    mixed: BoolArray,
+    stage: np.ndarray,
+    target: FloatArray,
+    dq_after: FloatArray,
+    dq_entry: FloatArray,
+    basis_after: FloatArray,
+    width_after: np.ndarray,
+    basis_entry: FloatArray,
+    width_entry: np.ndarray,
+    damping: float,
+    rank_tolerance: float,
+    tolerance: float,
+    report_tolerance: float,
+    memo: tuple,  # type: ignore[type-arg]
+    use_memo: bool,
+) -> tuple[np.ndarray, int]:
+    """:meth:`tpqp.solvers.recursive.RecursiveSolver._settle`: the inactive rows still outside
+    their sets are activated each in its own level when that is lexicographically better (the
+    stages are kept then, as there, with the state); returns the stranded rows
+    (:func:`stranded_rows`) and the passes this took (0 or 1)."""
+    count = bounds.size - 1
+    dq = dq_after[count - 1]
     below, above, _ = outside_sets(
         A, dq, norms, lower, upper, lower_size, upper_size, inequality, tolerance
     )
-    outside = below | above
-    if not outside.any():
-        return SEARCH_CLEAN, passes, counter, 0, history
-    inactive = 0
-    for r in range(outside.size):
-        if outside[r] and stage[r] < 0:
-            inactive += 1
-    return SEARCH_DONE, passes, counter, inactive, history
+    outside = _rows_where((below | above) & (stage < 0))
+    extra = 0
+    if outside.size:
+        trial_stage, trial_target = stage.copy(), target.copy()
+        for row in outside:
+            trial_stage[row] = row_level[row]
+            trial_target[row] = lower[row] if below[row] else upper[row]
+        trial_after, trial_entry = dq_after.copy(), dq_entry.copy()
+        trial_basis, trial_width = basis_after.copy(), width_after.copy()
+        trial_basis_in, trial_width_in = basis_entry.copy(), width_entry.copy()
+        _recurse_with_memo(
+            A,
+            trial_target,
+            trial_stage,
+            row_level,
+            bounds,
+            norms,
+            level_scale,
+            mixed,
+            damping,
+            rank_tolerance,
+            row_level[outside[0]],
+            trial_after,
+            trial_entry,
+            trial_basis,
+            trial_width,
+            trial_basis_in,
+            trial_width_in,
+            memo,
+            use_memo,
+        )
+        trial_dq = trial_after[count - 1]
+        if _finite(trial_dq) and lexicographically_better(
+            A, trial_dq, dq, lower, upper, bounds, report_tolerance
+        ):
+            stage[:] = trial_stage  # (the stages only, as _settle)
+            dq_after[:] = trial_after
+            dq_entry[:] = trial_entry
+            basis_after[:] = trial_basis
+            width_after[:] = trial_width
+            basis_entry[:] = trial_basis_in
+            width_entry[:] = trial_width_in
+        extra = 1
+    stranded = stranded_rows(
+        A,
+        dq_after[count - 1],
+        norms,
+        lower,
+        upper,
+        lower_size,
+        upper_size,
+        inequality,
+        row_level,
+        basis_after,
+        width_after,
+        tolerance,
+        report_tolerance,
+        rank_tolerance,
+    )
+    return stranded, extra
 
 
 @kernel
@@ -1178,20 +1293,21 @@ def activation_search(
     report_tolerance: float,
     max_exchanges: int,
     max_trials: int,
-) -> tuple[int, int, int, int, bool]:
-    """The loop of :meth:`tpqp.solvers.recursive.RecursiveSolver._activate` up to its first
-    exchange, in one call: activations (the scan, the stages, the independence test), the
-    letting go by multipliers and the release tests, each followed by its pass
-    (:func:`recurse_into`), in the decision order of the Python loop
+) -> tuple[int, int, int, int, bool, np.ndarray]:
+    """:meth:`tpqp.solvers.recursive.RecursiveSolver._activate` in one call: activations (the
+    scan, the stages, the independence test), the letting go by multipliers and the release
+    tests, each followed by its pass (:func:`recurse_into`), the exchanges of dependent rows
+    (at most ``max_exchanges`` of ``max_trials`` trials each) and the settling of the rows
+    still outside, in the decision order of the Python loop
     (:meth:`~tpqp.solvers.recursive.RecursiveSolver._activate_reference`).
 
     The activity (``stage``, ``target``, ``side``, ``order``, ``tested``, ``let_go_count``)
     and the packed state are updated in place. Returns ``(outcome, passes, counter, rows,
-    history)``: the outcome (``SEARCH_*``), the passes so far, the activation counter, the
-    rows that were to be activated when the cap was reached, and whether a pass kept levels
+    history, stranded)``: the outcome (``SEARCH_*``), the passes, the activation counter, the
+    rows that were to be activated when the cap was reached, whether a pass kept levels
     computed with rows since dropped (the state then depends on the history, not on the
-    activity alone: from then on, and with ``use_memo`` False, no state is reused); at
-    ``SEARCH_DONE``, ``rows`` is the number of inactive rows outside their sets."""
+    activity alone: from then on, and with ``use_memo`` False, no state is reused) and, at
+    ``SEARCH_DONE``, the stranded rows (:func:`stranded_rows`)."""
     m = A.shape[0]
     count = bounds.size - 1
     n = A.shape[1]
@@ -1211,6 +1327,7 @@ def activation_search(
         )
     history = False
     exchanges = max_exchanges
+    none = np.zeros(0, dtype=np.int64)
     while True:  # the search, then an exchange of a dependent row and the search again
         skipped = np.zeros(m, dtype=np.bool_)  # dependent rows, until dq changes
         kept = False  # the last release test kept its row: nothing the scan reads changed
@@ -1263,7 +1380,7 @@ def activation_search(
             kept = False
             if chosen.size:
                 if passes >= max_passes:
-                    return SEARCH_CAPPED, passes, counter, chosen.size, history
+                    return SEARCH_CAPPED, passes, counter, chosen.size, history, none
                 for index in range(chosen.size):
                     row = int(chosen[index])
                     low = below[row]
@@ -1305,7 +1422,7 @@ def activation_search(
                 passes += 1
                 skipped[:] = False
                 if not _finite(dq_after[count - 1]):
-                    return SEARCH_NONFINITE, passes, counter, 0, history
+                    return SEARCH_NONFINITE, passes, counter, 0, history, none
                 continue
             if not tangent:
                 break
@@ -1357,7 +1474,7 @@ def activation_search(
                 passes += 1
                 skipped[:] = False
                 if not _finite(dq_after[count - 1]):
-                    return SEARCH_NONFINITE, passes, counter, 0, history
+                    return SEARCH_NONFINITE, passes, counter, 0, history, none
                 continue
             # tangent-cone test of one activated row not tested yet: the largest stage first and,
             # within it, the most recently activated
@@ -1373,7 +1490,7 @@ def activation_search(
             if row < 0:
                 break
             if passes >= max_passes:
-                return SEARCH_CAPPED, passes, counter, 0, history
+                return SEARCH_CAPPED, passes, counter, 0, history, none
             tested[row] = True
             row_stage = stage[row]
             row_side, bound = side[row], target[row]
@@ -1456,18 +1573,31 @@ def activation_search(
             if exchanged:
                 exchanges -= 1
                 continue
-        return _search_done(
+        stranded, extra = _settle_dependent_rows(
             A,
-            dq_after[count - 1],
-            norms,
             lower,
             upper,
+            inequality,
+            norms,
             lower_size,
             upper_size,
-            inequality,
+            row_level,
+            bounds,
+            level_scale,
+            mixed,
             stage,
+            target,
+            dq_after,
+            dq_entry,
+            basis_after,
+            width_after,
+            basis_entry,
+            width_entry,
+            damping,
+            rank_tolerance,
             tolerance,
-            passes,
-            counter,
-            history,
+            report_tolerance,
+            memo,
+            use_memo and not history,
         )
+        return SEARCH_DONE, passes + extra, counter, 0, history, stranded

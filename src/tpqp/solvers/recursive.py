@@ -628,7 +628,7 @@ class RecursiveSolver(Solver):
 
         The search with its exchanges is one compiled call
         (:func:`tpqp.solvers.recursion_kernels.activation_search`, on the state ``packed``
-        when given, else on ``state``'s); the end (:meth:`_settle`) stays here.
+        when given, else on ``state``'s), its end (:meth:`_settle`) included.
         :meth:`_activate_reference` is the same loop in Python (``_reference = True``; the
         tests compare the two bitwise)."""
         if self._reference:
@@ -639,7 +639,7 @@ class RecursiveSolver(Solver):
         if packed is None:
             packed = state.packed()
         try:
-            outcome, passes, counter, rows, history = kernels.activation_search(
+            outcome, passes, counter, rows, history, stranded = kernels.activation_search(
                 problem.A,
                 problem.lower,
                 problem.upper,
@@ -683,12 +683,7 @@ class RecursiveSolver(Solver):
             return passes, self._cap_message(max_passes, rows), np.zeros(0, dtype=np.intp)
         if outcome == kernels.SEARCH_NONFINITE:
             return passes, f"non-finite velocity in pass {passes}", np.zeros(0, dtype=np.intp)
-        if outcome == kernels.SEARCH_CLEAN and self.tolerance >= self.activation_tolerance:
-            # no row outside its set: nothing to activate or report (_settle's answer,
-            # without its sets tests)
-            return passes, "", np.zeros(0, dtype=np.intp)
-        stranded, extra = self._settle(problem, activity, state)
-        return passes + extra, "", stranded
+        return passes, "", stranded.astype(np.intp, copy=False)
 
     def _activate_reference(
         self,
