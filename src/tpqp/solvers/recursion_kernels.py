@@ -5,8 +5,16 @@ about 30 passes of up to 5 levels): in numpy, the time goes into the calls betwe
 into the arithmetic. These kernels run whole loops in one compiled call: the pass over the
 levels with its null-space updates (:func:`recurse_levels`), the sets test
 (:func:`outside_sets`), the stages of the violated rows (:func:`violation_stages`), the
-independence test (:func:`independent_rows`) and the residuals (:func:`level_residuals`).
-They take and return arrays; the bookkeeping stays in :mod:`tpqp.solvers.recursive`.
+independence test (:func:`independent_rows`), the residuals (:func:`level_residuals`) and,
+built on them, the whole activation search of a solve (:func:`activation_search`: the scans,
+the letting go, the release tests, the exchanges and the settling, with their passes, in
+place on the activity's arrays and a *packed* state). They take and return arrays; the
+validation, the result and the DAQP fallbacks stay in :mod:`tpqp.solvers.recursive`.
+
+A packed state is the six arrays :func:`recurse_levels` returns for every level: the
+velocities after each level and at its entry ``(count, n)``, the transposed bases after it and
+at its entry ``(count, n, n)`` and their widths ``(count,)``
+(:meth:`tpqp.solvers.recursion_state.RecursionState.packed`).
 
 Null-space bases are passed **transposed**: a basis :math:`Z` of shape ``(n, r)`` travels as
 ``Z^T`` of shape ``(r, n)``, C-contiguous, so that the ``r`` basis vectors of each level are
@@ -31,10 +39,14 @@ from tpqp.jit import kernel
 from tpqp.levels import BoolArray, FloatArray
 
 __all__ = [
+    "activation_search",
     "independent_rows",
     "level_residuals",
+    "lexicographically_better",
     "outside_sets",
+    "recurse_into",
     "recurse_levels",
+    "stranded_rows",
     "violation_stages",
 ]
 

@@ -58,12 +58,18 @@ rank cut-off of each level is relative to the largest norm among its rows, so sc
 not change the result. ``damping > 0`` replaces the pseudo-inverse of the projected Jacobian by
 damped least squares :math:`\\bar J^T(\\bar J \\bar J^T + \\lambda^2 I)^{-1}`.
 
-The pass over the levels, the sets test, the stages, the independence test, the multiplier
-test and the residuals run as compiled kernels (:mod:`tpqp.solvers.recursion_kernels`, numba,
-imported on the first solve); the bookkeeping between them, and the rare fallbacks that call
-DAQP, stay here.
+The activation search of a solve (the scans, the stages, the independence tests, the letting
+go, the release tests, the exchanges and the settling of dependent rows, with every pass) is
+one compiled call (:func:`tpqp.solvers.recursion_kernels.activation_search`, numba, imported
+on the first solve), on the stacked arrays passed once; the first pass is another. What stays
+here: the validation, the result, and the rare fallbacks that call DAQP (the exact active set
+of a stranded level, the projections), which re-enter the compiled search. The Python loop
+over the step kernels that the search replaced is kept as the reference
+(:meth:`RecursiveSolver._activate_reference`, private switch ``_reference = True``): the
+tests compare the two bitwise. The passes a solve reports are bounded by its rows
+(:func:`iteration_bound`).
 
-Why one module of about 900 lines: the activation rule, the release tests, the letting go by
+Why one module of about 1,000 lines: the activation rule, the release tests, the letting go by
 multipliers, the exchanges and the exact active set of a stranded level are one algorithm on
 one ``(problem, activity, state)``; each step calls the others (a release recomputes, a
 repair re-runs the activation). Split across modules they would reach into each other's
