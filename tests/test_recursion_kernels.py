@@ -84,7 +84,7 @@ def girona_stacks() -> list[list[Level]]:
 def held_row_stacks() -> list[list[Level]]:
     """Box rows of a high level that the lower tasks push out: held rows, letting go by
     multipliers and release tests, many passes of the activation search
-    (:func:`tpqp.solvers.recursion_kernels.activation_search`)."""
+    (:func:`tpqp.solvers.recursion_search.activation_search`)."""
     rng = np.random.default_rng(7)
     stacks = []
     for _ in range(HELD_ROW_STACKS):

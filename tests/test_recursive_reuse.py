@@ -2,7 +2,7 @@
 straightforward Python path.
 
 ``RecursiveSolver`` runs its activation search as one compiled kernel
-(``recursion_kernels.activation_search``), which keeps, within one solve, the state of every
+(``recursion_search.activation_search``), which keeps, within one solve, the state of every
 activity it has recursed (a release test that restores an activity met before takes its state
 instead of a pass). The private switch ``_reference = True`` runs the search as the Python loop
 over the step kernels (``_activate_reference``) and recomputes every pass and sets test; both

@@ -60,7 +60,7 @@ damped least squares :math:`\\bar J^T(\\bar J \\bar J^T + \\lambda^2 I)^{-1}`.
 
 The activation search of a solve (the scans, the stages, the independence tests, the letting
 go, the release tests, the exchanges and the settling of dependent rows, with every pass) is
-one compiled call (:func:`tpqp.solvers.recursion_kernels.activation_search`, numba, imported
+one compiled call (:func:`tpqp.solvers.recursion_search.activation_search`, numba, imported
 on the first solve), on the stacked arrays passed once; the first pass is another. What stays
 here: the validation, the result, and the rare fallbacks that call DAQP (the exact active set
 of a stranded level, the projections), which re-enter the compiled search. The Python loop
@@ -139,6 +139,12 @@ def iteration_bound(max_passes: int, count: int) -> int:
     levels, so a solve's work is bounded by its rows, never by luck."""
     after_search = MAX_EXCHANGES * MAX_EXCHANGE_TRIALS + 1
     return max_passes + after_search + count * (1 + after_search)
+
+
+@functools.cache
+def _search() -> ModuleType:
+    """:mod:`tpqp.solvers.recursion_search`, imported on the first solve (as :func:`_kernels`)."""
+    return importlib.import_module("tpqp.solvers.recursion_search")
 
 
 @functools.cache
@@ -633,19 +639,19 @@ class RecursiveSolver(Solver):
         and the set-based rows left outside their sets that their level could still move.
 
         The search with its exchanges is one compiled call
-        (:func:`tpqp.solvers.recursion_kernels.activation_search`, on the state ``packed``
+        (:func:`tpqp.solvers.recursion_search.activation_search`, on the state ``packed``
         when given, else on ``state``'s), its end (:meth:`_settle`) included.
         :meth:`_activate_reference` is the same loop in Python (``_reference = True``; the
         tests compare the two bitwise)."""
         if self._reference:
             return self._activate_reference(problem, activity, state, passes)
-        kernels = _kernels()
+        search = _search()
         max_passes = self._pass_cap(problem)
         let_go_count = np.zeros(problem.A.shape[0], dtype=np.int64)  # times each row was let go
         if packed is None:
             packed = state.packed()
         try:
-            outcome, passes, counter, rows, history, stranded = kernels.activation_search(
+            outcome, passes, counter, rows, history, stranded = search.activation_search(
                 problem.A,
                 problem.lower,
                 problem.upper,
@@ -685,9 +691,9 @@ class RecursiveSolver(Solver):
         activity.counter = counter
         if history:
             problem.memo = None  # the state depends on the history (see _activate_reference)
-        if outcome == kernels.SEARCH_CAPPED:
+        if outcome == search.SEARCH_CAPPED:
             return passes, self._cap_message(max_passes, rows), np.zeros(0, dtype=np.intp)
-        if outcome == kernels.SEARCH_NONFINITE:
+        if outcome == search.SEARCH_NONFINITE:
             return passes, f"non-finite velocity in pass {passes}", np.zeros(0, dtype=np.intp)
         return passes, "", stranded.astype(np.intp, copy=False)
 
