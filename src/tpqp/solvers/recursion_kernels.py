@@ -5,8 +5,10 @@ about 30 passes of up to 5 levels): in numpy, the time goes into the calls betwe
 into the arithmetic. These kernels run whole loops in one compiled call: the pass over the
 levels with its null-space updates (:func:`recurse_levels`), the sets test
 (:func:`outside_sets`), the stages of the violated rows (:func:`violation_stages`), the
-independence test (:func:`independent_rows`) and the residuals (:func:`level_residuals`).
-They take and return arrays; the bookkeeping stays in :mod:`tpqp.solvers.recursive`.
+independence test (:func:`independent_rows`), the residuals (:func:`level_residuals`), the
+multiplier test (:func:`wrong_signed_row`) and the scan of the tangent-cone rule
+(:func:`tangent_cone_candidates`). They take and return arrays; the activation search built on
+them is :mod:`tpqp.solvers.recursion_search`.
 
 Null-space bases are passed **transposed**: a basis :math:`Z` of shape ``(n, r)`` travels as
 ``Z^T`` of shape ``(r, n)``, C-contiguous, so that the ``r`` basis vectors of each level are
@@ -35,7 +37,10 @@ __all__ = [
     "level_residuals",
     "outside_sets",
     "recurse_levels",
+    "row_facts",
+    "tangent_cone_candidates",
     "violation_stages",
+    "wrong_signed_row",
 ]
 
 

@@ -58,12 +58,18 @@ rank cut-off of each level is relative to the largest norm among its rows, so sc
 not change the result. ``damping > 0`` replaces the pseudo-inverse of the projected Jacobian by
 damped least squares :math:`\\bar J^T(\\bar J \\bar J^T + \\lambda^2 I)^{-1}`.
 
-The pass over the levels, the sets test, the stages, the independence test, the multiplier
-test and the residuals run as compiled kernels (:mod:`tpqp.solvers.recursion_kernels`, numba,
-imported on the first solve); the bookkeeping between them, and the rare fallbacks that call
-DAQP, stay here.
+The activation search of a solve (the scans, the stages, the independence tests, the letting
+go, the release tests, the exchanges and the settling of dependent rows, with every pass) is
+one compiled call (:func:`tpqp.solvers.recursion_search.activation_search`, numba, imported
+on the first solve), on the stacked arrays passed once; the first pass is another. What stays
+here: the validation, the result, and the rare fallbacks that call DAQP (the exact active set
+of a stranded level, the projections), which re-enter the compiled search. The Python loop
+over the step kernels that the search replaced is kept as the reference
+(:meth:`RecursiveSolver._activate_reference`, private switch ``_reference = True``): the
+tests compare the two bitwise. The passes a solve reports are bounded by its rows
+(:func:`iteration_bound`).
 
-Why one module of about 900 lines: the activation rule, the release tests, the letting go by
+Why one module of about 1,000 lines: the activation rule, the release tests, the letting go by
 multipliers, the exchanges and the exact active set of a stranded level are one algorithm on
 one ``(problem, activity, state)``; each step calls the others (a release recomputes, a
 repair re-runs the activation). Split across modules they would reach into each other's
@@ -96,12 +102,13 @@ from tpqp.solvers.base import (
 )
 from tpqp.solvers.recursion_state import (
     Activity,
+    PackedState,
     RecursionState,
     StackedProblem,
     vector_norm,
 )
 
-__all__ = ["ACTIVATIONS", "RecursiveSolver", "SolverSettingsError"]
+__all__ = ["ACTIVATIONS", "RecursiveSolver", "SolverSettingsError", "iteration_bound"]
 
 ACTIVATIONS: tuple[str, ...] = ("tangent_cone", "paper")
 # exchanges of a dependent violated row per solve, and rows tried per exchange (bounded time)
@@ -117,6 +124,27 @@ CAP_PREFIX = "max_passes"  # how a failure at the pass cap begins
 EXACT_QP = QPSettings(
     eps_abs=1e-12, duality_gap=1e-12, max_iter=REPAIR_ITERATIONS, regularization=0.0
 )
+
+
+def iteration_bound(max_passes: int, count: int) -> int:
+    """The most passes (``SolveResult.iterations``) a solve of ``count`` levels can report with
+    the pass cap ``max_passes`` (``5 m_inequality + 1`` or ``3 m_inequality + 1`` by default).
+
+    The activation search stops at the cap (an activation or a release test beyond it gives
+    the cap's failure; letting go needs ``2 passes < max_passes``). After it come at most
+    ``MAX_EXCHANGES`` exchanges of ``MAX_EXCHANGE_TRIALS`` passes each and one pass that
+    settles the rows left outside; a stranded level is repaired at most once, with one pass
+    for its exact active set and a new search (which stops at the cap at once when the passes
+    are past it), exchanges and settling. Every pass is one sweep over at most ``count``
+    levels, so a solve's work is bounded by its rows, never by luck."""
+    after_search = MAX_EXCHANGES * MAX_EXCHANGE_TRIALS + 1
+    return max_passes + after_search + count * (1 + after_search)
+
+
+@functools.cache
+def _search() -> ModuleType:
+    """:mod:`tpqp.solvers.recursion_search`, imported on the first solve (as :func:`_kernels`)."""
+    return importlib.import_module("tpqp.solvers.recursion_search")
 
 
 @functools.cache
@@ -231,6 +259,33 @@ class RecursiveSolver(Solver):
         self._recurse_levels(problem, activity, start, state, stop)
         if key and problem.memo is not None:
             problem.memo[key] = state.copy()
+
+    def _first_pass(
+        self, problem: StackedProblem, activity: Activity, state: RecursionState
+    ) -> PackedState | None:
+        """The first pass (no set-based row active): as the kernels' arrays, which the
+        activation search then works on, or into ``state`` on the reference path (None)."""
+        if self._reference:
+            self._recurse(problem, activity, 0, state)
+            return None
+        packed: PackedState = _kernels().recurse_levels(
+            problem.A,
+            activity.target,
+            activity.stage,
+            problem.row_level,
+            problem.bounds_array,
+            problem.norms,
+            problem.level_scale_array,
+            problem.mixed_array,
+            self.damping,
+            self.rank_tolerance,
+            0,
+            problem.count,
+            np.zeros(problem.n),
+            problem.no_basis,
+            True,
+        )
+        return packed
 
     def _recurse_levels(
         self,
@@ -360,12 +415,18 @@ class RecursiveSolver(Solver):
         capped = -1  # after the pass cap: the deepest level of the sets projected on
         cap_note = ""
         try:
-            self._recurse(problem, activity, 0, state)
+            packed = self._first_pass(problem, activity, state)
             passes = 1
-            if not all_finite(state.dq):
+            searched = packed is not None and problem.any_inequality
+            if searched and packed is not None and not all_finite(packed[0][-1]):
+                searched = False
+            if packed is not None and not searched:
+                state.assign(RecursionState.from_packed(packed))
+            # (else the search below takes the packed state and sets ``state``)
+            if not searched and not all_finite(state.dq):
                 failure = "non-finite velocity in pass 1"
             elif problem.any_inequality:
-                passes, failure, stranded = self._activate(problem, activity, state, passes)
+                passes, failure, stranded = self._activate(problem, activity, state, passes, packed)
                 if failure.startswith(CAP_PREFIX) and self.activation == "tangent_cone":
                     capped = self._safe_projection(problem, state)
                     if capped >= 0:
@@ -558,23 +619,96 @@ class RecursiveSolver(Solver):
                 return True, passes
         return False, passes
 
+    def _pass_cap(self, problem: StackedProblem) -> int:
+        """``max_passes``, or by default ``5 m_inequality + 1`` (``"tangent_cone"``) and
+        ``3 m_inequality + 1`` (``"paper"``)."""
+        if self.max_passes is not None:
+            return self.max_passes
+        m_inequality = int(problem.inequality.sum())
+        return (5 if self.activation == "tangent_cone" else 3) * m_inequality + 1
+
     def _activate(
         self,
         problem: StackedProblem,
         activity: Activity,
         state: RecursionState,
         passes: int,
+        packed: PackedState | None = None,
     ) -> tuple[int, str, np.ndarray]:
         """Run the activation rule on ``state`` in place; return the passes, a failure message
-        and the set-based rows left outside their sets that their level could still move."""
+        and the set-based rows left outside their sets that their level could still move.
+
+        The search with its exchanges is one compiled call
+        (:func:`tpqp.solvers.recursion_search.activation_search`, on the state ``packed``
+        when given, else on ``state``'s), its end (:meth:`_settle`) included.
+        :meth:`_activate_reference` is the same loop in Python (``_reference = True``; the
+        tests compare the two bitwise)."""
+        if self._reference:
+            return self._activate_reference(problem, activity, state, passes)
+        search = _search()
+        max_passes = self._pass_cap(problem)
+        let_go_count = np.zeros(problem.A.shape[0], dtype=np.int64)  # times each row was let go
+        if packed is None:
+            packed = state.packed()
+        try:
+            outcome, passes, counter, rows, history, stranded = search.activation_search(
+                problem.A,
+                problem.lower,
+                problem.upper,
+                problem.inequality,
+                problem.norms,
+                problem.lower_size,
+                problem.upper_size,
+                problem.row_level,
+                problem.bounds_array,
+                problem.level_scale_array,
+                problem.mixed_array,
+                activity.stage,
+                activity.target,
+                activity.side,
+                activity.order,
+                activity.tested,
+                let_go_count,
+                *packed,
+                self.activation == "tangent_cone",
+                self.damping,
+                self.rank_tolerance,
+                self.activation_tolerance,
+                MULTIPLIER_TOLERANCE,
+                MAX_LET_GO,
+                activity.counter,
+                passes,
+                max_passes,
+                problem.memo is not None,
+                self.tolerance,
+                min(int(problem.inequality.sum()), MAX_EXCHANGES),  # of dependent rows
+                MAX_EXCHANGE_TRIALS,
+            )
+        finally:
+            # the kernel wrote the activity's arrays and the packed state in place
+            state.assign(RecursionState.from_packed(packed))
+            activity.rebuild_held(problem)
+        activity.counter = counter
+        if history:
+            problem.memo = None  # the state depends on the history (see _activate_reference)
+        if outcome == search.SEARCH_CAPPED:
+            return passes, self._cap_message(max_passes, rows), np.zeros(0, dtype=np.intp)
+        if outcome == search.SEARCH_NONFINITE:
+            return passes, f"non-finite velocity in pass {passes}", np.zeros(0, dtype=np.intp)
+        return passes, "", stranded.astype(np.intp, copy=False)
+
+    def _activate_reference(
+        self,
+        problem: StackedProblem,
+        activity: Activity,
+        state: RecursionState,
+        passes: int,
+    ) -> tuple[int, str, np.ndarray]:
+        """:meth:`_activate` as a Python loop over the kernels of its steps (the reference the
+        compiled search is compared with)."""
         m_inequality = int(problem.inequality.sum())
         tangent = self.activation == "tangent_cone"
-        if self.max_passes is not None:
-            max_passes = self.max_passes
-        elif tangent:
-            max_passes = 5 * m_inequality + 1
-        else:
-            max_passes = 3 * m_inequality + 1
+        max_passes = self._pass_cap(problem)
         tolerance = self.activation_tolerance
         skipped = np.zeros(problem.A.shape[0], dtype=bool)  # dependent rows, until dq changes
         exchanges = min(m_inequality, MAX_EXCHANGES)  # budget of exchanges of dependent rows
