@@ -37,6 +37,21 @@ def test_corner_both_walls_bind() -> None:
         np.testing.assert_allclose(dq, [1.0, 1.0], atol=1e-7, err_msg=name)
 
 
+def test_walls_of_two_levels_both_bind_under_every_rule() -> None:
+    """Wall x <= 1 in level 0, wall y <= 1 in level 1, a task pulling to (2, 3): the first
+    prediction leaves both sets, and each row is activated in its own level, so every rule
+    stops in the corner. (The paper's rule once gave both rows the first row's level, where
+    the deeper one belongs to no block and was never enforced: (1, 3), "suboptimal".)"""
+    wall_x = Level(np.array([[1.0, 0.0]]), [-INF], [1.0], name="wall_x")
+    wall_y = Level(np.array([[0.0, 1.0]]), [-INF], [1.0], name="wall_y")
+    task = Level.equality(np.eye(2), [2.0, 3.0], name="task")
+    for name, dq in solve_all([wall_x, wall_y, task]).items():
+        np.testing.assert_allclose(dq, [1.0, 1.0], atol=1e-7, err_msg=name)
+    result = PAPER.solve([wall_x, wall_y, task])
+    assert result.status == "optimal", result.message
+    assert [level.active.tolist() for level in result.levels[:2]] == [[True], [True]]
+
+
 def test_corner_releases_the_row_the_other_makes_redundant() -> None:
     """x <= 1 and x + y <= 2.5, task (2, 1): both rows leave their sets at the first prediction.
     The tangent-cone rule releases x + y <= 2.5 (with x held at 1 the task keeps it inside at

@@ -57,8 +57,10 @@ def test_passes_stay_within_the_bound_of_the_rows(activation: str) -> None:
 
 
 @pytest.mark.parametrize("activation", ACTIVATIONS)
-@pytest.mark.parametrize("cap", [1, 2, 3, 5])
+@pytest.mark.parametrize("cap", [1, 2, 3, 4])
 def test_a_small_cap_bounds_the_passes_and_is_reported(activation: str, cap: int) -> None:
+    """(The paper's rule needs at most 5 passes on these stacks: 4 is the largest cap that
+    some of them meet; the tangent-cone rule meets 5 on most.)"""
     solver = RecursiveSolver(activation=activation, max_passes=cap)
     capped = 0
     for index, levels in enumerate(stacks()[::3]):

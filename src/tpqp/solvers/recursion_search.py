@@ -865,7 +865,8 @@ def activation_search(
                 for index in range(chosen.size):
                     row = int(chosen[index])
                     low = below[row]
-                    stage[row] = next_stage
+                    # the paper's rule: each row in its own level (its stage is its level)
+                    stage[row] = next_stage if tangent else row_level[row]
                     side[row] = -1 if low else 1
                     target[row] = lower[row] if low else upper[row]
                     counter += 1

@@ -724,7 +724,11 @@ class RecursiveSolver(Solver):
             if chosen:
                 if passes >= max_passes:
                     return passes, self._cap_message(max_passes, len(chosen)), none
-                activity.activate(problem, chosen, below, stage)
+                if tangent:
+                    activity.activate(problem, chosen, below, stage)
+                else:  # the paper's rule: each row in its own level
+                    for row in chosen:
+                        activity.activate(problem, [row], below, problem.level_of(row))
                 # rows held by lower stages were chosen in a null space that shrinks now: let
                 # the next scans find them again
                 source = int(problem.row_level_list[chosen[0]])
