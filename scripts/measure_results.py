@@ -21,7 +21,7 @@ Parts (``--only``, comma-separated; default: all):
 
   * ``random`` -> ``results/random20.json``: 20 missions on ``bop``, routes ``direct,auto``;
   * ``random1000`` -> ``results/random1000.json``: 1,000 missions on ``bop``, routes ``auto``
-    (about 15 minutes on 2 cores);
+    (about 12 minutes on 2 cores);
   * ``random_bluerov2`` -> ``results/random_bluerov2.json``: 20 missions of the BlueROV2-class
     vehicle (``--robot bluerov2_alpha5``) on the manifold map, routes ``direct,auto``.
 

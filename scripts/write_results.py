@@ -320,7 +320,7 @@ def render_doc(data: dict[str, dict[str, Any] | None]) -> str:
         "Every figure here was measured by `scripts/measure_results.py`, which writes "
         "`results/*.json`, and written into this page (and the README's results block) by "
         "`scripts/write_results.py` (`make results`). A part whose JSON is missing says "
-        f'"{NOT_MEASURED}". To measure everything again (about 25 minutes on 2 cores, 15 of them '
+        f'"{NOT_MEASURED}". To measure everything again (about 18 minutes on 2 cores, 12 of them '
         "the 1,000-mission campaign):",
         "",
         "```",
