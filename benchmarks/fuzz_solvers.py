@@ -5,7 +5,8 @@ Usage::
     python benchmarks/fuzz_solvers.py --count 10000 --seed 0
 
 Prints, per solver: status counts (all stacks, moderate ones), median / p99 / max solve time
-and solves over 5 ms (wall clock, and process CPU time, which a loaded machine disturbs less),
+and solves over 5 ms (wall clock, and process CPU time, which a loaded machine disturbs less;
+after an untimed warm-up that loads the kernels),
 feasible first levels violated (above 1e-6, absolute and relative; all and moderate stacks)
 and non-finite results; for the HQP also stacks solved with a fallback and stacks where a
 solver reused across the run differs from a fresh one (above 1e-9 or status).
@@ -25,12 +26,27 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 from fuzz_stacks import first_level_violated, stack_from_seed  # noqa: E402
 
+from tpqp.jit import load_cached_kernels  # noqa: E402
 from tpqp.solvers import HQPSolver, RecursiveSolver  # noqa: E402
 
 SLOW = 5e-3  # [s]
+WARM_UP = 20  # stacks solved untimed first, from a seed range the timed stacks never use
+WARM_UP_SEED = 10**12
+
+
+def warm_up() -> None:
+    """Load every cached kernel and run the solvers' code paths once, with throwaway solvers:
+    the first calls in a process pay the kernels' cache load (or their compile on an empty
+    cache), which is not a solve time."""
+    load_cached_kernels()
+    for index in range(WARM_UP):
+        levels = stack_from_seed(WARM_UP_SEED + index).levels
+        RecursiveSolver().solve(levels)
+        HQPSolver().solve(levels)
 
 
 def run(count: int, seed: int) -> dict[str, dict[str, object]]:
+    warm_up()
     solvers = {"recursive": RecursiveSolver(), "hqp": HQPSolver()}
     figures: dict[str, dict[str, object]] = {}
     times: dict[str, list[float]] = {name: [] for name in solvers}
