@@ -16,7 +16,8 @@ bit for bit), with one rule replaced by a no-op:
 * ``exact_active_set``: the exact (DAQP) active set of a stranded level (``_repair``);
 * ``projection``: the last-resort projection on a first level's sets (``_project``).
 
-``none`` is the default recursion and ``paper`` the paper's rule (no stages, no release test).
+``none`` is the default recursion, ``exact_active_set+projection`` both last resorts of a
+stranded level off, and ``paper`` the paper's rule (no stages, no release test).
 Per variant, on the random stacks of ``tests/fuzz_stacks.py`` (seeds 0 to count - 1): the
 feasible first levels left by more than 1e-6, the solves whose residual vector is
 lexicographically worse than the HQP's by more than 1e-6 at the first level where they
@@ -75,16 +76,23 @@ RULES: dict[str, tuple[str, Callable[..., Any]] | None] = {
 }
 
 
-def solver_without(rule: str) -> RecursiveSolver:
-    """The reference recursion with ``rule`` switched off (``paper``: the paper's rule)."""
-    if rule == "paper":
+#: The variants measured: one rule off each, the two last resorts of a first level together,
+#: and the paper's rule.
+VARIANTS = (*RULES, "exact_active_set+projection", "paper")
+
+
+def solver_without(variant: str) -> RecursiveSolver:
+    """The reference recursion with the rules of ``variant`` switched off (``a+b``: both;
+    ``paper``: the paper's rule)."""
+    if variant == "paper":
         solver = RecursiveSolver(activation="paper")
     else:
         solver = RecursiveSolver()
-        switch = RULES[rule]
-        if switch is not None:
-            method, replacement = switch
-            setattr(solver, method, replacement.__get__(solver))
+        for rule in variant.split("+"):
+            switch = RULES[rule]
+            if switch is not None:
+                method, replacement = switch
+                setattr(solver, method, replacement.__get__(solver))
     solver._reference = True
     return solver
 
@@ -132,7 +140,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "--missions", default="bop,bop_corner,trap", help="comma-separated bundled missions"
     )
     args = parser.parse_args(argv)
-    variants = [*RULES, "paper"]
+    variants = list(VARIANTS)
     missions = [name for name in args.missions.split(",") if name]
     fuzz = fuzz_figures(variants, args.count)
     runs = mission_figures(variants, missions)
