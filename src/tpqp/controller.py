@@ -54,6 +54,13 @@ from tpqp.robot import Robot, RobotState, WorkspaceBox
 from tpqp.solvers import RecursiveSolver, Solver, SolveResult
 from tpqp.spheres import SphereSet
 from tpqp.stack import CompiledStack, TaskStack
+from tpqp.step_kernels import (
+    joint_limit_keys,
+    obstacle_keys,
+    unique_keys,
+    unique_keys_of_two,
+    velocity_ratio,
+)
 from tpqp.tasks import (
     EndEffectorPose,
     JointLimits,
@@ -307,6 +314,7 @@ class Controller:
             for mode, data in self.modes.items()
         }
         self._mode_of = {task.name: mode for mode, task in self.obstacle_tasks.items()}
+        self._sphere_counts = {mode: len(data.spheres.radii) for mode, data in self.modes.items()}
         self.noise = RandomNoise(
             frame=s.noise_frame or frame,
             rand_min=s.noise_rand_min,
@@ -339,9 +347,18 @@ class Controller:
             names=list(DEFAULT_LEVELS),
             disabled=("random_noise",),
         )
+        # the tasks whose active rows have identity keys (tpqp.activity), by name
+        self._keyed: dict[str, ObstacleAvoidance | JointLimits] = {
+            task.name: task
+            for group in self.stack.level_tasks
+            for task in group
+            if isinstance(task, (ObstacleAvoidance, JointLimits))
+        }
         self._mode = 0
         self.set_mode(min(self.modes))
         self._velocity_limit = s.velocity_scale * np.asarray(robot.velocity_limit, dtype=float)
+        # the kernel of limit_velocity divides by the limits (numba raises on a zero division)
+        self._positive_limit = bool((self._velocity_limit > 0.0).all())
 
     @property
     def mode(self) -> int:
@@ -392,12 +409,14 @@ class Controller:
     def step(self, state: RobotState) -> StepOutput:
         """Compile the hierarchy at ``state`` and solve it."""
         compiled = self.stack.compile(state)
-        levels: list[Level] = [level for level in compiled.levels if level.m > 0]
+        levels: list[Level] = [level for level in compiled.levels if level.A.shape[0]]
         result = self.solver.solve(levels)
         dq = self.limit_velocity(result.dq)
-        task = self.obstacle_tasks[self._mode]
-        active_keys, on = self._active_keys(compiled, result, task)
-        rows = task.last_rows if self.stack.is_enabled(task.name) else None
+        mode = self._mode
+        task = self.obstacle_tasks[mode]
+        stack = self.stack
+        active_keys, on, touched = self._active_keys(compiled, result, task)
+        rows = task.last_rows if stack.is_enabled(task.name) else None
         if task.hysteresis > 0.0:
             # the pairs of this mode's active obstacle rows (what decoding their keys gives)
             if on is not None and rows is not None:
@@ -408,22 +427,22 @@ class Controller:
                 )
             else:
                 task.hold(_NO_INDICES, _NO_INDICES)
-        n_spheres = len(self.modes[self._mode].spheres.radii)
-        sphere_active = np.zeros(n_spheres, dtype=bool)
         obstacle_rows = 0
+        sphere_active: np.ndarray | None = None
         if rows is not None:
             obstacle_rows = len(rows.value)
-            if on is not None:
-                sphere_index = np.asarray(rows.pairs.sphere_index, dtype=np.intp)
-                sphere_active[sphere_index[on]] = True
+            if touched is not None:
+                sphere_active = touched
+        if sphere_active is None:
+            sphere_active = np.zeros(self._sphere_counts[mode], dtype=bool)
         return StepOutput(
-            dq=dq,
-            result=result,
-            compiled=compiled,
-            obstacle_rows=obstacle_rows,
-            sphere_active=sphere_active,
-            random_noise=self.stack.is_enabled(self.noise.name),
-            active_rows=active_keys,
+            dq,
+            result,
+            compiled,
+            obstacle_rows,
+            sphere_active,
+            stack.is_enabled(self.noise.name),
+            active_keys,
         )
 
     def limit_velocity(self, dq: np.ndarray) -> np.ndarray:
@@ -432,9 +451,16 @@ class Controller:
         for ``"level"``: a failed solve or round-off). The same handling is given to the other
         solver of a ``--compare`` run, so that the two commands compare like with like."""
         command = np.asarray(dq, dtype=float)
-        if not all_finite(command):
-            command = np.zeros_like(command)
-        ratio = float(np.max(np.abs(command) / self._velocity_limit))
+        limit = self._velocity_limit
+        if self._positive_limit and command.shape == limit.shape:
+            # the control step's case: one pass (tpqp.step_kernels), the same numbers
+            ratio = velocity_ratio(command, limit)
+            if ratio < 0.0:
+                return np.zeros_like(command)
+        else:
+            if not all_finite(command):
+                command = np.zeros_like(command)
+            ratio = float(np.max(np.abs(command) / limit))
         if ratio > 1.0:
             command = command / ratio
         return command
@@ -449,66 +475,109 @@ class Controller:
 
     def _active_keys(
         self, compiled: CompiledStack, result: SolveResult, watched: ObstacleAvoidance | None
-    ) -> tuple[np.ndarray, np.ndarray | None]:
-        """:meth:`active_row_keys`, and the active rows of the obstacle task ``watched`` (a
-        boolean mask over its rows; None when none is active or it compiled none)."""
+    ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
+        """:meth:`active_row_keys`; the active rows of the obstacle task ``watched`` (a boolean
+        mask over its rows; None when none is active or it compiled none); and the spheres of
+        ``watched`` that have an active row (None with the mask)."""
+        keyed = self._keyed
         dq: np.ndarray | None = None
         parts: list[np.ndarray] = []
         watched_on: np.ndarray | None = None
+        watched_spheres: np.ndarray | None = None
         reports = result.levels
         position = 0  # the solver's report of the next non-empty stack level
-        for index, level in enumerate(compiled.levels):
-            if level.m == 0:
+        for level, ranges in zip(compiled.levels, compiled.rows, strict=True):
+            if not level.A.shape[0]:
                 continue
             if position >= len(reports):
                 break
             report = reports[position]
             position += 1
             active: np.ndarray | None = None
-            for task_rows in compiled.rows[index]:
+            for task_rows in ranges:
+                task = keyed.get(task_rows.task)
+                if task is None:
+                    continue  # no identity keys: the rows of other tasks are not logged
                 start, stop = task_rows.start, task_rows.stop
                 if stop <= start:
                     continue
-                task = self.stack.tasks[task_rows.task]
-                if not isinstance(task, (ObstacleAvoidance, JointLimits)):
-                    continue  # no identity keys: the rows of other tasks are not logged
                 if active is None:
                     active = np.asarray(report.active, dtype=bool)
-                on = active[start:stop]
-                if not np.count_nonzero(on):
-                    continue
-                if isinstance(task, ObstacleAvoidance) and task.last_rows is not None:
-                    pairs = task.last_rows.pairs
+                if isinstance(task, ObstacleAvoidance):
+                    last_rows = task.last_rows
+                    if last_rows is None:
+                        continue
+                    pairs = last_rows.pairs
                     mode = self._mode_of[task.name]
-                    parts.append(
-                        row_keys(
-                            KIND_OBSTACLE,
-                            mode,
-                            np.asarray(pairs.sphere_index)[on],
-                            np.asarray(pairs.obstacle_index)[on],
-                        )
+                    sphere_index = np.asarray(pairs.sphere_index)
+                    obstacle_index = np.asarray(pairs.obstacle_index)
+                    keys, touched, in_range = obstacle_keys(
+                        active,
+                        start,
+                        stop,
+                        KIND_OBSTACLE,
+                        mode,
+                        sphere_index,
+                        obstacle_index,
+                        self._sphere_counts[mode],
                     )
+                    if not keys.shape[0]:
+                        continue
+                    on = active[start:stop]
+                    if not in_range:  # row_keys names the field out of range
+                        keys = row_keys(KIND_OBSTACLE, mode, sphere_index[on], obstacle_index[on])
                     if task is watched:
                         watched_on = on
-                elif isinstance(task, JointLimits):
+                        watched_spheres = touched
+                elif level.A.shape[1] < _KEYED_DOFS:
                     # the rows are selectors e_i (JointLimits): the dof is the column of the 1
                     if dq is None:
                         dq = np.asarray(result.dq, dtype=float)
-                    rows = slice(start, stop)
-                    value = level.A[rows] @ dq
-                    with np.errstate(invalid="ignore"):
-                        upper = np.abs(value - level.upper[rows]) < np.abs(
-                            value - level.lower[rows]
-                        )
-                    dof = np.argmax(level.A[rows] != 0.0, axis=1)
-                    parts.append(row_keys(KIND_JOINT_LIMIT, 0, dof[on], upper[on].astype(int)))
+                    keys = joint_limit_keys(
+                        active,
+                        start,
+                        stop,
+                        KIND_JOINT_LIMIT,
+                        level.A,
+                        level.lower,
+                        level.upper,
+                        dq,
+                    )
+                    if not keys.shape[0]:
+                        continue
+                else:  # row_keys names the dof out of range
+                    if dq is None:
+                        dq = np.asarray(result.dq, dtype=float)
+                    on = active[start:stop]
+                    if not on.any():
+                        continue
+                    keys = _joint_limit_keys_numpy(level, start, stop, on, dq)
+                parts.append(keys)
         if not parts:
-            return _NO_KEYS, watched_on
+            return _NO_KEYS, watched_on, watched_spheres
         if len(parts) == 1:
-            return np.unique(parts[0]), watched_on
-        return np.unique(np.concatenate(parts)), watched_on  # sorted, each row once
+            keys = unique_keys(parts[0])
+        elif len(parts) == 2:
+            keys = unique_keys_of_two(parts[0], parts[1])
+        else:
+            keys = unique_keys(np.concatenate(parts))
+        return keys, watched_on, watched_spheres  # sorted, each row once
 
 
+def _joint_limit_keys_numpy(
+    level: Level, start: int, stop: int, on: np.ndarray, dq: np.ndarray
+) -> np.ndarray:
+    """:func:`tpqp.step_kernels.joint_limit_keys` in numpy, through :func:`row_keys` (which
+    checks the fields)."""
+    rows = slice(start, stop)
+    value = level.A[rows] @ dq
+    with np.errstate(invalid="ignore"):
+        upper = np.abs(value - level.upper[rows]) < np.abs(value - level.lower[rows])
+    dof = np.argmax(level.A[rows] != 0.0, axis=1)
+    return row_keys(KIND_JOINT_LIMIT, 0, dof[on], upper[on].astype(int))
+
+
+_KEYED_DOFS = 1 << 16  # a key's dof field holds 16 bits
 _NO_INDICES = np.zeros(0, dtype=np.int64)
 _NO_INDICES.setflags(write=False)
 _NO_KEYS = np.zeros(0, dtype=np.int64)
