@@ -15,7 +15,7 @@ import numpy as np
 
 from tpqp.jit import kernel
 
-__all__ = ["rows_valid"]
+__all__ = ["equality_rows_valid", "rows_valid"]
 
 
 @kernel
@@ -41,3 +41,17 @@ def rows_valid(
             return False, equality
         equality[row] = low == high
     return True, equality
+
+
+@kernel
+def equality_rows_valid(A: np.ndarray, target: np.ndarray, max_magnitude: float) -> bool:
+    """Whether ``A`` (m, n) and the equality targets ``target`` (m,) make a valid level of
+    equality rows (``lower = upper = target``): :func:`rows_valid`'s decision for
+    ``lower is upper``, where every row is an equality."""
+    for row in range(A.shape[0]):
+        for column in range(A.shape[1]):
+            if not abs(A[row, column]) <= max_magnitude:
+                return False
+        if not abs(target[row]) <= max_magnitude:
+            return False
+    return True

@@ -26,7 +26,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from tpqp.errors import LevelError
-from tpqp.level_kernels import rows_valid
+from tpqp.level_kernels import equality_rows_valid, rows_valid
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -266,6 +266,12 @@ class Level:
         if len(parts) == 1:
             part = parts[0]
             return cls._assemble(part.A, part.lower, part.upper, name, part.equality_mask)
+        return cls._stack_valid(parts, name)
+
+    @classmethod
+    def _stack_valid(cls, parts: Sequence[Level], name: str) -> Level:
+        """:meth:`stack` of two or more levels known to share their width (a task stack's
+        compile has checked each part's), without the checks."""
         A = np.concatenate([part.A for part in parts], axis=0)
         lower = np.concatenate([part.lower for part in parts])
         upper = np.concatenate([part.upper for part in parts])
@@ -379,6 +385,23 @@ class Level:
         return cls._assemble(A, lower, upper, name, equality_mask)
 
     @classmethod
+    def _try_equality_rows(cls, A: FloatArray, target: FloatArray, name: str) -> Level | None:
+        """:meth:`try_finite_rows` for ``A`` and ``lower = upper = target`` with ``fresh``, for
+        the caller that knows ``A`` a C-contiguous 2-D float64 array, ``target`` a float64
+        array of shape ``(m,)`` that nobody else holds and ``name`` a string (an equality
+        task's compile): one compiled check (:func:`~tpqp.level_kernels.equality_rows_valid`),
+        and every row an equality (one shared read-only mask per ``m``)."""
+        if not (target.flags.c_contiguous and equality_rows_valid(A, target, MAX_MAGNITUDE)):
+            return None
+        m = A.shape[0]
+        mask = _ALL_EQUALITY.get(m)
+        if mask is None:
+            mask = _ALL_EQUALITY[m] = np.ones(m, dtype=bool)
+            mask.setflags(write=False)
+        target = _read_only(target, True)
+        return cls._assemble(_read_only(A, False), target, target, name, mask)
+
+    @classmethod
     def empty(cls, n: int, name: str = "") -> Level:
         """The level with no rows and ``n`` columns (immutable, so one per ``(n, name)`` is
         built and shared: tasks and stacks return it every step a level has no rows)."""
@@ -448,6 +471,7 @@ class Level:
 
 
 _EMPTY_LEVELS: dict[tuple[int, str], Level] = {}
+_ALL_EQUALITY: dict[int, BoolArray] = {}
 
 
 def check_levels(levels: object) -> int:

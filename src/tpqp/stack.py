@@ -230,7 +230,7 @@ class TaskStack:
                 level = Level.empty(nv, level_name)
             else:
                 # the parts are validated Levels of the same width: stack them without re-checks
-                level = Level.stack(filled, level_name)
+                level = Level._stack_valid(filled, level_name)
             levels.append(level)
             rows.append(tuple(ranges))
         return CompiledStack(tuple(levels), self._level_names, tuple(rows))

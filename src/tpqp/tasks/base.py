@@ -46,6 +46,7 @@ if TYPE_CHECKING:
     import pinocchio as pin
 
 FloatArray = NDArray[np.float64]
+_FLOAT64 = np.dtype(np.float64)
 
 
 class RobotLike(Protocol):
@@ -212,9 +213,17 @@ class Task(ABC):
             target_velocity = target_velocity + feedforward
         if jacobian.shape == (error.shape[0], state.robot.nv):
             # the level's one pass proves the rows and the (shared) target finite and moderate
-            level = Level.try_finite_rows(
-                jacobian, target_velocity, target_velocity, self._name, fresh=True
-            )
+            if (
+                jacobian.dtype == _FLOAT64
+                and jacobian.flags.c_contiguous
+                and target_velocity.dtype == _FLOAT64
+                and target_velocity.shape == error.shape
+            ):
+                level = Level._try_equality_rows(jacobian, target_velocity, self._name)
+            else:
+                level = Level.try_finite_rows(
+                    jacobian, target_velocity, target_velocity, self._name, fresh=True
+                )
             if level is not None:
                 return level
         # name what is wrong (a target that only overflowed is the level's to report)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from tpqp.errors import TaskError
+from tpqp.levels import MAX_MAGNITUDE, Level
 from tpqp.tasks.base import (
     UNBOUNDED_LIMIT,
     FloatArray,
@@ -14,6 +15,9 @@ from tpqp.tasks.base import (
     dof_indices,
     scalar_dof_indices,
 )
+from tpqp.tasks.damper_kernels import SELECTOR_ROWS_VALID, selector_damper_rows
+
+_FLOAT64 = np.dtype(np.float64)
 
 
 class JointLimits(SetBasedTask):
@@ -76,6 +80,52 @@ class JointLimits(SetBasedTask):
         for array in (self._lower, self._upper, selector):
             array.setflags(write=False)
         self._selector = selector
+        self._nq = robot.nq
+        self._nv = robot.nv
+        self._q_index_array = np.ascontiguousarray(self._q_indices, dtype=np.int64)
+        self._v_index_array = np.ascontiguousarray(self._v_indices, dtype=np.int64)
+        # compile's one pass holds for these methods only (a subclass may redefine them)
+        own = JointLimits.__dict__
+        self._one_pass = all(
+            getattr(type(self), method) is own[method]
+            for method in ("compute_value", "valid_set", "compute_jacobian")
+        )
+
+    def compile(self, state: StateLike) -> Level:
+        """The velocity-damper rows of the dofs within ``buffer`` of a limit.
+
+        The rows of :meth:`SetBasedTask.compile` (the same numbers and errors), in one compiled
+        pass over ``q`` (:func:`~tpqp.tasks.damper_kernels.selector_damper_rows`); anything
+        unusual (another state type, a NaN, bounds the level refuses) goes the general way,
+        which names what is wrong.
+        """
+        q = state.q
+        if (
+            self._one_pass
+            and type(q) is np.ndarray
+            and q.dtype == _FLOAT64
+            and q.shape == (self._nq,)
+            and q.flags.c_contiguous
+            and state.robot.nv == self._nv
+        ):
+            status, A, lower, upper, equality = selector_damper_rows(
+                q,
+                self._q_index_array,
+                self._v_index_array,
+                self._lower,
+                self._upper,
+                self._buffer,
+                self._gain,
+                self._nv,
+                MAX_MAGNITUDE,
+            )
+            if status == SELECTOR_ROWS_VALID:
+                if not A.shape[0]:
+                    return Level.empty(self._nv, self._name)
+                for array in (A, lower, upper, equality):
+                    array.setflags(write=False)
+                return Level._assemble(A, lower, upper, self._name, equality)
+        return super().compile(state)
 
     @property
     def dof_names(self) -> tuple[str, ...]:

@@ -41,7 +41,7 @@ from typing import Literal, NamedTuple, Protocol
 import numpy as np
 
 from tpqp.errors import TaskError
-from tpqp.levels import Level
+from tpqp.levels import MAX_MAGNITUDE, Level
 from tpqp.tasks.base import (
     FloatArray,
     SetBasedTask,
@@ -244,7 +244,7 @@ class ObstacleAvoidance(SetBasedTask):
         held = _NOTHING_HELD
         if self._hysteresis > 0.0 and self._held.size:
             held = np.isin(_pair_keys(pairs.sphere_index, pairs.obstacle_index), self._held)
-        jacobian, lower, status = obstacle_rows(
+        jacobian, lower, status, moderate = obstacle_rows(
             normal,
             sphere_index,
             np.ascontiguousarray(sphere_jacobians, dtype=np.float64),
@@ -253,11 +253,20 @@ class ObstacleAvoidance(SetBasedTask):
             held,
             self._hysteresis,
             self._gain,
+            MAX_MAGNITUDE,
         )
         if status == BAD_SPHERE_INDEX:
             raise TaskError(
                 f"task '{self._name}': a pair's sphere index is outside 0..{len(self._radii) - 1}"
             )
+        if status == ROWS_FINITE and moderate:
+            # the level's checks passed in the kernel: its fresh arrays frozen, no copies
+            jacobian.setflags(write=False)
+            lower.setflags(write=False)
+            level = Level._assemble(
+                jacobian, lower, _unbounded(value.size), self._name, _no_equality(value.size)
+            )
+            return level, ObstacleRows(pairs, value, border)
         if status != ROWS_FINITE:
             # name what is not finite, in the order of the checks (the last one raises)
             self._value_and_border(pairs)
@@ -306,6 +315,19 @@ def _unbounded(count: int) -> FloatArray:
         upper = _UNBOUNDED[count] = np.full(count, np.inf)
         upper.setflags(write=False)
     return upper
+
+
+_NO_EQUALITY: dict[int, np.ndarray] = {}
+
+
+def _no_equality(count: int) -> np.ndarray:
+    """A read-only all-False mask of ``count`` rows (no obstacle row is an equality: its upper
+    bound is ``+inf``), one per size, shared between compiles."""
+    mask = _NO_EQUALITY.get(count)
+    if mask is None:
+        mask = _NO_EQUALITY[count] = np.zeros(count, dtype=bool)
+        mask.setflags(write=False)
+    return mask
 
 
 def _pair_keys(sphere_index: np.ndarray, obstacle_index: np.ndarray) -> np.ndarray:

@@ -36,8 +36,11 @@ def obstacle_rows(
     held: np.ndarray,
     hysteresis: float,
     gain: float,
-) -> tuple[np.ndarray, np.ndarray, int]:
-    """Rows ``A`` (p, nv) and lower bounds ``l`` (p,) of the pairs, and a status:
+    max_magnitude: float,
+) -> tuple[np.ndarray, np.ndarray, int, bool]:
+    """Rows ``A`` (p, nv) and lower bounds ``l`` (p,) of the pairs, a status and whether every
+    entry of ``A`` and ``l`` is at most ``max_magnitude`` in magnitude (then, with the status
+    :data:`ROWS_FINITE`, the rows ``l <= A dq <= +inf`` make a valid level). The status is
     :data:`ROWS_FINITE`, :data:`NOT_FINITE` (an entry of ``A``, of the normals, the values or
     the borders is NaN or inf) or :data:`BAD_SPHERE_INDEX` (a sphere index out of range; the
     rows are then unfinished).
@@ -48,18 +51,20 @@ def obstacle_rows(
         value, border: (p,) task values :math:`\\sigma` and borders :math:`b`.
         held: (p,) pairs given the border ``b + hysteresis``, or an empty array for none.
         hysteresis, gain: the band :math:`h` and the damper gain :math:`K`.
+        max_magnitude: the levels' bound on entries (:data:`tpqp.levels.MAX_MAGNITUDE`).
     """
     count = normal.shape[0]
     nv = sphere_jacobians.shape[2]
     rows = np.empty((count, nv))
     lower = np.empty(count)
     status = ROWS_FINITE
+    moderate = True
     with_band = held.shape[0] == count
     spheres = sphere_jacobians.shape[0]
     for pair in range(count):
         sphere = sphere_index[pair]
         if sphere < 0 or sphere >= spheres:
-            return rows, lower, BAD_SPHERE_INDEX
+            return rows, lower, BAD_SPHERE_INDEX, False
         n0 = normal[pair, 0]
         n1 = normal[pair, 1]
         n2 = normal[pair, 2]
@@ -70,6 +75,8 @@ def obstacle_rows(
             rows[pair, column] = entry
             if not math.isfinite(entry):
                 status = NOT_FINITE
+            if not abs(entry) <= max_magnitude:
+                moderate = False
         if not (
             math.isfinite(n0)
             and math.isfinite(n1)
@@ -81,5 +88,8 @@ def obstacle_rows(
         damper_border = border[pair]
         if with_band:
             damper_border = damper_border + hysteresis * (1.0 if held[pair] else 0.0)
-        lower[pair] = gain * (damper_border - value[pair])
-    return rows, lower, status
+        bound = gain * (damper_border - value[pair])
+        lower[pair] = bound
+        if not abs(bound) <= max_magnitude:
+            moderate = False
+    return rows, lower, status, moderate
