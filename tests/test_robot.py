@@ -167,6 +167,22 @@ def test_state_is_immutable(girona: Robot) -> None:
     assert state.frame_position("tool")[0] != 9.0
 
 
+def test_state_of_an_array_equals_the_state_of_a_list(girona: Robot) -> None:
+    """A float64 vector (the control step's case, checked by one sum of squares) and any other
+    sequence give the same state."""
+    rng = np.random.default_rng(4)
+    for _ in range(5):
+        q = rng.uniform(-0.5, 0.5, size=8)
+        from_array, from_list = girona.state(q), girona.state(q.tolist())
+        assert from_array.q.tobytes() == from_list.q.tobytes()
+        assert from_array.q is not q and not from_array.q.flags.writeable
+        assert from_array.frame_jacobian("tool").tobytes() == (
+            from_list.frame_jacobian("tool").tobytes()
+        )
+        strided = np.repeat(q, 2)[::2]  # not contiguous: copied contiguous
+        assert girona.state(strided).q.tobytes() == from_list.q.tobytes()
+
+
 def test_states_reusing_pinocchio_data_stay_independent(girona: Robot) -> None:
     """States reuse the pin.Data of collected states: a live state never changes, and a state
     built on reused data equals one built on fresh data."""
@@ -200,6 +216,7 @@ def test_states_reusing_pinocchio_data_stay_independent(girona: Robot) -> None:
         (np.zeros(7), "shape"),
         (np.array([0, 0, np.nan, 0, 0, 0, 0, 0.0]), "indices \\[2\\]"),
         (np.full(8, np.inf), "non-finite"),
+        (np.array([0, 0, 0, 0, 1e200, 0, 0, 0.0]), "q\\[4\\] .* is beyond"),
         ("abc", "numeric"),
     ],
 )

@@ -89,6 +89,7 @@ MAX_CONFIGURATION_MAGNITUDE = 1e6
 Beyond, frame placements and Jacobians lose every digit (a 1e308 translation overflows to
 inf in the first product)."""
 _MAX_CONFIGURATION_SQUARE = MAX_CONFIGURATION_MAGNITUDE * MAX_CONFIGURATION_MAGNITUDE
+_FLOAT64 = np.dtype(np.float64)
 
 
 @dataclass(frozen=True)
@@ -582,10 +583,22 @@ class RobotState:
     _geometry_data: pin.GeometryData | None
 
     def __init__(self, robot: Robot, q: Sequence[float] | np.ndarray) -> None:
-        configuration = _as_vector(q, robot.nq, lambda: f"configuration q of robot '{robot.name}'")
-        _check_magnitude(configuration, robot)
         model = robot.model
-        if not pin.isNormalized(model, configuration, 1e-6):
+        nq = robot.nq
+        if (
+            type(q) is np.ndarray
+            and q.dtype == _FLOAT64
+            and q.shape == (nq,)
+            and np.vdot(q, q) <= _MAX_CONFIGURATION_SQUARE
+        ):
+            # the control step's case: one sum of squares within the bound squared proves every
+            # entry finite and within the bound (what _as_vector and _check_magnitude check)
+            configuration = q.copy()
+        else:
+            configuration = _as_vector(q, nq, lambda: f"configuration q of robot '{robot.name}'")
+            _check_magnitude(configuration, robot)
+        # nq == nv: no joint has a unit-norm constraint (quaternion, cos/sin), nothing to check
+        if nq != robot.nv and not pin.isNormalized(model, configuration, 1e-6):
             raise ConfigurationError(
                 f"configuration q of robot '{robot.name}' has a non-unit quaternion"
             )
