@@ -22,7 +22,7 @@ from tpqp.levels import MAX_MAGNITUDE, Level
 from tpqp.robot import Robot
 from tpqp.tasks.base import SetBasedTask
 from tpqp.tasks.damper_kernels import selector_damper_rows
-from tpqp.tasks.end_effector import EndEffectorPose
+from tpqp.tasks.end_effector import EndEffectorOrientation, EndEffectorPose, EndEffectorPosition
 from tpqp.tasks.joint_limits import JointLimits
 from tpqp.tasks.posture import Posture
 
@@ -139,6 +139,8 @@ def test_equality_tasks_one_pass_equals_try_finite_rows(robot: Robot, seed: int)
     tasks = [
         EndEffectorPose("end_effector", [1.0, 0.5, 2.0], [0.0, 0.0, 0.0, 1.0], gain=1.5),
         EndEffectorPose("tool", [0.2, -0.5, 1.0], [0.0, 0.0, 0.6, 0.8], target_twist=np.ones(6)),
+        EndEffectorPosition("tool", [0.5, 0.5, 1.0], target_velocity=[0.1, 0.0, -0.1]),
+        EndEffectorOrientation("end_effector", [0.0, 0.6, 0.0, 0.8], gain=2.0),
         Posture(robot, robot.neutral(), gain=0.3),
     ]
     for _ in range(20):

@@ -29,9 +29,11 @@ from numpy.typing import ArrayLike
 
 from tpqp.errors import TaskError
 from tpqp.finite import all_finite
+from tpqp.levels import Level
 from tpqp.quaternions import as_unit_quaternion, unit_quaternion_to_rotation
 from tpqp.tasks.base import FloatArray, StateLike, Task
 
+_FLOAT64 = np.dtype(np.float64)
 _POSITION_ROWS = slice(0, 3)
 _ORIENTATION_ROWS = slice(3, 6)
 
@@ -146,6 +148,33 @@ class EndEffectorPose(Task):
             self._target_quaternion = new_quaternion
             self._target_rotation = unit_quaternion_to_rotation(new_quaternion)
         self._target_twist = new_twist
+
+    def compile(self, state: StateLike) -> Level:
+        """Equality rows ``J dq = gain * error (+ twist)`` of this task (:meth:`Task.compile`,
+        the same numbers, without its generic conversions); anything the level's one check
+        refuses goes through :meth:`Task.compile`, which names it."""
+        owner = type(self)
+        if not (
+            owner.compute_error is EndEffectorPose.compute_error
+            and owner.compute_jacobian is EndEffectorPose.compute_jacobian
+            and owner.compute_feedforward is EndEffectorPose.compute_feedforward
+        ):
+            return super().compile(state)
+        rows = self._rows
+        error = self._full_error(state)[rows]
+        jacobian = np.asarray(state.frame_jacobian(self._frame))[rows]
+        target_velocity = self._gain * error
+        if self._target_twist is not None:
+            target_velocity = target_velocity + self._target_twist[rows]
+        if (
+            jacobian.dtype == _FLOAT64
+            and jacobian.flags.c_contiguous
+            and jacobian.shape == (error.shape[0], state.robot.nv)
+        ):
+            level = Level._try_equality_rows(jacobian, target_velocity, self._name)
+            if level is not None:
+                return level
+        return super().compile(state)
 
     def _full_error(self, state: StateLike) -> FloatArray:
         placement = state.frame_placement(self._frame)

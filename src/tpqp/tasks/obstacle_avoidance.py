@@ -230,7 +230,8 @@ class ObstacleAvoidance(SetBasedTask):
             value = np.ascontiguousarray(pairs.distance, dtype=np.float64)
             border = np.zeros(value.shape)
         if value.size == 0:
-            self._value_and_border(pairs)  # names NaN/inf in malformed empty answers
+            if border.size:
+                self._value_and_border(pairs)  # names NaN/inf in malformed empty answers
             return Level.empty(state.robot.nv, self._name), ObstacleRows(pairs, value, border)
         normal = np.ascontiguousarray(pairs.normal, dtype=np.float64)
         sphere_index = np.ascontiguousarray(pairs.sphere_index, dtype=np.int64)
