@@ -429,6 +429,168 @@ def try_guess(
 
 
 @kernel
+def _times(matrix: FloatArray, vector: FloatArray) -> FloatArray:
+    """``matrix @ vector`` as numpy computes it (BLAS, the same bits: the vector as a column)."""
+    return (matrix @ vector.reshape((vector.size, 1))).ravel()
+
+
+@kernel
+def _rows(A: FloatArray, index: NDArray[np.int64], count: int) -> FloatArray:
+    """Rows ``index[:count]`` of ``A``, a C-contiguous copy (numpy's ``A[mask]``)."""
+    rows = np.empty((count, A.shape[1]))
+    for j in range(count):
+        rows[j] = A[index[j]]
+    return rows
+
+
+@kernel
+def _entries(values: FloatArray, index: NDArray[np.int64], count: int) -> FloatArray:
+    entries = np.empty(count)
+    for j in range(count):
+        entries[j] = values[index[j]]
+    return entries
+
+
+@kernel
+def plain_cascade(
+    A: FloatArray,
+    lower: FloatArray,
+    upper: FloatArray,
+    equality: NDArray[np.bool_],
+    norms: FloatArray,
+    bounds: NDArray[np.int64],
+    held_rows: FloatArray,
+    held_bounds: FloatArray,
+    weight: float,
+    rank_tolerance: float,
+    tol: float,
+    margin: float,
+    budget: int,
+    least_norm: bool,
+) -> tuple[FloatArray, FloatArray, int, int, int, bool]:
+    """The first stages of the cascade that need no active set, in one call.
+
+    Level ``i`` is the rows ``bounds[i]:bounds[i + 1]`` of the stacked ``A``, ``lower``,
+    ``upper``, ``equality`` (``norms``: the norm of each row). From the first level on, a stage
+    is solved here while it is one of the two one-solve closed forms of
+    :meth:`tpqp.solvers.hqp.shortcut.ClosedForm.level`: a set-based level whose rows hold at
+    ``dq`` (``y = 0``), or an equality level whose least-squares step (truncated or damped SVD)
+    keeps every held row within its widened bounds. The held rows (``held_rows``, and
+    ``held_bounds``: the lower and upper bound and the stage of each row) are kept as
+    :class:`~tpqp.solvers.hqp.stage.HeldRows` keeps them; with ``least_norm`` and no held row
+    the least-norm stage's closed form ends the cascade. The first stage of any other kind (or
+    with the ``budget`` spent) is left to the Python cascade, which goes on from there.
+
+    The products are numpy's own (BLAS on operands of the same layouts, the SVD LAPACK's
+    ``dgesdd`` as :func:`tpqp.solvers.linalg.full_svd` calls it): the same bits as the Python
+    cascade.
+
+    Returns ``(dq, basis, held, level, stages, finished)``: the point and the null-space basis
+    after the stages solved here, the number of held rows, the index of the first level not
+    solved (the number of levels when all were), the stages solved (one iteration each) and
+    whether the least-norm stage was too (nothing is left to the Python cascade).
+    """
+    n = A.shape[1]
+    dq = np.zeros(n)
+    basis = np.eye(n)
+    count = 0
+    stages = 0
+    levels = bounds.shape[0] - 1
+    eq_index = np.empty(A.shape[0], dtype=np.int64)
+    set_index = np.empty(A.shape[0], dtype=np.int64)
+    for level in range(levels):
+        start, stop = bounds[level], bounds[level + 1]
+        if stop == start:
+            continue
+        n_eq = 0
+        n_set = 0
+        for i in range(start, stop):
+            if equality[i]:
+                eq_index[n_eq] = i
+                n_eq += 1
+            elif np.isfinite(lower[i]) or np.isfinite(upper[i]):
+                set_index[n_set] = i
+                n_set += 1
+        A_set = _rows(A, set_index, n_set)
+        r = basis.shape[1]
+        if r:
+            if budget <= 0 or (n_eq == 0) == (n_set == 0):
+                return dq, basis, count, level, stages, False
+            if n_set:
+                # a set-based level: y = 0 when every row holds at dq
+                value = _times(A_set, dq)
+                for j in range(n_set):
+                    i = set_index[j]
+                    if not (value[j] >= lower[i] and value[j] <= upper[i]):
+                        return dq, basis, count, level, stages, False
+                step = np.zeros(r)
+                following = basis
+            else:
+                # an equality level: its least-squares step, if it keeps the held rows
+                A_eq = _rows(A, eq_index, n_eq)
+                projected = A_eq @ basis
+                target = _entries(lower, eq_index, n_eq) - _times(A_eq, dq)
+                if not _all_finite(projected):
+                    return dq, basis, count, level, stages, False
+                U, singular, Vt = np.linalg.svd(projected, True)
+                k = singular.size
+                rank = 0
+                for i in range(k):
+                    if singular[i] > rank_tolerance:
+                        rank += 1
+                used = k if weight > 0.0 else rank
+                step = np.zeros(r)
+                if used:
+                    along = _times(np.ascontiguousarray(U[:, :used].T), target)
+                    if weight > 0.0:
+                        gains = singular / (singular * singular + weight)
+                        along = gains * along
+                    else:
+                        along = along / singular[:rank]
+                    step = _times(np.ascontiguousarray(Vt[:used].T), along)
+                if not _all_finite(step):
+                    return dq, basis, count, level, stages, False
+                if count:
+                    C_held = np.ascontiguousarray(held_rows[:count])
+                    value = _times(C_held, dq) + _times(C_held @ basis, step)
+                    for j in range(count):
+                        widening = margin * (float(level) - held_bounds[2, j])
+                        below = (held_bounds[0, j] - widening) - value[j]
+                        above = value[j] - (held_bounds[1, j] + widening)
+                        if below > tol or above > tol:
+                            return dq, basis, count, level, stages, False
+                following = basis @ np.ascontiguousarray(Vt[rank:].T)
+            dq = dq + _times(basis, step)
+            basis = following
+            stages += 1
+            budget -= 1
+            if count:  # the held bounds widened to contain dq
+                value = _times(np.ascontiguousarray(held_rows[:count]), dq)
+                for j in range(count):
+                    held_bounds[0, j] = np.minimum(held_bounds[0, j], value[j])
+                    held_bounds[1, j] = np.maximum(held_bounds[1, j], value[j])
+        if n_set:  # the level's set rows held, normalised (zero rows dropped)
+            reached = _times(A_set, dq)
+            for j in range(n_set):
+                i = set_index[j]
+                norm = norms[i]
+                if not norm > 0.0:
+                    continue
+                for c in range(n):
+                    held_rows[count, c] = A[i, c] / norm
+                held_bounds[0, count] = np.minimum(lower[i], reached[j]) / norm
+                held_bounds[1, count] = np.maximum(upper[i], reached[j]) / norm
+                held_bounds[2, count] = float(level)
+                count += 1
+    finished = not (least_norm and basis.shape[1])
+    if not finished and count == 0:
+        # the least-norm stage without held rows: dq less its component in range(basis)
+        dq = dq - _times(basis, _times(basis.T, dq))
+        finished = True
+    return dq, basis, count, levels, stages, finished
+
+
+@kernel
 def hold_rows(
     rows: FloatArray,
     lower: FloatArray,
@@ -513,6 +675,11 @@ def load() -> None:
         bound.setflags(write=not read_only)
         held, values = np.empty((1, 1)), np.empty(1)
         hold_rows(held, values, values, values, 0, A, bound, bound, np.zeros(1), np.ones(1), 0.0)
+    A, bounds = np.ones((1, 1)), np.zeros(1)
+    plain_cascade(
+        A, bounds, bounds, np.ones(1, dtype=np.bool_), np.ones(1), np.array([0, 1]),
+        np.empty((1, 1)), np.empty((3, 1)), 0.0, 1e-9, 1e-10, 0.0, 1, True,
+    )  # fmt: skip
     values = np.zeros(1)
     widen_bounds(values, values, values)
     widened_bounds(values, values, values, 1, 0.0, 0.0)

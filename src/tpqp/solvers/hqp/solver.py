@@ -36,7 +36,7 @@ from dataclasses import replace
 import numpy as np
 
 from tpqp.errors import UnknownBackendError
-from tpqp.levels import FloatArray, Level, check_levels
+from tpqp.levels import BoolArray, FloatArray, Level, check_levels
 from tpqp.solvers.backends import (
     FALLBACK_BACKEND,
     NATIVE_BACKEND,
@@ -57,9 +57,16 @@ from tpqp.solvers.base import (
     check_flag,
     check_integer,
     check_nonnegative,
+    stack_levels,
 )
 from tpqp.solvers.hqp import kernels
-from tpqp.solvers.hqp.shortcut import Certified, ClosedForm, Stage, guess_from_qp
+from tpqp.solvers.hqp.shortcut import (
+    PRIMAL_CHECK,
+    Certified,
+    ClosedForm,
+    Stage,
+    guess_from_qp,
+)
 from tpqp.solvers.hqp.stage import HeldRows, LevelRows, least_norm_qp, level_qp
 from tpqp.solvers.linalg import null_space_update, spectral_norm
 
@@ -203,6 +210,7 @@ class HQPSolver(Solver):
         self.stage_counts["fallback"] = 0
         self.stage_counts["warm"] = 0
         self._weight = self.damping * self.damping
+        self._tol_primal = PRIMAL_CHECK * self.eps_abs
         if self._shortcuts:
             kernels.load()  # once per process: not in the first solve's time
         self._closed = ClosedForm(
@@ -230,16 +238,16 @@ class HQPSolver(Solver):
         started = time.perf_counter()
         n = check_levels(levels)
         level_list = list(levels)
-        held = HeldRows(n, sum(level.m for level in level_list))
-        dq = np.zeros(n)
-        basis = np.eye(n)
+        stack = stack_levels(level_list, n)
         budget = _Budget(self.iteration_budget)
         self._closed.start()
+        held, dq, basis, first, finished = self._plain_stages(level_list, n, stack, budget)
         notes: list[str] = []
         skipped: list[str] = []
         failure, status = "", ""
         try:
-            for index, level in enumerate(level_list):
+            for index in range(first, len(level_list)):
+                level = level_list[index]
                 if level.m == 0:
                     continue
                 rows = LevelRows(level)
@@ -274,7 +282,7 @@ class HQPSolver(Solver):
                         basis = null_space_update(stacked, basis, self.rank_tolerance)
                 if A_set.shape[0]:
                     held.keep(A_set, l_set, u_set, A_set @ dq, index)
-            if self.damping == 0.0 and basis.shape[1]:
+            if not finished and self.damping == 0.0 and basis.shape[1]:
                 try:
                     dq = self._least_norm(len(level_list), held, dq, basis, budget, notes)
                 except StageFailedError as error:
@@ -300,7 +308,50 @@ class HQPSolver(Solver):
             failure=failure,
             status=status,
             fallbacks=notes,
+            stacked=stack,
         )
+
+    def _plain_stages(
+        self,
+        level_list: list[Level],
+        n: int,
+        stacked: tuple[FloatArray, FloatArray, FloatArray, BoolArray, list[int]],
+        budget: _Budget,
+    ) -> tuple[HeldRows, FloatArray, FloatArray, int, bool]:
+        """The first stages that need no active set, in one compiled call
+        (:func:`tpqp.solvers.hqp.kernels.plain_cascade`, closed form only): ``(held, dq,
+        basis, first, finished)``, ``first`` the level the cascade goes on from, ``finished``
+        when the least-norm stage is done too. Each stage counts as a closed-form stage of one
+        iteration, as :meth:`ClosedForm.level` counts it."""
+        A, lower, upper, equality, bounds = stacked
+        held = HeldRows(n, A.shape[0])
+        # (rows in another layout would give the Python cascade's products other bits)
+        if not self._shortcuts or not all(level.A.flags.c_contiguous for level in level_list):
+            return held, np.zeros(n), np.eye(n), 0, False
+        rows, held_bounds = held.storage
+        try:
+            dq, basis, held.count, first, stages, finished = kernels.plain_cascade(
+                A,
+                lower,
+                upper,
+                equality,
+                np.sqrt(np.einsum("ij,ij->i", A, A)),  # as HeldRows.keep has them
+                np.array(bounds, dtype=np.int64),
+                rows,
+                held_bounds,
+                self._weight,
+                self.rank_tolerance,
+                self._tol_primal,
+                self.margin,
+                budget.left,
+                self.damping == 0.0,
+            )
+        except np.linalg.LinAlgError:  # an SVD that did not converge: the Python cascade
+            return HeldRows(n, A.shape[0]), np.zeros(n), np.eye(n), 0, False
+        budget.spend(stages)
+        self._closed.allowance -= stages
+        self.stage_counts["closed_form"] += stages
+        return held, dq, basis, first, finished
 
     def _solve_level(
         self,

@@ -65,11 +65,13 @@ class HeldRows:
     solve; released rows are compacted out, the first ``count`` rows are the held ones.
     """
 
+    __slots__ = ("_rows", "_bounds", "_lower", "_upper", "_stage", "count")
+
     def __init__(self, n: int, capacity: int) -> None:
         self._rows = np.empty((capacity, n))
-        self._lower = np.empty(capacity)
-        self._upper = np.empty(capacity)
-        self._stage = np.empty(capacity)
+        # lower and upper bounds and the stage of each row, one array (one kernel argument)
+        self._bounds = np.empty((3, capacity))
+        self._lower, self._upper, self._stage = self._bounds
         self.count = 0
 
     def __len__(self) -> int:
@@ -78,6 +80,13 @@ class HeldRows:
     @property
     def rows(self) -> FloatArray:
         return self._rows[: self.count]
+
+    @property
+    def storage(self) -> tuple[FloatArray, FloatArray]:
+        """The whole storage, ``(rows, bounds)``: ``bounds`` holds the lower and upper bounds
+        and the stage of every row (what :func:`tpqp.solvers.hqp.kernels.plain_cascade`
+        fills in; it returns the new ``count``)."""
+        return self._rows, self._bounds
 
     def keep(
         self, A: FloatArray, lower: FloatArray, upper: FloatArray, reached: FloatArray, stage: int
