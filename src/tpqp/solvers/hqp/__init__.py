@@ -27,7 +27,8 @@ Modules, one seam each:
 - :mod:`~tpqp.solvers.hqp.solver`: the stage cascade, the iteration budget and the fallbacks;
 - :mod:`~tpqp.solvers.hqp.stage`: the level's rows, the held rows and the stage QP;
 - :mod:`~tpqp.solvers.hqp.shortcut`: the closed-form (KKT-certified) active-set stages;
-- :mod:`~tpqp.solvers.hqp.kernels`: one guess of the closed form, compiled (numba);
+- :mod:`~tpqp.solvers.hqp.kernels`: the closed form's compiled procedures (numba): the plain
+  leading stages, a feasible point, one active-set guess;
 - :mod:`tpqp.solvers.backends`: the QP backends (ProxQP, DAQP, any qpsolvers backend).
 """
 

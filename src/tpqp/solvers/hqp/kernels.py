@@ -1,17 +1,27 @@
-"""Compiled kernel of the HQP's closed form: one active-set guess solved and KKT-checked.
+"""Compiled kernels of the HQP's closed form: the plain stages, a feasible point, a guess.
 
-A guess (:meth:`tpqp.solvers.hqp.shortcut.ClosedForm._try_guess`) is a few small SVDs and a
-few tens of small products (8 columns, up to a few tens of rows): in numpy the time goes into
-the calls between them. :func:`try_guess` runs the whole guess in one compiled call and
-returns arrays; the Python side keeps the bookkeeping (counters, the next basis over ``dq``,
-the guess sequence).
+A stage's closed form is a few small SVDs and a few tens of small products (8 columns, up to
+a few tens of rows): in numpy the time goes into the calls between them. Three kernels run
+whole procedures in one compiled call each and return arrays; the Python side keeps the
+bookkeeping (counters, the warm-start memory, the guess sequence, the QP fallbacks):
 
-The products are written as loops (the matrices are too small for BLAS to pay), the SVDs are
-LAPACK's ``dgesdd`` through ``np.linalg.svd`` as in :func:`tpqp.solvers.linalg.full_svd`: with
-``NUMBA_DISABLE_JIT=1`` the very same source runs as Python, the reference path
-(``tests/test_hqp_kernels.py`` compares the two). :func:`hold_rows` appends a stage's rows to
-the held rows of the cascade in one pass, :func:`widen_bounds` and :func:`widened_bounds` widen
-their bounds.
+- :func:`plain_cascade`: the leading stages of a solve that need no active set (set levels
+  met at ``dq``, equality levels whose least-squares step keeps the held rows, the least-norm
+  stage without held rows), from the first level until the first stage of another kind;
+- :func:`feasible_point`: a point inside every row of a set-based stage, by least-norm
+  active-set guesses (:meth:`tpqp.solvers.hqp.shortcut.ClosedForm._feasible_point`);
+- :func:`try_guess`: one active-set guess of a stage solved and KKT-checked
+  (:meth:`tpqp.solvers.hqp.shortcut.ClosedForm._try_guess`).
+
+The SVDs are LAPACK's ``dgesdd`` through ``np.linalg.svd`` as in
+:func:`tpqp.solvers.linalg.full_svd`. :func:`plain_cascade` and :func:`feasible_point` take
+numpy's own products (BLAS, on operands of the layouts numpy sees in the Python statement of
+the same step; a vector goes in as a column, :func:`_times`): their answers are the bits of
+those Python statements (``tests/test_hqp_plain_stages.py``). :func:`try_guess` writes its
+products as loops. With ``NUMBA_DISABLE_JIT=1`` the very same source runs as Python, the
+reference path (``tests/test_hqp_kernels.py`` compares the two). :func:`hold_rows` appends a
+stage's rows to the held rows of the cascade in one pass, :func:`widen_bounds` and
+:func:`widened_bounds` widen their bounds.
 """
 
 from __future__ import annotations
@@ -26,8 +36,11 @@ __all__ = [
     "CERTIFIED",
     "FAILED",
     "NEXT_GUESS",
+    "WARM",
+    "feasible_point",
     "hold_rows",
     "load",
+    "plain_cascade",
     "try_guess",
     "widen_bounds",
     "widened_bounds",
@@ -36,6 +49,7 @@ __all__ = [
 CERTIFIED = 0  # the guess is a KKT point of the stage
 NEXT_GUESS = 1  # not certified: the next guess (and maybe a cautious one) returned
 FAILED = -1  # not solvable reliably, or it leads nowhere
+WARM = 2  # (feasible_point) the point of the previous solve's signs, certified again
 CONDITION_LIMIT = 1e6  # active rows whose singular values spread more than this: solve the QP
 # what the null space of the rows fixed by a certified guess is, in stage coordinates
 BASIS_NONE = 0  # no rows fixed by this solve (None)
@@ -591,6 +605,196 @@ def plain_cascade(
 
 
 @kernel
+def _on_bounds(
+    rows: FloatArray,
+    value: FloatArray,
+    lower: FloatArray,
+    upper: FloatArray,
+    sign: NDArray[np.int8],
+    rank_tolerance: float,
+    tol: float,
+) -> tuple[int, FloatArray, FloatArray, int, int]:
+    """Least-norm ``y`` with the rows that ``sign`` picks on their bounds (the other rows
+    free): ``(code, y, multipliers, worst, active)``, ``code`` :data:`FAILED` when ``y`` is
+    not finite (or the rows are not), else :data:`CERTIFIED`; ``worst`` the most violated
+    active row when they cannot all be on their bounds (else -1), ``active`` their number
+    (:meth:`tpqp.solvers.hqp.shortcut.ClosedForm._on_bounds`, the same products)."""
+    r = rows.shape[1]
+    count = 0
+    for i in range(sign.size):
+        if sign[i] != 0:
+            count += 1
+    if not count:
+        return CERTIFIED, np.zeros(r), np.zeros(0), -1, 0
+    active = np.empty(count, dtype=np.int64)
+    j = 0
+    for i in range(sign.size):
+        if sign[i] != 0:
+            active[j] = i
+            j += 1
+    N = _rows(rows, active, count)
+    d = np.empty(count)
+    for j in range(count):
+        i = active[j]
+        d[j] = (upper[i] if sign[i] > 0 else lower[i]) - value[i]
+    if not _all_finite(N):
+        return FAILED, np.zeros(r), np.zeros(0), -1, count
+    try:
+        U, singular, Vt = np.linalg.svd(N, True)
+    except Exception:  # an SVD that did not converge  # noqa: BLE001
+        return FAILED, np.zeros(r), np.zeros(0), -1, count
+    cut = max(rank_tolerance, singular[0] / CONDITION_LIMIT)
+    rank = 0
+    for i in range(singular.size):
+        if singular[i] > cut:
+            rank += 1
+    if rank:
+        along = _times(np.ascontiguousarray(U[:, :rank].T), d) / singular[:rank]
+        y = _times(np.ascontiguousarray(Vt[:rank].T), along)
+    else:
+        y = np.zeros(r)
+    if not _all_finite(y):
+        return FAILED, y, np.zeros(0), -1, count
+    residual = _times(N, y) - d
+    largest = np.abs(residual).max()
+    if largest > tol:
+        worst = 0
+        for j in range(count):  # numpy's argmax: the first largest
+            if abs(d[j]) > abs(d[worst]):
+                worst = j
+        return CERTIFIED, y, np.zeros(0), active[worst], count
+    if rank:
+        inner = _times(np.asfortranarray(Vt[:rank]), y) / singular[:rank]
+        multipliers = -_times(np.asfortranarray(U[:, :rank]), inner)
+    else:
+        multipliers = -np.zeros(count)
+    return CERTIFIED, y, multipliers, -1, count
+
+
+@kernel
+def feasible_point(
+    rows: FloatArray,
+    value: FloatArray,
+    lower: FloatArray,
+    upper: FloatArray,
+    n_held: int,
+    warm: NDArray[np.int8],
+    rank_tolerance: float,
+    tol: float,
+    tol_dual: float,
+    max_tries: int,
+) -> tuple[int, FloatArray, NDArray[np.int8], int, int]:
+    """A step ``y`` with ``lower <= value + rows y <= upper`` (every row), by active-set
+    guesses on ``min ||y||^2`` over that polytope (the loop of
+    :meth:`tpqp.solvers.hqp.shortcut.ClosedForm._feasible_point`, which keeps the counters
+    and the memory): the rows violated at ``y = 0`` first (own rows, from ``n_held`` on), on
+    their violated bound; rows whose multiplier has the wrong sign leave, violated rows enter
+    (one at a time once a guess could not put all its rows on their bounds), at most
+    ``max_tries`` solves. ``warm`` (the signs the previous solve found, or empty) is tried
+    first, taken only as a KKT point of ``min ||y||^2``.
+
+    Returns ``(code, y, sign, tries, active)``: ``code`` :data:`WARM` when the warm signs gave
+    the point,
+    :data:`CERTIFIED` when a guess did, else :data:`FAILED`; ``sign`` the rows on their bounds
+    there, ``tries`` the solves of the cold guesses, ``active`` the rows on a bound.
+    """
+    m = value.size
+    sign = np.zeros(m, dtype=np.int8)
+    for i in range(n_held, m):
+        if value[i] < lower[i]:
+            sign[i] = -1
+        if value[i] > upper[i]:
+            sign[i] = 1
+    if warm.size == m:
+        same = True
+        for i in range(m):
+            if warm[i] != sign[i]:
+                same = False
+        if not same:
+            code, y, multipliers, worst, count = _on_bounds(
+                rows, value, lower, upper, warm, rank_tolerance, tol
+            )
+            if code == CERTIFIED and worst < 0:
+                reached = value + _times(rows, y)
+                right_signs = True
+                j = 0
+                for i in range(m):
+                    if warm[i] != 0:
+                        wrong = (
+                            multipliers[j] < -tol_dual if warm[i] > 0 else multipliers[j] > tol_dual
+                        )
+                        right_signs = right_signs and not wrong
+                        j += 1
+                if right_signs and _largest_violation(reached, lower, upper) <= tol:
+                    return WARM, y, warm.copy(), 0, count
+    tries = 0
+    cautious = False
+    while tries < max_tries:
+        tries += 1
+        code, y, multipliers, worst, count = _on_bounds(
+            rows, value, lower, upper, sign, rank_tolerance, tol
+        )
+        if code == FAILED:
+            break
+        if worst >= 0:
+            # the guessed rows cannot all be on their bounds: grow the guess from its most
+            # violated row instead, one row at a time
+            if cautious:
+                break
+            cautious = True
+            for i in range(m):
+                if i != worst:
+                    sign[i] = 0
+            continue
+        reached = value + _times(rows, y)
+        if _largest_violation(reached, lower, upper) <= tol:
+            return CERTIFIED, y, sign, tries, count
+        following = sign.copy()
+        j = 0
+        for i in range(m):
+            if sign[i] != 0:
+                wrong = multipliers[j] < -tol_dual if sign[i] > 0 else multipliers[j] > tol_dual
+                if wrong:
+                    following[i] = 0
+                j += 1
+        if cautious:
+            entering = 0
+            largest = -np.inf
+            for i in range(m):  # numpy's argmax of max(below, above): the first largest
+                below = lower[i] - reached[i]
+                above = reached[i] - upper[i]
+                violated = np.maximum(below, above)
+                if violated > largest or i == 0:
+                    largest = violated
+                    entering = i
+            below = lower[entering] - reached[entering]
+            above = reached[entering] - upper[entering]
+            following[entering] = -1 if below > above else 1
+        else:
+            for i in range(m):
+                if lower[i] - reached[i] > tol:
+                    following[i] = -1
+                if reached[i] - upper[i] > tol:
+                    following[i] = 1
+        same = True
+        for i in range(m):
+            if following[i] != sign[i]:
+                same = False
+        if same:
+            break
+        sign = following
+    return FAILED, np.zeros(rows.shape[1]), sign, tries, 0
+
+
+@kernel
+def _largest_violation(reached: FloatArray, lower: FloatArray, upper: FloatArray) -> float:
+    """``max(float((lower - reached).max()), float((reached - upper).max()))``."""
+    below = (lower - reached).max()
+    above = (reached - upper).max()
+    return above if above > below else below
+
+
+@kernel
 def hold_rows(
     rows: FloatArray,
     lower: FloatArray,
@@ -656,7 +860,7 @@ _loaded = [False]
 
 
 def load() -> None:
-    """Compile (or load from the cache) :func:`try_guess` and :func:`hold_rows` now, once per
+    """Compile (or load from the cache) the kernels the closed form calls now, once per
     process: a solver's first closed-form stage then costs what the others cost, not the load
     of the kernels (about 0.5 s, more on a first compile)."""
     if _loaded[0]:
@@ -680,6 +884,9 @@ def load() -> None:
         A, bounds, bounds, np.ones(1, dtype=np.bool_), np.ones(1), np.array([0, 1]),
         np.empty((1, 1)), np.empty((3, 1)), 0.0, 1e-9, 1e-10, 0.0, 1, True,
     )  # fmt: skip
+    signs = np.zeros(1, dtype=np.int8)
+    feasible_point(A, np.ones(1), bounds, np.ones(1), 0, signs, 1e-9, 1e-10, 1e-10, 6)
+    feasible_point(A, np.ones(1), bounds, np.ones(1), 0, signs[:0], 1e-9, 1e-10, 1e-10, 6)
     values = np.zeros(1)
     widen_bounds(values, values, values)
     widened_bounds(values, values, values, 1, 0.0, 0.0)

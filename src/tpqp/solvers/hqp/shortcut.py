@@ -33,9 +33,9 @@ own (least-norm guesses on those rows, rank-deficient ones allowed, grown row by
 inconsistent): its objective 0 is then the optimum. A set-based level whose rows hold at
 :math:`\\dot q_{k-1}` takes ``y = 0``. A stage counts one iteration per guess.
 
-Why it stays whole (about 620 lines): the guesses, their certificate, the allowance per
+Why it stays whole (about 570 lines): the guesses, their certificate, the allowance per
 solve and the warm guesses are one procedure on one :class:`Certified` problem (the
-arithmetic of one guess is in :mod:`tpqp.solvers.hqp.kernels`).
+arithmetic of one guess and the feasible-point loop are in :mod:`tpqp.solvers.hqp.kernels`).
 """
 
 from __future__ import annotations
@@ -48,7 +48,6 @@ from numpy.typing import NDArray
 from tpqp.finite import all_finite
 from tpqp.levels import FloatArray
 from tpqp.solvers.hqp import kernels
-from tpqp.solvers.hqp.kernels import CONDITION_LIMIT
 from tpqp.solvers.hqp.stage import HeldRows, LevelRows
 from tpqp.solvers.linalg import full_svd
 
@@ -458,112 +457,35 @@ class ClosedForm:
         ``memory``, the rows on their bounds at the point the previous solve found for this
         stage are tried first (a free extra solve), and the ones found now are remembered.
         """
-        tol, tol_dual = self._tol_primal, self._tol_dual
-        sign = np.zeros(value.size, dtype=np.int8)
-        own = slice(n_held, None)
-        sign[own][value[own] < lower[own]] = -1
-        sign[own][value[own] > upper[own]] = 1
+        warm = None if memory is None else self._recall(*memory)
+        code, y, sign, tries, active = kernels.feasible_point(
+            _writable(rows),
+            _writable(value),
+            _writable(lower),
+            _writable(upper),
+            n_held,
+            _NO_SIGNS if warm is None else warm[1],
+            self.rank_tolerance,
+            self._tol_primal,
+            self._tol_dual,
+            MAX_FEASIBLE,
+        )
+        if code == kernels.FAILED:
+            self._last_tries = tries
+            return None
+        self.stage_counts["closed_form"] += 1
+        if active:
+            self.stage_counts["active_set"] += 1
+        if code == kernels.WARM:
+            assert memory is not None and warm is not None
+            self.stage_counts["warm"] += 1
+            self._certified[memory[0]] = (memory[1], warm)
+            self._last_tries = 0
+            return Stage(y, None, None, 0, None)
         if memory is not None:
-            warm = self._recall(*memory)
-            if warm is not None and not np.array_equal(warm[1], sign):
-                active = np.flatnonzero(warm[1])
-                solved = self._on_bounds(rows, value, lower, upper, warm[1], active)
-                if solved is not None and solved[2] < 0:
-                    reached = value + rows @ solved[0]
-                    below, above = lower - reached, reached - upper
-                    # taken only as the least-norm point of the polytope (a KKT point of
-                    # min ||y||^2: multipliers of the right sign), which is unique: any other
-                    # point inside would also be optimal for this level but move the stages
-                    # below (0.006 in dq on one fuzz stack)
-                    multipliers = solved[1]
-                    on_upper = warm[1][active] > 0
-                    right_signs = not bool(
-                        np.count_nonzero(
-                            np.where(on_upper, multipliers < -tol_dual, multipliers > tol_dual)
-                        )
-                    )
-                    if right_signs and max(float(below.max()), float(above.max())) <= tol:
-                        self.stage_counts["closed_form"] += 1
-                        self.stage_counts["warm"] += 1
-                        if active.size:
-                            self.stage_counts["active_set"] += 1
-                        self._certified[memory[0]] = (memory[1], warm)
-                        self._last_tries = 0
-                        return Stage(solved[0], None, None, 0, None)
-        tries = 0
-        cautious = False
-        found: Stage | None = None
-        while tries < MAX_FEASIBLE:
-            tries += 1
-            active = np.flatnonzero(sign)
-            solved = self._on_bounds(rows, value, lower, upper, sign, active)
-            if solved is None:
-                break
-            y, multipliers, worst = solved
-            if worst >= 0:
-                # the guessed rows cannot all be on their bounds: grow the guess from its
-                # most violated row instead, one row at a time
-                if cautious:
-                    break
-                cautious = True
-                sign = np.where(np.arange(sign.size) == worst, sign, 0).astype(np.int8)
-                continue
-            reached = value + rows @ y
-            below, above = lower - reached, reached - upper
-            if max(float(below.max()), float(above.max())) <= tol:
-                found = Stage(y, None, None, tries, None)
-                self.stage_counts["closed_form"] += 1
-                if active.size:
-                    self.stage_counts["active_set"] += 1
-                if memory is not None:
-                    self._certified[memory[0]] = (memory[1], (_NO_SIGNS, sign))
-                break
-            following = sign.copy()
-            if active.size:
-                on_upper = sign[active] > 0
-                wrong = np.where(on_upper, multipliers < -tol_dual, multipliers > tol_dual)
-                following[active[wrong]] = 0
-            if cautious:
-                entering = int(np.argmax(np.maximum(below, above)))
-                following[entering] = -1 if below[entering] > above[entering] else 1
-            else:
-                following[below > tol] = -1
-                following[above > tol] = 1
-            if np.array_equal(following, sign):
-                break
-            sign = following
+            self._certified[memory[0]] = (memory[1], (_NO_SIGNS, sign))
         self._last_tries = tries
-        return found
-
-    def _on_bounds(
-        self,
-        rows: FloatArray,
-        value: FloatArray,
-        lower: FloatArray,
-        upper: FloatArray,
-        sign: NDArray[np.int8],
-        active: NDArray[np.intp],
-    ) -> tuple[FloatArray, FloatArray, int] | None:
-        """Least-norm ``y`` with the ``active`` rows on the bounds ``sign`` picks:
-        ``(y, multipliers, worst)``, ``worst`` the most violated active row when they cannot
-        all be on their bounds (else -1); None when the SVD fails or ``y`` is not finite."""
-        if not active.size:
-            return np.zeros(rows.shape[1]), _EMPTY, -1
-        N = rows[active]
-        on_upper = sign[active] > 0
-        d = np.where(on_upper, upper[active], lower[active]) - value[active]
-        try:
-            U, s, Vt = full_svd(N)
-        except np.linalg.LinAlgError:
-            return None
-        rank = int(np.count_nonzero(s > max(self.rank_tolerance, s[0] / CONDITION_LIMIT)))
-        y = Vt[:rank].T @ ((U[:, :rank].T @ d) / s[:rank])
-        if not all_finite(y):
-            return None
-        if float(np.abs(N @ y - d).max()) > self._tol_primal:
-            return y, _EMPTY, int(active[np.argmax(np.abs(d))])
-        multipliers = -(U[:, :rank] @ ((Vt[:rank] @ y) / s[:rank]))
-        return y, multipliers, -1
+        return Stage(y, None, None, tries, None)
 
     def _try_guess(self, p: Certified, guess: Guess) -> Stage | tuple[Guess, Guess | None] | None:
         """Solve one active-set guess in closed form and check the KKT conditions (one call

@@ -22,7 +22,7 @@ first (a warm start across control cycles, taken only when certified again, so t
 that of a cold solve up to the certificate tolerance); :meth:`HQPSolver.reset` forgets them.
 ProxQP objects are kept too, re-initialised every time.
 
-Why it stays whole (about 540 lines): the cascade, its one iteration budget and the
+Why it stays whole (about 580 lines): the cascade, its one iteration budget and the
 fallback chain share the budget and the notes of one ``solve()``; the stage QP, the closed
 form and the backends are already modules of their own.
 """
