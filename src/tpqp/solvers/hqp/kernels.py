@@ -39,6 +39,7 @@ __all__ = [
     "WARM",
     "feasible_point",
     "hold_rows",
+    "least_squares_step",
     "load",
     "plain_cascade",
     "try_guess",
@@ -605,6 +606,69 @@ def plain_cascade(
 
 
 @kernel
+def least_squares_step(
+    eq_rows: FloatArray,
+    eq_target: FloatArray,
+    held_rows: FloatArray,
+    held_value: FloatArray,
+    held_lower: FloatArray,
+    held_upper: FloatArray,
+    weight: float,
+    rank_tolerance: float,
+    tol: float,
+) -> tuple[int, FloatArray, FloatArray, NDArray[np.int8]]:
+    """The least-squares step of an equality stage (truncated or damped SVD of ``eq_rows``,
+    at least one row) and whether it keeps the held rows (the first closed form of
+    :meth:`tpqp.solvers.hqp.shortcut.ClosedForm.level`, the same products).
+
+    Returns ``(code, step, null, sign_H)``: ``code`` :data:`CERTIFIED` when every held row is
+    within its bounds at ``step`` (``null``: the null space of ``eq_rows`` in stage
+    coordinates, C-contiguous), :data:`NEXT_GUESS` when some are not (``sign_H``: those rows
+    on the bound they violate, the first active-set guess), :data:`FAILED` when the SVD fails
+    or the step is not finite.
+    """
+    r = eq_rows.shape[1]
+    n_held = held_value.size
+    sign_H = np.zeros(n_held, dtype=np.int8)
+    empty = np.zeros((r, 0))
+    if not _all_finite(eq_rows):
+        return FAILED, np.zeros(r), empty, sign_H
+    try:
+        U, singular, Vt = np.linalg.svd(eq_rows, True)
+    except Exception:  # an SVD that did not converge  # noqa: BLE001
+        return FAILED, np.zeros(r), empty, sign_H
+    k = singular.size
+    rank = 0
+    for i in range(k):
+        if singular[i] > rank_tolerance:
+            rank += 1
+    used = k if weight > 0.0 else rank
+    step = np.zeros(r)
+    if used:
+        along = _times(np.ascontiguousarray(U[:, :used].T), eq_target)
+        if weight > 0.0:
+            along = (singular / (singular * singular + weight)) * along
+        else:
+            along = along / singular[:rank]
+        step = _times(np.ascontiguousarray(Vt[:used].T), along)
+    if not _all_finite(step):
+        return FAILED, step, empty, sign_H
+    code = CERTIFIED
+    if n_held:
+        value = held_value + _times(held_rows, step)
+        below = held_lower - value
+        above = value - held_upper
+        if _largest_violation(value, held_lower, held_upper) > tol:
+            code = NEXT_GUESS
+            for i in range(n_held):
+                if below[i] > tol:
+                    sign_H[i] = -1
+                if above[i] > tol:
+                    sign_H[i] = 1
+    return code, step, np.ascontiguousarray(Vt[rank:].T), sign_H
+
+
+@kernel
 def _on_bounds(
     rows: FloatArray,
     value: FloatArray,
@@ -884,6 +948,8 @@ def load() -> None:
         A, bounds, bounds, np.ones(1, dtype=np.bool_), np.ones(1), np.array([0, 1]),
         np.empty((1, 1)), np.empty((3, 1)), 0.0, 1e-9, 1e-10, 0.0, 1, True,
     )  # fmt: skip
+    least_squares_step(A, np.ones(1), A, np.ones(1), bounds, np.ones(1), 0.0, 1e-9, 1e-10)
+    least_squares_step(A, np.ones(1), rows, empty, empty, empty, 0.0, 1e-9, 1e-10)
     signs = np.zeros(1, dtype=np.int8)
     feasible_point(A, np.ones(1), bounds, np.ones(1), 0, signs, 1e-9, 1e-10, 1e-10, 6)
     feasible_point(A, np.ones(1), bounds, np.ones(1), 0, signs[:0], 1e-9, 1e-10, 1e-10, 6)

@@ -332,8 +332,26 @@ class ClosedForm:
             if stage is not None:
                 return stage, stage_tries
         start: Guess | None = None
-        if not n_set:
+        if not n_set and n_eq:
             # least squares of the equality rows: the optimum when the held rows allow it
+            problem.tries = 1
+            arrays = problem.kernel_arrays()
+            code, step, null, sign_H = kernels.least_squares_step(
+                arrays[0],
+                arrays[1],
+                *arrays[6:],
+                self._weight,
+                self.rank_tolerance,
+                self._tol_primal,
+            )
+            if code == kernels.FAILED:
+                return None, 1 + stage_tries
+            if code == kernels.CERTIFIED:
+                self.stage_counts["closed_form"] += 1
+                return Stage(step, None, None, 1, basis @ null), 1 + stage_tries
+            start = (_NO_SIGNS, sign_H)
+        elif not n_set:
+            # (a level of free rows only: the least squares of no rows)
             problem.tries = 1
             try:
                 U, singular, Vt = full_svd(problem.eq_rows)
