@@ -8,13 +8,16 @@ bookkeeping (counters, the warm-start memory, the guess sequence, the QP fallbac
 - :func:`plain_cascade`: the leading stages of a solve that need no active set (set levels
   met at ``dq``, equality levels whose least-squares step keeps the held rows, the least-norm
   stage without held rows), from the first level until the first stage of another kind;
+- :func:`least_squares_step`: the least-squares step of an equality stage and the held rows
+  it would leave (the first active-set guess when there are some);
 - :func:`feasible_point`: a point inside every row of a set-based stage, by least-norm
   active-set guesses (:meth:`tpqp.solvers.hqp.shortcut.ClosedForm._feasible_point`);
 - :func:`try_guess`: one active-set guess of a stage solved and KKT-checked
   (:meth:`tpqp.solvers.hqp.shortcut.ClosedForm._try_guess`).
 
 The SVDs are LAPACK's ``dgesdd`` through ``np.linalg.svd`` as in
-:func:`tpqp.solvers.linalg.full_svd`. :func:`plain_cascade` and :func:`feasible_point` take
+:func:`tpqp.solvers.linalg.full_svd`. :func:`plain_cascade`, :func:`least_squares_step` and
+:func:`feasible_point` take
 numpy's own products (BLAS, on operands of the layouts numpy sees in the Python statement of
 the same step; a vector goes in as a column, :func:`_times`): their answers are the bits of
 those Python statements (``tests/test_hqp_plain_stages.py``). :func:`try_guess` writes its

@@ -562,7 +562,11 @@ def _all(mask: NDArray[np.bool_]) -> bool:
 
 
 def _same_guess(first: Guess, second: Guess) -> bool:
-    return np.array_equal(first[0], second[0]) and np.array_equal(first[1], second[1])
+    """``np.array_equal`` of both sign vectors (int8: equal bytes are equal entries)."""
+    return all(
+        one.shape == other.shape and one.tobytes() == other.tobytes()
+        for one, other in zip(first, second, strict=True)
+    )
 
 
 def _strictly_complementary(stage: Stage, guess: Guess) -> bool:
