@@ -29,7 +29,10 @@ def figures(tmp_path_factory: pytest.TempPathFactory) -> dict:
         [sys.executable, str(SCRIPT), "--quick", "--json", str(out)],
         capture_output=True,
         text=True,
-        timeout=420,  # about 35 s of CPU; a loaded 2-core machine stretches it 2 to 5 times
+        # a guard against a hang, not a speed test: about 35 s of CPU plus its JIT-cost probe (a
+        # child that compiles every kernel into an empty cache, 75-105 s); a loaded 2-core
+        # machine stretches that 2 to 5 times
+        timeout=900,
         check=False,
     )
     assert completed.returncode == 0, completed.stderr[-3000:]
