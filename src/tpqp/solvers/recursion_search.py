@@ -33,6 +33,7 @@ from tpqp.solvers.recursion_kernels import (
     level_residuals,
     outside_sets,
     recurse_levels,
+    row_facts,
     tangent_cone_candidates,
     violation_stages,
     wrong_signed_row,
@@ -741,20 +742,13 @@ def activation_search(
     A: FloatArray,
     lower: FloatArray,
     upper: FloatArray,
-    inequality: BoolArray,
-    norms: FloatArray,
-    lower_size: FloatArray,
-    upper_size: FloatArray,
-    row_level: np.ndarray,
+    equality: BoolArray,
     bounds: np.ndarray,
-    level_scale: FloatArray,
-    mixed: BoolArray,
     stage: np.ndarray,
     target: FloatArray,
     side: np.ndarray,
     order: np.ndarray,
     tested: BoolArray,
-    let_go_count: np.ndarray,
     dq_after: FloatArray,
     dq_entry: FloatArray,
     basis_after: FloatArray,
@@ -774,21 +768,74 @@ def activation_search(
     report_tolerance: float,
     max_exchanges: int,
     max_trials: int,
+    first_pass: bool,
 ) -> tuple[int, int, int, int, bool, np.ndarray]:
     """:meth:`tpqp.solvers.recursive.RecursiveSolver._activate` in one call: activations (the
     scan, the stages, the independence test), the letting go by multipliers and the release
     tests, each followed by its pass (:func:`recurse_into`), the exchanges of dependent rows
-    (at most ``max_exchanges`` of ``max_trials`` trials each) and the settling of the rows
-    still outside, in the decision order of the Python loop
+    (at most ``max_exchanges`` of ``max_trials`` trials each, and at most one per set-based
+    row) and the settling of the rows still outside, in the decision order of the Python loop
     (:meth:`~tpqp.solvers.recursive.RecursiveSolver._activate_reference`).
 
-    The activity (``stage``, ``target``, ``side``, ``order``, ``tested``, ``let_go_count``)
-    and the packed state are updated in place. Returns ``(outcome, passes, counter, rows,
-    history, stranded)``: the outcome (``SEARCH_*``), the passes, the activation counter, the
-    rows that were to be activated when the cap was reached, whether a pass kept levels
-    computed with rows since dropped (the state then depends on the history, not on the
-    activity alone: from then on, and with ``use_memo`` False, no state is reused) and, at
-    ``SEARCH_DONE``, the stranded rows (:func:`stranded_rows`)."""
+    The rows' norms, levels and scales are computed here (:func:`row_facts`) from the stacked
+    rows ``A, lower, upper, equality`` and the level ``bounds``. With ``first_pass``, a whole
+    solve is this one call: the activity arrays and the packed state are written from scratch
+    (no set-based row active, the first pass) before the search, which is skipped when the
+    first pass is not finite or no row is set-based; ``max_passes < 0`` stands for the default
+    cap (``5 m_inequality + 1``, ``3 m_inequality + 1`` for the paper's rule,
+    :meth:`tpqp.solvers.recursive.RecursiveSolver._pass_cap`). Otherwise the search starts
+    from the activity and the packed state given.
+
+    The activity (``stage``, ``target``, ``side``, ``order``, ``tested``) and the packed
+    state are updated in place (the times each row was let go start at 0). Returns
+    ``(outcome, passes, counter, rows, history, stranded)``: the outcome (``SEARCH_*``), the
+    passes, the activation counter, the rows that were to be activated when the cap was
+    reached, whether a pass kept levels computed with rows since dropped (the state then
+    depends on the history, not on the activity alone: from then on, and with ``use_memo``
+    False, no state is reused) and, at ``SEARCH_DONE``, the stranded rows
+    (:func:`stranded_rows`)."""
+    norms, row_level, level_scale, mixed, lower_size, upper_size = row_facts(
+        A, lower, upper, equality, bounds
+    )
+    inequality = ~equality
+    m_inequality = 0
+    for r in range(inequality.size):
+        if inequality[r]:
+            m_inequality += 1
+    if max_passes < 0:
+        max_passes = (5 if tangent else 3) * m_inequality + 1
+    max_exchanges = min(max_exchanges, m_inequality)  # of dependent rows
+    let_go_count = np.zeros(A.shape[0], dtype=np.int64)  # times each row was let go
+    none = np.zeros(0, dtype=np.int64)
+    if first_pass:
+        for r in range(stage.size):
+            stage[r] = row_level[r] if equality[r] else -1
+            target[r] = lower[r] if equality[r] else 0.0
+            side[r], order[r], tested[r] = 0, 0, False
+        recurse_into(
+            A,
+            target,
+            stage,
+            row_level,
+            bounds,
+            norms,
+            level_scale,
+            mixed,
+            damping,
+            rank_tolerance,
+            0,
+            dq_after,
+            dq_entry,
+            basis_after,
+            width_after,
+            basis_entry,
+            width_entry,
+        )
+        passes += 1
+        if not _finite(dq_after[dq_after.shape[0] - 1]):
+            return SEARCH_NONFINITE, passes, counter, 0, False, none
+        if m_inequality == 0:
+            return SEARCH_DONE, passes, counter, 0, False, none
     m = A.shape[0]
     count = bounds.size - 1
     n = A.shape[1]
@@ -808,7 +855,6 @@ def activation_search(
         )
     history = False
     exchanges = max_exchanges
-    none = np.zeros(0, dtype=np.int64)
     while True:  # the search, then an exchange of a dependent row and the search again
         skipped = np.zeros(m, dtype=np.bool_)  # dependent rows, until dq changes
         kept = False  # the last release test kept its row: nothing the scan reads changed

@@ -8,6 +8,7 @@
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 
 import numpy as np
@@ -21,6 +22,7 @@ __all__ = [
     "PackedState",
     "RecursionState",
     "StackedProblem",
+    "blank_packed",
     "identity_step",
     "vector_norm",
 ]
@@ -51,6 +53,8 @@ def identity_step(
     return coordinates, Vt[rank:].T
 
 
+# the norms, levels, level scales, mixed levels and bound magnitudes of the rows (row_facts)
+RowFacts = tuple[FloatArray, np.ndarray, FloatArray, BoolArray, FloatArray, FloatArray]
 # a RecursionState as the kernels' arrays (RecursionState.packed)
 PackedState = tuple[FloatArray, FloatArray, FloatArray, np.ndarray, FloatArray, np.ndarray]
 
@@ -116,8 +120,27 @@ class RecursionState:
         return dq_after, dq_entry, basis_after, width_after, basis_entry, width_entry
 
 
+def blank_packed(count: int, n: int) -> PackedState:
+    """A packed state of ``count`` levels and ``n`` columns whose arrays are not written yet
+    (the first pass of :func:`tpqp.solvers.recursion_search.activation_search` writes every
+    slot)."""
+    return (
+        np.empty((count, n)),
+        np.empty((count, n)),
+        np.empty((count, n, n)),
+        np.empty(count, dtype=np.int64),
+        np.empty((count, n, n)),
+        np.empty(count, dtype=np.int64),
+    )
+
+
 class StackedProblem:
-    """The stacked rows of one solve and the quantities every pass reuses."""
+    """The stacked rows of one solve and the quantities every pass reuses.
+
+    The stacked arrays are made on construction; what the Python passes read about the rows
+    (norms, levels, scales, slices, ...) is computed on first use: a solve that is one compiled
+    call (:func:`tpqp.solvers.recursion_search.activation_search` computes them itself) never
+    reads it."""
 
     def __init__(self, levels: list[Level], n: int) -> None:
         self.n = n
@@ -132,28 +155,71 @@ class StackedProblem:
             bounds,
         )
         self.count = len(levels)
-        self.slices = [slice(bounds[i], bounds[i + 1]) for i in range(self.count)]
-        self.inequality = ~equality
-        self.any_inequality = bool(self.inequality.any())
-        # norms, levels, level scales, levels with set-based rows (levels of equality rows only
-        # are always fully active: no per-pass row selection) and bound magnitudes, in one call
-        from tpqp.solvers.recursion_kernels import row_facts  # imports numba: on first use
-
         self.bounds_array = np.array(bounds, dtype=np.int64)
-        facts = row_facts(A, lower, upper, equality, self.bounds_array)
-        self.norms, self.row_level, self.level_scale_array, self.mixed_array = facts[:4]
-        self.lower_size, self.upper_size = facts[4:]
-        self.mixed: list[bool] = self.mixed_array.tolist()
-        self.level_scale: list[float] = self.level_scale_array.tolist()
-        self.row_level_list: list[int] = self.row_level.tolist()
-        self.no_basis = np.zeros((0, n))  # the transposed basis argument of the identity
-
         # states already computed in this solve, keyed on the activity that determines them
         # (see RecursiveSolver._recurse)
         self.memo: dict[bytes, RecursionState] | None = {}
         # the last sets test per tolerance, with the velocity it was made at (kept alive, so
         # that an identity check is exact)
         self.outside: dict[float, tuple[FloatArray, tuple[BoolArray, BoolArray, FloatArray]]] = {}
+
+    @functools.cached_property
+    def slices(self) -> list[slice]:
+        bounds = self.bounds
+        return [slice(bounds[i], bounds[i + 1]) for i in range(self.count)]
+
+    @functools.cached_property
+    def inequality(self) -> BoolArray:
+        return ~self.equality
+
+    @functools.cached_property
+    def any_inequality(self) -> bool:
+        return bool(self.inequality.any())
+
+    @functools.cached_property
+    def _facts(self) -> RowFacts:
+        """Norms, levels, level scales, levels with set-based rows (levels of equality rows
+        only are always fully active: no per-pass row selection) and bound magnitudes, in one
+        call (:func:`tpqp.solvers.recursion_kernels.row_facts`)."""
+        from tpqp.solvers.recursion_kernels import row_facts  # imports numba: on first use
+
+        rows = (self.A, self.lower, self.upper, self.equality, self.bounds_array)
+        facts: RowFacts = row_facts(*rows)
+        return facts
+
+    @property
+    def norms(self) -> FloatArray:
+        return self._facts[0]
+
+    @property
+    def row_level(self) -> np.ndarray:
+        return self._facts[1]
+
+    @property
+    def level_scale_array(self) -> FloatArray:
+        return self._facts[2]
+
+    @property
+    def mixed_array(self) -> BoolArray:
+        return self._facts[3]
+
+    @property
+    def lower_size(self) -> FloatArray:
+        return self._facts[4]
+
+    @property
+    def upper_size(self) -> FloatArray:
+        return self._facts[5]
+
+    @functools.cached_property
+    def row_level_list(self) -> list[int]:
+        levels: list[int] = self.row_level.tolist()
+        return levels
+
+    @functools.cached_property
+    def no_basis(self) -> FloatArray:
+        """The transposed basis argument of the identity."""
+        return np.zeros((0, self.n))
 
     def level_of(self, row: int) -> int:
         return self.row_level_list[row]
@@ -188,6 +254,21 @@ class Activity:
         self.tested = np.zeros(m, dtype=bool)  # one release test per row and solve
         self.held: dict[int, list[int]] = {}
         self.counter = 0
+
+    @classmethod
+    def blank(cls, m: int) -> Activity:
+        """An activity of ``m`` rows whose arrays are not written yet (the compiled search
+        writes them: :func:`tpqp.solvers.recursion_search.activation_search` with
+        ``first_pass``)."""
+        activity = cls.__new__(cls)
+        activity.stage = np.empty(m, dtype=np.int64)
+        activity.target = np.empty(m)
+        activity.side = np.empty(m, dtype=np.int8)
+        activity.order = np.empty(m, dtype=np.int64)
+        activity.tested = np.empty(m, dtype=bool)
+        activity.held = {}
+        activity.counter = 0
+        return activity
 
     def activate(
         self, problem: StackedProblem, rows: list[int], below: BoolArray, stage: int

@@ -105,6 +105,7 @@ from tpqp.solvers.recursion_state import (
     PackedState,
     RecursionState,
     StackedProblem,
+    blank_packed,
     vector_norm,
 )
 
@@ -121,6 +122,8 @@ MAX_LET_GO = 3  # times per solve a held row may be let go by its multiplier (bo
 # iteration cap of the exact active-set solve of a stranded level (DAQP: one per change of set)
 REPAIR_ITERATIONS = 200
 CAP_PREFIX = "max_passes"  # how a failure at the pass cap begins
+_NO_ROWS = np.zeros(0, dtype=np.intp)  # (read-only: shared by every solve)
+_NO_ROWS.setflags(write=False)
 EXACT_QP = QPSettings(
     eps_abs=1e-12, duality_gap=1e-12, max_iter=REPAIR_ITERATIONS, regularization=0.0
 )
@@ -408,42 +411,64 @@ class RecursiveSolver(Solver):
         n = check_levels(levels)
         level_list = list(levels)
         problem = StackedProblem(level_list, n)
-        activity = Activity(problem)
-        state = RecursionState.start(n, problem.count)
-        passes, failure, stranded = 0, "", np.zeros(0, dtype=np.intp)
+        passes, failure, stranded = 0, "", _NO_ROWS
         projected = -1  # 0 when the first level was met by the last-resort projection
         capped = -1  # after the pass cap: the deepest level of the sets projected on
         cap_note = ""
+        state: RecursionState | None = None  # None: the solve ended in its one compiled call
         try:
-            packed = self._first_pass(problem, activity, state)
-            passes = 1
-            searched = packed is not None and problem.any_inequality
-            if searched and packed is not None and not all_finite(packed[0][-1]):
-                searched = False
-            if packed is not None and not searched:
-                state.assign(RecursionState.from_packed(packed))
-            # (else the search below takes the packed state and sets ``state``)
-            if not searched and not all_finite(state.dq):
-                failure = "non-finite velocity in pass 1"
-            elif problem.any_inequality:
-                passes, failure, stranded = self._activate(problem, activity, state, passes, packed)
-                if failure.startswith(CAP_PREFIX) and self.activation == "tangent_cone":
-                    capped = self._safe_projection(problem, state)
-                    if capped >= 0:
-                        cap_note, failure = failure, ""
-                        stranded = np.zeros(0, dtype=np.intp)
-                if not failure and stranded.size and self.activation == "tangent_cone":
-                    passes, activity, stranded = self._repair(
-                        problem, activity, state, passes, stranded
+            if self._reference:
+                activity = Activity(problem)
+                state = RecursionState.start(n, problem.count)
+                self._recurse(problem, activity, 0, state)
+                passes = 1
+                if not all_finite(state.dq):
+                    failure = "non-finite velocity in pass 1"
+                elif problem.any_inequality:
+                    passes, failure, stranded = self._activate_reference(
+                        problem, activity, state, passes
                     )
-                    if stranded.size:
-                        stranded, projected = self._project(problem, state, stranded)
+            else:
+                # the first pass and the search in one compiled call
+                activity = Activity.blank(problem.A.shape[0])
+                packed = blank_packed(problem.count, n)
+                try:
+                    passes, failure, stranded = self._activate(
+                        problem, activity, None, 0, packed, first_pass=True
+                    )
+                except np.linalg.LinAlgError:
+                    # name the pass that failed as the two calls it fuses do: the first pass
+                    # alone (the same bits) fails again, or the search did
+                    state = RecursionState.start(n, problem.count)
+                    self._first_pass(problem, Activity(problem), state)
+                    passes = 1
+                    state = RecursionState.from_packed(packed)
+                    raise
+                if failure or stranded.size:
+                    state = RecursionState.from_packed(packed)
+                    activity.rebuild_held(problem)
+            if failure.startswith(CAP_PREFIX) and self.activation == "tangent_cone":
+                assert state is not None
+                capped = self._safe_projection(problem, state)
+                if capped >= 0:
+                    cap_note, failure = failure, ""
+                    stranded = _NO_ROWS
+            if not failure and stranded.size and self.activation == "tangent_cone":
+                assert state is not None
+                passes, activity, stranded = self._repair(
+                    problem, activity, state, passes, stranded
+                )
+                if stranded.size:
+                    stranded, projected = self._project(problem, state, stranded)
         except np.linalg.LinAlgError as error:
             failure = f"SVD failed in pass {passes + 1}: {error}"
-        dq = state.dq
-        if failure and not np.isfinite(dq).all():
-            finite = [step for step in state.dq_after if np.isfinite(step).all()]
-            dq = finite[-1] if finite else np.zeros(n)
+        if state is None:  # the usual end: the velocity is all the result needs
+            dq = packed[0][-1]
+        else:
+            dq = state.dq
+            if failure and not np.isfinite(dq).all():
+                finite = [step for step in state.dq_after if np.isfinite(step).all()]
+                dq = finite[-1] if finite else np.zeros(n)
         result = build_result(
             level_list,
             dq,
@@ -631,44 +656,42 @@ class RecursiveSolver(Solver):
         self,
         problem: StackedProblem,
         activity: Activity,
-        state: RecursionState,
+        state: RecursionState | None,
         passes: int,
         packed: PackedState | None = None,
+        *,
+        first_pass: bool = False,
     ) -> tuple[int, str, np.ndarray]:
         """Run the activation rule on ``state`` in place; return the passes, a failure message
         and the set-based rows left outside their sets that their level could still move.
 
         The search with its exchanges is one compiled call
         (:func:`tpqp.solvers.recursion_search.activation_search`, on the state ``packed``
-        when given, else on ``state``'s), its end (:meth:`_settle`) included.
+        when given, else on ``state``'s), its end (:meth:`_settle`) included. With
+        ``first_pass`` it is the whole solve: the call writes ``activity`` and ``packed``
+        from scratch and makes the first pass before the search; ``state`` is then None and
+        not set (the caller unpacks ``packed`` only when it needs more than the velocity).
         :meth:`_activate_reference` is the same loop in Python (``_reference = True``; the
         tests compare the two bitwise)."""
         if self._reference:
+            assert state is not None
             return self._activate_reference(problem, activity, state, passes)
         search = _search()
-        max_passes = self._pass_cap(problem)
-        let_go_count = np.zeros(problem.A.shape[0], dtype=np.int64)  # times each row was let go
         if packed is None:
+            assert state is not None
             packed = state.packed()
         try:
             outcome, passes, counter, rows, history, stranded = search.activation_search(
                 problem.A,
                 problem.lower,
                 problem.upper,
-                problem.inequality,
-                problem.norms,
-                problem.lower_size,
-                problem.upper_size,
-                problem.row_level,
+                problem.equality,
                 problem.bounds_array,
-                problem.level_scale_array,
-                problem.mixed_array,
                 activity.stage,
                 activity.target,
                 activity.side,
                 activity.order,
                 activity.tested,
-                let_go_count,
                 *packed,
                 self.activation == "tangent_cone",
                 self.damping,
@@ -678,24 +701,26 @@ class RecursiveSolver(Solver):
                 MAX_LET_GO,
                 activity.counter,
                 passes,
-                max_passes,
+                -1 if self.max_passes is None else self.max_passes,  # -1: the default cap
                 problem.memo is not None,
                 self.tolerance,
-                min(int(problem.inequality.sum()), MAX_EXCHANGES),  # of dependent rows
+                MAX_EXCHANGES,  # (at most one per set-based row)
                 MAX_EXCHANGE_TRIALS,
+                first_pass,
             )
         finally:
             # the kernel wrote the activity's arrays and the packed state in place
-            state.assign(RecursionState.from_packed(packed))
-            activity.rebuild_held(problem)
+            if state is not None:
+                state.assign(RecursionState.from_packed(packed))
+                activity.rebuild_held(problem)
         activity.counter = counter
         if history:
             problem.memo = None  # the state depends on the history (see _activate_reference)
+        if outcome == search.SEARCH_DONE:
+            return passes, "", stranded
         if outcome == search.SEARCH_CAPPED:
-            return passes, self._cap_message(max_passes, rows), np.zeros(0, dtype=np.intp)
-        if outcome == search.SEARCH_NONFINITE:
-            return passes, f"non-finite velocity in pass {passes}", np.zeros(0, dtype=np.intp)
-        return passes, "", stranded.astype(np.intp, copy=False)
+            return passes, self._cap_message(self._pass_cap(problem), rows), _NO_ROWS
+        return passes, f"non-finite velocity in pass {passes}", _NO_ROWS
 
     def _activate_reference(
         self,
