@@ -1,10 +1,12 @@
 """The compiled row checks of a solution (:mod:`tpqp.solvers.report_kernels`) against numpy.
 
-``build_result`` computes every row's violation, its square and its activity in one compiled
-pass; the numpy expressions it replaces (``tpqp.solvers.base._row_violations_numpy``) must give
-the same bits, on rows with infinite bounds, equality rows and values exactly at the binding
-tolerance. The kernel's source run as plain Python (``NUMBA_DISABLE_JIT=1``, a subprocess)
-agrees too, and a whole ``build_result`` gives the same reports on both paths.
+``build_result`` computes every row's activity and every level's sum of squared violations in
+one compiled pass; the numpy expressions it replaces (``tpqp.solvers.base._row_violations_numpy``
+and the per-level ``np.add.reduceat`` / ``np.add.reduce`` of ``per_level``) must give the same
+bits, on rows with infinite bounds, equality rows, values exactly at the binding tolerance,
+empty levels and levels longer than numpy's pairwise-summation blocks. The kernels' source run
+as plain Python (``NUMBA_DISABLE_JIT=1``, a subprocess) agrees too, and a whole ``build_result``
+gives the same reports on both paths.
 """
 
 from __future__ import annotations
@@ -19,8 +21,8 @@ import numpy as np
 import pytest
 
 from tpqp.levels import Level
-from tpqp.solvers.base import _row_violations_numpy, build_result
-from tpqp.solvers.report_kernels import row_violations
+from tpqp.solvers.base import _row_violations_numpy, build_result, per_level
+from tpqp.solvers.report_kernels import level_violations, pairwise_sum, row_violations
 
 SRC = Path(__file__).resolve().parents[1] / "src"
 TOLERANCE = 1e-6
@@ -48,6 +50,37 @@ def test_the_kernel_gives_the_bits_of_the_numpy_expressions(seed: int) -> None:
     for got, expected in zip(compiled, reference, strict=True):
         assert got.dtype == expected.dtype
         assert np.array_equal(got, expected)
+
+
+def _levels_of(seed: int, m: int) -> list[int]:
+    """Level bounds over ``m`` rows: one to five levels, some of them empty."""
+    rng = np.random.default_rng(1000 + seed)
+    cuts = np.sort(rng.integers(0, m + 1, size=int(rng.integers(0, 5)))).tolist()
+    return [0, *cuts, m]
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_the_level_sums_have_the_bits_of_numpys_reductions(seed: int) -> None:
+    value, lower, upper, equality = _rows(seed)
+    bounds = _levels_of(seed, value.size)
+    _, squares, active = _row_violations_numpy(value, lower, upper, equality, TOLERANCE)
+    compiled_active, totals = level_violations(
+        value, lower, upper, equality, np.array(bounds, dtype=np.int64), TOLERANCE
+    )
+    assert np.array_equal(compiled_active, active)
+    expected = np.array(per_level(np.add, squares, bounds), dtype=np.float64)
+    assert np.array_equal(totals.view(np.int64), expected.view(np.int64))
+
+
+@pytest.mark.parametrize("size", [*range(0, 140), 255, 256, 257, 300, 513, 1000, 4099])
+def test_the_pairwise_sum_is_numpys(size: int) -> None:
+    rng = np.random.default_rng(size)
+    values = rng.random(size + 3) ** 2 * 10.0 ** rng.integers(-8, 8, size + 3)
+    expected = np.add.reduce(values[3:])
+    assert pairwise_sum(values, 3, size).hex() == float(expected).hex()
+    if size:
+        first = np.add.reduceat(values[3:], [0])[0]
+        assert (values[3] + pairwise_sum(values, 4, size - 1)).hex() == float(first).hex()
 
 
 def test_build_result_takes_the_numpy_path_for_other_layouts() -> None:
@@ -86,11 +119,17 @@ import json, sys
 sys.path.insert(0, {tests!r})
 from test_report_kernels import _rows, TOLERANCE
 from tpqp.jit import JIT_DISABLED
-from tpqp.solvers.report_kernels import row_violations
+from test_report_kernels import _levels_of
+import numpy as np
+from tpqp.solvers.report_kernels import level_violations, row_violations
 out = []
 for seed in range(40):
-    violation, squares, active = row_violations(*_rows(seed), TOLERANCE)
-    out.append([violation.tolist(), squares.tolist(), active.tolist()])
+    rows = _rows(seed)
+    violation, squares, active = row_violations(*rows, TOLERANCE)
+    bounds = np.array(_levels_of(seed, rows[0].size), dtype=np.int64)
+    level_active, totals = level_violations(*rows, bounds, TOLERANCE)
+    out.append([violation.tolist(), squares.tolist(), active.tolist(), level_active.tolist(),
+                [value.hex() for value in totals.tolist()]])
 print(json.dumps({{"jit_disabled": JIT_DISABLED, "rows": out}}))
 """
 

@@ -21,7 +21,7 @@ from numpy.typing import NDArray
 from tpqp.errors import SolverSettingsError
 from tpqp.finite import all_finite
 from tpqp.levels import BoolArray, FloatArray, Level
-from tpqp.solvers.report_kernels import row_violations
+from tpqp.solvers.report_kernels import level_violations
 
 __all__ = ["LevelReport", "SolveResult", "Solver", "build_result"]
 
@@ -167,39 +167,45 @@ def build_result(
     if not status:
         status = STATUS_FAILED if failure else STATUS_OPTIMAL
     solution.setflags(write=False)
-    level_list = list(levels)
     if stacked is None:
-        stacked = stack_levels(level_list, solution.size)
+        stacked = stack_levels(levels, solution.size)
     A, lower, upper, equality, bounds = stacked
     reports = []
     unmet_level: int | None = None
     unmet_by = 0.0
-    # every level at once: one product, then one compiled pass for the violations and the
-    # activity of every row (the numpy expressions' entries, bitwise), one sum per level
+    # every level at once: one product, then one compiled pass for the activity of every row
+    # and the sum of squared violations of every level (the numpy expressions' bits)
     value = A @ solution
-    if _plain_rows(value, lower, upper, equality):
-        violation, squares, active_all = row_violations(
-            value, lower, upper, equality, float(tolerance)
+    plain = _plain_rows(value, lower, upper, equality)
+    violation: FloatArray | None = None
+    if plain:
+        active_all, level_totals = level_violations(
+            value, lower, upper, equality, np.array(bounds, dtype=np.int64), float(tolerance)
         )
+        totals = level_totals.tolist()
     else:
         violation, squares, active_all = _row_violations_numpy(
             value, lower, upper, equality, tolerance
         )
+        totals = per_level(np.add, squares, bounds)  # one sum of squares per level
     active_all.setflags(write=False)  # its per-level slices are the reports' read-only masks
-    totals = per_level(np.add, squares, bounds)  # one sum of squares per level
-    for index, level in enumerate(level_list):
-        start, stop = bounds[index], bounds[index + 1]
+    start = bounds[0]
+    for index, level in enumerate(levels):
+        stop = bounds[index + 1]
         total = totals[index]
         # |v_r| near or above 1e150: the scaled norm
         if total < 1e300:
             residual = math.sqrt(total)
         else:
+            if violation is None:
+                violation = _row_violations_numpy(value, lower, upper, equality, tolerance)[0]
             with np.errstate(over="ignore"):
                 residual = _safe_norm(violation[start:stop])
         satisfied = residual <= tolerance
         if not satisfied and unmet_level is None:
             unmet_level, unmet_by = index, residual
         reports.append(_level_report(level.name, residual, active_all[start:stop], satisfied))
+        start = stop
     return _solve_result(
         dq=solution,
         levels=tuple(reports),
@@ -284,12 +290,17 @@ def stack_levels(
     if not levels:
         return np.zeros((0, n)), np.zeros(0), np.zeros(0), np.zeros(0, dtype=bool), [0]
     bounds = [0]
+    rows, lowers, uppers = [], [], []
     for level in levels:
+        rows.append(level.A)
+        lowers.append(level.lower)
+        uppers.append(level.upper)
         bounds.append(bounds[-1] + level.A.shape[0])
-    A = np.concatenate([level.A for level in levels], axis=0)
-    lower = np.concatenate([level.lower for level in levels])
-    upper = np.concatenate([level.upper for level in levels])
-    equality = np.concatenate([level.equality_mask for level in levels])
+    A = np.concatenate(rows, axis=0)
+    lower = np.concatenate(lowers)
+    upper = np.concatenate(uppers)
+    # each level's mask is its ``lower == upper``: the same entries in one comparison
+    equality = lower == upper
     return A, lower, upper, equality, bounds
 
 
