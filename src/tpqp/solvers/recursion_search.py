@@ -214,6 +214,29 @@ def _memo_store(
 
 
 @kernel
+def _memo_start(
+    m: int,
+    count: int,
+    n: int,
+    capacity: int,
+    stage: np.ndarray,
+    target: FloatArray,
+    dq_after: FloatArray,
+    dq_entry: FloatArray,
+    basis_after: FloatArray,
+    width_after: np.ndarray,
+    basis_entry: FloatArray,
+    width_entry: np.ndarray,
+) -> tuple:  # type: ignore[type-arg]
+    """A memo of ``capacity`` states holding the packed state of this activity."""
+    memo = _memo_new(m, count, n, capacity)
+    _memo_store(
+        memo, stage, target, dq_after, dq_entry, basis_after, width_after, basis_entry, width_entry
+    )
+    return memo
+
+
+@kernel
 def _recurse_with_memo(
     A: FloatArray,
     target: FloatArray,
@@ -840,19 +863,12 @@ def activation_search(
     count = bounds.size - 1
     n = A.shape[1]
     capacity = min(max(max_passes - passes, 0) + 1, MEMO_CAPACITY) if use_memo else 0
-    memo = _memo_new(m, count, n, capacity)
-    if use_memo:  # the state it starts from is the one of its activity
-        _memo_store(
-            memo,
-            stage,
-            target,
-            dq_after,
-            dq_entry,
-            basis_after,
-            width_after,
-            basis_entry,
-            width_entry,
-        )
+    # the memo is made before the first pass of the search that may use it (a search that
+    # makes none, the usual case, makes none); it starts with the state the search starts
+    # from, which is the one of its activity and stays in the packed arrays until that pass
+    memo = _memo_new(m, count, n, 0)
+    memo_pending = use_memo
+    start_stage, start_target = stage.copy(), target.copy()
     history = False
     exchanges = max_exchanges
     while True:  # the search, then an exchange of a dependent row and the search again
@@ -926,6 +942,22 @@ def activation_search(
                         stage[row], side[row], target[row] = -1, 0, 0.0
                         if held < next_stage:
                             history = True
+                if memo_pending and not history:
+                    memo = _memo_start(
+                        m,
+                        count,
+                        n,
+                        capacity,
+                        start_stage,
+                        start_target,
+                        dq_after,
+                        dq_entry,
+                        basis_after,
+                        width_after,
+                        basis_entry,
+                        width_entry,
+                    )
+                    memo_pending = False
                 _recurse_with_memo(
                     A,
                     target,
@@ -978,6 +1010,22 @@ def activation_search(
                 let_go_count[row] += 1
                 row_stage = stage[row]
                 stage[row], side[row], target[row] = -1, 0, 0.0
+                if memo_pending and not history:
+                    memo = _memo_start(
+                        m,
+                        count,
+                        n,
+                        capacity,
+                        start_stage,
+                        start_target,
+                        dq_after,
+                        dq_entry,
+                        basis_after,
+                        width_after,
+                        basis_entry,
+                        width_entry,
+                    )
+                    memo_pending = False
                 _recurse_with_memo(
                     A,
                     target,
@@ -1027,6 +1075,22 @@ def activation_search(
             trial_after, trial_entry = dq_after.copy(), dq_entry.copy()
             trial_basis, trial_width = basis_after.copy(), width_after.copy()
             trial_basis_in, trial_width_in = basis_entry.copy(), width_entry.copy()
+            if memo_pending and not history:
+                memo = _memo_start(
+                    m,
+                    count,
+                    n,
+                    capacity,
+                    start_stage,
+                    start_target,
+                    dq_after,
+                    dq_entry,
+                    basis_after,
+                    width_after,
+                    basis_entry,
+                    width_entry,
+                )
+                memo_pending = False
             _recurse_with_memo(
                 A,
                 trial_target,
@@ -1064,6 +1128,53 @@ def activation_search(
                 skipped[:] = False
             else:
                 kept = True
+        # the exchange and the settling start from the inactive rows outside their sets:
+        # with none, the search ends with the stranded rows
+        below, above, _ = outside_sets(
+            A,
+            dq_after[count - 1],
+            norms,
+            lower,
+            upper,
+            lower_size,
+            upper_size,
+            inequality,
+            tolerance,
+        )
+        if not ((below | above) & (stage < 0)).any():
+            stranded = stranded_rows(
+                A,
+                dq_after[count - 1],
+                norms,
+                lower,
+                upper,
+                lower_size,
+                upper_size,
+                inequality,
+                row_level,
+                basis_after,
+                width_after,
+                tolerance,
+                report_tolerance,
+                rank_tolerance,
+            )
+            return SEARCH_DONE, passes, counter, 0, history, stranded
+        if memo_pending and not history:
+            memo = _memo_start(
+                m,
+                count,
+                n,
+                capacity,
+                start_stage,
+                start_target,
+                dq_after,
+                dq_entry,
+                basis_after,
+                width_after,
+                basis_entry,
+                width_entry,
+            )
+            memo_pending = False
         if exchanges > 0:
             exchanged, used, counter = _exchange_dependent_row(
                 A,
