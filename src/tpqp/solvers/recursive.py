@@ -61,9 +61,12 @@ damped least squares :math:`\\bar J^T(\\bar J \\bar J^T + \\lambda^2 I)^{-1}`.
 The activation search of a solve (the scans, the stages, the independence tests, the letting
 go, the release tests, the exchanges and the settling of dependent rows, with every pass) is
 one compiled call (:func:`tpqp.solvers.recursion_search.activation_search`, numba, imported
-on the first solve), on the stacked arrays passed once; the first pass is another. What stays
-here: the validation, the result, and the rare fallbacks that call DAQP (the exact active set
-of a stranded level, the projections), which re-enter the compiled search. The Python loop
+on the first solve), on the stacked arrays passed once; it makes the rows' norms and scales and
+the first pass too, so that a solve is that one call and the report's
+(:func:`tpqp.solvers.base.build_result`). What stays here: the validation, the result, and
+the rare fallbacks that call DAQP (the exact active set of a stranded level, the projections),
+which re-enter the compiled search; the state of the recursion is unpacked into Python objects
+only for them. The Python loop
 over the step kernels that the search replaced is kept as the reference
 (:meth:`RecursiveSolver._activate_reference`, private switch ``_reference = True``): the
 tests compare the two bitwise. The passes a solve reports are bounded by its rows
