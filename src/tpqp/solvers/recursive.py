@@ -66,10 +66,9 @@ the first pass too, so that a solve is that one call and the report's
 (:func:`tpqp.solvers.base.build_result`). What stays here: the validation, the result, and
 the rare fallbacks that call DAQP (the exact active set of a stranded level, the projections),
 which re-enter the compiled search; the state of the recursion is unpacked into Python objects
-only for them. The Python loop
-over the step kernels that the search replaced is kept as the reference
-(:meth:`RecursiveSolver._activate_reference`, private switch ``_reference = True``): the
-tests compare the two bitwise. The passes a solve reports are bounded by its rows
+only for them. The Python loop over the step kernels that the search replaced is kept as the
+reference (:meth:`RecursiveSolver._activate_reference`, private switch ``_reference = True``):
+the tests compare the two bitwise. The passes a solve reports are bounded by its rows
 (:func:`iteration_bound`).
 
 Why one module of about 1,000 lines: the activation rule, the release tests, the letting go by
