@@ -171,3 +171,24 @@ def test_the_cached_kernels_load_once() -> None:
     load_cached_kernels()
     again = load_cached_kernels()
     assert again.loaded == 0 and again.seconds >= 0.0
+
+
+def test_a_recursion_run_loads_the_kernel_of_its_solve_before_the_clock() -> None:
+    # the recursion's solve is one call of activation_search: its module must be among those
+    # whose cached kernels a run loads before wall_s starts, with every kernel a solve calls
+    import subprocess
+    import sys
+
+    probe = (
+        "import sys\n"
+        "from tpqp.simulation.run import load_run_kernels\n"
+        "from tpqp.solvers import RecursiveSolver\n"
+        "load_run_kernels(RecursiveSolver())\n"
+        "names = ('tpqp.solvers.recursion_search', 'tpqp.solvers.recursion_kernels',\n"
+        "         'tpqp.solvers.report_kernels', 'tpqp.clearance_kernels')\n"
+        "print(','.join(name for name in names if name not in sys.modules))\n"
+    )
+    completed = subprocess.run(
+        [sys.executable, "-c", probe], capture_output=True, text=True, timeout=300, check=True
+    )
+    assert completed.stdout.strip() == "", f"modules not loaded: {completed.stdout.strip()}"

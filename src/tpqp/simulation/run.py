@@ -271,6 +271,7 @@ def load_run_kernels(*solvers: Solver | None) -> KernelLoad:
     importlib.import_module("tpqp.clearance_kernels")
     if any(isinstance(solver, RecursiveSolver) for solver in solvers):
         importlib.import_module("tpqp.solvers.recursion_kernels")
+        importlib.import_module("tpqp.solvers.recursion_search")  # the one call of a solve
     return load_cached_kernels()
 
 
