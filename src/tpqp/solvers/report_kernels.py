@@ -134,16 +134,7 @@ def level_violations(
     of :func:`tpqp.solvers.base.per_level` (``np.add.reduceat``, which starts from a level's
     first entry, when no level is empty; else ``np.add.reduce`` per level, which starts from
     0)."""
-    m = value.shape[0]
-    squares = np.empty(m)
-    active = np.empty(m, dtype=np.bool_)
-    for row in range(m):
-        below = value[row] - lower[row]
-        above = value[row] - upper[row]
-        entry = min(below, 0.0) + max(above, 0.0)
-        squares[row] = entry * entry
-        near = abs(below) <= tolerance or abs(above) <= tolerance
-        active[row] = (entry != 0.0 or near) and not equality[row]
+    _, squares, active = row_violations(value, lower, upper, equality, tolerance)
     count = bounds.size - 1
     totals = np.zeros(count)
     any_empty = False

@@ -470,6 +470,36 @@ def _entries(values: FloatArray, index: NDArray[np.int64], count: int) -> FloatA
 
 
 @kernel
+def _svd_step(
+    U: FloatArray,
+    singular: FloatArray,
+    Vt: FloatArray,
+    target: FloatArray,
+    r: int,
+    weight: float,
+    rank_tolerance: float,
+) -> tuple[int, FloatArray]:
+    """The rank of an SVD ``U diag(singular) Vt`` (singular values above ``rank_tolerance``)
+    and its least-squares step towards ``target`` in ``r`` columns: damped by ``weight`` over
+    every singular value when ``weight > 0``, else the pseudo-inverse over the rank."""
+    k = singular.size
+    rank = 0
+    for i in range(k):
+        if singular[i] > rank_tolerance:
+            rank += 1
+    used = k if weight > 0.0 else rank
+    step = np.zeros(r)
+    if used:
+        along = _times(np.ascontiguousarray(U[:, :used].T), target)
+        if weight > 0.0:
+            along = (singular / (singular * singular + weight)) * along
+        else:
+            along = along / singular[:rank]
+        step = _times(np.ascontiguousarray(Vt[:used].T), along)
+    return rank, step
+
+
+@kernel
 def plain_cascade(
     A: FloatArray,
     lower: FloatArray,
@@ -551,21 +581,7 @@ def plain_cascade(
                 if not _all_finite(projected):
                     return dq, basis, count, level, stages, False
                 U, singular, Vt = np.linalg.svd(projected, True)
-                k = singular.size
-                rank = 0
-                for i in range(k):
-                    if singular[i] > rank_tolerance:
-                        rank += 1
-                used = k if weight > 0.0 else rank
-                step = np.zeros(r)
-                if used:
-                    along = _times(np.ascontiguousarray(U[:, :used].T), target)
-                    if weight > 0.0:
-                        gains = singular / (singular * singular + weight)
-                        along = gains * along
-                    else:
-                        along = along / singular[:rank]
-                    step = _times(np.ascontiguousarray(Vt[:used].T), along)
+                rank, step = _svd_step(U, singular, Vt, target, r, weight, rank_tolerance)
                 if not _all_finite(step):
                     return dq, basis, count, level, stages, False
                 if count:
@@ -640,20 +656,7 @@ def least_squares_step(
         U, singular, Vt = np.linalg.svd(eq_rows, True)
     except Exception:  # an SVD that did not converge  # noqa: BLE001
         return FAILED, np.zeros(r), empty, sign_H
-    k = singular.size
-    rank = 0
-    for i in range(k):
-        if singular[i] > rank_tolerance:
-            rank += 1
-    used = k if weight > 0.0 else rank
-    step = np.zeros(r)
-    if used:
-        along = _times(np.ascontiguousarray(U[:, :used].T), eq_target)
-        if weight > 0.0:
-            along = (singular / (singular * singular + weight)) * along
-        else:
-            along = along / singular[:rank]
-        step = _times(np.ascontiguousarray(Vt[:used].T), along)
+    rank, step = _svd_step(U, singular, Vt, eq_target, r, weight, rank_tolerance)
     if not _all_finite(step):
         return FAILED, step, empty, sign_H
     code = CERTIFIED
