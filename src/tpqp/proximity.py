@@ -231,6 +231,26 @@ class ProximityQuery:
         """Most pairs kept per sphere."""
         return self._max_per_sphere
 
+    def scan_arguments(
+        self,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, float, float, bool, int] | None:
+        """The obstacle arguments of :func:`~tpqp.proximity_kernels.nearest_pairs` (centres,
+        sorted x, x order, activation, tolerance radius, size, boxes, max per sphere), for a
+        caller that runs the query inside its own kernel; ``None`` for an empty obstacle set
+        (whose query answers no pairs without the kernel)."""
+        if len(self._obstacles) == 0:
+            return None
+        return (
+            self._obstacles.centers,
+            self._sorted_x,
+            self._x_order,
+            self._activation,
+            self._tolerance_radius,
+            self._size_parameter,
+            self._boxes,
+            self._max_per_sphere,
+        )
+
     def query(self, sphere_centers: npt.ArrayLike, sphere_radii: npt.ArrayLike) -> Proximity:
         """Pairs of the spheres with the obstacles within the activation distance.
 

@@ -693,13 +693,20 @@ class RobotState:
     def sphere_kinematics(self, spheres: SphereSet) -> tuple[np.ndarray, np.ndarray]:
         """(k, 3) centres and (k, 3, nv) centre Jacobians of the spheres, in one pass (what
         the obstacle task needs every control step; see :meth:`sphere_jacobians`)."""
-        robot = self._robot
-        model, data = robot.model, self._data
+        homogeneous, frame_jacobians = self.sphere_frame_data(spheres)
+        return sphere_kernels.sphere_kinematics(
+            homogeneous, frame_jacobians, spheres.frame_index, spheres.offsets
+        )
+
+    def sphere_frame_data(self, spheres: SphereSet) -> tuple[np.ndarray, np.ndarray]:
+        """(f, 4, 4) world placements and (f, 6, nv) ``LOCAL_WORLD_ALIGNED`` Jacobians of the
+        distinct frames of ``spheres`` (``spheres.unique_frames``), fresh arrays: what
+        Pinocchio computed, for the sphere kernels (:meth:`sphere_kinematics`, the obstacle
+        task's one compiled call)."""
+        model, data = self._robot.model, self._data
         ids = self._sphere_frame_ids(spheres)
         frame_jacobians = np.array([pin.getFrameJacobian(model, data, i, _LWA) for i in ids])
-        return sphere_kernels.sphere_kinematics(
-            self._sphere_placements(ids), frame_jacobians, spheres.frame_index, spheres.offsets
-        )
+        return self._sphere_placements(ids), frame_jacobians
 
     def sphere_jacobians(self, spheres: SphereSet) -> np.ndarray:
         """(k, 3, nv) Jacobians of the sphere centres.

@@ -36,12 +36,14 @@ the hierarchy: build one :class:`ObstacleAvoidance` per mode and enable/disable 
 
 from __future__ import annotations
 
-from typing import Literal, NamedTuple, Protocol
+from typing import Any, Literal, NamedTuple, Protocol
 
 import numpy as np
 
 from tpqp.errors import TaskError
 from tpqp.levels import MAX_MAGNITUDE, Level
+from tpqp.proximity import Proximity, ProximityQuery, _empty_proximity
+from tpqp.spheres import SphereSet
 from tpqp.tasks.base import (
     FloatArray,
     SetBasedTask,
@@ -49,7 +51,12 @@ from tpqp.tasks.base import (
     StateLike,
     check_finite,
 )
-from tpqp.tasks.obstacle_kernels import BAD_SPHERE_INDEX, ROWS_FINITE, obstacle_rows
+from tpqp.tasks.obstacle_kernels import (
+    BAD_SPHERE_INDEX,
+    ROWS_FINITE,
+    obstacle_rows,
+    obstacle_step,
+)
 
 
 class ProximityLike(Protocol):
@@ -141,6 +148,8 @@ class ObstacleAvoidance(SetBasedTask):
         self._query = query
         self._measure = measure
         self._last_rows: ObstacleRows | None = None
+        # the constant arguments of the one-call compile (set by the first compile; () if none)
+        self._scan: tuple[Any, ...] | None = None
 
     @property
     def spheres(self) -> SphereSetLike:
@@ -280,12 +289,134 @@ class ObstacleAvoidance(SetBasedTask):
         return level, ObstacleRows(pairs, value, border)
 
     def compile(self, state: StateLike) -> Level:
-        """Query the pairs, record them in :attr:`last_rows` and compile their rows (the
-        sphere centres and Jacobians in one pass: :meth:`RobotState.sphere_kinematics`)."""
+        """Query the pairs, record them in :attr:`last_rows` and compile their rows.
+
+        With a :class:`~tpqp.spheres.SphereSet`, a :class:`~tpqp.proximity.ProximityQuery`
+        over a non-empty obstacle set and a state that gives its spheres' frame data
+        (:meth:`tpqp.robot.RobotState.sphere_frame_data`), the kinematics, the query and the
+        rows are one compiled call (:func:`~tpqp.tasks.obstacle_kernels.obstacle_step`: the
+        same numbers); otherwise, or when that call finds anything to name (a NaN, a bound
+        beyond the levels' limit), the sphere centres and Jacobians in one pass
+        (:meth:`RobotState.sphere_kinematics`), then the query, then the rows.
+        """
+        scan = self._scan
+        if scan is None:
+            scan = self._scan = self._scan_of(state)
+        if scan:
+            level = self._compile_fused(state, scan)
+            if level is not None:
+                return level
         centers, sphere_jacobians = state.sphere_kinematics(self._spheres)
         level, rows = self._rows(state, self._query.query(centers, self._radii), sphere_jacobians)
         self._last_rows = rows
         return level
+
+    def _scan_of(self, state: StateLike) -> tuple[Any, ...]:
+        """The constant arguments of :func:`obstacle_step` for this task (sphere set, query),
+        or ``()`` when the task's parts are not those it knows how to fuse."""
+        spheres = self._spheres
+        query = self._query
+        if not (
+            isinstance(spheres, SphereSet)
+            and type(query) is ProximityQuery
+            and callable(getattr(state, "sphere_frame_data", None))
+        ):
+            return ()
+        arguments = query.scan_arguments()
+        if arguments is None:
+            return ()
+        frame_index = np.ascontiguousarray(spheres.frame_index, dtype=np.int64)
+        offsets = np.ascontiguousarray(spheres.offsets, dtype=np.float64)
+        radii = np.ascontiguousarray(self._radii, dtype=np.float64)
+        return (frame_index, offsets, radii, *arguments, self._measure == "signed")
+
+    def _compile_fused(self, state: StateLike, scan: tuple[Any, ...]) -> Level | None:
+        """:meth:`compile` in one compiled call; ``None`` when its answer needs the general
+        way (something to name, or a state without frame data)."""
+        frame_data = getattr(state, "sphere_frame_data", None)
+        if frame_data is None:
+            return None
+        homogeneous, frame_jacobians = frame_data(self._spheres)
+        held = self._held if self._hysteresis > 0.0 else _NO_KEYS
+        (
+            frame_index,
+            offsets,
+            radii,
+            obstacle_centers,
+            sorted_x,
+            x_order,
+            activation,
+            tolerance_radius,
+            size,
+            boxes,
+            max_per_sphere,
+            signed,
+        ) = scan
+        (
+            sphere_index,
+            obstacle_index,
+            distance,
+            center_distance,
+            normal,
+            on_sphere,
+            on_obstacle,
+            threshold,
+            value,
+            border,
+            jacobian,
+            lower,
+            status,
+            moderate,
+            spheres_valid,
+        ) = obstacle_step(
+            homogeneous,
+            frame_jacobians,
+            frame_index,
+            offsets,
+            radii,
+            obstacle_centers,
+            sorted_x,
+            x_order,
+            activation,
+            tolerance_radius,
+            size,
+            boxes,
+            max_per_sphere,
+            signed,
+            held,
+            self._hysteresis,
+            self._gain,
+            MAX_MAGNITUDE,
+        )
+        if not (spheres_valid and status == ROWS_FINITE and moderate):
+            return None
+        count = value.shape[0]
+        if count == 0:
+            pairs: ProximityLike = _empty_proximity()
+            # the record of an empty answer, as the query and _rows make it
+            empty = np.ascontiguousarray(pairs.center_distance, dtype=np.float64)
+            empty_border = (
+                np.zeros(empty.shape)
+                if self._measure == "signed"
+                else np.ascontiguousarray(pairs.threshold, dtype=np.float64)
+            )
+            self._last_rows = ObstacleRows(pairs, empty, empty_border)
+            return Level.empty(state.robot.nv, self._name)
+        pairs = Proximity(
+            sphere_index=sphere_index,
+            obstacle_index=obstacle_index,
+            distance=distance,
+            center_distance=center_distance,
+            point_on_sphere=on_sphere,
+            point_on_obstacle=on_obstacle,
+            normal=normal,
+            threshold=threshold,
+        )
+        # the level's checks passed in the kernel: its fresh arrays frozen, no copies
+        jacobian.setflags(write=False)
+        lower.setflags(write=False)
+        self._last_rows = ObstacleRows(pairs, value, border)
+        return Level._assemble(jacobian, lower, _unbounded(count), self._name, _no_equality(count))
 
     # -- the SetBasedTask interface (each call queries again) -------------------------------
     def compute_value(self, state: StateLike) -> FloatArray:

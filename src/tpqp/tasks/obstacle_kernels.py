@@ -8,18 +8,30 @@
 
 in one pass, in numpy's arithmetic order (``einsum("pi,piv->pv")`` sums the three products
 left to right), so the rows equal the numpy ones bit for bit and ``NUMBA_DISABLE_JIT=1`` runs
-the same source as plain Python.
+the same source as plain Python. :func:`obstacle_step` is the task's whole compile in one
+call: the sphere kinematics, the proximity query and these rows, from the frame data
+Pinocchio computed.
 """
 
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 
 from tpqp.jit import kernel
+from tpqp.proximity_kernels import nearest_pairs
+from tpqp.sphere_kernels import sphere_kinematics
 
-__all__ = ["BAD_SPHERE_INDEX", "NOT_FINITE", "ROWS_FINITE", "obstacle_rows"]
+__all__ = [
+    "BAD_SPHERE_INDEX",
+    "NOT_FINITE",
+    "ROWS_FINITE",
+    "held_pairs",
+    "obstacle_rows",
+    "obstacle_step",
+]
 
 ROWS_FINITE = 0
 NOT_FINITE = 1
@@ -93,3 +105,129 @@ def obstacle_rows(
         if not abs(bound) <= max_magnitude:
             moderate = False
     return rows, lower, status, moderate
+
+
+@kernel
+def held_pairs(
+    sphere_index: np.ndarray, obstacle_index: np.ndarray, held: np.ndarray
+) -> np.ndarray:
+    """(p,) whether the key ``(sphere << 32) | obstacle`` of each pair is in ``held`` (sorted
+    unique ``int64`` keys): what ``np.isin`` of the task's pair keys gives."""
+    count = sphere_index.shape[0]
+    mask = np.zeros(count, dtype=np.bool_)
+    size = held.shape[0]
+    for pair in range(count):
+        key = (np.int64(sphere_index[pair]) << np.int64(32)) | np.int64(obstacle_index[pair])
+        slot = np.searchsorted(held, key)
+        mask[pair] = slot < size and held[slot] == key
+    return mask
+
+
+@kernel
+def obstacle_step(  # noqa: PLR0913 - the whole obstacle task in one call
+    homogeneous: np.ndarray,
+    frame_jacobians: np.ndarray,
+    frame_index: np.ndarray,
+    offsets: np.ndarray,
+    radii: np.ndarray,
+    obstacle_centers: np.ndarray,
+    sorted_x: np.ndarray,
+    x_order: np.ndarray,
+    activation: float,
+    tolerance_radius: float,
+    size: float,
+    boxes: bool,
+    max_per_sphere: int,
+    signed: bool,
+    held: np.ndarray,
+    hysteresis: float,
+    gain: float,
+    max_magnitude: float,
+) -> tuple[Any, ...]:
+    """The obstacle task of one state in one call: the sphere kinematics
+    (:func:`tpqp.sphere_kernels.sphere_kinematics`), the proximity query
+    (:func:`tpqp.proximity_kernels.nearest_pairs`) and the rows (:func:`obstacle_rows`), the
+    same kernels one after the other, so the numbers are theirs bit for bit.
+
+    Args:
+        homogeneous, frame_jacobians: (f, 4, 4) placements and (f, 6, nv)
+            ``LOCAL_WORLD_ALIGNED`` Jacobians of the spheres' distinct frames.
+        frame_index, offsets, radii: the sphere set (k,), (k, 3), (k,).
+        obstacle_centers ... max_per_sphere: the query's arguments of
+            :func:`~tpqp.proximity_kernels.nearest_pairs`.
+        signed: the task value is the signed distance (border 0), else the centre distance
+            (border the threshold).
+        held: sorted unique keys of the held pairs (empty: none); ``hysteresis``, ``gain`` and
+            ``max_magnitude`` as in :func:`obstacle_rows`.
+
+    Returns:
+        sphere_index, obstacle_index, distance, center_distance, normal, point_on_sphere,
+        point_on_obstacle, threshold (the query's pairs), value, border, rows ``A`` (p, nv),
+        lower bounds (p,), the rows' status (:data:`ROWS_FINITE`...), whether they are
+        moderate, and whether every sphere centre and radius is finite with radii > 0 (when
+        not, no pairs: the caller names the problem).
+    """
+    centers, sphere_jacobians = sphere_kinematics(
+        homogeneous, frame_jacobians, frame_index, offsets
+    )
+    (
+        sphere_index,
+        obstacle_index,
+        distance,
+        center_distance,
+        normal,
+        on_sphere,
+        on_obstacle,
+        spheres_valid,
+    ) = nearest_pairs(
+        centers,
+        radii,
+        obstacle_centers,
+        sorted_x,
+        x_order,
+        activation,
+        tolerance_radius,
+        size,
+        boxes,
+        max_per_sphere,
+    )
+    threshold = center_distance - distance
+    if signed:
+        value = distance
+        border = np.zeros(distance.shape[0])
+    else:
+        value = center_distance
+        border = threshold
+    count = sphere_index.shape[0]
+    if hysteresis > 0.0 and held.shape[0] > 0 and count > 0:
+        held_mask = held_pairs(sphere_index, obstacle_index, held)
+    else:
+        held_mask = np.zeros(0, dtype=np.bool_)
+    rows, lower, status, moderate = obstacle_rows(
+        normal,
+        sphere_index,
+        sphere_jacobians,
+        value,
+        border,
+        held_mask,
+        hysteresis,
+        gain,
+        max_magnitude,
+    )
+    return (
+        sphere_index,
+        obstacle_index,
+        distance,
+        center_distance,
+        normal,
+        on_sphere,
+        on_obstacle,
+        threshold,
+        value,
+        border,
+        rows,
+        lower,
+        status,
+        moderate,
+        spheres_valid,
+    )
