@@ -402,6 +402,20 @@ class Level:
         return cls._assemble(_read_only(A, False), target, target, name, mask)
 
     @classmethod
+    def _checked_equality_rows(cls, A: FloatArray, target: FloatArray, name: str) -> Level:
+        """The level ``A dq = target`` from fresh float64 arrays that nobody else holds and that
+        :func:`~tpqp.level_kernels.equality_rows_valid` accepted (an equality task's one-call
+        compile): both frozen in place, every row an equality (one shared mask per ``m``)."""
+        m = A.shape[0]
+        mask = _ALL_EQUALITY.get(m)
+        if mask is None:
+            mask = _ALL_EQUALITY[m] = np.ones(m, dtype=bool)
+            mask.setflags(write=False)
+        A.setflags(write=False)
+        target.setflags(write=False)
+        return cls._assemble(A, target, target, name, mask)
+
+    @classmethod
     def empty(cls, n: int, name: str = "") -> Level:
         """The level with no rows and ``n`` columns (immutable, so one per ``(n, name)`` is
         built and shared: tasks and stacks return it every step a level has no rows)."""

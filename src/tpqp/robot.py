@@ -660,6 +660,17 @@ class RobotState:
         """(6, nv) ``LOCAL_WORLD_ALIGNED`` Jacobian of frame ``name``, linear rows first."""
         return self._frame_jacobian_by_id(self._robot.frame_id(name))
 
+    def frame_pose_jacobian(self, name: str) -> tuple[np.ndarray, np.ndarray]:
+        r"""(4, 4) homogeneous world placement :math:`[R\; p; 0\; 1]` and (6, nv)
+        ``LOCAL_WORLD_ALIGNED`` Jacobian of frame ``name``, fresh arrays, from one frame lookup
+        (what a frame pose task reads every control step)."""
+        frame_id = self._robot.frame_id(name)
+        data = self._data
+        return (
+            data.oMf[frame_id].homogeneous,
+            pin.getFrameJacobian(self._robot.model, data, frame_id, _LWA),
+        )
+
     def frame_position_jacobian(self, name: str) -> np.ndarray:
         """(3, nv) Jacobian of the world position of frame ``name``: :math:`\\dot p = J\\dot q`."""
         return self.frame_jacobian(name)[:3]

@@ -29,13 +29,16 @@ from numpy.typing import ArrayLike
 
 from tpqp.errors import TaskError
 from tpqp.finite import all_finite
-from tpqp.levels import Level
+from tpqp.levels import MAX_MAGNITUDE, Level
 from tpqp.quaternions import as_unit_quaternion, unit_quaternion_to_rotation
 from tpqp.tasks.base import FloatArray, StateLike, Task
+from tpqp.tasks.equality_kernels import pose_target
 
 _FLOAT64 = np.dtype(np.float64)
 _POSITION_ROWS = slice(0, 3)
 _ORIENTATION_ROWS = slice(3, 6)
+_NO_TWIST = np.zeros(0)
+_NO_TWIST.setflags(write=False)
 
 
 def _finite_vector(values: ArrayLike | None, size: int, what: str) -> FloatArray | None:
@@ -154,6 +157,10 @@ class EndEffectorPose(Task):
         the same numbers, without its generic conversions); anything the level's one check
         refuses goes through :meth:`Task.compile`, which names it."""
         owner = type(self)
+        if owner is EndEffectorPose:
+            level = self._compile_pose(state)
+            if level is not None:
+                return level
         if not (
             owner.compute_error is EndEffectorPose.compute_error
             and owner.compute_jacobian is EndEffectorPose.compute_jacobian
@@ -175,6 +182,42 @@ class EndEffectorPose(Task):
             if level is not None:
                 return level
         return super().compile(state)
+
+    def _compile_pose(self, state: StateLike) -> Level | None:
+        """The 6-D pose rows in one frame lookup and one compiled call
+        (:func:`~tpqp.tasks.equality_kernels.pose_target`), the numbers of the general way;
+        ``None`` when the state's type has no
+        :meth:`~tpqp.robot.RobotState.frame_pose_jacobian` or
+        the rows are not a valid level (the general way names what is wrong)."""
+        # a state type of its own that reads both in one lookup (a wrapper that delegates
+        # attributes may redefine frame_jacobian or frame_placement: it goes the general way)
+        if getattr(type(state), "frame_pose_jacobian", None) is None:
+            return None
+        homogeneous, jacobian = state.frame_pose_jacobian(self._frame)  # type: ignore[attr-defined]
+        if not (
+            jacobian.dtype == _FLOAT64
+            and jacobian.flags.c_contiguous
+            and jacobian.flags.owndata
+            and jacobian.shape == (6, state.robot.nv)
+        ):
+            return None
+        # R^T laid out as the general way's placement.rotation.T (a C-contiguous 3 x 3), so
+        # that the product is the same one
+        rotation_t = np.ascontiguousarray(homogeneous[:3, :3].T)
+        rotation_error = pin.log3(self._target_rotation @ rotation_t)
+        twist = _NO_TWIST if self._target_twist is None else self._target_twist
+        target, valid = pose_target(
+            homogeneous,
+            self._target_position,
+            rotation_error,
+            self._gain,
+            twist,
+            jacobian,
+            MAX_MAGNITUDE,
+        )
+        if not valid:
+            return None
+        return Level._checked_equality_rows(jacobian, target, self._name)
 
     def _full_error(self, state: StateLike) -> FloatArray:
         placement = state.frame_placement(self._frame)

@@ -319,7 +319,7 @@ class ObstacleAvoidance(SetBasedTask):
         if not (
             isinstance(spheres, SphereSet)
             and type(query) is ProximityQuery
-            and callable(getattr(state, "sphere_frame_data", None))
+            and callable(getattr(type(state), "sphere_frame_data", None))
         ):
             return ()
         arguments = query.scan_arguments()
@@ -333,10 +333,11 @@ class ObstacleAvoidance(SetBasedTask):
     def _compile_fused(self, state: StateLike, scan: tuple[Any, ...]) -> Level | None:
         """:meth:`compile` in one compiled call; ``None`` when its answer needs the general
         way (something to name, or a state without frame data)."""
-        frame_data = getattr(state, "sphere_frame_data", None)
-        if frame_data is None:
+        # a state type of its own with the frame data (a wrapper that delegates attributes may
+        # redefine sphere_kinematics: it goes the general way)
+        if getattr(type(state), "sphere_frame_data", None) is None:
             return None
-        homogeneous, frame_jacobians = frame_data(self._spheres)
+        homogeneous, frame_jacobians = state.sphere_frame_data(self._spheres)  # type: ignore[attr-defined]
         held = self._held if self._hysteresis > 0.0 else _NO_KEYS
         (
             frame_index,

@@ -7,7 +7,11 @@ import pinocchio as pin
 from numpy.typing import ArrayLike
 
 from tpqp.errors import TaskError
+from tpqp.levels import MAX_MAGNITUDE, Level
 from tpqp.tasks.base import FloatArray, RobotLike, StateLike, Task, dof_indices
+from tpqp.tasks.equality_kernels import posture_target
+
+_FLOAT64 = np.dtype(np.float64)
 
 
 class Posture(Task):
@@ -45,6 +49,7 @@ class Posture(Task):
         if len(dofs) == 0:
             raise TaskError(f"task '{name}': no dofs to regulate")
         self._v_indices = np.array(dof_indices(robot, dofs, name), dtype=np.intp)
+        self._v_index_array = np.ascontiguousarray(self._v_indices, dtype=np.int64)
         self._dofs = tuple(dofs)
         selector = np.zeros((self._v_indices.size, robot.nv))
         selector[np.arange(self._v_indices.size), self._v_indices] = 1.0
@@ -83,6 +88,27 @@ class Posture(Task):
         if not np.all(np.isfinite(target)):
             raise TaskError(f"task '{self._name}': NaN or inf in q_nominal {target.tolist()}")
         self._q_nominal = target
+
+    def compile(self, state: StateLike) -> Level:
+        """Equality rows ``S dq = gain * S (q* - q)``: :meth:`Task.compile`'s numbers, the
+        target and the level's check in one compiled call
+        (:func:`~tpqp.tasks.equality_kernels.posture_target`); a subclass, another state type
+        or rows the level refuses go through :meth:`Task.compile`, which names what is wrong."""
+        q = state.q
+        if (
+            type(self) is Posture
+            and type(q) is np.ndarray
+            and q.dtype == _FLOAT64
+            and q.shape == (self._nq,)
+            and state.robot.nv == self._selector.shape[1]
+        ):
+            difference = pin.difference(self._model, q, self._q_nominal)
+            target, valid = posture_target(
+                difference, self._v_index_array, self._gain, self._selector, MAX_MAGNITUDE
+            )
+            if valid:
+                return Level._checked_equality_rows(self._selector, target, self._name)
+        return super().compile(state)
 
     def compute_error(self, state: StateLike) -> FloatArray:
         """Selected entries of ``pin.difference(model, q, q_nominal)``."""
