@@ -13,13 +13,15 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+import pinocchio as pin
 import pytest
 
 from tpqp.errors import ObstacleError
 from tpqp.jit import JIT_DISABLED
 from tpqp.levels import MAX_MAGNITUDE, Level
 from tpqp.obstacles import ObstacleSet, ProximityQuery
-from tpqp.robot import Robot, RobotState
+from tpqp.robot import _LWA, Robot, RobotState
+from tpqp.sphere_kernels import frame_jacobians
 from tpqp.spheres import SphereSet
 from tpqp.tasks.obstacle_avoidance import ObstacleAvoidance
 from tpqp.tasks.obstacle_kernels import held_pairs, obstacle_step
@@ -130,10 +132,10 @@ class NanState:
     def __init__(self, state: RobotState) -> None:
         self._state = state
 
-    def sphere_frame_data(self, spheres: SphereSet) -> tuple[np.ndarray, np.ndarray]:
-        homogeneous, jacobians = self._state.sphere_frame_data(spheres)
+    def sphere_frame_data(self, spheres: SphereSet) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        homogeneous, jacobians, support = self._state.sphere_frame_data(spheres)
         homogeneous[0, 0, 3] = np.nan
-        return homogeneous, jacobians
+        return homogeneous, jacobians, support
 
     def sphere_kinematics(self, spheres: SphereSet) -> tuple[np.ndarray, np.ndarray]:
         centers, jacobians = self._state.sphere_kinematics(spheres)
@@ -160,12 +162,13 @@ def test_obstacle_step_kernel_matches_its_python_source(robot: Robot, mode: int,
     query = scene(state, spheres, kind, 3)
     arguments = query.scan_arguments()
     assert arguments is not None
-    homogeneous, frame_jacobians = state.sphere_frame_data(spheres)
+    homogeneous, joint_jacobians, support = state.sphere_frame_data(spheres)
     held = np.array([(0 << 32) | 1, (1 << 32) | 5], dtype=np.int64)
     for signed in (False, True):
         call = (
             homogeneous,
-            frame_jacobians,
+            joint_jacobians,
+            support,
             np.ascontiguousarray(spheres.frame_index, dtype=np.int64),
             spheres.offsets,
             spheres.radii,
@@ -197,3 +200,32 @@ def test_held_pairs_is_isin() -> None:
     for kernel in (held_pairs, _python(held_pairs)):
         same_arrays(kernel(sphere_index, obstacle_index, held), expected)
     assert not held_pairs(sphere_index, obstacle_index, np.zeros(0, dtype=np.int64)).any()
+
+
+@pytest.mark.parametrize("name", ["girona500", "bluerov2"])
+def test_frame_jacobians_are_pinocchios_byte_for_byte(name: str) -> None:
+    """The frames' LOCAL_WORLD_ALIGNED Jacobians from data.J equal getFrameJacobian's bytes
+    (signed zeros included), for every frame of both robots, compiled and plain Python."""
+    robot = Robot.girona500() if name == "girona500" else Robot.bluerov2()
+    model = robot.model
+    ids = tuple(range(len(model.frames)))
+    rng = np.random.default_rng(11)
+    for _ in range(20):
+        state = robot.state(robot.random_configuration(rng))
+        data = state._data
+        homogeneous = np.array([data.oMf[i].homogeneous for i in ids])
+        joint_jacobians = np.array(data.J)
+        support = robot._frame_support(ids)
+        expected = np.array([pin.getFrameJacobian(model, data, i, _LWA) for i in ids])
+        for kernel in (frame_jacobians, _python(frame_jacobians)):
+            assert kernel(homogeneous, joint_jacobians, support).tobytes() == expected.tobytes()
+
+
+def test_sphere_frame_data_is_fresh(robot: Robot) -> None:
+    spheres = robot.safety_spheres(2)
+    state = robot.state(robot.neutral())
+    homogeneous, joint_jacobians, support = state.sphere_frame_data(spheres)
+    assert homogeneous.flags.owndata and joint_jacobians.flags.owndata
+    assert homogeneous.shape == (len(spheres.unique_frames), 4, 4)
+    assert support.shape == (len(spheres.unique_frames), robot.nv)
+    assert not support.flags.writeable

@@ -232,6 +232,8 @@ class Robot:
         self._data_pool: list[pin.Data] = []
         # frame ids of the distinct frames of each sphere set, by frame names
         self._sphere_frame_ids: dict[tuple[str, ...], tuple[int, ...]] = {}
+        # per tuple of frame ids, the velocity columns of the joints supporting each frame
+        self._frame_supports: dict[tuple[int, ...], np.ndarray] = {}
 
         lower = np.array(model.lowerPositionLimit, dtype=float)
         upper = np.array(model.upperPositionLimit, dtype=float)
@@ -490,6 +492,24 @@ class Robot:
                 f"robot '{self.name}' has no frame '{name}'; {hint}link frames: {listed}"
             ) from None
 
+    def _frame_support(self, frame_ids: tuple[int, ...]) -> np.ndarray:
+        """(f, nv) read-only mask: column ``v`` of row ``i`` is a velocity coordinate of a joint
+        on the chain from the root to frame ``frame_ids[i]`` (the non-zero columns of its
+        Jacobian), built once per tuple of frames."""
+        support = self._frame_supports.get(frame_ids)
+        if support is None:
+            model = self._model
+            support = np.zeros((len(frame_ids), model.nv), dtype=np.bool_)
+            for row, frame_id in enumerate(frame_ids):
+                joint = model.frames[frame_id].parentJoint
+                while joint > 0:
+                    joint_model = model.joints[joint]
+                    support[row, joint_model.idx_v : joint_model.idx_v + joint_model.nv] = True
+                    joint = model.parents[joint]
+            support.setflags(write=False)
+            self._frame_supports[frame_ids] = support
+        return support
+
     # -- safety spheres ---------------------------------------------------------------------------
     def _check_sphere_frames(self, spheres: SphereFile) -> None:
         frames = {s.frame for sets in spheres.sets.values() for s in sets} | set(spheres.exempt)
@@ -704,20 +724,26 @@ class RobotState:
     def sphere_kinematics(self, spheres: SphereSet) -> tuple[np.ndarray, np.ndarray]:
         """(k, 3) centres and (k, 3, nv) centre Jacobians of the spheres, in one pass (what
         the obstacle task needs every control step; see :meth:`sphere_jacobians`)."""
-        homogeneous, frame_jacobians = self.sphere_frame_data(spheres)
-        return sphere_kernels.sphere_kinematics(
-            homogeneous, frame_jacobians, spheres.frame_index, spheres.offsets
-        )
-
-    def sphere_frame_data(self, spheres: SphereSet) -> tuple[np.ndarray, np.ndarray]:
-        """(f, 4, 4) world placements and (f, 6, nv) ``LOCAL_WORLD_ALIGNED`` Jacobians of the
-        distinct frames of ``spheres`` (``spheres.unique_frames``), fresh arrays: what
-        Pinocchio computed, for the sphere kernels (:meth:`sphere_kinematics`, the obstacle
-        task's one compiled call)."""
         model, data = self._robot.model, self._data
         ids = self._sphere_frame_ids(spheres)
         frame_jacobians = np.array([pin.getFrameJacobian(model, data, i, _LWA) for i in ids])
-        return self._sphere_placements(ids), frame_jacobians
+        return sphere_kernels.sphere_kinematics(
+            self._sphere_placements(ids), frame_jacobians, spheres.frame_index, spheres.offsets
+        )
+
+    def sphere_frame_data(self, spheres: SphereSet) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """What Pinocchio computed for the distinct frames of ``spheres``
+        (``spheres.unique_frames``), for the obstacle task's one compiled call: their (f, 4, 4)
+        world placements and the (6, nv) world-frame joint Jacobians ``data.J`` (fresh
+        arrays), and the (f, nv) read-only mask of the velocity columns of the joints that
+        support each frame. :func:`tpqp.sphere_kernels.frame_jacobians` makes the frames'
+        ``LOCAL_WORLD_ALIGNED`` Jacobians of them, the numbers of ``getFrameJacobian``."""
+        ids = self._sphere_frame_ids(spheres)
+        return (
+            self._sphere_placements(ids),
+            np.array(self._data.J),
+            self._robot._frame_support(ids),
+        )
 
     def sphere_jacobians(self, spheres: SphereSet) -> np.ndarray:
         """(k, 3, nv) Jacobians of the sphere centres.

@@ -10,6 +10,13 @@ these kernels do the arithmetic per sphere that numpy did in a dozen small calls
 The sums of three products are taken in the order numpy's ``einsum`` takes them (entries 0 and
 2 first, then 1), so that the centres equal the numpy ones bit for bit; the Jacobians differ
 from numpy's BLAS product (which may fuse multiply-adds) by rounding only.
+
+:func:`frame_jacobians` gives the frames' ``LOCAL_WORLD_ALIGNED`` Jacobians from the joint
+Jacobians Pinocchio's ``computeJointJacobians`` left in ``data.J`` (world frame) with the
+operations of Pinocchio's ``getFrameJacobian``: on the columns of the joints that support the
+frame, :math:`J_v - p_F \\times J_\\omega` (one subtraction per entry of the cross product's
+two products), zero elsewhere; ``tests/test_obstacle_fused.py`` holds it to ``getFrameJacobian``
+byte for byte.
 """
 
 from __future__ import annotations
@@ -18,7 +25,7 @@ import numpy as np
 
 from tpqp.jit import kernel
 
-__all__ = ["sphere_centers", "sphere_kinematics"]
+__all__ = ["frame_jacobians", "sphere_centers", "sphere_kinematics"]
 
 
 @kernel
@@ -79,3 +86,32 @@ def sphere_kinematics(
                 arm[0] * wy - arm[1] * wx
             )
     return centers, jacobians
+
+
+@kernel
+def frame_jacobians(
+    homogeneous: np.ndarray, joint_jacobians: np.ndarray, support: np.ndarray
+) -> np.ndarray:
+    """(f, 6, nv) ``LOCAL_WORLD_ALIGNED`` Jacobians of frames with (f, 4, 4) world placements,
+    from the (6, nv) world-frame joint Jacobians ``data.J`` and the (f, nv) mask of the
+    columns of the joints supporting each frame."""
+    count = support.shape[0]
+    nv = joint_jacobians.shape[1]
+    jacobians = np.zeros((count, 6, nv))
+    for frame in range(count):
+        px = homogeneous[frame, 0, 3]
+        py = homogeneous[frame, 1, 3]
+        pz = homogeneous[frame, 2, 3]
+        for column in range(nv):
+            if not support[frame, column]:
+                continue
+            wx = joint_jacobians[3, column]
+            wy = joint_jacobians[4, column]
+            wz = joint_jacobians[5, column]
+            jacobians[frame, 0, column] = joint_jacobians[0, column] - (py * wz - pz * wy)
+            jacobians[frame, 1, column] = joint_jacobians[1, column] - (pz * wx - px * wz)
+            jacobians[frame, 2, column] = joint_jacobians[2, column] - (px * wy - py * wx)
+            jacobians[frame, 3, column] = wx
+            jacobians[frame, 4, column] = wy
+            jacobians[frame, 5, column] = wz
+    return jacobians

@@ -337,7 +337,7 @@ class ObstacleAvoidance(SetBasedTask):
         # redefine sphere_kinematics: it goes the general way)
         if getattr(type(state), "sphere_frame_data", None) is None:
             return None
-        homogeneous, frame_jacobians = state.sphere_frame_data(self._spheres)  # type: ignore[attr-defined]
+        homogeneous, joint_jacobians, support = state.sphere_frame_data(self._spheres)  # type: ignore[attr-defined]
         held = self._held if self._hysteresis > 0.0 else _NO_KEYS
         (
             frame_index,
@@ -353,25 +353,10 @@ class ObstacleAvoidance(SetBasedTask):
             max_per_sphere,
             signed,
         ) = scan
-        (
-            sphere_index,
-            obstacle_index,
-            distance,
-            center_distance,
-            normal,
-            on_sphere,
-            on_obstacle,
-            threshold,
-            value,
-            border,
-            jacobian,
-            lower,
-            status,
-            moderate,
-            spheres_valid,
-        ) = obstacle_step(
+        indices, scalars, points, jacobian, lower, status, moderate, spheres_valid = obstacle_step(
             homogeneous,
-            frame_jacobians,
+            joint_jacobians,
+            support,
             frame_index,
             offsets,
             radii,
@@ -391,7 +376,7 @@ class ObstacleAvoidance(SetBasedTask):
         )
         if not (spheres_valid and status == ROWS_FINITE and moderate):
             return None
-        count = value.shape[0]
+        count = lower.shape[0]
         if count == 0:
             pairs: ProximityLike = _empty_proximity()
             # the record of an empty answer, as the query and _rows make it
@@ -403,6 +388,9 @@ class ObstacleAvoidance(SetBasedTask):
             )
             self._last_rows = ObstacleRows(pairs, empty, empty_border)
             return Level.empty(state.robot.nv, self._name)
+        sphere_index, obstacle_index = indices
+        distance, center_distance, threshold = scalars
+        normal, on_sphere, on_obstacle = points
         pairs = Proximity(
             sphere_index=sphere_index,
             obstacle_index=obstacle_index,
@@ -413,6 +401,10 @@ class ObstacleAvoidance(SetBasedTask):
             normal=normal,
             threshold=threshold,
         )
+        if signed:
+            value, border = distance, np.zeros(count)
+        else:
+            value, border = center_distance, threshold
         # the level's checks passed in the kernel: its fresh arrays frozen, no copies
         jacobian.setflags(write=False)
         lower.setflags(write=False)

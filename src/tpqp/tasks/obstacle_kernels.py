@@ -22,7 +22,7 @@ import numpy as np
 
 from tpqp.jit import kernel
 from tpqp.proximity_kernels import nearest_pairs
-from tpqp.sphere_kernels import sphere_kinematics
+from tpqp.sphere_kernels import frame_jacobians, sphere_kinematics
 
 __all__ = [
     "BAD_SPHERE_INDEX",
@@ -126,7 +126,8 @@ def held_pairs(
 @kernel
 def obstacle_step(  # noqa: PLR0913 - the whole obstacle task in one call
     homogeneous: np.ndarray,
-    frame_jacobians: np.ndarray,
+    joint_jacobians: np.ndarray,
+    support: np.ndarray,
     frame_index: np.ndarray,
     offsets: np.ndarray,
     radii: np.ndarray,
@@ -144,14 +145,16 @@ def obstacle_step(  # noqa: PLR0913 - the whole obstacle task in one call
     gain: float,
     max_magnitude: float,
 ) -> tuple[Any, ...]:
-    """The obstacle task of one state in one call: the sphere kinematics
-    (:func:`tpqp.sphere_kernels.sphere_kinematics`), the proximity query
+    """The obstacle task of one state in one call: the frames' Jacobians and the sphere
+    kinematics (:func:`tpqp.sphere_kernels.sphere_kinematics`), the proximity query
     (:func:`tpqp.proximity_kernels.nearest_pairs`) and the rows (:func:`obstacle_rows`), the
     same kernels one after the other, so the numbers are theirs bit for bit.
 
     Args:
-        homogeneous, frame_jacobians: (f, 4, 4) placements and (f, 6, nv)
-            ``LOCAL_WORLD_ALIGNED`` Jacobians of the spheres' distinct frames.
+        homogeneous, joint_jacobians, support: (f, 4, 4) placements of the spheres' distinct
+            frames, the (6, nv) world-frame joint Jacobians and the (f, nv) support masks
+            (:meth:`tpqp.robot.RobotState.sphere_frame_data`), which give the frames'
+            ``LOCAL_WORLD_ALIGNED`` Jacobians (:func:`tpqp.sphere_kernels.frame_jacobians`).
         frame_index, offsets, radii: the sphere set (k,), (k, 3), (k,).
         obstacle_centers ... max_per_sphere: the query's arguments of
             :func:`~tpqp.proximity_kernels.nearest_pairs`.
@@ -161,14 +164,16 @@ def obstacle_step(  # noqa: PLR0913 - the whole obstacle task in one call
             ``max_magnitude`` as in :func:`obstacle_rows`.
 
     Returns:
-        sphere_index, obstacle_index, distance, center_distance, normal, point_on_sphere,
-        point_on_obstacle, threshold (the query's pairs), value, border, rows ``A`` (p, nv),
-        lower bounds (p,), the rows' status (:data:`ROWS_FINITE`...), whether they are
-        moderate, and whether every sphere centre and radius is finite with radii > 0 (when
-        not, no pairs: the caller names the problem).
+        The query's pairs in three blocks: (2, p) ``int64`` sphere and obstacle indices, (3, p)
+        distance, centre distance and threshold, (3, p, 3) normal, point on the sphere and
+        point on the obstacle; then the rows ``A`` (p, nv), their lower bounds (p,), the rows'
+        status (:data:`ROWS_FINITE`...), whether they are moderate, and whether every sphere
+        centre and radius is finite with radii > 0 (when not, no pairs: the caller names the
+        problem). The task value is the distance (``signed``) or the centre distance, the
+        border 0 or the threshold.
     """
     centers, sphere_jacobians = sphere_kinematics(
-        homogeneous, frame_jacobians, frame_index, offsets
+        homogeneous, frame_jacobians(homogeneous, joint_jacobians, support), frame_index, offsets
     )
     (
         sphere_index,
@@ -191,14 +196,27 @@ def obstacle_step(  # noqa: PLR0913 - the whole obstacle task in one call
         boxes,
         max_per_sphere,
     )
-    threshold = center_distance - distance
-    if signed:
-        value = distance
-        border = np.zeros(distance.shape[0])
-    else:
-        value = center_distance
-        border = threshold
     count = sphere_index.shape[0]
+    # the pairs in three blocks (fewer arrays to hand back to Python, which views them)
+    indices = np.empty((2, count), dtype=np.int64)
+    scalars = np.empty((3, count))
+    points = np.empty((3, count, 3))
+    for pair in range(count):
+        indices[0, pair] = sphere_index[pair]
+        indices[1, pair] = obstacle_index[pair]
+        scalars[0, pair] = distance[pair]
+        scalars[1, pair] = center_distance[pair]
+        scalars[2, pair] = center_distance[pair] - distance[pair]  # the threshold
+        for axis in range(3):
+            points[0, pair, axis] = normal[pair, axis]
+            points[1, pair, axis] = on_sphere[pair, axis]
+            points[2, pair, axis] = on_obstacle[pair, axis]
+    if signed:
+        value = scalars[0]
+        border = np.zeros(count)
+    else:
+        value = scalars[1]
+        border = scalars[2]
     if hysteresis > 0.0 and held.shape[0] > 0 and count > 0:
         held_mask = held_pairs(sphere_index, obstacle_index, held)
     else:
@@ -214,20 +232,4 @@ def obstacle_step(  # noqa: PLR0913 - the whole obstacle task in one call
         gain,
         max_magnitude,
     )
-    return (
-        sphere_index,
-        obstacle_index,
-        distance,
-        center_distance,
-        normal,
-        on_sphere,
-        on_obstacle,
-        threshold,
-        value,
-        border,
-        rows,
-        lower,
-        status,
-        moderate,
-        spheres_valid,
-    )
+    return indices, scalars, points, rows, lower, status, moderate, spheres_valid
