@@ -202,11 +202,17 @@ def test_held_pairs_is_isin() -> None:
     assert not held_pairs(sphere_index, obstacle_index, np.zeros(0, dtype=np.int64)).any()
 
 
-@pytest.mark.parametrize("name", ["girona500", "bluerov2"])
+@pytest.mark.parametrize("name", ["girona500", "bluerov2", "fixed"])
 def test_frame_jacobians_are_pinocchios_byte_for_byte(name: str) -> None:
     """The frames' LOCAL_WORLD_ALIGNED Jacobians from data.J equal getFrameJacobian's bytes
-    (signed zeros included), for every frame of both robots, compiled and plain Python."""
-    robot = Robot.girona500() if name == "girona500" else Robot.bluerov2()
+    (signed zeros included), for every frame of both robots and of a fixed-base arm, compiled
+    and plain Python."""
+    if name == "girona500":
+        robot = Robot.girona500()
+    elif name == "bluerov2":
+        robot = Robot.bluerov2()
+    else:
+        robot = Robot.from_urdf(Robot.girona500().urdf_path, base="fixed")
     model = robot.model
     ids = tuple(range(len(model.frames)))
     rng = np.random.default_rng(11)
