@@ -133,3 +133,15 @@ def test_frame_pose_jacobian_is_the_frame_accessors(robot: Robot) -> None:
     assert homogeneous.flags.owndata and jacobian.flags.owndata
     np.testing.assert_array_equal(homogeneous, state.frame_placement(frame).homogeneous)
     np.testing.assert_array_equal(jacobian, state.frame_jacobian(frame))
+
+
+def test_pose_rows_on_many_states(robot: Robot) -> None:
+    """The rotation error of the one-call compile (``dot`` of the same C-contiguous matrices as
+    the general way's ``@``) on 1,000 random states and targets, byte for byte."""
+    rng = np.random.default_rng(99)
+    frame = _frame(robot)
+    task = EndEffectorPose(frame, np.zeros(3), gain=0.9)
+    for _ in range(1000):
+        state = robot.state(robot.random_configuration(rng))
+        task.set_target(rng.normal(size=3) * 3.0, _unit_quaternion(rng))
+        same_level(task.compile(state), Task.compile(task, state))

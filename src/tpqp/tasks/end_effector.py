@@ -202,9 +202,10 @@ class EndEffectorPose(Task):
         ):
             return None
         # R^T laid out as the general way's placement.rotation.T (a C-contiguous 3 x 3), so
-        # that the product is the same one
-        rotation_t = np.ascontiguousarray(homogeneous[:3, :3].T)
-        rotation_error = pin.log3(self._target_rotation @ rotation_t)
+        # that the product is the same one: ndarray.dot and @ of two C-contiguous float64
+        # matrices make the same BLAS call (dot without the ufunc machinery of @)
+        rotation_t = homogeneous[:3, :3].T.copy()
+        rotation_error = pin.log3(self._target_rotation.dot(rotation_t))
         twist = _NO_TWIST if self._target_twist is None else self._target_twist
         target, valid = pose_target(
             homogeneous,
