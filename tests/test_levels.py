@@ -6,6 +6,8 @@ import numpy as np
 import pytest
 
 from tpqp.errors import LevelError
+from tpqp.jit import JIT_DISABLED
+from tpqp.level_kernels import stacked_rows
 from tpqp.levels import Level, check_levels
 
 INF = np.inf
@@ -150,6 +152,26 @@ def test_stack_equals_the_validating_constructor_on_stacked_rows() -> None:
         assert not getattr(stacked, field).flags.writeable
     single = Level.stack(parts[:1], "alone")
     assert single.name == "alone" and single.A is parts[0].A  # shared, not copied
+
+
+@pytest.mark.parametrize(("first", "second"), [(3, 4), (0, 2), (5, 0), (8, 1)])
+def test_two_parts_stack_in_one_call_as_concatenate_would(first: int, second: int) -> None:
+    """Two parts go through level_kernels.stacked_rows: the bytes of np.concatenate, fresh
+    read-only arrays, compiled and plain Python alike."""
+    rng = np.random.default_rng(first * 10 + second)
+    parts = [random_level(rng, first, 6, "a"), random_level(rng, second, 6, "b")]
+    stacked = Level.stack(parts, "two")
+    for field in ("A", "lower", "upper", "equality_mask"):
+        expected = np.concatenate([getattr(p, field) for p in parts])
+        array = getattr(stacked, field)
+        assert array.dtype == expected.dtype and array.shape == expected.shape
+        assert array.tobytes() == expected.tobytes()
+        assert not array.flags.writeable and array.flags.c_contiguous
+        assert not any(np.shares_memory(array, getattr(p, field)) for p in parts)
+    plain = stacked_rows if JIT_DISABLED else stacked_rows.py_func
+    arrays = [getattr(p, f) for p in parts for f in ("A", "lower", "upper", "equality_mask")]
+    for compiled, reference in zip(stacked_rows(*arrays), plain(*arrays), strict=True):
+        assert compiled.tobytes() == reference.tobytes()
 
 
 def test_stack_rejects_bad_parts() -> None:

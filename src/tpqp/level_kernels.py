@@ -7,6 +7,10 @@ one pass: it is the exact per-entry condition of which the numpy sums of squares
 sufficient test (every entry of ``A`` finite and within the bound; per row ``l <= u``, each
 bound within the bound or infinite on its own side), so a level accepted here is exactly a
 level the validating constructor accepts.
+
+:func:`stacked_rows` stacks the rows of two levels (a task stack's level of two tasks with
+rows, every control step) in one call instead of four ``np.concatenate``: copies, so the same
+bytes.
 """
 
 from __future__ import annotations
@@ -15,7 +19,7 @@ import numpy as np
 
 from tpqp.jit import kernel
 
-__all__ = ["equality_rows_valid", "rows_valid"]
+__all__ = ["equality_rows_valid", "rows_valid", "stacked_rows"]
 
 
 @kernel
@@ -55,3 +59,40 @@ def equality_rows_valid(A: np.ndarray, target: np.ndarray, max_magnitude: float)
         if not abs(target[row]) <= max_magnitude:
             return False
     return True
+
+
+@kernel
+def stacked_rows(
+    A_first: np.ndarray,
+    lower_first: np.ndarray,
+    upper_first: np.ndarray,
+    equality_first: np.ndarray,
+    A_second: np.ndarray,
+    lower_second: np.ndarray,
+    upper_second: np.ndarray,
+    equality_second: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The rows of a first level (``A_first`` (m1, n), its bounds and equality mask) followed
+    by those of a second (m2, n): fresh ``A`` (m1 + m2, n), lower and upper bounds and
+    equality mask, what ``np.concatenate`` of each pair gives."""
+    first = A_first.shape[0]
+    count = first + A_second.shape[0]
+    n = A_first.shape[1]
+    A = np.empty((count, n))
+    lower = np.empty(count)
+    upper = np.empty(count)
+    equality = np.empty(count, dtype=np.bool_)
+    for row in range(first):
+        for column in range(n):
+            A[row, column] = A_first[row, column]
+        lower[row] = lower_first[row]
+        upper[row] = upper_first[row]
+        equality[row] = equality_first[row]
+    for row in range(first, count):
+        source = row - first
+        for column in range(n):
+            A[row, column] = A_second[source, column]
+        lower[row] = lower_second[source]
+        upper[row] = upper_second[source]
+        equality[row] = equality_second[source]
+    return A, lower, upper, equality

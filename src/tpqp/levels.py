@@ -26,7 +26,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from tpqp.errors import LevelError
-from tpqp.level_kernels import equality_rows_valid, rows_valid
+from tpqp.level_kernels import equality_rows_valid, rows_valid, stacked_rows
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -272,6 +272,22 @@ class Level:
     def _stack_valid(cls, parts: Sequence[Level], name: str) -> Level:
         """:meth:`stack` of two or more levels known to share their width (a task stack's
         compile has checked each part's), without the checks."""
+        if len(parts) == 2:
+            # a task stack's usual case (the velocity and joint limits): one compiled call
+            first, second = parts
+            A, lower, upper, equality_mask = stacked_rows(
+                first.A,
+                first.lower,
+                first.upper,
+                first._equality_mask,
+                second.A,
+                second.lower,
+                second.upper,
+                second._equality_mask,
+            )
+            for array in (A, lower, upper, equality_mask):
+                array.setflags(write=False)
+            return cls._assemble(A, lower, upper, name, equality_mask)
         A = np.concatenate([part.A for part in parts], axis=0)
         lower = np.concatenate([part.lower for part in parts])
         upper = np.concatenate([part.upper for part in parts])

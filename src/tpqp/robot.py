@@ -217,6 +217,9 @@ class Robot:
         self._urdf_path = urdf_path
         self._base: BaseKind = base
         self._model = model
+        # the sizes, read every control step by the tasks (a Python int, not a binding call)
+        self._nq = int(model.nq)
+        self._nv = int(model.nv)
         self._collision_model = collision_model
         self._visual_model = visual_model
         self._workspace = workspace
@@ -395,12 +398,12 @@ class Robot:
     @property
     def nq(self) -> int:
         """Size of a configuration vector."""
-        return int(self._model.nq)
+        return self._nq
 
     @property
     def nv(self) -> int:
         """Size of a velocity vector."""
-        return int(self._model.nv)
+        return self._nv
 
     @property
     def position_lower(self) -> np.ndarray:
