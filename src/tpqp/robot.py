@@ -217,6 +217,9 @@ class Robot:
         self._urdf_path = urdf_path
         self._base: BaseKind = base
         self._model = model
+        # the sizes, read every control step by the tasks (a Python int, not a binding call)
+        self._nq = int(model.nq)
+        self._nv = int(model.nv)
         self._collision_model = collision_model
         self._visual_model = visual_model
         self._workspace = workspace
@@ -232,6 +235,8 @@ class Robot:
         self._data_pool: list[pin.Data] = []
         # frame ids of the distinct frames of each sphere set, by frame names
         self._sphere_frame_ids: dict[tuple[str, ...], tuple[int, ...]] = {}
+        # per tuple of frame ids, the velocity columns of the joints supporting each frame
+        self._frame_supports: dict[tuple[int, ...], np.ndarray] = {}
 
         lower = np.array(model.lowerPositionLimit, dtype=float)
         upper = np.array(model.upperPositionLimit, dtype=float)
@@ -393,12 +398,12 @@ class Robot:
     @property
     def nq(self) -> int:
         """Size of a configuration vector."""
-        return int(self._model.nq)
+        return self._nq
 
     @property
     def nv(self) -> int:
         """Size of a velocity vector."""
-        return int(self._model.nv)
+        return self._nv
 
     @property
     def position_lower(self) -> np.ndarray:
@@ -489,6 +494,24 @@ class Robot:
             raise UnknownFrameError(
                 f"robot '{self.name}' has no frame '{name}'; {hint}link frames: {listed}"
             ) from None
+
+    def _frame_support(self, frame_ids: tuple[int, ...]) -> np.ndarray:
+        """(f, nv) read-only mask: column ``v`` of row ``i`` is a velocity coordinate of a joint
+        on the chain from the root to frame ``frame_ids[i]`` (the non-zero columns of its
+        Jacobian), built once per tuple of frames."""
+        support = self._frame_supports.get(frame_ids)
+        if support is None:
+            model = self._model
+            support = np.zeros((len(frame_ids), model.nv), dtype=np.bool_)
+            for row, frame_id in enumerate(frame_ids):
+                joint = model.frames[frame_id].parentJoint
+                while joint > 0:
+                    joint_model = model.joints[joint]
+                    support[row, joint_model.idx_v : joint_model.idx_v + joint_model.nv] = True
+                    joint = model.parents[joint]
+            support.setflags(write=False)
+            self._frame_supports[frame_ids] = support
+        return support
 
     # -- safety spheres ---------------------------------------------------------------------------
     def _check_sphere_frames(self, spheres: SphereFile) -> None:
@@ -660,6 +683,17 @@ class RobotState:
         """(6, nv) ``LOCAL_WORLD_ALIGNED`` Jacobian of frame ``name``, linear rows first."""
         return self._frame_jacobian_by_id(self._robot.frame_id(name))
 
+    def frame_pose_jacobian(self, name: str) -> tuple[np.ndarray, np.ndarray]:
+        r"""(4, 4) homogeneous world placement :math:`[R\; p; 0\; 1]` and (6, nv)
+        ``LOCAL_WORLD_ALIGNED`` Jacobian of frame ``name``, fresh arrays, from one frame lookup
+        (what a frame pose task reads every control step)."""
+        frame_id = self._robot.frame_id(name)
+        data = self._data
+        return (
+            data.oMf[frame_id].homogeneous,
+            pin.getFrameJacobian(self._robot.model, data, frame_id, _LWA),
+        )
+
     def frame_position_jacobian(self, name: str) -> np.ndarray:
         """(3, nv) Jacobian of the world position of frame ``name``: :math:`\\dot p = J\\dot q`."""
         return self.frame_jacobian(name)[:3]
@@ -693,12 +727,25 @@ class RobotState:
     def sphere_kinematics(self, spheres: SphereSet) -> tuple[np.ndarray, np.ndarray]:
         """(k, 3) centres and (k, 3, nv) centre Jacobians of the spheres, in one pass (what
         the obstacle task needs every control step; see :meth:`sphere_jacobians`)."""
-        robot = self._robot
-        model, data = robot.model, self._data
+        model, data = self._robot.model, self._data
         ids = self._sphere_frame_ids(spheres)
         frame_jacobians = np.array([pin.getFrameJacobian(model, data, i, _LWA) for i in ids])
         return sphere_kernels.sphere_kinematics(
             self._sphere_placements(ids), frame_jacobians, spheres.frame_index, spheres.offsets
+        )
+
+    def sphere_frame_data(self, spheres: SphereSet) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """What Pinocchio computed for the distinct frames of ``spheres``
+        (``spheres.unique_frames``), for the obstacle task's one compiled call: their (f, 4, 4)
+        world placements and the (6, nv) world-frame joint Jacobians ``data.J`` (fresh
+        arrays), and the (f, nv) read-only mask of the velocity columns of the joints that
+        support each frame. :func:`tpqp.sphere_kernels.frame_jacobians` makes the frames'
+        ``LOCAL_WORLD_ALIGNED`` Jacobians of them, the numbers of ``getFrameJacobian``."""
+        ids = self._sphere_frame_ids(spheres)
+        return (
+            self._sphere_placements(ids),
+            np.array(self._data.J),
+            self._robot._frame_support(ids),
         )
 
     def sphere_jacobians(self, spheres: SphereSet) -> np.ndarray:
