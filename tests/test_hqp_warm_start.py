@@ -187,3 +187,23 @@ def test_a_warm_sequence_gives_the_same_bits_in_any_process() -> None:
         outputs.append(completed.stdout.split())
     assert outputs[0] == outputs[1]
     assert len(outputs[0]) == 41 and int(outputs[0][-1]) > 0
+
+
+@pytest.mark.parametrize("damping", [0.0, 0.1])
+def test_warm_guesses_are_tried_once_the_allowance_is_spent(
+    damping: float, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A warm guess is outside the allowance of closed-form guesses: with no allowance at all
+    (every cold stage goes to the QP), the active sets DAQP reported are still tried on the
+    next solve and taken when certified, with the answers of cold solves."""
+    from tpqp.solvers.hqp import shortcut
+
+    monkeypatch.setattr(shortcut, "SOLVE_GUESSES", 0)
+    warm = HQPSolver(damping=damping)
+    for seed in range(4):
+        for step, levels in enumerate(drifting_stacks(seed)):
+            cold = HQPSolver(damping=damping).solve(levels)
+            result = warm.solve(levels)
+            assert result.status == cold.status, step
+            np.testing.assert_allclose(result.dq, cold.dq, rtol=0.0, atol=1e-9, err_msg=str(step))
+    assert warm.stage_counts["warm"] > 20

@@ -15,8 +15,9 @@ slack) exceeds ``freeze_tolerance`` are frozen as after a QP.
 Warm start: from one control cycle to the next the active set rarely changes, so the first
 guess of a stage is the active set that the previous ``solve()`` certified for the same level,
 or that DAQP reported for it (same rows, held rows of the same layout; else none). It is one
-extra solve, outside the allowance and the guess count, taken only when certified like any
-guess and strictly complementary (every row it puts on a bound frozen): the stage optimum is
+extra solve, outside the allowance and the guess count (tried even once the allowance of
+the solve is spent, then alone before the QP), taken only when certified like any guess and
+strictly complementary (every row it puts on a bound frozen): the stage optimum is
 unchanged up to the certificate tolerance, and a warm guess that fails leaves the cold sequence
 exactly as it was. On the ``bop`` states in trajectory order and on drifting GIRONA 500 stacks,
 warm and cold answers differ by at most 3e-11 in ``dq``. The same sequence of solves gives the
@@ -255,11 +256,12 @@ class ClosedForm:
         """The least-norm stage's step ``y`` in closed form, when certified (None: solve the
         QP), and the linear solves spent, taken from the allowance of the solve (none tried
         once it is spent)."""
-        if self.allowance <= 0:
-            return None, 0
         problem = self.least_norm_problem(stage, held, dq, basis)
         layout = (basis.shape[1], 0, 0, held.layout())
-        found = self.certify(problem, basis, None, ((stage, "kkt"), layout))
+        # once the allowance is spent only the warm guess is tried (outside it), then the QP
+        found = self.certify(
+            problem, basis, None, ((stage, "kkt"), layout), cold=self.allowance > 0
+        )
         self.allowance -= problem.tries
         return (None if found is None else found.y), problem.tries
 
@@ -379,9 +381,9 @@ class ClosedForm:
             if start is None:
                 self.stage_counts["closed_form"] += 1
                 return Stage(step, None, None, 1, basis @ Vt[rank:].T), 1 + stage_tries
-        if self.allowance <= problem.tries + stage_tries:
-            return None, problem.tries + stage_tries  # the allowance is spent: solve the QP
-        found = self.certify(problem, basis, start, ((index, "kkt"), layout))
+        # once the allowance is spent only the warm guess is tried (outside it), then the QP
+        cold = self.allowance > problem.tries + stage_tries
+        found = self.certify(problem, basis, start, ((index, "kkt"), layout), cold=cold)
         if found is not None:
             found.iterations += stage_tries
         return found, problem.tries + stage_tries
@@ -392,6 +394,8 @@ class ClosedForm:
         basis: FloatArray,
         start: Guess | None,
         memory: tuple[WarmKey, Layout] | None = None,
+        *,
+        cold: bool = True,
     ) -> Stage | None:
         """KKT-certified active-set guesses for one stage (see :class:`Certified`).
 
@@ -405,13 +409,14 @@ class ClosedForm:
         last point violates (own rows are re-classified by their value), at most
         ``MAX_GUESSES`` solves in all (counted in ``problem.tries``). A guess whose active rows
         are too many, rank-deficient or ill-conditioned is dropped; after a ``start`` that
-        leads nowhere the unconstrained guess is tried. Returns None when nothing was
-        certified.
+        leads nowhere the unconstrained guess is tried. Without ``cold`` (the allowance of the
+        solve is spent) only the warm guess is tried. Returns None when nothing was certified.
         """
         spare: Guess | None = initial_guess(problem) if start is not None else None
         guess = start if start is not None else initial_guess(problem)
         warm = None if memory is None else self._recall(*memory)
-        if warm is not None and not _same_guess(warm, guess):  # (else it is tried next anyway)
+        # (a warm guess equal to the first cold one is tried as that one)
+        if warm is not None and (not cold or not _same_guess(warm, guess)):
             tries = problem.tries
             with np.errstate(all="ignore"):
                 outcome = self._try_guess(problem, warm)
@@ -422,6 +427,8 @@ class ClosedForm:
                     return self._certified_stage(outcome, basis, memory, warm)
                 if outcome.held_binding is not None:  # counted by _try_guess, not taken
                     self.stage_counts["active_set"] -= 1
+        if not cold:
+            return None
         cautious: Guess | None = None
         limit = problem.tries + MAX_GUESSES
         while problem.tries < limit:
