@@ -31,10 +31,13 @@ not carry the backend's last bits); then the active rows with the right sign plu
 last point violates (or only the worst of them). Without damping, a set-based level whose rows
 do not all hold at :math:`\\dot q_{k-1}` first looks for any point inside every row, held and
 own (least-norm guesses on those rows, rank-deficient ones allowed, grown row by row when
-inconsistent): its objective 0 is then the optimum. A set-based level whose rows hold at
+inconsistent): its objective 0 is then the optimum. When they find none, the solver has DAQP
+solve ``min ||y||^2`` over those rows and certifies its active set the same way
+(:meth:`ClosedForm.polish_inside`; the stage's warm guess at the next solve). A set-based
+level whose rows hold at
 :math:`\\dot q_{k-1}` takes ``y = 0``. A stage counts one iteration per guess.
 
-Why it stays whole (about 570 lines): the guesses, their certificate, the allowance per
+Why it stays whole (about 650 lines): the guesses, their certificate, the allowance per
 solve and the warm guesses are one procedure on one :class:`Certified` problem (the
 arithmetic of one guess and the feasible-point loop are in :mod:`tpqp.solvers.hqp.kernels`).
 """
@@ -52,7 +55,7 @@ from tpqp.solvers.hqp import kernels
 from tpqp.solvers.hqp.stage import HeldRows, LevelRows
 from tpqp.solvers.linalg import full_svd
 
-__all__ = ["Certified", "ClosedForm", "Stage", "guess_from_qp"]
+__all__ = ["Certified", "ClosedForm", "InsideSearch", "Stage", "guess_from_qp"]
 
 MAX_GUESSES = 4  # active-set guesses tried per stage before the QP is solved
 MAX_FEASIBLE = 6  # guesses for a point inside every row (set-based level, no damping)
@@ -78,6 +81,20 @@ class Stage:
     own_binding: NDArray[np.bool_] | None
     iterations: int
     next_basis: FloatArray | None
+
+
+@dataclass
+class InsideSearch:
+    """A set-based stage without damping as a search for a point inside every row:
+    ``lower <= value + rows y <= upper`` over the held rows (the first ``n_held``) and the
+    level's own rows, and the warm-start memory of the stage (its key and layout)."""
+
+    rows: FloatArray
+    value: FloatArray
+    lower: FloatArray
+    upper: FloatArray
+    n_held: int
+    memory: tuple[tuple[int, str], tuple[int, int, int, bytes]]
 
 
 # the ten arrays of a stage as the guess kernel takes them (Certified.kernel_arrays)
@@ -194,6 +211,8 @@ class ClosedForm:
         self._tol_primal = PRIMAL_CHECK * eps_abs
         self._tol_dual = DUAL_CHECK * eps_abs
         self._last_tries = 0
+        # the search for a point inside every row of the last stage, when it failed (else None)
+        self.inside: InsideSearch | None = None
         self.allowance = SOLVE_GUESSES  # linear solves left in this solve(): see start()
         # active sets certified by the previous solve() (warm guesses of this one) and by this
         # one, per stage, with the layout they fit
@@ -293,6 +312,7 @@ class ClosedForm:
         solved), ``tries`` the number of linear solves spent (taken from the allowance of the
         solve: once it is spent, only the one-solve closed forms are tried).
         """
+        self.inside = None
         stage, tries = self._level(index, rows, held, dq, basis)
         self.allowance -= tries
         return stage, tries
@@ -317,22 +337,25 @@ class ClosedForm:
         n_held = held.count
         layout = (n_eq, n_set, r, held.layout())
         stage_tries = 0
-        if not n_eq and self.damping == 0.0 and self.allowance > 0:
+        if not n_eq and self.damping == 0.0:
             # set-based level, some rows violated at dq: objective 0 (the optimum) at any point
             # inside every row, held and own; look for one as the least-norm point of
-            # that polytope (active-set guesses, own rows as hard constraints)
+            # that polytope (active-set guesses, own rows as hard constraints; once the
+            # allowance is spent, the warm guess alone)
+            search = InsideSearch(
+                _writable(np.vstack((problem.held_rows, problem.set_rows))),
+                _writable(np.concatenate((problem.held_value, set_value))),
+                _writable(np.concatenate((problem.held_lower, rows.l_set))),
+                _writable(np.concatenate((problem.held_upper, rows.u_set))),
+                n_held,
+                ((index, "inside"), layout),
+            )
             with np.errstate(all="ignore"):  # overflow at extreme scales: non-finite, dropped
-                stage = self._feasible_point(
-                    np.vstack((problem.held_rows, problem.set_rows)),
-                    np.concatenate((problem.held_value, set_value)),
-                    np.concatenate((problem.held_lower, rows.l_set)),
-                    np.concatenate((problem.held_upper, rows.u_set)),
-                    n_held,
-                    ((index, "inside"), layout),
-                )
+                stage = self._feasible_point(search, MAX_FEASIBLE if self.allowance > 0 else 0)
             stage_tries = self._last_tries
             if stage is not None:
                 return stage, stage_tries
+            self.inside = search
         start: Guess | None = None
         if not n_set and n_eq:
             # least squares of the equality rows: the optimum when the held rows allow it
@@ -462,38 +485,33 @@ class ClosedForm:
             self._certified[memory[0]] = (memory[1], guess)
         return stage
 
-    def _feasible_point(
-        self,
-        rows: FloatArray,
-        value: FloatArray,
-        lower: FloatArray,
-        upper: FloatArray,
-        n_held: int,
-        memory: tuple[WarmKey, Layout] | None = None,
-    ) -> Stage | None:
-        """A step ``y`` with ``lower <= value + rows y <= upper`` (every row), or None.
+    def _feasible_point(self, search: InsideSearch, max_tries: int) -> Stage | None:
+        """A step ``y`` with ``lower <= value + rows y <= upper`` (every row of ``search``), or
+        None.
 
         Active-set guesses on ``min ||y||^2`` over that polytope, starting from the rows
         violated at ``y = 0`` on their violated bound. Each guess is the least-norm solution of
         its rows on their bounds (truncated SVD: rank-deficient guesses are fine as long as
         they are consistent); the first one
         inside every row is returned, as such a point is optimal. Rows whose multiplier has the
-        wrong sign leave, violated rows enter. ``self._last_tries`` counts the solves. With
-        ``memory``, the rows on their bounds at the point the previous solve found for this
-        stage are tried first (a free extra solve), and the ones found now are remembered.
+        wrong sign leave, violated rows enter, at most ``max_tries`` cold guesses.
+        ``self._last_tries`` counts the solves. The rows on their bounds at the point the
+        previous solve found for this stage are tried first (a free extra solve), and the ones
+        found now are remembered.
         """
-        warm = None if memory is None else self._recall(*memory)
+        memory = search.memory
+        warm = self._recall(*memory)
         code, y, sign, tries, active = kernels.feasible_point(
-            _writable(rows),
-            _writable(value),
-            _writable(lower),
-            _writable(upper),
-            n_held,
+            search.rows,
+            search.value,
+            search.lower,
+            search.upper,
+            search.n_held,
             _NO_SIGNS if warm is None else warm[1],
             self.rank_tolerance,
             self._tol_primal,
             self._tol_dual,
-            MAX_FEASIBLE,
+            max_tries,
         )
         if code == kernels.FAILED:
             self._last_tries = tries
@@ -502,15 +520,44 @@ class ClosedForm:
         if active:
             self.stage_counts["active_set"] += 1
         if code == kernels.WARM:
-            assert memory is not None and warm is not None
+            assert warm is not None
             self.stage_counts["warm"] += 1
             self._certified[memory[0]] = (memory[1], warm)
             self._last_tries = 0
             return Stage(y, None, None, 0, None)
-        if memory is not None:
-            self._certified[memory[0]] = (memory[1], (_NO_SIGNS, sign))
+        self._certified[memory[0]] = (memory[1], (_NO_SIGNS, sign))
         self._last_tries = tries
         return Stage(y, None, None, tries, None)
+
+    def polish_inside(self, sign: NDArray[np.int8]) -> Stage | None:
+        """The least-norm point inside every row of the last failed search (:attr:`inside`)
+        with the rows ``sign`` puts on their bounds (a QP backend's active set), when it is
+        certified (inside every row, multipliers of the right signs: the point is the
+        polytope's least-norm point, a function of the stage alone); its active set is
+        remembered as the stage's warm guess. None: not certified (or no failed search)."""
+        search = self.inside
+        if search is None or sign.size != search.value.size:
+            return None
+        with np.errstate(all="ignore"):
+            code, y, _, _, active = kernels.feasible_point(
+                search.rows,
+                search.value,
+                search.lower,
+                search.upper,
+                search.n_held,
+                sign,
+                self.rank_tolerance,
+                self._tol_primal,
+                self._tol_dual,
+                0,
+            )
+        if code != kernels.WARM:
+            return None
+        if active:
+            self.stage_counts["active_set"] += 1
+        memory = search.memory
+        self._certified[memory[0]] = (memory[1], (_NO_SIGNS, sign.copy()))
+        return Stage(y, None, None, 0, None)
 
     def _try_guess(self, p: Certified, guess: Guess) -> Stage | tuple[Guess, Guess | None] | None:
         """Solve one active-set guess in closed form and check the KKT conditions (one call

@@ -2,7 +2,9 @@
 
 Each stage is solved by the first of these that gives an answer:
 
-1. the closed form (:mod:`~tpqp.solvers.hqp.shortcut`), native backend only;
+1. the closed form (:mod:`~tpqp.solvers.hqp.shortcut`), native backend only; for a set-based
+   stage without damping whose closed form found no point inside every row, DAQP's least-norm
+   point inside them, certified in closed form (:meth:`HQPSolver._inside_point`);
 2. the stage QP (:mod:`~tpqp.solvers.hqp.stage`). With the native backend (``"proxsuite"``)
    the QP goes to DAQP first (:mod:`~tpqp.solvers.backends.daqp`: deterministic to the bit,
    bounded by its iteration cap), then, on a breakdown (no solution, non-finite numbers, a held
@@ -22,7 +24,7 @@ first (a warm start across control cycles, taken only when certified again, so t
 that of a cold solve up to the certificate tolerance); :meth:`HQPSolver.reset` forgets them.
 ProxQP objects are kept too, re-initialised every time.
 
-Why it stays whole (about 580 lines): the cascade, its one iteration budget and the
+Why it stays whole (about 630 lines): the cascade, its one iteration budget and the
 fallback chain share the budget and the notes of one ``solve()``; the stage QP, the closed
 form and the backends are already modules of their own.
 """
@@ -64,6 +66,7 @@ from tpqp.solvers.hqp.shortcut import (
     PRIMAL_CHECK,
     Certified,
     ClosedForm,
+    InsideSearch,
     Stage,
     guess_from_qp,
 )
@@ -372,6 +375,10 @@ class HQPSolver(Solver):
             budget.spend(tries)
             if stage is not None:
                 return stage
+            if self._closed.inside is not None:
+                stage = self._inside_point(self._closed.inside, budget)
+                if stage is not None:
+                    return stage
         label = _stage_label(index, rows.name)  # the QP path's notes and errors name the stage
         if not rows.A_set.shape[0]:
             projected = rows.A_eq @ basis
@@ -399,6 +406,39 @@ class HQPSolver(Solver):
                 return polished
         binding = np.abs(z) > self.freeze_tolerance
         return Stage(x[:r], binding[:n_held], binding[n_held:], 0, None)
+
+    def _inside_point(self, search: InsideSearch, budget: _Budget) -> Stage | None:
+        """A set-based stage without damping whose closed form found no point inside every
+        row: the least-norm such point by DAQP (``min ||y||^2`` over the rows of ``search``),
+        its active set certified by the closed form (:meth:`ClosedForm.polish_inside`). None
+        when DAQP finds no point (the rows may have none: the stage's QP with slacks follows)
+        or its active set is not certified."""
+        if budget.left <= 0:
+            return None
+        r = search.rows.shape[1]
+        problem = QPProblem(
+            np.eye(r),
+            np.zeros(r),
+            search.rows,
+            search.lower - search.value,
+            search.upper - search.value,
+        )
+        settings = QPSettings(
+            eps_abs=self.eps_abs,
+            duality_gap=self.duality_gap,
+            max_iter=min(self.max_iter, max(1, budget.left // 2)),
+            regularization=0.0,  # a unit Hessian: no proximal iterations
+        )
+        outcome = daqp_backend.solve(problem, settings)
+        budget.spend(outcome.iterations)
+        if not outcome.found or not np.isfinite(outcome.z).all():
+            return None
+        _, sign = guess_from_qp(outcome.x, outcome.z, r, outcome.z.size, POLISH_THRESHOLD)
+        stage = self._closed.polish_inside(sign)
+        if stage is not None:
+            self.stage_counts["qp"] += 1
+            self.stage_counts["polished"] += 1
+        return stage
 
     def _least_norm(
         self,
