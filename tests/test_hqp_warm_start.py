@@ -207,3 +207,35 @@ def test_warm_guesses_are_tried_once_the_allowance_is_spent(
             assert result.status == cold.status, step
             np.testing.assert_allclose(result.dq, cold.dq, rtol=0.0, atol=1e-9, err_msg=str(step))
     assert warm.stage_counts["warm"] > 20
+
+
+def test_an_equality_stage_with_held_rows_on_a_bound_tries_its_warm_guess_first(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """When the previous solve put held rows on a bound in an equality stage, its warm guess is
+    tried before the least-squares step (which frees every held row): certified warm stages
+    then spend no least-squares step, and the answers are those of cold solves."""
+    from tpqp.solvers.hqp import kernels, shortcut
+
+    calls = [0]
+    step = kernels.least_squares_step
+
+    def counted(*args: object) -> object:
+        calls[0] += 1
+        return step(*args)
+
+    monkeypatch.setattr(shortcut.kernels, "least_squares_step", counted)
+    warm, cold = HQPSolver(), HQPSolver()
+    cold_calls = warm_calls = 0
+    for seed in range(12):
+        for levels in drifting_stacks(seed):
+            calls[0] = 0
+            cold.reset()
+            reference = cold.solve(levels)
+            cold_calls += calls[0]
+            calls[0] = 0
+            result = warm.solve(levels)
+            warm_calls += calls[0]
+            np.testing.assert_allclose(result.dq, reference.dq, rtol=0.0, atol=1e-9)
+    # measured: 50 / 360 least-squares steps
+    assert warm_calls < 0.6 * cold_calls

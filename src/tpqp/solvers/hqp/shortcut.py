@@ -357,7 +357,16 @@ class ClosedForm:
                 return stage, stage_tries
             self.inside = search
         start: Guess | None = None
+        tried: Guess | None = None
         if not n_set and n_eq:
+            warm = self._recall((index, "kkt"), layout)
+            if warm is not None and np.count_nonzero(warm[1]):
+                # held rows were on a bound at the previous solve: their warm guess first
+                # (the least-squares step below frees them all)
+                tried = warm
+                stage = self._warm_guess(problem, basis, ((index, "kkt"), layout), warm)
+                if stage is not None:
+                    return stage, stage_tries
             # least squares of the equality rows: the optimum when the held rows allow it
             problem.tries = 1
             arrays = problem.kernel_arrays()
@@ -406,7 +415,9 @@ class ClosedForm:
                 return Stage(step, None, None, 1, basis @ Vt[rank:].T), 1 + stage_tries
         # once the allowance is spent only the warm guess is tried (outside it), then the QP
         cold = self.allowance > problem.tries + stage_tries
-        found = self.certify(problem, basis, start, ((index, "kkt"), layout), cold=cold)
+        found = self.certify(
+            problem, basis, start, ((index, "kkt"), layout), cold=cold, tried=tried
+        )
         if found is not None:
             found.iterations += stage_tries
         return found, problem.tries + stage_tries
@@ -419,6 +430,7 @@ class ClosedForm:
         memory: tuple[WarmKey, Layout] | None = None,
         *,
         cold: bool = True,
+        tried: Guess | None = None,
     ) -> Stage | None:
         """KKT-certified active-set guesses for one stage (see :class:`Certified`).
 
@@ -433,23 +445,18 @@ class ClosedForm:
         ``MAX_GUESSES`` solves in all (counted in ``problem.tries``). A guess whose active rows
         are too many, rank-deficient or ill-conditioned is dropped; after a ``start`` that
         leads nowhere the unconstrained guess is tried. Without ``cold`` (the allowance of the
-        solve is spent) only the warm guess is tried. Returns None when nothing was certified.
+        solve is spent) only the warm guess is tried; ``tried``: the warm guess was tried
+        already (not again). Returns None when nothing was certified.
         """
         spare: Guess | None = initial_guess(problem) if start is not None else None
         guess = start if start is not None else initial_guess(problem)
         warm = None if memory is None else self._recall(*memory)
         # (a warm guess equal to the first cold one is tried as that one)
-        if warm is not None and (not cold or not _same_guess(warm, guess)):
-            tries = problem.tries
-            with np.errstate(all="ignore"):
-                outcome = self._try_guess(problem, warm)
-            problem.tries = tries  # outside the guess count: the cold sequence is unchanged
-            if isinstance(outcome, Stage):
-                if _strictly_complementary(outcome, warm):
-                    self.stage_counts["warm"] += 1
-                    return self._certified_stage(outcome, basis, memory, warm)
-                if outcome.held_binding is not None:  # counted by _try_guess, not taken
-                    self.stage_counts["active_set"] -= 1
+        if warm is not None and warm is not tried and (not cold or not _same_guess(warm, guess)):
+            assert memory is not None
+            stage = self._warm_guess(problem, basis, memory, warm)
+            if stage is not None:
+                return stage
         if not cold:
             return None
         cautious: Guess | None = None
@@ -468,6 +475,25 @@ class ClosedForm:
                     break
                 continue
             guess, cautious = outcome
+        return None
+
+    def _warm_guess(
+        self, problem: Certified, basis: FloatArray, memory: tuple[WarmKey, Layout], warm: Guess
+    ) -> Stage | None:
+        """The stage by the active set the previous solve certified for it, when it is
+        certified again and strictly complementary (None: not taken). A free extra solve:
+        ``problem.tries`` is unchanged, so the cold sequence after it is too."""
+        tries = problem.tries
+        with np.errstate(all="ignore"):
+            outcome = self._try_guess(problem, warm)
+        problem.tries = tries  # outside the guess count: the cold sequence is unchanged
+        if not isinstance(outcome, Stage):
+            return None
+        if _strictly_complementary(outcome, warm):
+            self.stage_counts["warm"] += 1
+            return self._certified_stage(outcome, basis, memory, warm)
+        if outcome.held_binding is not None:  # counted by _try_guess, not taken
+            self.stage_counts["active_set"] -= 1
         return None
 
     def _certified_stage(
