@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from tpqp.solvers.backends import QPOutcome, QPProblem, QPSettings
+from tpqp.solvers.backends.daqp_kernels import scaled_problem
 
 __all__ = ["solve"]
 
@@ -21,24 +22,25 @@ def solve(problem: QPProblem, settings: QPSettings) -> QPOutcome:
     import daqp
 
     n_var, n_in = problem.H.shape[0], problem.C.shape[0]
-    lower = np.ascontiguousarray(problem.lower, dtype=np.float64)
-    upper = np.ascontiguousarray(problem.upper, dtype=np.float64)
-    # DAQP wants finite bounds: +-1e30 is its "no bound"
-    # rows scaled to unit norm (the same constraints): the primal tolerance is then one
-    # number for rows of any magnitude; the multipliers are scaled back below
     C = np.ascontiguousarray(problem.C, dtype=np.float64).reshape(n_in, n_var)
+    # rows scaled to unit norm (the same constraints): the primal tolerance is then one
+    # number for rows of any magnitude; the multipliers are scaled back below. The objective
+    # scaled to a unit Hessian entry (the same minimiser): the proximal steps then converge at
+    # any magnitude of the rows. DAQP wants finite bounds: +-1e30 is its "no bound". (One
+    # compiled call: daqp_kernels.scaled_problem.)
     norms = np.sqrt(np.einsum("ij,ij->i", C, C))
-    norms[norms == 0.0] = 1.0
-    C = C / norms[:, None]
-    lower = np.where(np.isfinite(lower), lower / norms, -1e30)
-    upper = np.where(np.isfinite(upper), upper / norms, 1e30)
-    # the objective scaled to a unit Hessian entry (the same minimiser): the proximal steps
-    # then converge at any magnitude of the rows
-    scale = float(np.abs(problem.H).max(initial=0.0)) or 1.0
+    H, g, C, lower, upper, scale = scaled_problem(
+        np.ascontiguousarray(problem.H, dtype=np.float64),
+        np.ascontiguousarray(problem.g, dtype=np.float64),
+        C,
+        np.ascontiguousarray(problem.lower, dtype=np.float64),
+        np.ascontiguousarray(problem.upper, dtype=np.float64),
+        norms,
+    )
     try:
         x, _, exitflag, info = daqp.solve(
-            np.ascontiguousarray(problem.H, dtype=np.float64) / scale,
-            np.ascontiguousarray(problem.g, dtype=np.float64) / scale,
+            H,
+            g,
             C,
             upper,
             lower,

@@ -46,6 +46,7 @@ from tpqp.solvers.backends import (
     QPProblem,
     QPSettings,
     available_backends,
+    daqp_kernels,
 )
 from tpqp.solvers.backends import daqp as daqp_backend
 from tpqp.solvers.backends import qpsolvers_ as qpsolvers_backend
@@ -216,6 +217,8 @@ class HQPSolver(Solver):
         self._tol_primal = PRIMAL_CHECK * self.eps_abs
         if self._shortcuts:
             kernels.load()  # once per process: not in the first solve's time
+        if native:
+            daqp_kernels.load()
         self._closed = ClosedForm(
             damping=self.damping,
             rank_tolerance=self.rank_tolerance,
