@@ -273,8 +273,8 @@ class ClosedForm:
         self, stage: int, held: HeldRows, dq: FloatArray, basis: FloatArray
     ) -> tuple[FloatArray | None, int]:
         """The least-norm stage's step ``y`` in closed form, when certified (None: solve the
-        QP), and the linear solves spent, taken from the allowance of the solve (none tried
-        once it is spent)."""
+        QP), and the linear solves spent, taken from the allowance of the solve (once it is
+        spent, only the warm guess is tried)."""
         problem = self.least_norm_problem(stage, held, dq, basis)
         layout = (basis.shape[1], 0, 0, held.layout())
         # once the allowance is spent only the warm guess is tried (outside it), then the QP
@@ -310,7 +310,8 @@ class ClosedForm:
 
         Returns ``(stage, tries)``: ``stage`` is None when nothing was certified (the QP is
         solved), ``tries`` the number of linear solves spent (taken from the allowance of the
-        solve: once it is spent, only the one-solve closed forms are tried).
+        solve: once it is spent, only the one-solve closed forms and the warm guesses are
+        tried).
         """
         self.inside = None
         stage, tries = self._level(index, rows, held, dq, basis)
