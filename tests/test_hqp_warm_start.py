@@ -239,3 +239,31 @@ def test_an_equality_stage_with_held_rows_on_a_bound_tries_its_warm_guess_first(
             np.testing.assert_allclose(result.dq, reference.dq, rtol=0.0, atol=1e-9)
     # measured: 50 / 360 least-squares steps
     assert warm_calls < 0.6 * cold_calls
+
+
+@pytest.mark.parametrize("damping", [0.0, 0.1])
+def test_a_warm_guess_whose_active_set_moved_takes_one_step_on(
+    damping: float, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A warm guess that is not certified any more gives the next guess of the cold sequence
+    (the rows with the wrong sign leave, the violated rows enter); that one is tried too, as a
+    free extra solve taken only when certified and strictly complementary: over drifting stacks
+    more stages are warm and fewer go to the QP than with the remembered set alone, with the
+    answers of cold solves."""
+    from tpqp.solvers.hqp import shortcut
+
+    counts = {}
+    for steps in (1, 2):
+        monkeypatch.setattr(shortcut, "WARM_STEPS", steps)
+        warm = HQPSolver(damping=damping)
+        for seed in range(12):
+            for levels in drifting_stacks(seed):
+                result = warm.solve(levels)
+                if steps == 2:
+                    cold = HQPSolver(damping=damping).solve(levels)
+                    assert result.status == cold.status
+                    np.testing.assert_allclose(result.dq, cold.dq, rtol=0.0, atol=1e-9)
+        counts[steps] = warm.stage_counts
+    # measured: warm 334 -> 350, QP stages 21 -> 10 (damping 0); 421 -> 434, 4 -> 4 (0.1)
+    assert counts[2]["warm"] > counts[1]["warm"]
+    assert counts[2]["qp"] <= counts[1]["qp"]

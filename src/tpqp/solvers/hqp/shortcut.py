@@ -16,8 +16,9 @@ Warm start: from one control cycle to the next the active set rarely changes, so
 guess of a stage is the active set that the previous ``solve()`` certified for the same level,
 or that DAQP reported for it (same rows, held rows of the same layout; else none). It is one
 extra solve, outside the allowance and the guess count (tried even once the allowance of
-the solve is spent, then alone before the QP), taken only when certified like any guess and
-strictly complementary (every row it puts on a bound frozen): the stage optimum is
+the solve is spent, then alone before the QP; when it is not certified, the next guess it
+gives is tried too, once), taken only when certified like any guess and strictly
+complementary (every row it puts on a bound frozen): the stage optimum is
 unchanged up to the certificate tolerance, and a warm guess that fails leaves the cold sequence
 exactly as it was. On the ``bop`` states in trajectory order and on drifting GIRONA 500 stacks,
 warm and cold answers differ by at most 3e-11 in ``dq``. The same sequence of solves gives the
@@ -59,6 +60,7 @@ __all__ = ["Certified", "ClosedForm", "InsideSearch", "Stage", "guess_from_qp"]
 
 MAX_GUESSES = 4  # active-set guesses tried per stage before the QP is solved
 MAX_FEASIBLE = 6  # guesses for a point inside every row (set-based level, no damping)
+WARM_STEPS = 2  # solves of a warm guess: the remembered active set, then one step on from it
 # linear solves the closed form may spend per solve() before every further stage goes straight
 # to the QP (a guess costs about as much as a whole DAQP solve of a small stage; the bundled
 # missions spend at most 12 and random stacks up to 35: over 1,200 of those, CPU p99 / max
@@ -481,20 +483,27 @@ class ClosedForm:
     def _warm_guess(
         self, problem: Certified, basis: FloatArray, memory: tuple[WarmKey, Layout], warm: Guess
     ) -> Stage | None:
-        """The stage by the active set the previous solve certified for it, when it is
-        certified again and strictly complementary (None: not taken). A free extra solve:
-        ``problem.tries`` is unchanged, so the cold sequence after it is too."""
+        """The stage by the active set the previous solve certified for it, or by the next
+        guess that set gives when it is not certified any more (``WARM_STEPS`` solves in all),
+        when certified and strictly complementary (None: not taken). Free extra solves:
+        ``problem.tries`` is unchanged, so the cold sequence after them is too."""
         tries = problem.tries
-        with np.errstate(all="ignore"):
-            outcome = self._try_guess(problem, warm)
-        problem.tries = tries  # outside the guess count: the cold sequence is unchanged
-        if not isinstance(outcome, Stage):
+        guess = warm
+        for _ in range(WARM_STEPS):
+            with np.errstate(all="ignore"):
+                outcome = self._try_guess(problem, guess)
+            problem.tries = tries  # outside the guess count: the cold sequence is unchanged
+            if outcome is None:
+                return None
+            if not isinstance(outcome, Stage):
+                guess = outcome[0]  # the active set moved: one step on from it
+                continue
+            if _strictly_complementary(outcome, guess):
+                self.stage_counts["warm"] += 1
+                return self._certified_stage(outcome, basis, memory, guess)
+            if outcome.held_binding is not None:  # counted by _try_guess, not taken
+                self.stage_counts["active_set"] -= 1
             return None
-        if _strictly_complementary(outcome, warm):
-            self.stage_counts["warm"] += 1
-            return self._certified_stage(outcome, basis, memory, warm)
-        if outcome.held_binding is not None:  # counted by _try_guess, not taken
-            self.stage_counts["active_set"] -= 1
         return None
 
     def _certified_stage(
