@@ -187,3 +187,83 @@ def test_a_warm_sequence_gives_the_same_bits_in_any_process() -> None:
         outputs.append(completed.stdout.split())
     assert outputs[0] == outputs[1]
     assert len(outputs[0]) == 41 and int(outputs[0][-1]) > 0
+
+
+@pytest.mark.parametrize("damping", [0.0, 0.1])
+def test_warm_guesses_are_tried_once_the_allowance_is_spent(
+    damping: float, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A warm guess is outside the allowance of closed-form guesses: with no allowance at all
+    (every cold stage goes to the QP), the active sets DAQP reported are still tried on the
+    next solve and taken when certified, with the answers of cold solves."""
+    from tpqp.solvers.hqp import shortcut
+
+    monkeypatch.setattr(shortcut, "SOLVE_GUESSES", 0)
+    warm = HQPSolver(damping=damping)
+    for seed in range(4):
+        for step, levels in enumerate(drifting_stacks(seed)):
+            cold = HQPSolver(damping=damping).solve(levels)
+            result = warm.solve(levels)
+            assert result.status == cold.status, step
+            np.testing.assert_allclose(result.dq, cold.dq, rtol=0.0, atol=1e-9, err_msg=str(step))
+    assert warm.stage_counts["warm"] > 20
+
+
+def test_an_equality_stage_with_held_rows_on_a_bound_tries_its_warm_guess_first(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """When the previous solve put held rows on a bound in an equality stage, its warm guess is
+    tried before the least-squares step (which frees every held row): certified warm stages
+    then spend no least-squares step, and the answers are those of cold solves."""
+    from tpqp.solvers.hqp import kernels, shortcut
+
+    calls = [0]
+    step = kernels.least_squares_step
+
+    def counted(*args: object) -> object:
+        calls[0] += 1
+        return step(*args)
+
+    monkeypatch.setattr(shortcut.kernels, "least_squares_step", counted)
+    warm, cold = HQPSolver(), HQPSolver()
+    cold_calls = warm_calls = 0
+    for seed in range(12):
+        for levels in drifting_stacks(seed):
+            calls[0] = 0
+            cold.reset()
+            reference = cold.solve(levels)
+            cold_calls += calls[0]
+            calls[0] = 0
+            result = warm.solve(levels)
+            warm_calls += calls[0]
+            np.testing.assert_allclose(result.dq, reference.dq, rtol=0.0, atol=1e-9)
+    # measured: 50 / 360 least-squares steps
+    assert warm_calls < 0.6 * cold_calls
+
+
+@pytest.mark.parametrize("damping", [0.0, 0.1])
+def test_a_warm_guess_whose_active_set_moved_takes_one_step_on(
+    damping: float, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A warm guess that is not certified any more gives the next guess of the cold sequence
+    (the rows with the wrong sign leave, the violated rows enter); that one is tried too, as a
+    free extra solve taken only when certified and strictly complementary: over drifting stacks
+    more stages are warm and fewer go to the QP than with the remembered set alone, with the
+    answers of cold solves."""
+    from tpqp.solvers.hqp import shortcut
+
+    counts = {}
+    for steps in (1, 2):
+        monkeypatch.setattr(shortcut, "WARM_STEPS", steps)
+        warm = HQPSolver(damping=damping)
+        for seed in range(12):
+            for levels in drifting_stacks(seed):
+                result = warm.solve(levels)
+                if steps == 2:
+                    cold = HQPSolver(damping=damping).solve(levels)
+                    assert result.status == cold.status
+                    np.testing.assert_allclose(result.dq, cold.dq, rtol=0.0, atol=1e-9)
+        counts[steps] = warm.stage_counts
+    # measured: warm 334 -> 350, QP stages 21 -> 10 (damping 0); 421 -> 434, 4 -> 4 (0.1)
+    assert counts[2]["warm"] > counts[1]["warm"]
+    assert counts[2]["qp"] <= counts[1]["qp"]

@@ -15,8 +15,10 @@ slack) exceeds ``freeze_tolerance`` are frozen as after a QP.
 Warm start: from one control cycle to the next the active set rarely changes, so the first
 guess of a stage is the active set that the previous ``solve()`` certified for the same level,
 or that DAQP reported for it (same rows, held rows of the same layout; else none). It is one
-extra solve, outside the allowance and the guess count, taken only when certified like any
-guess and strictly complementary (every row it puts on a bound frozen): the stage optimum is
+extra solve, outside the allowance and the guess count (tried even once the allowance of
+the solve is spent, then alone before the QP; when it is not certified, the next guess it
+gives is tried too, once), taken only when certified like any guess and strictly
+complementary (every row it puts on a bound frozen): the stage optimum is
 unchanged up to the certificate tolerance, and a warm guess that fails leaves the cold sequence
 exactly as it was. On the ``bop`` states in trajectory order and on drifting GIRONA 500 stacks,
 warm and cold answers differ by at most 3e-11 in ``dq``. The same sequence of solves gives the
@@ -30,10 +32,13 @@ not carry the backend's last bits); then the active rows with the right sign plu
 last point violates (or only the worst of them). Without damping, a set-based level whose rows
 do not all hold at :math:`\\dot q_{k-1}` first looks for any point inside every row, held and
 own (least-norm guesses on those rows, rank-deficient ones allowed, grown row by row when
-inconsistent): its objective 0 is then the optimum. A set-based level whose rows hold at
+inconsistent): its objective 0 is then the optimum. When they find none, the solver has DAQP
+solve ``min ||y||^2`` over those rows and certifies its active set the same way
+(:meth:`ClosedForm.polish_inside`; the stage's warm guess at the next solve). A set-based
+level whose rows hold at
 :math:`\\dot q_{k-1}` takes ``y = 0``. A stage counts one iteration per guess.
 
-Why it stays whole (about 570 lines): the guesses, their certificate, the allowance per
+Why it stays whole (about 650 lines): the guesses, their certificate, the allowance per
 solve and the warm guesses are one procedure on one :class:`Certified` problem (the
 arithmetic of one guess and the feasible-point loop are in :mod:`tpqp.solvers.hqp.kernels`).
 """
@@ -51,10 +56,11 @@ from tpqp.solvers.hqp import kernels
 from tpqp.solvers.hqp.stage import HeldRows, LevelRows
 from tpqp.solvers.linalg import full_svd
 
-__all__ = ["Certified", "ClosedForm", "Stage", "guess_from_qp"]
+__all__ = ["Certified", "ClosedForm", "InsideSearch", "Stage", "guess_from_qp"]
 
 MAX_GUESSES = 4  # active-set guesses tried per stage before the QP is solved
 MAX_FEASIBLE = 6  # guesses for a point inside every row (set-based level, no damping)
+WARM_STEPS = 2  # solves of a warm guess: the remembered active set, then one step on from it
 # linear solves the closed form may spend per solve() before every further stage goes straight
 # to the QP (a guess costs about as much as a whole DAQP solve of a small stage; the bundled
 # missions spend at most 12 and random stacks up to 35: over 1,200 of those, CPU p99 / max
@@ -77,6 +83,20 @@ class Stage:
     own_binding: NDArray[np.bool_] | None
     iterations: int
     next_basis: FloatArray | None
+
+
+@dataclass
+class InsideSearch:
+    """A set-based stage without damping as a search for a point inside every row:
+    ``lower <= value + rows y <= upper`` over the held rows (the first ``n_held``) and the
+    level's own rows, and the warm-start memory of the stage (its key and layout)."""
+
+    rows: FloatArray
+    value: FloatArray
+    lower: FloatArray
+    upper: FloatArray
+    n_held: int
+    memory: tuple[tuple[int, str], tuple[int, int, int, bytes]]
 
 
 # the ten arrays of a stage as the guess kernel takes them (Certified.kernel_arrays)
@@ -193,6 +213,8 @@ class ClosedForm:
         self._tol_primal = PRIMAL_CHECK * eps_abs
         self._tol_dual = DUAL_CHECK * eps_abs
         self._last_tries = 0
+        # the search for a point inside every row of the last stage, when it failed (else None)
+        self.inside: InsideSearch | None = None
         self.allowance = SOLVE_GUESSES  # linear solves left in this solve(): see start()
         # active sets certified by the previous solve() (warm guesses of this one) and by this
         # one, per stage, with the layout they fit
@@ -253,13 +275,14 @@ class ClosedForm:
         self, stage: int, held: HeldRows, dq: FloatArray, basis: FloatArray
     ) -> tuple[FloatArray | None, int]:
         """The least-norm stage's step ``y`` in closed form, when certified (None: solve the
-        QP), and the linear solves spent, taken from the allowance of the solve (none tried
-        once it is spent)."""
-        if self.allowance <= 0:
-            return None, 0
+        QP), and the linear solves spent, taken from the allowance of the solve (once it is
+        spent, only the warm guess is tried)."""
         problem = self.least_norm_problem(stage, held, dq, basis)
         layout = (basis.shape[1], 0, 0, held.layout())
-        found = self.certify(problem, basis, None, ((stage, "kkt"), layout))
+        # once the allowance is spent only the warm guess is tried (outside it), then the QP
+        found = self.certify(
+            problem, basis, None, ((stage, "kkt"), layout), cold=self.allowance > 0
+        )
         self.allowance -= problem.tries
         return (None if found is None else found.y), problem.tries
 
@@ -289,8 +312,10 @@ class ClosedForm:
 
         Returns ``(stage, tries)``: ``stage`` is None when nothing was certified (the QP is
         solved), ``tries`` the number of linear solves spent (taken from the allowance of the
-        solve: once it is spent, only the one-solve closed forms are tried).
+        solve: once it is spent, only the one-solve closed forms and the warm guesses are
+        tried).
         """
+        self.inside = None
         stage, tries = self._level(index, rows, held, dq, basis)
         self.allowance -= tries
         return stage, tries
@@ -315,24 +340,36 @@ class ClosedForm:
         n_held = held.count
         layout = (n_eq, n_set, r, held.layout())
         stage_tries = 0
-        if not n_eq and self.damping == 0.0 and self.allowance > 0:
+        if not n_eq and self.damping == 0.0:
             # set-based level, some rows violated at dq: objective 0 (the optimum) at any point
             # inside every row, held and own; look for one as the least-norm point of
-            # that polytope (active-set guesses, own rows as hard constraints)
+            # that polytope (active-set guesses, own rows as hard constraints; once the
+            # allowance is spent, the warm guess alone)
+            search = InsideSearch(
+                _writable(np.vstack((problem.held_rows, problem.set_rows))),
+                _writable(np.concatenate((problem.held_value, set_value))),
+                _writable(np.concatenate((problem.held_lower, rows.l_set))),
+                _writable(np.concatenate((problem.held_upper, rows.u_set))),
+                n_held,
+                ((index, "inside"), layout),
+            )
             with np.errstate(all="ignore"):  # overflow at extreme scales: non-finite, dropped
-                stage = self._feasible_point(
-                    np.vstack((problem.held_rows, problem.set_rows)),
-                    np.concatenate((problem.held_value, set_value)),
-                    np.concatenate((problem.held_lower, rows.l_set)),
-                    np.concatenate((problem.held_upper, rows.u_set)),
-                    n_held,
-                    ((index, "inside"), layout),
-                )
+                stage = self._feasible_point(search, MAX_FEASIBLE if self.allowance > 0 else 0)
             stage_tries = self._last_tries
             if stage is not None:
                 return stage, stage_tries
+            self.inside = search
         start: Guess | None = None
+        tried: Guess | None = None
         if not n_set and n_eq:
+            warm = self._recall((index, "kkt"), layout)
+            if warm is not None and np.count_nonzero(warm[1]):
+                # held rows were on a bound at the previous solve: their warm guess first
+                # (the least-squares step below frees them all)
+                tried = warm
+                stage = self._warm_guess(problem, basis, ((index, "kkt"), layout), warm)
+                if stage is not None:
+                    return stage, stage_tries
             # least squares of the equality rows: the optimum when the held rows allow it
             problem.tries = 1
             arrays = problem.kernel_arrays()
@@ -379,9 +416,11 @@ class ClosedForm:
             if start is None:
                 self.stage_counts["closed_form"] += 1
                 return Stage(step, None, None, 1, basis @ Vt[rank:].T), 1 + stage_tries
-        if self.allowance <= problem.tries + stage_tries:
-            return None, problem.tries + stage_tries  # the allowance is spent: solve the QP
-        found = self.certify(problem, basis, start, ((index, "kkt"), layout))
+        # once the allowance is spent only the warm guess is tried (outside it), then the QP
+        cold = self.allowance > problem.tries + stage_tries
+        found = self.certify(
+            problem, basis, start, ((index, "kkt"), layout), cold=cold, tried=tried
+        )
         if found is not None:
             found.iterations += stage_tries
         return found, problem.tries + stage_tries
@@ -392,6 +431,9 @@ class ClosedForm:
         basis: FloatArray,
         start: Guess | None,
         memory: tuple[WarmKey, Layout] | None = None,
+        *,
+        cold: bool = True,
+        tried: Guess | None = None,
     ) -> Stage | None:
         """KKT-certified active-set guesses for one stage (see :class:`Certified`).
 
@@ -405,23 +447,21 @@ class ClosedForm:
         last point violates (own rows are re-classified by their value), at most
         ``MAX_GUESSES`` solves in all (counted in ``problem.tries``). A guess whose active rows
         are too many, rank-deficient or ill-conditioned is dropped; after a ``start`` that
-        leads nowhere the unconstrained guess is tried. Returns None when nothing was
-        certified.
+        leads nowhere the unconstrained guess is tried. Without ``cold`` (the allowance of the
+        solve is spent) only the warm guess is tried; ``tried``: the warm guess was tried
+        already (not again). Returns None when nothing was certified.
         """
         spare: Guess | None = initial_guess(problem) if start is not None else None
         guess = start if start is not None else initial_guess(problem)
         warm = None if memory is None else self._recall(*memory)
-        if warm is not None and not _same_guess(warm, guess):  # (else it is tried next anyway)
-            tries = problem.tries
-            with np.errstate(all="ignore"):
-                outcome = self._try_guess(problem, warm)
-            problem.tries = tries  # outside the guess count: the cold sequence is unchanged
-            if isinstance(outcome, Stage):
-                if _strictly_complementary(outcome, warm):
-                    self.stage_counts["warm"] += 1
-                    return self._certified_stage(outcome, basis, memory, warm)
-                if outcome.held_binding is not None:  # counted by _try_guess, not taken
-                    self.stage_counts["active_set"] -= 1
+        # (a warm guess equal to the first cold one is tried as that one)
+        if warm is not None and warm is not tried and (not cold or not _same_guess(warm, guess)):
+            assert memory is not None
+            stage = self._warm_guess(problem, basis, memory, warm)
+            if stage is not None:
+                return stage
+        if not cold:
+            return None
         cautious: Guess | None = None
         limit = problem.tries + MAX_GUESSES
         while problem.tries < limit:
@@ -440,6 +480,32 @@ class ClosedForm:
             guess, cautious = outcome
         return None
 
+    def _warm_guess(
+        self, problem: Certified, basis: FloatArray, memory: tuple[WarmKey, Layout], warm: Guess
+    ) -> Stage | None:
+        """The stage by the active set the previous solve certified for it, or by the next
+        guess that set gives when it is not certified any more (``WARM_STEPS`` solves in all),
+        when certified and strictly complementary (None: not taken). Free extra solves:
+        ``problem.tries`` is unchanged, so the cold sequence after them is too."""
+        tries = problem.tries
+        guess = warm
+        for _ in range(WARM_STEPS):
+            with np.errstate(all="ignore"):
+                outcome = self._try_guess(problem, guess)
+            problem.tries = tries  # outside the guess count: the cold sequence is unchanged
+            if outcome is None:
+                return None
+            if not isinstance(outcome, Stage):
+                guess = outcome[0]  # the active set moved: one step on from it
+                continue
+            if _strictly_complementary(outcome, guess):
+                self.stage_counts["warm"] += 1
+                return self._certified_stage(outcome, basis, memory, guess)
+            if outcome.held_binding is not None:  # counted by _try_guess, not taken
+                self.stage_counts["active_set"] -= 1
+            return None
+        return None
+
     def _certified_stage(
         self,
         stage: Stage,
@@ -455,38 +521,33 @@ class ClosedForm:
             self._certified[memory[0]] = (memory[1], guess)
         return stage
 
-    def _feasible_point(
-        self,
-        rows: FloatArray,
-        value: FloatArray,
-        lower: FloatArray,
-        upper: FloatArray,
-        n_held: int,
-        memory: tuple[WarmKey, Layout] | None = None,
-    ) -> Stage | None:
-        """A step ``y`` with ``lower <= value + rows y <= upper`` (every row), or None.
+    def _feasible_point(self, search: InsideSearch, max_tries: int) -> Stage | None:
+        """A step ``y`` with ``lower <= value + rows y <= upper`` (every row of ``search``), or
+        None.
 
         Active-set guesses on ``min ||y||^2`` over that polytope, starting from the rows
         violated at ``y = 0`` on their violated bound. Each guess is the least-norm solution of
         its rows on their bounds (truncated SVD: rank-deficient guesses are fine as long as
         they are consistent); the first one
         inside every row is returned, as such a point is optimal. Rows whose multiplier has the
-        wrong sign leave, violated rows enter. ``self._last_tries`` counts the solves. With
-        ``memory``, the rows on their bounds at the point the previous solve found for this
-        stage are tried first (a free extra solve), and the ones found now are remembered.
+        wrong sign leave, violated rows enter, at most ``max_tries`` cold guesses.
+        ``self._last_tries`` counts the solves. The rows on their bounds at the point the
+        previous solve found for this stage are tried first (a free extra solve), and the ones
+        found now are remembered.
         """
-        warm = None if memory is None else self._recall(*memory)
+        memory = search.memory
+        warm = self._recall(*memory)
         code, y, sign, tries, active = kernels.feasible_point(
-            _writable(rows),
-            _writable(value),
-            _writable(lower),
-            _writable(upper),
-            n_held,
+            search.rows,
+            search.value,
+            search.lower,
+            search.upper,
+            search.n_held,
             _NO_SIGNS if warm is None else warm[1],
             self.rank_tolerance,
             self._tol_primal,
             self._tol_dual,
-            MAX_FEASIBLE,
+            max_tries,
         )
         if code == kernels.FAILED:
             self._last_tries = tries
@@ -495,15 +556,44 @@ class ClosedForm:
         if active:
             self.stage_counts["active_set"] += 1
         if code == kernels.WARM:
-            assert memory is not None and warm is not None
+            assert warm is not None
             self.stage_counts["warm"] += 1
             self._certified[memory[0]] = (memory[1], warm)
             self._last_tries = 0
             return Stage(y, None, None, 0, None)
-        if memory is not None:
-            self._certified[memory[0]] = (memory[1], (_NO_SIGNS, sign))
+        self._certified[memory[0]] = (memory[1], (_NO_SIGNS, sign))
         self._last_tries = tries
         return Stage(y, None, None, tries, None)
+
+    def polish_inside(self, sign: NDArray[np.int8]) -> Stage | None:
+        """The least-norm point inside every row of the last failed search (:attr:`inside`)
+        with the rows ``sign`` puts on their bounds (a QP backend's active set), when it is
+        certified (inside every row, multipliers of the right signs: the point is the
+        polytope's least-norm point, a function of the stage alone); its active set is
+        remembered as the stage's warm guess. None: not certified (or no failed search)."""
+        search = self.inside
+        if search is None or sign.size != search.value.size:
+            return None
+        with np.errstate(all="ignore"):
+            code, y, _, _, active = kernels.feasible_point(
+                search.rows,
+                search.value,
+                search.lower,
+                search.upper,
+                search.n_held,
+                sign,
+                self.rank_tolerance,
+                self._tol_primal,
+                self._tol_dual,
+                0,
+            )
+        if code != kernels.WARM:
+            return None
+        if active:
+            self.stage_counts["active_set"] += 1
+        memory = search.memory
+        self._certified[memory[0]] = (memory[1], (_NO_SIGNS, sign.copy()))
+        return Stage(y, None, None, 0, None)
 
     def _try_guess(self, p: Certified, guess: Guess) -> Stage | tuple[Guess, Guess | None] | None:
         """Solve one active-set guess in closed form and check the KKT conditions (one call
