@@ -39,6 +39,8 @@ __all__ = [
 FloatArray = npt.NDArray[np.float64]
 
 _LARGE_SEARCH = 1.0  # [m] clearance caps above this are first tightened with a k-NN bound
+_NEAREST_FEW = 16  # cells of that k-NN bound
+_EXCLUSION_CACHE_SIZE = 8  # sets of exclusion balls whose masks a ClearanceQuery keeps
 
 
 def _kernels() -> ModuleType:
@@ -236,11 +238,55 @@ class ClearanceQuery:
         self._map = octree_map
         self._centers = octree_map.full_resolution_centers
         self._tree = cKDTree(self._centers)
+        # the centres in the search tree's order (row r holds cell self._cell_index[r]), their
+        # rank in the cKDTree's order, and the bounding boxes of the search tree
+        # (tpqp.clearance_kernels.cell_tree_order and cell_box_levels)
+        centers = np.ascontiguousarray(self._centers, dtype=np.float64)
+        self._cell_index = _kernels().cell_tree_order(centers)
+        self._cells = np.ascontiguousarray(self._centers[self._cell_index], dtype=np.float64)
+        tree_ranks = np.empty(len(self._cells), dtype=np.int64)
+        tree_ranks[self._tree.indices] = np.arange(len(self._cells))
+        self._ranks = tree_ranks[self._cell_index]
+        self._boxes: tuple[FloatArray, FloatArray, npt.NDArray[np.int64]] = (
+            _kernels().cell_box_levels(self._cells)
+        )
+        self._no_exclusion = np.zeros(len(self._cells), dtype=np.bool_)
+        # exclusion balls (their bytes) -> the mask of the tree rows they exclude
+        self._exclusions: dict[bytes, npt.NDArray[np.bool_]] = {}
         resolution = octree_map.resolution
         self._half_diagonal = resolution * math.sqrt(3.0) / 2.0
         self._cell = coal.Box(resolution, resolution, resolution)
         self._request = coal.DistanceRequest()
         self._request.enable_signed_distance = True
+
+    def _excluded(self, balls: tuple[FloatArray, FloatArray]) -> npt.NDArray[np.bool_]:
+        """Mask of the tree rows whose cell centre lies in an exclusion ball, built once per
+        set of balls: the test of :func:`_in_balls` on the cells near them."""
+        ball_centers, ball_radii = balls
+        if ball_radii.size == 0:
+            return self._no_exclusion
+        key = ball_centers.tobytes() + ball_radii.tobytes()
+        mask = self._exclusions.get(key)
+        if mask is None:
+            # every cell a ball can exclude, with room to spare for rounding
+            near = np.unique(
+                np.concatenate(
+                    [
+                        np.asarray(self._tree.query_ball_point(center, radius), dtype=np.intp)
+                        for center, radius in zip(
+                            ball_centers, ball_radii * (1.0 + 1e-9) + 1e-9, strict=True
+                        )
+                    ]
+                )
+            )
+            rows = np.empty(len(self._cells), dtype=np.intp)
+            rows[self._cell_index] = np.arange(len(self._cells))
+            mask = np.zeros(len(self._cells), dtype=np.bool_)
+            mask[rows[near[_in_balls(self._centers[near], balls)]]] = True
+            if len(self._exclusions) >= _EXCLUSION_CACHE_SIZE:
+                del self._exclusions[next(iter(self._exclusions))]  # the oldest
+            self._exclusions[key] = mask
+        return mask
 
     @property
     def octree_map(self) -> OctreeMap:
@@ -284,14 +330,20 @@ class ClearanceQuery:
             # search balls of the others, and those whose bound exceeds it are skipped. When
             # every bound exceeds the cap, this one call is the whole query.
             # unbounded: far from the map the nearest cell still gives a useful lower bound
-            nearest, _ = self._tree.query(centers, k=1)
-            lower = np.asarray(nearest) - table.radii - self._half_diagonal
+            # unbounded: far from the map the nearest cell still gives a useful lower bound;
+            # the squared distances of cKDTree.query(centers, k=1), to the bit
+            nearest = np.sqrt(
+                _kernels().nearest_squared_distances(self._cells, *self._boxes, centers)
+            )
+            lower = nearest - table.radii - self._half_diagonal
             nearest_bound = float(lower.min())
             order: list[int] = np.argsort(lower, kind="stable").tolist()
+            excluded = self._excluded(balls)
+            scratch = (coal.Transform3s(), coal.DistanceResult())
             for index in order:
                 if lower[index] > best.bound:
                     break
-                self._measure(placed, table, index, centers[index], best, balls)
+                self._measure(placed, table, index, centers[index], best, balls, excluded, scratch)
         if best.name is None or best.distance > max_distance:
             nan = np.full(3, np.nan)
             bound = max(float(max_distance), nearest_bound)
@@ -309,47 +361,36 @@ class ClearanceQuery:
         world_center: FloatArray,
         best: _NearestCell,
         balls: tuple[FloatArray, FloatArray],
+        excluded: npt.NDArray[np.bool_],
+        scratch: tuple[coal.Transform3s, coal.DistanceResult],
     ) -> None:
         """Lower ``best`` with the exact distance of geometry ``index`` if it is smaller."""
+        kernels = _kernels()
         geometry = placed.geometries[index]
         rotation, translation = placed.rotations[index], placed.translations[index]
         kind, parameters = int(table.kinds[index]), table.parameters[index]
-        primitive = kind != _kernels().KIND_OTHER
-        if best.bound > _LARGE_SEARCH:  # tighten a loose cap with the nearest few cells first
-            _, nearest = self._tree.query(world_center, k=min(16, len(self._centers)))
-            nearest_centers = _outside_balls(self._centers[np.atleast_1d(nearest)], balls)
-            if nearest_centers.shape[0] and primitive:
-                upper = _kernels().cell_signed_distances(
-                    nearest_centers, rotation, translation, kind, parameters
-                )
-                best.bound = min(best.bound, float(upper.min()))
+        if best.bound > _LARGE_SEARCH and kind != kernels.KIND_OTHER:
+            # tighten a loose cap with the nearest few cells first
+            best.bound = min(
+                best.bound,
+                self._nearest_few_bound(world_center, rotation, translation, kind, parameters,
+                                        balls, excluded),
+            )  # fmt: skip
         search = table.radii[index] + best.bound + self._half_diagonal
-        candidates = np.asarray(self._tree.query_ball_point(world_center, search), dtype=np.intp)
-        if candidates.size == 0:
+        rows, lower, best.bound = kernels.cells_to_measure(
+            self._cells, *self._boxes, self._ranks, excluded, world_center, search,
+            rotation, translation, kind, parameters, table.radii[index], self._half_diagonal,
+            best.bound,
+        )  # fmt: skip
+        if rows.size == 0:
             return
-        cell_centers = _outside_balls(self._centers[candidates], balls)
-        if cell_centers.shape[0] == 0:
-            return
-        if primitive:
-            point_distance = _kernels().cell_signed_distances(
-                cell_centers, rotation, translation, kind, parameters
-            )
-            lower = point_distance - self._half_diagonal
-            best.bound = min(best.bound, float(point_distance.min()))
-        else:
-            gap = np.linalg.norm(cell_centers - world_center, axis=1) - table.radii[index]
-            lower = gap - self._half_diagonal
-        possible = np.flatnonzero(lower <= best.bound)
-        if possible.size == 0:
-            return
-        possible = possible[np.argsort(lower[possible], kind="stable")]
         geometry_transform = coal.Transform3s(rotation, translation)
-        cell_transform = coal.Transform3s()
-        for row in possible:
-            if lower[row] > best.bound:
+        cell_transform, result = scratch
+        for row, row_lower in zip(rows.tolist(), lower.tolist(), strict=True):
+            if row_lower > best.bound:
                 break
-            cell_transform.setTranslation(cell_centers[row])
-            result = coal.DistanceResult()
+            cell_transform.setTranslation(self._cells[row])
+            result.clear()
             distance = coal.distance(
                 geometry, geometry_transform, self._cell, cell_transform, self._request, result
             )
@@ -359,7 +400,38 @@ class ClearanceQuery:
                 best.name = placed.names[index]
                 best.point_on_geometry = np.array(result.getNearestPoint1(), dtype=np.float64)
                 best.point_on_map = np.array(result.getNearestPoint2(), dtype=np.float64)
-                best.cell_center = cell_centers[row].copy()
+                best.cell_center = self._cells[row].copy()
+
+    def _nearest_few_bound(
+        self,
+        world_center: FloatArray,
+        rotation: FloatArray,
+        translation: FloatArray,
+        kind: int,
+        parameters: FloatArray,
+        balls: tuple[FloatArray, FloatArray],
+        excluded: npt.NDArray[np.bool_],
+    ) -> float:
+        """Smallest signed distance of a primitive to the centres of the nearest
+        :data:`_NEAREST_FEW` cells that are not excluded (inf when none): an upper bound of its
+        clearance. When the set of nearest cells is not unique (equal distances at its edge),
+        ``cKDTree`` picks it, as it always did."""
+        if len(self._cells) > _NEAREST_FEW:
+            upper, unique = _kernels().nearest_cells_bound(
+                self._cells, *self._boxes, excluded, world_center, _NEAREST_FEW,
+                rotation, translation, kind, parameters,
+            )  # fmt: skip
+            if unique:
+                return float(upper)
+        _, nearest = self._tree.query(world_center, k=min(_NEAREST_FEW, len(self._centers)))
+        points = self._centers[np.atleast_1d(nearest)]
+        nearest_centers = points[~_in_balls(points, balls)]
+        if nearest_centers.shape[0] == 0:
+            return math.inf
+        upper_bounds = _kernels().cell_signed_distances(
+            nearest_centers, rotation, translation, kind, parameters
+        )
+        return float(upper_bounds.min())
 
 
 def placement_displacement(
@@ -399,14 +471,16 @@ def placement_displacement(
     )  # fmt: skip
 
 
-def _outside_balls(points: FloatArray, balls: tuple[FloatArray, FloatArray]) -> FloatArray:
-    """The points (cell centres) that lie in none of the exclusion balls."""
+def _in_balls(points: FloatArray, balls: tuple[FloatArray, FloatArray]) -> npt.NDArray[np.bool_]:
+    """Which of the points (cell centres) lie in an exclusion ball."""
     ball_centers, ball_radii = balls
     if ball_radii.size == 0:
-        return points
+        return np.zeros(points.shape[0], dtype=np.bool_)
     offsets = points[:, None, :] - ball_centers[None, :, :]
-    excluded = np.any(np.einsum("ijk,ijk->ij", offsets, offsets) <= ball_radii**2, axis=1)
-    return points[~excluded]
+    inside: npt.NDArray[np.bool_] = np.any(
+        np.einsum("ijk,ijk->ij", offsets, offsets) <= ball_radii**2, axis=1
+    )
+    return inside
 
 
 def _exclusion_balls(
