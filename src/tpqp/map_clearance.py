@@ -167,6 +167,8 @@ def _bounding_sphere(geometry: coal.CollisionGeometry) -> tuple[FloatArray, floa
 _TABLE_CACHE_SIZE = 32
 # geometry ids -> (the geometries, kept alive so that no id is reused, and their table)
 _TABLES: dict[tuple[int, ...], tuple[tuple[coal.CollisionGeometry, ...], GeometryTable]] = {}
+# the tuple of geometries of the last call (a tuple cannot change) and its table
+_LAST_TABLE: list[tuple[tuple[coal.CollisionGeometry, ...], GeometryTable] | None] = [None]
 
 
 def geometry_table(geometries: Sequence[coal.CollisionGeometry]) -> GeometryTable:
@@ -176,9 +178,14 @@ def geometry_table(geometries: Sequence[coal.CollisionGeometry]) -> GeometryTabl
     type checks and the bounding spheres are paid once per robot, not once per step. A
     geometry's sizes are read when its table is built: resize a geometry, and pass a new one.
     """
+    last = _LAST_TABLE[0]
+    if last is not None and last[0] is geometries:  # the same tuple as the last call: a step's
+        return last[1]
     key = tuple(id(geometry) for geometry in geometries)
     cached = _TABLES.get(key)
     if cached is not None:
+        if isinstance(geometries, tuple):
+            _LAST_TABLE[0] = (geometries, cached[1])
         return cached[1]
     kinds = np.empty(len(geometries), dtype=np.int64)
     parameters = np.zeros((len(geometries), 3))
@@ -192,6 +199,8 @@ def geometry_table(geometries: Sequence[coal.CollisionGeometry]) -> GeometryTabl
     if len(_TABLES) >= _TABLE_CACHE_SIZE:
         del _TABLES[next(iter(_TABLES))]  # the oldest
     _TABLES[key] = (tuple(geometries), table)
+    if isinstance(geometries, tuple):
+        _LAST_TABLE[0] = (geometries, table)
     return table
 
 
