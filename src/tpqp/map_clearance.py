@@ -225,20 +225,32 @@ class ClearanceQuery:
 
     For each geometry :math:`G` with world placement :math:`(R, t)`:
 
-    1. broad phase: a ``cKDTree`` over the full-resolution cell centres returns the cells
-       centred within :math:`r_G + d_{max} + \\delta` of the centre of :math:`G`'s bounding
-       sphere (radius :math:`r_G`), :math:`\\delta = s\\sqrt3/2` the cell half-diagonal;
+    1. broad phase: the cells centred within :math:`r_G + d + \\delta` of the centre of
+       :math:`G`'s bounding sphere (radius :math:`r_G`), :math:`d` the best upper bound of the
+       clearance so far (at first the cap :math:`d_{max}`), :math:`\\delta = s\\sqrt3/2` the cell
+       half-diagonal, less those in an exclusion ball;
     2. bounds: for a primitive (sphere, box, cylinder, capsule) the exact signed distance
-       :math:`\\phi(c)` of each cell centre to :math:`G` is computed in numpy; the cell-to-
-       :math:`G` signed distance lies in :math:`[\\phi(c) - \\delta, \\phi(c)]` (the cell is
-       within the ball of radius :math:`\\delta` around c, and G is convex);
+       :math:`\\phi(c)` of each cell centre to :math:`G`; the cell-to-:math:`G` signed distance
+       lies in :math:`[\\phi(c) - \\delta, \\phi(c)]` (the cell is within the ball of radius
+       :math:`\\delta` around c, and G is convex), so :math:`d` falls to the smallest
+       :math:`\\phi(c)`;
     3. exact: ``coal.distance`` (GJK/EPA, signed) of :math:`G` against the cell boxes in order
        of increasing lower bound, stopping when the lower bound exceeds the best distance.
 
-    When the cap is above 1 m, the 16 nearest cell centres first give an upper bound that
+    Geometries are measured from the one with the smallest nearest-cell bound on (nearest cell
+    centre minus :math:`r_G + \\delta`), and those whose bound exceeds :math:`d` are skipped.
+    When :math:`d` is above 1 m, the 16 nearest cell centres first give an upper bound that
     shrinks the broad-phase ball. Non-primitive geometries use the bounding-sphere lower bound
-    only (slower, still exact). Measured on the BOP: 12 robot-sized primitives at the valve
-    standoff 0.4-0.5 ms, nothing within the cap 0.1 ms.
+    only (slower, still exact).
+
+    Steps 1 and 2 are compiled (:mod:`tpqp.clearance_kernels`): a tree of bounding boxes over
+    the cell centres searches the balls and the nearest cells, with the answers of the
+    ``cKDTree`` it replaces (the same squared distances to the bit, the cells of equal bound
+    in its order; where the 16 nearest cells are no unique set, the ``cKDTree`` picks them);
+    the exclusion balls become a mask over the cells once per set of balls. Python keeps the
+    loop over Coal's exact distances. Measured on the monitor's 803 queries of a ``bop`` run
+    (18 primitives, about 2.6 measured per query): 0.17-0.2 ms per query, 0.57-0.6 ms with
+    the numpy broad phase and ``cKDTree`` searches it replaces.
     A negative clearance is the deepest penetration into a single cell box (at most half a
     cell), not into the union of cells; it flags a collision either way.
     """
