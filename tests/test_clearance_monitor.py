@@ -249,10 +249,9 @@ def panel_walk(steps: int) -> list:
     return [robot.state(q) for q in random_walk(robot, start, steps, 5)]
 
 
-def test_monitor_logs_the_same_values_with_its_kernels_run_as_plain_python() -> None:
-    monitor, _ = monitor_pair()
-    compiled = [list(monitor.measure(state)) for state in panel_walk(80)]
-    environment = dict(os.environ, PYTHONPATH=str(ROOT / "src"), NUMBA_DISABLE_JIT="1")
+def _walk_values(disable_jit: bool) -> list:
+    environment = dict(os.environ, PYTHONPATH=str(ROOT / "src"))
+    environment["NUMBA_DISABLE_JIT"] = "1" if disable_jit else "0"
     completed = subprocess.run(
         [sys.executable, "-c", _WALK_SCRIPT.format(tests=str(ROOT / "tests"))],
         capture_output=True,
@@ -261,4 +260,13 @@ def test_monitor_logs_the_same_values_with_its_kernels_run_as_plain_python() -> 
         timeout=600,
         check=True,
     )
-    assert json.loads(completed.stdout.strip().splitlines()[-1]) == compiled
+    values: list = json.loads(completed.stdout.strip().splitlines()[-1])
+    return values
+
+
+def test_monitor_logs_the_same_values_with_its_kernels_run_as_plain_python() -> None:
+    """Both walks run in a fresh process: Coal's signed distances depend on what the process
+    measured before (one penetrating sphere-box distance beforehand moves the walk's first
+    value, an EPA depth, from -0.04548807341257661 to ...668), so the walk in a test worker
+    after other tests is no reference."""
+    assert _walk_values(disable_jit=True) == _walk_values(disable_jit=False)
