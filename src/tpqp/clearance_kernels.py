@@ -144,13 +144,15 @@ def cell_signed_distances(
 def cell_tree_order(cells: FloatArray) -> npt.NDArray[np.int64]:
     """An order of the cell centres (n, 3) in which every aligned run of
     :data:`CELL_BOX_FANOUT` ** j cells is a compact block: a k-d tree whose every cut (across
-    the widest side of its cells, ties kept in order) falls on a multiple of the largest such
-    run it holds."""
+    the widest side of its cells, by a quickselect) falls on a multiple of the largest such
+    run it holds. Loops only: ``np.partition`` takes 13 s to compile."""
     fanout = CELL_BOX_FANOUT
-    order = np.arange(cells.shape[0])
+    count = cells.shape[0]
+    order = np.arange(count)
+    keys = np.empty(count)
     stack_start = np.empty(128, dtype=np.int64)
     stack_end = np.empty(128, dtype=np.int64)
-    stack_start[0], stack_end[0] = 0, cells.shape[0]
+    stack_start[0], stack_end[0] = 0, count
     size = 1
     while size > 0:
         size -= 1
@@ -160,24 +162,40 @@ def cell_tree_order(cells: FloatArray) -> npt.NDArray[np.int64]:
         block = fanout
         while block * fanout < end - start:
             block *= fanout
-        before = block * (((end - start + block - 1) // block) // 2)  # cells before the cut
-        segment = order[start:end].copy()
-        points = cells[segment]
+        cut = start + block * (((end - start + block - 1) // block) // 2)
         widest, extent = 0, -1.0
         for axis in range(3):
-            side = points[:, axis].max() - points[:, axis].min()
-            if side > extent:
-                widest, extent = axis, side
-        keys = np.ascontiguousarray(points[:, widest])
-        pivot = np.partition(keys, before)[before]  # the first value after the cut
-        below = np.flatnonzero(keys < pivot)
-        level = np.flatnonzero(keys == pivot)
-        above = np.flatnonzero(keys > pivot)
-        order[start : start + below.shape[0]] = segment[below]
-        order[start + below.shape[0] : start + below.shape[0] + level.shape[0]] = segment[level]
-        order[end - above.shape[0] : end] = segment[above]
-        stack_start[size], stack_end[size] = start, start + before
-        stack_start[size + 1], stack_end[size + 1] = start + before, end
+            low, high = math.inf, -math.inf
+            for index in range(start, end):
+                value = cells[order[index], axis]
+                low, high = min(low, value), max(high, value)
+            if high - low > extent:
+                widest, extent = axis, high - low
+        for index in range(start, end):
+            keys[index] = cells[order[index], widest]
+        # quickselect: the cut - start smallest keys before the cut
+        low, high = start, end - 1
+        while low < high:
+            pivot = keys[(low + high) // 2]
+            left, right = low, high
+            while left <= right:
+                while keys[left] < pivot:
+                    left += 1
+                while keys[right] > pivot:
+                    right -= 1
+                if left <= right:
+                    keys[left], keys[right] = keys[right], keys[left]
+                    order[left], order[right] = order[right], order[left]
+                    left += 1
+                    right -= 1
+            if cut <= right:
+                high = right
+            elif cut >= left:
+                low = left
+            else:
+                break
+        stack_start[size], stack_end[size] = start, cut
+        stack_start[size + 1], stack_end[size + 1] = cut, end
         size += 2
     return order
 
