@@ -20,8 +20,9 @@ the solve is spent, then alone before the QP; when it is not certified, the next
 gives is tried too, once), taken only when certified like any guess and strictly
 complementary (every row it puts on a bound frozen): the stage optimum is
 unchanged up to the certificate tolerance, and a warm guess that fails leaves the cold sequence
-exactly as it was. On the ``bop`` states in trajectory order and on drifting GIRONA 500 stacks,
-warm and cold answers differ by at most 3e-11 in ``dq``. The same sequence of solves gives the
+exactly as it was. Warm and cold answers differ by at most 1.3e-12 in ``dq`` on the ``bop``
+states in trajectory order, 1.4e-10 on drifting GIRONA 500 stacks and 2.4e-8 on the ``trap``
+states (``docs/solvers.md``). The same sequence of solves gives the
 same bits; :meth:`ClosedForm.forget` (``HQPSolver.reset()``) drops the history.
 
 The cold guesses depend on the stage alone: the unconstrained step (held
