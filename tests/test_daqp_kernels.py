@@ -7,18 +7,11 @@ bits, compiled and as plain Python (``NUMBA_DISABLE_JIT=1``, in a subprocess).
 
 from __future__ import annotations
 
-import os
-import subprocess
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
+from jit_subprocess import run_script
 
 from tpqp.solvers.backends.daqp_kernels import scaled_problem
-
-TESTS = Path(__file__).resolve().parent
-SRC = TESTS.parent / "src"
 
 
 def random_problem(seed: int) -> tuple[np.ndarray, ...]:
@@ -84,20 +77,7 @@ for seed in range(40):
 
 
 def _run(disable_jit: bool) -> list[str]:
-    env = dict(os.environ)
-    env["PYTHONPATH"] = os.pathsep.join([str(SRC), env.get("PYTHONPATH", "")])
-    env.pop("NUMBA_DISABLE_JIT", None)
-    if disable_jit:
-        env["NUMBA_DISABLE_JIT"] = "1"
-    completed = subprocess.run(
-        [sys.executable, "-c", SCRIPT.format(tests=str(TESTS))],
-        env=env,
-        capture_output=True,
-        text=True,
-        check=True,
-        timeout=300,
-    )
-    return completed.stdout.split()
+    return run_script(SCRIPT, disable_jit, timeout=300).split()
 
 
 def test_the_compiled_scaling_agrees_with_the_python_reference() -> None:

@@ -13,21 +13,16 @@ warm answers over drifting stacks equal cold ones; the compiled and the plain-Py
 from __future__ import annotations
 
 import json
-import os
-import subprocess
-import sys
 from collections.abc import Iterator
-from pathlib import Path
 
 import numpy as np
 import pytest
+from jit_subprocess import run_script
 
 from tpqp.levels import Level
 from tpqp.solvers import HQPSolver
 
 N_DOF = 8
-TESTS = Path(__file__).resolve().parent
-SRC = TESTS.parent / "src"
 
 
 def obstacle_stack(seed: int, step: int = 0, rate: float = 0.0) -> list[Level]:
@@ -121,20 +116,7 @@ print(json.dumps({{"jit_disabled": JIT_DISABLED, "rows": rows, "counts": solver.
 
 
 def _run(disable_jit: bool) -> dict[str, object]:
-    env = dict(os.environ)
-    env["PYTHONPATH"] = os.pathsep.join([str(SRC), env.get("PYTHONPATH", "")])
-    env.pop("NUMBA_DISABLE_JIT", None)
-    if disable_jit:
-        env["NUMBA_DISABLE_JIT"] = "1"
-    completed = subprocess.run(
-        [sys.executable, "-c", SCRIPT.format(tests=str(TESTS))],
-        env=env,
-        capture_output=True,
-        text=True,
-        check=True,
-        timeout=600,
-    )
-    result: dict[str, object] = json.loads(completed.stdout)
+    result: dict[str, object] = json.loads(run_script(SCRIPT, disable_jit))
     return result
 
 

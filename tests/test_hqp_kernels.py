@@ -10,15 +10,9 @@ certified the same way).
 from __future__ import annotations
 
 import json
-import os
-import subprocess
-import sys
-from pathlib import Path
 
 import numpy as np
-
-TESTS = Path(__file__).resolve().parent
-SRC = TESTS.parent / "src"
+from jit_subprocess import run_script
 
 SCRIPT = """
 import json, sys
@@ -42,20 +36,7 @@ print(json.dumps({{"jit_disabled": JIT_DISABLED, "rows": rows, "counts": counts}
 
 
 def _run(disable_jit: bool) -> dict[str, object]:
-    env = dict(os.environ)
-    env["PYTHONPATH"] = os.pathsep.join([str(SRC), env.get("PYTHONPATH", "")])
-    env.pop("NUMBA_DISABLE_JIT", None)
-    if disable_jit:
-        env["NUMBA_DISABLE_JIT"] = "1"
-    completed = subprocess.run(
-        [sys.executable, "-c", SCRIPT.format(tests=str(TESTS))],
-        env=env,
-        capture_output=True,
-        text=True,
-        check=True,
-        timeout=600,
-    )
-    result: dict[str, object] = json.loads(completed.stdout)
+    result: dict[str, object] = json.loads(run_script(SCRIPT, disable_jit))
     return result
 
 

@@ -12,19 +12,15 @@ gives the same reports on both paths.
 from __future__ import annotations
 
 import json
-import os
-import subprocess
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
+from jit_subprocess import run_script
 
 from tpqp.levels import Level
 from tpqp.solvers.base import _row_violations_numpy, build_result, per_level
 from tpqp.solvers.report_kernels import level_violations, pairwise_sum, row_violations
 
-SRC = Path(__file__).resolve().parents[1] / "src"
 TOLERANCE = 1e-6
 
 
@@ -135,14 +131,7 @@ print(json.dumps({{"jit_disabled": JIT_DISABLED, "rows": out}}))
 
 
 def _run(disable_jit: bool) -> dict[str, object]:
-    env = dict(os.environ)
-    env["PYTHONPATH"] = os.pathsep.join([str(SRC), env.get("PYTHONPATH", "")])
-    env["NUMBA_DISABLE_JIT"] = "1" if disable_jit else "0"
-    script = _SCRIPT.format(tests=str(Path(__file__).resolve().parent))
-    done = subprocess.run(
-        [sys.executable, "-c", script], env=env, capture_output=True, text=True, check=True
-    )
-    return json.loads(done.stdout.strip().splitlines()[-1])  # type: ignore[no-any-return]
+    return json.loads(run_script(_SCRIPT, disable_jit).strip().splitlines()[-1])  # type: ignore[no-any-return]
 
 
 def test_the_kernel_agrees_with_its_python_source() -> None:

@@ -339,36 +339,13 @@ class ObstacleAvoidance(SetBasedTask):
             return None
         homogeneous, joint_jacobians, support = state.sphere_frame_data(self._spheres)  # type: ignore[attr-defined]
         held = self._held if self._hysteresis > 0.0 else _NO_KEYS
-        (
-            frame_index,
-            offsets,
-            radii,
-            obstacle_centers,
-            sorted_x,
-            x_order,
-            activation,
-            tolerance_radius,
-            size,
-            boxes,
-            max_per_sphere,
-            signed,
-        ) = scan
-        indices, scalars, points, jacobian, lower, status, moderate, spheres_valid = obstacle_step(
+        signed = self._measure == "signed"
+        # scan: the task's constant arguments in obstacle_step's order (_scan_of)
+        indices, scalars, points, jacobian, lower, status, moderate, spheres_valid = obstacle_step(  # type: ignore[call-arg]
             homogeneous,
             joint_jacobians,
             support,
-            frame_index,
-            offsets,
-            radii,
-            obstacle_centers,
-            sorted_x,
-            x_order,
-            activation,
-            tolerance_radius,
-            size,
-            boxes,
-            max_per_sphere,
-            signed,
+            *scan,
             held,
             self._hysteresis,
             self._gain,
