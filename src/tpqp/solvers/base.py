@@ -21,9 +21,9 @@ from numpy.typing import NDArray
 from tpqp.errors import SolverSettingsError
 from tpqp.finite import all_finite
 from tpqp.levels import BoolArray, FloatArray, Level
-from tpqp.solvers.report_kernels import level_violations
+from tpqp.solvers.report_kernels import level_reports, level_violations
 
-__all__ = ["LevelReport", "SolveResult", "Solver", "build_result"]
+__all__ = ["LevelReport", "SolveResult", "Solver", "build_result", "build_stacked_result"]
 
 STATUS_OPTIMAL = "optimal"
 STATUS_FAILED = "failed"
@@ -217,6 +217,89 @@ def build_result(
         solver=solver,
         message=failure,
         fallbacks=tuple(fallbacks),
+    )
+
+
+def build_stacked_result(
+    levels: Sequence[Level],
+    dq: FloatArray,
+    *,
+    solver: str,
+    tolerance: float,
+    started: float,
+    iterations: int,
+    stacked: tuple[FloatArray, FloatArray, FloatArray, BoolArray, list[int]],
+    bounds_array: NDArray[np.int64],
+    residuals: FloatArray,
+) -> SolveResult:
+    """:func:`build_result` ``(levels, dq, ..., stacked=stacked)`` for a solve that did not fail
+    (no failure message, no status, no fallbacks): the same result, bit for bit, with the
+    finiteness test, the activity of every row and the residual of every level in one compiled
+    call (:func:`tpqp.solvers.report_kernels.level_reports`).
+
+    Args:
+        stacked: As for :func:`build_result`, made by ``numpy.concatenate`` of the levels' rows
+            (C-contiguous float64 ``A``, ``lower`` and ``upper``, the bool ``lower == upper``).
+        bounds_array: ``bounds`` as an int64 array.
+        residuals: A float64 array of one entry per level, overwritten (scratch space).
+
+    A non-finite ``dq``, a level whose sum of squared violations reaches 1e300 or bounds of
+    another dtype take :func:`build_result` itself.
+    """
+    A, lower, upper, equality, bounds = stacked
+    solution = np.array(dq, dtype=np.float64)
+    value = A @ solution
+    active_all = np.empty(value.shape[0], dtype=np.bool_)
+    if not (
+        lower.dtype == _FLOAT64
+        and upper.dtype == _FLOAT64
+        and level_reports(
+            solution,
+            value,
+            lower,
+            upper,
+            equality,
+            bounds_array,
+            float(tolerance),
+            active_all,
+            residuals,
+        )
+    ):
+        return build_result(
+            levels,
+            dq,
+            solver=solver,
+            tolerance=tolerance,
+            started=started,
+            iterations=iterations,
+            stacked=stacked,
+        )
+    solution.setflags(write=False)
+    active_all.setflags(write=False)  # its per-level slices are the reports' read-only masks
+    reports = []
+    unmet_level: int | None = None
+    unmet_by = 0.0
+    start = 0
+    for index, residual in enumerate(residuals.tolist()):
+        stop = bounds[index + 1]
+        satisfied = residual <= tolerance
+        if not satisfied and unmet_level is None:
+            unmet_level, unmet_by = index, residual
+        reports.append(
+            _level_report(levels[index].name, residual, active_all[start:stop], satisfied)
+        )
+        start = stop
+    return _solve_result(
+        dq=solution,
+        levels=tuple(reports),
+        status=STATUS_OPTIMAL,
+        unmet_level=unmet_level,
+        unmet_by=unmet_by,
+        iterations=int(iterations),
+        solve_time=time.perf_counter() - started,
+        solver=solver,
+        message="",
+        fallbacks=(),
     )
 
 

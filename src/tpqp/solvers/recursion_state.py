@@ -21,6 +21,7 @@ __all__ = [
     "Activity",
     "PackedState",
     "RecursionState",
+    "StackLayout",
     "StackedProblem",
     "blank_packed",
     "identity_step",
@@ -134,6 +135,34 @@ def blank_packed(count: int, n: int) -> PackedState:
     )
 
 
+class StackLayout:
+    """What a solve of the recursion needs that depends only on the level sizes: the level
+    bounds and the scratch arrays of a solve that is one compiled call (the activity's arrays,
+    the packed state and the residual of each level, all written from scratch by the solve).
+
+    The controller solves stacks of one layout thousands of times; a solver keeps the layouts
+    it met (:meth:`tpqp.solvers.recursive.RecursiveSolver.solve`), one solve at a time per
+    layout, so that a solve allocates only what its result keeps."""
+
+    def __init__(self, sizes: tuple[int, ...], n: int) -> None:
+        bounds = [0]
+        for size in sizes:
+            bounds.append(bounds[-1] + size)
+        self.n, self.count, self.m = n, len(sizes), bounds[-1]
+        self.bounds = bounds
+        self.bounds_array = np.array(bounds, dtype=np.int64)
+        m = self.m
+        self.activity = (
+            np.empty(m, dtype=np.int64),  # stage
+            np.empty(m),  # target
+            np.empty(m, dtype=np.int8),  # side
+            np.empty(m, dtype=np.int64),  # order
+            np.empty(m, dtype=bool),  # tested
+        )
+        self.packed = blank_packed(self.count, n)
+        self.residuals = np.empty(self.count)
+
+
 class StackedProblem:
     """The stacked rows of one solve and the quantities every pass reuses.
 
@@ -142,9 +171,18 @@ class StackedProblem:
     call (:func:`tpqp.solvers.recursion_search.activation_search` computes them itself) never
     reads it."""
 
-    def __init__(self, levels: list[Level], n: int) -> None:
+    def __init__(self, levels: list[Level], n: int, layout: StackLayout | None = None) -> None:
         self.n = n
-        A, lower, upper, equality, bounds = stack_levels(levels, n)
+        if layout is None:
+            A, lower, upper, equality, bounds = stack_levels(levels, n)
+            bounds_array = np.array(bounds, dtype=np.int64)
+        else:
+            # stack_levels' arrays (the same calls) with the layout's bounds
+            A = np.concatenate([level.A for level in levels], axis=0)
+            lower = np.concatenate([level.lower for level in levels])
+            upper = np.concatenate([level.upper for level in levels])
+            equality = lower == upper
+            bounds, bounds_array = layout.bounds, layout.bounds_array
         A = np.ascontiguousarray(A, dtype=np.float64)  # the kernels' layout (a no-op as a rule)
         self.stacked = (A, lower, upper, equality, bounds)
         self.A, self.lower, self.upper, self.equality, self.bounds = (
@@ -155,7 +193,7 @@ class StackedProblem:
             bounds,
         )
         self.count = len(levels)
-        self.bounds_array = np.array(bounds, dtype=np.int64)
+        self.bounds_array = bounds_array
         # states already computed in this solve, keyed on the activity that determines them
         # (see RecursiveSolver._recurse)
         self.memo: dict[bytes, RecursionState] | None = {}
@@ -256,16 +294,21 @@ class Activity:
         self.counter = 0
 
     @classmethod
-    def blank(cls, m: int) -> Activity:
+    def blank(cls, m: int, arrays: tuple[np.ndarray, ...] | None = None) -> Activity:
         """An activity of ``m`` rows whose arrays are not written yet (the compiled search
         writes them: :func:`tpqp.solvers.recursion_search.activation_search` with
-        ``first_pass``)."""
+        ``first_pass``): new ones, or ``arrays`` (stage, target, side, order, tested, as
+        :attr:`StackLayout.activity` holds them)."""
         activity = cls.__new__(cls)
-        activity.stage = np.empty(m, dtype=np.int64)
-        activity.target = np.empty(m)
-        activity.side = np.empty(m, dtype=np.int8)
-        activity.order = np.empty(m, dtype=np.int64)
-        activity.tested = np.empty(m, dtype=bool)
+        if arrays is None:
+            arrays = (
+                np.empty(m, dtype=np.int64),
+                np.empty(m),
+                np.empty(m, dtype=np.int8),
+                np.empty(m, dtype=np.int64),
+                np.empty(m, dtype=bool),
+            )
+        activity.stage, activity.target, activity.side, activity.order, activity.tested = arrays
         activity.held = {}
         activity.counter = 0
         return activity

@@ -99,6 +99,7 @@ from tpqp.solvers.base import (
     Solver,
     SolveResult,
     build_result,
+    build_stacked_result,
     check_integer,
     check_nonnegative,
 )
@@ -107,7 +108,7 @@ from tpqp.solvers.recursion_state import (
     PackedState,
     RecursionState,
     StackedProblem,
-    blank_packed,
+    StackLayout,
     vector_norm,
 )
 
@@ -124,6 +125,7 @@ MAX_LET_GO = 3  # times per solve a held row may be let go by its multiplier (bo
 # iteration cap of the exact active-set solve of a stranded level (DAQP: one per change of set)
 REPAIR_ITERATIONS = 200
 CAP_PREFIX = "max_passes"  # how a failure at the pass cap begins
+MAX_LAYOUTS = 16  # stack layouts a solver keeps (forgotten all at once beyond)
 _NO_ROWS = np.zeros(0, dtype=np.intp)  # (read-only: shared by every solve)
 _NO_ROWS.setflags(write=False)
 EXACT_QP = QPSettings(
@@ -224,6 +226,9 @@ class RecursiveSolver(Solver):
         # private switch: True recomputes every pass and every sets test (the straightforward
         # path the tests compare the reuse with)
         self._reference = False
+        # the layouts of the stacks solved (scratch arrays per level sizes; no history: every
+        # solve writes them from scratch)
+        self._layouts: dict[tuple[int, ...], StackLayout] = {}
 
     @property
     def name(self) -> str:
@@ -235,7 +240,9 @@ class RecursiveSolver(Solver):
         solved before. There is no warm start across control cycles: the greedy activation's
         end point depends on its path (which row is activated, released or let go first, each
         tested once per solve), so the previous cycle's active set cannot be checked to be
-        where a cold search would end without running that search."""
+        where a cold search would end without running that search. (The scratch arrays kept
+        per stack layout, which every solve writes from scratch, are dropped too.)"""
+        self._layouts.clear()
 
     # -- the recursion for one choice of active rows ------------------------------------------
     def _recurse(
@@ -412,7 +419,13 @@ class RecursiveSolver(Solver):
         started = time.perf_counter()
         n = check_levels(levels)
         level_list = list(levels)
-        problem = StackedProblem(level_list, n)
+        key = (n, *[level.A.shape[0] for level in level_list])
+        # this solve's layout, not shared with another solve running meanwhile (put back at
+        # the end of the solve)
+        layout = self._layouts.pop(key, None)
+        if layout is None:
+            layout = StackLayout(key[1:], n)
+        problem = StackedProblem(level_list, n, layout)
         passes, failure, stranded = 0, "", _NO_ROWS
         projected = -1  # 0 when the first level was met by the last-resort projection
         capped = -1  # after the pass cap: the deepest level of the sets projected on
@@ -432,8 +445,8 @@ class RecursiveSolver(Solver):
                     )
             else:
                 # the first pass and the search in one compiled call
-                activity = Activity.blank(problem.A.shape[0])
-                packed = blank_packed(problem.count, n)
+                activity = Activity.blank(problem.A.shape[0], layout.activity)
+                packed = layout.packed
                 try:
                     passes, failure, stranded = self._activate(
                         problem, activity, None, 0, packed, first_pass=True
@@ -471,16 +484,32 @@ class RecursiveSolver(Solver):
             if failure and not np.isfinite(dq).all():
                 finite = [step for step in state.dq_after if np.isfinite(step).all()]
                 dq = finite[-1] if finite else np.zeros(n)
-        result = build_result(
-            level_list,
-            dq,
-            solver=self.name,
-            tolerance=self.tolerance,
-            started=started,
-            iterations=passes,
-            failure=failure,
-            stacked=problem.stacked,
-        )
+        if failure:
+            result = build_result(
+                level_list,
+                dq,
+                solver=self.name,
+                tolerance=self.tolerance,
+                started=started,
+                iterations=passes,
+                failure=failure,
+                stacked=problem.stacked,
+            )
+        else:
+            result = build_stacked_result(
+                level_list,
+                dq,
+                solver=self.name,
+                tolerance=self.tolerance,
+                started=started,
+                iterations=passes,
+                stacked=problem.stacked,
+                bounds_array=problem.bounds_array,
+                residuals=layout.residuals,
+            )
+        if len(self._layouts) >= MAX_LAYOUTS:
+            self._layouts.clear()
+        self._layouts[key] = layout
         if capped >= 0:
             result = dataclasses.replace(
                 result,

@@ -11,11 +11,13 @@ reports are one kernel call after the product ``A dq``.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from tpqp.jit import kernel
 
-__all__ = ["level_violations", "pairwise_sum", "row_violations"]
+__all__ = ["level_reports", "level_violations", "pairwise_sum", "row_violations"]
 
 # numpy's blocks of pairwise summation (PW_BLOCKSIZE in its loops_utils.h.src)
 PAIRWISE_BLOCK = 128
@@ -150,3 +152,34 @@ def level_violations(
         else:
             totals[level] = squares[start] + pairwise_sum(squares, start + 1, size - 1)
     return active, totals
+
+
+@kernel
+def level_reports(
+    solution: np.ndarray,
+    value: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    equality: np.ndarray,
+    bounds: np.ndarray,
+    tolerance: float,
+    active: np.ndarray,
+    residuals: np.ndarray,
+) -> bool:
+    """The reports of every level at ``solution`` in one call, into ``active`` ``(m,)`` (as
+    :func:`level_violations`) and ``residuals`` ``(count,)`` (the square root of each level's
+    sum of squared violations: :func:`tpqp.solvers.base.build_result`'s ``math.sqrt``, the
+    same IEEE operation). False, with the outputs not to be read, when ``solution`` is not
+    finite or a level's sum of squares is not below 1e300: ``build_result`` then takes its
+    general path (zeros for a non-finite velocity, the scaled norm for huge violations)."""
+    for column in range(solution.size):
+        if not np.isfinite(solution[column]):
+            return False
+    rows, totals = level_violations(value, lower, upper, equality, bounds, tolerance)
+    for level in range(totals.size):
+        total = totals[level]
+        if not total < 1e300:
+            return False
+        residuals[level] = math.sqrt(total)
+    active[:] = rows
+    return True
