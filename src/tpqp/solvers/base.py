@@ -285,9 +285,14 @@ def build_stacked_result(
         satisfied = residual <= tolerance
         if not satisfied and unmet_level is None:
             unmet_level, unmet_by = index, residual
-        reports.append(
-            _level_report(levels[index].name, residual, active_all[start:stop], satisfied)
+        report = _new(LevelReport)  # (as _level_report, without its call)
+        report.__dict__.update(
+            name=levels[index].name,
+            residual=residual,
+            active=active_all[start:stop],
+            satisfied=satisfied,
         )
+        reports.append(report)
         start = stop
     return _solve_result(
         dq=solution,
@@ -335,6 +340,7 @@ def _row_violations_numpy(
 
 
 _FLOAT64 = np.dtype(np.float64)
+_new = object.__new__
 
 
 def _level_report(name: str, residual: float, active: BoolArray, satisfied: bool) -> LevelReport:

@@ -177,10 +177,17 @@ class StackedProblem:
             A, lower, upper, equality, bounds = stack_levels(levels, n)
             bounds_array = np.array(bounds, dtype=np.int64)
         else:
-            # stack_levels' arrays (the same calls) with the layout's bounds
-            A = np.concatenate([level.A for level in levels], axis=0)
-            lower = np.concatenate([level.lower for level in levels])
-            upper = np.concatenate([level.upper for level in levels])
+            # stack_levels' arrays with the layout's bounds, the bounds in one call (both
+            # halves of it are C-contiguous, as the kernels take them)
+            rows, bounds_values = [], []
+            for level in levels:
+                rows.append(level.A)
+                bounds_values.append(level.lower)
+            for level in levels:
+                bounds_values.append(level.upper)
+            A = np.concatenate(rows, axis=0)
+            both = np.concatenate(bounds_values)
+            lower, upper = both[: layout.m], both[layout.m :]
             equality = lower == upper
             bounds, bounds_array = layout.bounds, layout.bounds_array
         A = np.ascontiguousarray(A, dtype=np.float64)  # the kernels' layout (a no-op as a rule)
