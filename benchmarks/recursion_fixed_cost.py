@@ -16,7 +16,8 @@ time of the solver's call of ``recursion_search.activation_search`` alone
 arrays made beforehand; the one-pass ``median_us`` minus it is what the rest of a solve costs.
 
 It explains ``solve_times.py``'s control-step figures rather than replacing them: nothing is
-alternated with Pink here, so compare two versions by running this script with each in turn.
+alternated with Pink here, so compare two versions by running this script with each in turn
+(``PYTHONPATH`` at each one's ``src``; it runs on versions before the stack layouts too).
 """
 
 from __future__ import annotations
@@ -33,8 +34,8 @@ from typing import TypeVar
 from solve_times import apply_tick, logged_run
 
 from tpqp.levels import Level
-from tpqp.solvers import RecursiveSolver
-from tpqp.solvers.recursion_state import Activity, StackedProblem, StackLayout
+from tpqp.solvers import RecursiveSolver, recursion_state
+from tpqp.solvers.recursion_state import Activity, PackedState, StackedProblem
 
 WARM_UP = 50  # stacks solved untimed first (the kernels' cache load)
 T = TypeVar("T")
@@ -92,19 +93,31 @@ def solve_figures(stacks: Sequence[list[Level]], repeat: int) -> dict[str, objec
     }
 
 
+def _arrays(levels: list[Level]) -> tuple[StackedProblem, Activity, PackedState]:
+    """The stacked problem, the activity and the packed state of a solve of ``levels``, as
+    the solver makes them (also before the layouts: the script runs on older versions)."""
+    n = levels[0].A.shape[1]
+    layout_class = getattr(recursion_state, "StackLayout", None)
+    if layout_class is None:
+        problem = StackedProblem(levels, n)
+        return (
+            problem,
+            Activity.blank(problem.A.shape[0]),
+            recursion_state.blank_packed(problem.count, n),
+        )
+    layout = layout_class(tuple(level.A.shape[0] for level in levels), n)
+    problem = StackedProblem(levels, n, layout)
+    return problem, Activity.blank(problem.A.shape[0], layout.activity), layout.packed
+
+
 def search_us(stacks: Sequence[list[Level]], repeat: int) -> float:
     """Median time [us] of the compiled call alone on ``stacks`` (arrays made beforehand)."""
     solver = RecursiveSolver()
-    prepared = []
-    for levels in stacks:
-        n = levels[0].A.shape[1]
-        layout = StackLayout(tuple(level.A.shape[0] for level in levels), n)
-        problem = StackedProblem(levels, n, layout)
-        prepared.append((problem, Activity.blank(problem.A.shape[0], layout.activity), layout))
+    prepared = [_arrays(levels) for levels in stacks]
 
-    def call(entry: tuple[StackedProblem, Activity, StackLayout]) -> None:
-        problem, activity, layout = entry
-        solver._activate(problem, activity, None, 0, layout.packed, first_pass=True)
+    def call(entry: tuple[StackedProblem, Activity, PackedState]) -> None:
+        problem, activity, packed = entry
+        solver._activate(problem, activity, None, 0, packed, first_pass=True)
 
     return statistics.median(_fastest(call, entry, repeat) for entry in prepared) * 1e6
 
