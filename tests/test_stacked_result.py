@@ -178,3 +178,30 @@ def test_a_solve_inside_a_solve_of_the_same_layout_takes_its_own_arrays() -> Non
     taken = solver._layouts.pop(key)  # as a running solve holds it
     assert _fields(solver.solve(levels)) == expected
     assert solver._layouts[key] is not taken
+
+
+def test_a_solve_boxes_no_array_in_its_compiled_calls() -> None:
+    # numba rebuilds the Python type of every array a kernel returns (one _numba_unpickle
+    # call each): the search and the reports return numbers only, their arrays are written
+    # in place
+    import cProfile
+    import pstats
+
+    # a box, a task and a posture: several passes, and the solve ends in its compiled call
+    # (no stranded row: the fallbacks, which unpack the state into Python objects, box arrays)
+    rng = np.random.default_rng(3)
+    levels = [
+        Level(np.eye(6), -0.2 * np.ones(6), 0.2 * np.ones(6), name="box"),
+        Level.equality(rng.normal(size=(3, 6)), 3.0 * rng.normal(size=3), name="task"),
+        Level.equality(np.eye(6), rng.normal(size=6), name="posture"),
+    ]
+    solver = RecursiveSolver()
+    solved = solver.solve(levels)  # (loads the kernels)
+    assert solved.success and solved.iterations > 1
+    profile = cProfile.Profile()
+    profile.enable()
+    for _ in range(3):
+        solver.solve(levels)
+    profile.disable()
+    names = [function for (_, _, function) in pstats.Stats(profile).stats]  # type: ignore[attr-defined]
+    assert "_numba_unpickle" not in names

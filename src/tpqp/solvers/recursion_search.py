@@ -792,7 +792,8 @@ def activation_search(
     max_exchanges: int,
     max_trials: int,
     first_pass: bool,
-) -> tuple[int, int, int, int, bool, np.ndarray]:
+    stranded_out: np.ndarray,
+) -> tuple[int, int, int, int, bool, int]:
     """:meth:`tpqp.solvers.recursive.RecursiveSolver._activate` in one call: activations (the
     scan, the stages, the independence test), the letting go by multipliers and the release
     tests, each followed by its pass (:func:`recurse_into`), the exchanges of dependent rows
@@ -815,8 +816,10 @@ def activation_search(
     passes, the activation counter, the rows that were to be activated when the cap was
     reached, whether a pass kept levels computed with rows since dropped (the state then
     depends on the history, not on the activity alone: from then on, and with ``use_memo``
-    False, no state is reused) and, at ``SEARCH_DONE``, the stranded rows
-    (:func:`stranded_rows`)."""
+    False, no state is reused) and, at ``SEARCH_DONE``, how many rows are stranded
+    (:func:`stranded_rows`): they are written to the first entries of ``stranded_out``
+    (``(m,)`` int64; no array is returned, so that numba boxes none: each boxed array costs a
+    rebuild of its Python type, ``_numba_unpickle``)."""
     norms, row_level, level_scale, mixed, lower_size, upper_size = row_facts(
         A, lower, upper, equality, bounds
     )
@@ -829,7 +832,6 @@ def activation_search(
         max_passes = (5 if tangent else 3) * m_inequality + 1
     max_exchanges = min(max_exchanges, m_inequality)  # of dependent rows
     let_go_count = np.zeros(A.shape[0], dtype=np.int64)  # times each row was let go
-    none = np.zeros(0, dtype=np.int64)
     if first_pass:
         for r in range(stage.size):
             stage[r] = row_level[r] if equality[r] else -1
@@ -856,9 +858,9 @@ def activation_search(
         )
         passes += 1
         if not _finite(dq_after[dq_after.shape[0] - 1]):
-            return SEARCH_NONFINITE, passes, counter, 0, False, none
+            return SEARCH_NONFINITE, passes, counter, 0, False, 0
         if m_inequality == 0:
-            return SEARCH_DONE, passes, counter, 0, False, none
+            return SEARCH_DONE, passes, counter, 0, False, 0
     m = A.shape[0]
     count = bounds.size - 1
     n = A.shape[1]
@@ -923,7 +925,7 @@ def activation_search(
             kept = False
             if chosen.size:
                 if passes >= max_passes:
-                    return SEARCH_CAPPED, passes, counter, chosen.size, history, none
+                    return SEARCH_CAPPED, passes, counter, chosen.size, history, 0
                 for index in range(chosen.size):
                     row = int(chosen[index])
                     low = below[row]
@@ -982,7 +984,7 @@ def activation_search(
                 passes += 1
                 skipped[:] = False
                 if not _finite(dq_after[count - 1]):
-                    return SEARCH_NONFINITE, passes, counter, 0, history, none
+                    return SEARCH_NONFINITE, passes, counter, 0, history, 0
                 continue
             if not tangent:
                 break
@@ -1050,7 +1052,7 @@ def activation_search(
                 passes += 1
                 skipped[:] = False
                 if not _finite(dq_after[count - 1]):
-                    return SEARCH_NONFINITE, passes, counter, 0, history, none
+                    return SEARCH_NONFINITE, passes, counter, 0, history, 0
                 continue
             # tangent-cone test of one activated row not tested yet: the largest stage first and,
             # within it, the most recently activated
@@ -1066,7 +1068,7 @@ def activation_search(
             if row < 0:
                 break
             if passes >= max_passes:
-                return SEARCH_CAPPED, passes, counter, 0, history, none
+                return SEARCH_CAPPED, passes, counter, 0, history, 0
             tested[row] = True
             row_stage = stage[row]
             row_side, bound = side[row], target[row]
@@ -1158,7 +1160,8 @@ def activation_search(
                 report_tolerance,
                 rank_tolerance,
             )
-            return SEARCH_DONE, passes, counter, 0, history, stranded
+            stranded_out[: stranded.size] = stranded
+            return SEARCH_DONE, passes, counter, 0, history, stranded.size
         if memo_pending and not history:
             memo = _memo_start(
                 m,
@@ -1239,4 +1242,5 @@ def activation_search(
             memo,
             use_memo and not history,
         )
-        return SEARCH_DONE, passes + extra, counter, 0, history, stranded
+        stranded_out[: stranded.size] = stranded
+        return SEARCH_DONE, passes + extra, counter, 0, history, stranded.size

@@ -138,7 +138,8 @@ def blank_packed(count: int, n: int) -> PackedState:
 class StackLayout:
     """What a solve of the recursion needs that depends only on the level sizes: the level
     bounds and the scratch arrays of a solve that is one compiled call (the activity's arrays,
-    the packed state and the residual of each level, all written from scratch by the solve).
+    the packed state, the residual of each level and the stranded rows, all written from
+    scratch by the solve).
 
     The controller solves stacks of one layout thousands of times; a solver keeps the layouts
     it met (:meth:`tpqp.solvers.recursive.RecursiveSolver.solve`), one solve at a time per
@@ -161,6 +162,7 @@ class StackLayout:
         )
         self.packed = blank_packed(self.count, n)
         self.residuals = np.empty(self.count)
+        self.stranded_out = np.empty(m, dtype=np.int64)  # the search's stranded rows
 
 
 class StackedProblem:
@@ -201,6 +203,10 @@ class StackedProblem:
         )
         self.count = len(levels)
         self.bounds_array = bounds_array
+        # where the compiled search writes the stranded rows (the layout's scratch)
+        self.stranded_out = (
+            np.empty(A.shape[0], dtype=np.int64) if layout is None else layout.stranded_out
+        )
         # states already computed in this solve, keyed on the activity that determines them
         # (see RecursiveSolver._recurse)
         self.memo: dict[bytes, RecursionState] | None = {}

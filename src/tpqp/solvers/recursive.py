@@ -712,7 +712,7 @@ class RecursiveSolver(Solver):
             assert state is not None
             packed = state.packed()
         try:
-            outcome, passes, counter, rows, history, stranded = search.activation_search(
+            outcome, passes, counter, rows, history, found = search.activation_search(
                 problem.A,
                 problem.lower,
                 problem.upper,
@@ -738,6 +738,7 @@ class RecursiveSolver(Solver):
                 MAX_EXCHANGES,  # (at most one per set-based row)
                 MAX_EXCHANGE_TRIALS,
                 first_pass,
+                problem.stranded_out,
             )
         finally:
             # the kernel wrote the activity's arrays and the packed state in place
@@ -748,7 +749,8 @@ class RecursiveSolver(Solver):
         if history:
             problem.memo = None  # the state depends on the history (see _activate_reference)
         if outcome == search.SEARCH_DONE:
-            return passes, "", stranded
+            # (a copy: the next search writes the same array)
+            return passes, "", problem.stranded_out[:found].copy() if found else _NO_ROWS
         if outcome == search.SEARCH_CAPPED:
             return passes, self._cap_message(self._pass_cap(problem), rows), _NO_ROWS
         return passes, f"non-finite velocity in pass {passes}", _NO_ROWS
