@@ -21,6 +21,7 @@ __all__ = [
     "Activity",
     "PackedState",
     "RecursionState",
+    "StackLayout",
     "StackedProblem",
     "blank_packed",
     "identity_step",
@@ -134,6 +135,36 @@ def blank_packed(count: int, n: int) -> PackedState:
     )
 
 
+class StackLayout:
+    """What a solve of the recursion needs that depends only on the level sizes: the level
+    bounds and the scratch arrays of a solve that is one compiled call (the activity's arrays,
+    the packed state, the residual of each level and the stranded rows, all written from
+    scratch by the solve).
+
+    The controller solves stacks of one layout thousands of times; a solver keeps the layouts
+    it met (:meth:`tpqp.solvers.recursive.RecursiveSolver.solve`), one solve at a time per
+    layout, so that a solve allocates only what its result keeps."""
+
+    def __init__(self, sizes: tuple[int, ...], n: int) -> None:
+        bounds = [0]
+        for size in sizes:
+            bounds.append(bounds[-1] + size)
+        self.n, self.count, self.m = n, len(sizes), bounds[-1]
+        self.bounds = bounds
+        self.bounds_array = np.array(bounds, dtype=np.int64)
+        m = self.m
+        self.activity = (
+            np.empty(m, dtype=np.int64),  # stage
+            np.empty(m),  # target
+            np.empty(m, dtype=np.int8),  # side
+            np.empty(m, dtype=np.int64),  # order
+            np.empty(m, dtype=bool),  # tested
+        )
+        self.packed = blank_packed(self.count, n)
+        self.residuals = np.empty(self.count)
+        self.stranded_out = np.empty(m, dtype=np.int64)  # the search's stranded rows
+
+
 class StackedProblem:
     """The stacked rows of one solve and the quantities every pass reuses.
 
@@ -142,9 +173,25 @@ class StackedProblem:
     call (:func:`tpqp.solvers.recursion_search.activation_search` computes them itself) never
     reads it."""
 
-    def __init__(self, levels: list[Level], n: int) -> None:
+    def __init__(self, levels: list[Level], n: int, layout: StackLayout | None = None) -> None:
         self.n = n
-        A, lower, upper, equality, bounds = stack_levels(levels, n)
+        if layout is None:
+            A, lower, upper, equality, bounds = stack_levels(levels, n)
+            bounds_array = np.array(bounds, dtype=np.int64)
+        else:
+            # stack_levels' arrays with the layout's bounds, the bounds in one call (both
+            # halves of it are C-contiguous, as the kernels take them)
+            rows, bounds_values = [], []
+            for level in levels:
+                rows.append(level.A)
+                bounds_values.append(level.lower)
+            for level in levels:
+                bounds_values.append(level.upper)
+            A = np.concatenate(rows, axis=0)
+            both = np.concatenate(bounds_values)
+            lower, upper = both[: layout.m], both[layout.m :]
+            equality = lower == upper
+            bounds, bounds_array = layout.bounds, layout.bounds_array
         A = np.ascontiguousarray(A, dtype=np.float64)  # the kernels' layout (a no-op as a rule)
         self.stacked = (A, lower, upper, equality, bounds)
         self.A, self.lower, self.upper, self.equality, self.bounds = (
@@ -155,7 +202,11 @@ class StackedProblem:
             bounds,
         )
         self.count = len(levels)
-        self.bounds_array = np.array(bounds, dtype=np.int64)
+        self.bounds_array = bounds_array
+        # where the compiled search writes the stranded rows (the layout's scratch)
+        self.stranded_out = (
+            np.empty(A.shape[0], dtype=np.int64) if layout is None else layout.stranded_out
+        )
         # states already computed in this solve, keyed on the activity that determines them
         # (see RecursiveSolver._recurse)
         self.memo: dict[bytes, RecursionState] | None = {}
@@ -256,16 +307,21 @@ class Activity:
         self.counter = 0
 
     @classmethod
-    def blank(cls, m: int) -> Activity:
+    def blank(cls, m: int, arrays: tuple[np.ndarray, ...] | None = None) -> Activity:
         """An activity of ``m`` rows whose arrays are not written yet (the compiled search
         writes them: :func:`tpqp.solvers.recursion_search.activation_search` with
-        ``first_pass``)."""
+        ``first_pass``): new ones, or ``arrays`` (stage, target, side, order, tested, as
+        :attr:`StackLayout.activity` holds them)."""
         activity = cls.__new__(cls)
-        activity.stage = np.empty(m, dtype=np.int64)
-        activity.target = np.empty(m)
-        activity.side = np.empty(m, dtype=np.int8)
-        activity.order = np.empty(m, dtype=np.int64)
-        activity.tested = np.empty(m, dtype=bool)
+        if arrays is None:
+            arrays = (
+                np.empty(m, dtype=np.int64),
+                np.empty(m),
+                np.empty(m, dtype=np.int8),
+                np.empty(m, dtype=np.int64),
+                np.empty(m, dtype=bool),
+            )
+        activity.stage, activity.target, activity.side, activity.order, activity.tested = arrays
         activity.held = {}
         activity.counter = 0
         return activity
