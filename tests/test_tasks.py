@@ -193,6 +193,32 @@ def test_pose_target_validation() -> None:
     np.testing.assert_array_equal(task.target_position, [1, 2, 3])  # unchanged on failure
 
 
+def test_target_rotation_follows_every_new_quaternion_bit_for_bit() -> None:
+    """The rotation is made again only for a quaternion of other bits than the last one (a
+    target held still keeps it); a zero of the other sign is other bits."""
+    half = np.sqrt(0.5)
+    task = EndEffectorPose("end_effector", [0, 0, 0])
+    np.testing.assert_array_equal(task.target_rotation, np.eye(3))
+    for quaternion in (
+        [0.0, 0.0, half, half],
+        [0.0, 0.0, half, half],
+        [half, 0.0, 0.0, half],
+        [0.0, 0.0, half, half],
+        [-0.0, 0.0, half, half],
+        [0.0, 0.0, 0.0, 1.0],
+        [0.0, 0.0, 0.0, -1.0],
+    ):
+        task.set_target(None, quaternion)
+        expected = quaternion_to_rotation(quaternion)
+        assert task.target_rotation.tobytes() == expected.tobytes()
+        assert task.target_quaternion.tobytes() == as_unit_quaternion(quaternion).tobytes()
+    with pytest.raises(QuaternionError):
+        task.set_target(None, [0.0, 0.0, 0.0, 2.0])  # still refused when it repeats
+    with pytest.raises(QuaternionError):
+        task.set_target(None, [0.0, 0.0, 0.0, 2.0])
+    assert task.target_rotation.tobytes() == quaternion_to_rotation([0, 0, 0, -1.0]).tobytes()
+
+
 @pytest.mark.parametrize("gain", [0.0, -1.0, np.nan, np.inf, "fast"])
 def test_bad_gain_raises(gain: object) -> None:
     with pytest.raises(TaskError, match="gain"):

@@ -773,12 +773,13 @@ class RobotState:
         The same numbers as :meth:`collision_placements` without a ``pin.SE3`` per geometry:
         the form the clearance judge reads every step. Fresh arrays, the caller's to keep.
         """
-        placements = self._placed_geometry_data().oMg
-        rotations = np.array([placement.rotation for placement in placements], dtype=np.float64)
-        translations = np.array(
-            [placement.translation for placement in placements], dtype=np.float64
-        )
-        return rotations.reshape(-1, 3, 3), translations.reshape(-1, 3)
+        # one list of the placements (walking Pinocchio's vector itself costs about 1.7 us an
+        # element) and one binding call each: [R p; 0 1] holds R and p as they are
+        placements = self._placed_geometry_data().oMg.tolist()
+        if not placements:
+            return np.zeros((0, 3, 3)), np.zeros((0, 3))
+        homogeneous = np.array([placement.homogeneous for placement in placements], np.float64)
+        return homogeneous[:, :3, :3].copy(), homogeneous[:, :3, 3].copy()
 
     def _placed_geometry_data(self) -> pin.GeometryData:
         """The collision model's placements at this state (computed on the first call)."""

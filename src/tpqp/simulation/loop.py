@@ -117,6 +117,8 @@ class MissionLoop:
         state = self.robot.state(mission.start)
         step = 0
         obstacle_active = False
+        last_rotation = b""  # the bytes of the last reference rotation, and its quaternion
+        ref_quaternion = np.zeros(4)
         for index, waypoint in enumerate(mission.waypoints):
             self.controller.set_mode(waypoint.mode if waypoint.mode in self.controller.modes else 1)
             phases = waypoint_legs(state, frame, waypoint)
@@ -130,9 +132,13 @@ class MissionLoop:
                 frame_position = state.frame_position(frame)
                 leg.advance(dt, frame_position)
                 ref_position, ref_rotation, twist = leg.reference()
-                self.controller.set_reference(
-                    ref_position, rotation_to_quaternion(ref_rotation), twist
-                )
+                # a reference held still (a leg that has arrived) gives the same rotation step
+                # after step: its quaternion is that of the last step, bit for bit
+                rotation_bytes = ref_rotation.tobytes()
+                if rotation_bytes != last_rotation:
+                    last_rotation = rotation_bytes
+                    ref_quaternion = rotation_to_quaternion(ref_rotation)
+                self.controller.set_reference(ref_position, ref_quaternion, twist)
                 position_error, angle_error = pose_error(
                     state, frame, leg.goal_position, leg.goal_rotation
                 )

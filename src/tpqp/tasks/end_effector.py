@@ -91,6 +91,7 @@ class EndEffectorPose(Task):
         self._target_position = np.zeros(3)
         self._target_quaternion = np.array([0.0, 0.0, 0.0, 1.0])
         self._target_rotation = np.eye(3)
+        self._rotation_source = b""  # bytes of the quaternion _target_rotation was made of
         self._target_twist: FloatArray | None = None
         self.set_target(target_position, target_quaternion, target_twist)
 
@@ -148,8 +149,13 @@ class EndEffectorPose(Task):
         if new_position is not None:
             self._target_position = new_position
         if new_quaternion is not None:
+            # the quaternion the rotation was made of, bit for bit (a target held still): the
+            # same rotation
+            key = new_quaternion.tobytes()
+            if key != self._rotation_source:
+                self._target_rotation = unit_quaternion_to_rotation(new_quaternion)
+                self._rotation_source = key
             self._target_quaternion = new_quaternion
-            self._target_rotation = unit_quaternion_to_rotation(new_quaternion)
         self._target_twist = new_twist
 
     def compile(self, state: StateLike) -> Level:
