@@ -1,4 +1,4 @@
-"""One finiteness test for the arrays of the control step.
+"""One finiteness test for the arrays of the control step, and one vector norm.
 
 ``np.isfinite(x).all()`` makes a boolean temporary and a reduction (two numpy calls, a few
 microseconds each on small arrays); the control step checks dozens of small arrays per tick.
@@ -22,6 +22,13 @@ def all_finite(values: NDArray[np.floating]) -> bool:
     flat = values.reshape(-1)
     # vdot, not @: the same sum of squares, without numpy's overflow warning on huge entries
     return math.isfinite(np.vdot(flat, flat)) or bool(np.isfinite(flat).all())
+
+
+def vector_norm(vector: NDArray[np.floating]) -> float:
+    """The Euclidean norm of the float vector ``vector``: ``np.linalg.norm(vector)``, the same
+    bits (the square root of ``vector.dot(vector)``, what numpy computes for a vector) without
+    its generic dispatch (a few microseconds a call, several calls a control step)."""
+    return math.sqrt(vector.dot(vector))
 
 
 def is_real(value: Any) -> bool:

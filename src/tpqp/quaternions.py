@@ -26,6 +26,7 @@ import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
 from tpqp.errors import QuaternionError, TaskError
+from tpqp.finite import all_finite, vector_norm
 
 UNIT_TOLERANCE = 1e-6
 """Largest accepted deviation :math:`| \\|q\\| - 1 |` of a quaternion norm from 1."""
@@ -93,9 +94,9 @@ def rotation_to_quaternion(rotation: ArrayLike) -> NDArray[np.float64]:
         ``(4,)`` unit quaternion, scalar last, with non-negative scalar part.
     """
     R = np.asarray(rotation, dtype=float)
-    if R.shape != (3, 3) or not np.all(np.isfinite(R)):
+    if R.shape != (3, 3) or not all_finite(R):
         raise TaskError(f"rotation matrix: expected a finite 3x3 array, got shape {R.shape}")
-    eigen = pin.Quaternion(R)
-    quaternion = np.array([eigen.x, eigen.y, eigen.z, eigen.w])
-    quaternion /= np.linalg.norm(quaternion)
+    # coeffs() is (x, y, z, w) in one call, the four numbers of .x, .y, .z, .w
+    quaternion = np.array(pin.Quaternion(R).coeffs())
+    quaternion /= vector_norm(quaternion)
     return -quaternion if quaternion[3] < 0.0 else quaternion

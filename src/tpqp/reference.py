@@ -19,7 +19,7 @@ import numpy as np
 import pinocchio as pin
 
 from tpqp.errors import PathError
-from tpqp.finite import is_real
+from tpqp.finite import is_real, vector_norm
 
 
 @dataclass
@@ -87,7 +87,7 @@ class Leg:
     def advance(self, dt: float, frame_position: np.ndarray) -> None:
         """Advance the reference by ``dt``; restart the leg from the frame if it lags behind."""
         position, rotation, _ = self.reference()
-        if float(np.linalg.norm(position - frame_position)) > self.max_lag:
+        if vector_norm(position - frame_position) > self.max_lag:
             self.start_position = np.array(frame_position, dtype=float)
             self.start_rotation = rotation
             self.progress = 0.0

@@ -801,11 +801,20 @@ class RobotState:
             ConfigurationError: ``dq`` of the wrong size or non-finite, non-finite ``dt``, or a
                 new configuration beyond :data:`MAX_CONFIGURATION_MAGNITUDE`.
         """
-        velocity = _as_vector(dq, self._robot.nv, f"velocity dq of robot '{self._robot.name}'")
-        if not is_real(dt) or not math.isfinite(dt):
+        robot = self._robot
+        if (
+            type(dq) is np.ndarray
+            and dq.dtype == _FLOAT64
+            and dq.shape == (robot.nv,)
+            and all_finite(dq)
+        ):
+            velocity = dq  # the control step's command: read, never written (velocity * dt)
+        else:
+            velocity = _as_vector(dq, robot.nv, lambda: f"velocity dq of robot '{robot.name}'")
+        if not (type(dt) is float or is_real(dt)) or not math.isfinite(dt):
             raise ConfigurationError(f"time step dt must be a finite number, got {dt!r}")
-        q_next = pin.integrate(self._robot.model, self._q, velocity * dt)
-        return RobotState(self._robot, q_next)
+        q_next = pin.integrate(robot.model, self._q, velocity * dt)
+        return RobotState(robot, q_next)
 
     def __repr__(self) -> str:
         return f"RobotState(robot={self._robot.name!r}, q={np.array2string(self._q, precision=4)})"

@@ -18,6 +18,7 @@ import numpy as np
 import pinocchio as pin
 
 from tpqp.controller import Controller, StepOutput, pose_error
+from tpqp.finite import vector_norm
 from tpqp.mission import Mission, Waypoint
 from tpqp.quaternions import rotation_to_quaternion
 from tpqp.reference import Leg, PathLeg, angle_about_local_z
@@ -109,6 +110,10 @@ class MissionLoop:
         self.valve_turned_deg: float | None = None
         self.failure = ""
         self.sphere_counts = [(mode, len(robot.safety_spheres(mode).radii)) for mode in (1, 2)]
+        self.no_sphere_active = {}
+        for mode, count in self.sphere_counts:
+            self.no_sphere_active[mode] = none = np.zeros(count, dtype=bool)
+            none.setflags(write=False)
         self.active_rows: list[np.ndarray] = []  # per step, keys of the active set-based rows
 
     def run(self) -> None:
@@ -146,10 +151,8 @@ class MissionLoop:
                 # the reference (which restarts from the robot when the lag exceeds max_lag).
                 # Holding still or creeping on purpose (turning a valve, a slow final approach,
                 # sitting on a reached goal) is no trap.
-                lag = float(np.linalg.norm(ref_position - frame_position))
-                angle_lag = float(
-                    np.linalg.norm(pin.log3(ref_rotation @ state.frame_rotation(frame).T))
-                )
+                lag = vector_norm(ref_position - frame_position)
+                angle_lag = vector_norm(pin.log3(ref_rotation @ state.frame_rotation(frame).T))
                 blocked = not now.turning and (
                     lag > TRAP_LAG * leg.max_lag or angle_lag > TRAP_ANGLE_LAG
                 )
@@ -213,20 +216,22 @@ class MissionLoop:
     ) -> None:
         controller = self.controller
         n_levels = len(controller.level_names)
-        residual = np.zeros(n_levels)
-        rows = np.zeros(n_levels, dtype=int)
-        active = np.zeros(n_levels, dtype=int)
-        reports = iter(out.result.levels)
+        residual = [0.0] * n_levels
+        rows = [0] * n_levels
+        active = [0] * n_levels
+        reports = out.result.levels
+        position = 0  # the report of the next non-empty level
         for level_index, level in enumerate(out.compiled.levels):
-            rows[level_index] = level.m
-            if level.m == 0:
+            m = level.A.shape[0]
+            rows[level_index] = m
+            if m == 0 or position >= len(reports):
                 continue
-            report = next(reports, None)
-            if report is None:
-                continue
+            report = reports[position]
+            position += 1
             residual[level_index] = report.residual
             active[level_index] = int(np.count_nonzero(report.active))
-        sphere_active = {mode: np.zeros(count, dtype=bool) for mode, count in self.sphere_counts}
+        # the spheres of the modes not active: no active row (shared all-False rows)
+        sphere_active = dict(self.no_sphere_active)
         sphere_active[controller.mode] = out.sphere_active
         logged, exact = self.clearance.measure(state)
         self.log.add(
@@ -241,9 +246,9 @@ class MissionLoop:
             angle_error=angle_error,
             clearance=logged,
             clearance_exact=exact,
-            level_residual=residual,
-            level_rows=rows,
-            level_active=active,
+            level_residual=np.array(residual, dtype=float),
+            level_rows=np.array(rows, dtype=int),
+            level_active=np.array(active, dtype=int),
             obstacle_rows=out.obstacle_rows,
             sphere_active_1=sphere_active[1],
             sphere_active_2=sphere_active[2],

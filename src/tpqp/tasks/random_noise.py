@@ -46,6 +46,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from tpqp.errors import TaskError
+from tpqp.finite import all_finite, vector_norm
 from tpqp.tasks.base import FloatArray, StateLike, Task
 
 _SPAN_TOLERANCE = 1e-9  # [s] slack on "the window is full" against float accumulation
@@ -203,7 +204,7 @@ class TrapDetector:
         last_time, last_position, _ = self._history[-1]
         span = last_time - first_time
         fraction = self._active_time / span if span > 0.0 else 0.0
-        displacement = float(np.linalg.norm(last_position - first_position))
+        displacement = vector_norm(last_position - first_position)
         return span, fraction, displacement
 
     def _ask_draw(self, time: float) -> None:
@@ -228,7 +229,7 @@ class TrapDetector:
         """
         time = float(t)
         position = np.array(ee_position, dtype=float).reshape(-1)
-        if not math.isfinite(time) or position.shape != (3,) or not np.isfinite(position).all():
+        if not math.isfinite(time) or position.shape != (3,) or not all_finite(position):
             raise TaskError(
                 f"trap detector of task '{self._name}': update needs a finite time and 3 "
                 f"finite coordinates, got t={t!r}, position={position.tolist()}"
