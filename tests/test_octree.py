@@ -116,6 +116,16 @@ def test_pruned_leaf_expansion(block_map: OctreeMap, depth: int) -> None:
         assert len(cells.centers) == expected_counts[depth]
 
 
+def test_bounds_are_the_leaves_box_in_fresh_arrays(real_map: OctreeMap) -> None:
+    half = real_map.leaf_sizes[:, None] / 2.0
+    low, high = real_map.bounds
+    assert low.tobytes() == (real_map.leaf_centers - half).min(axis=0).tobytes()
+    assert high.tobytes() == (real_map.leaf_centers + half).max(axis=0).tobytes()
+    low[:] = 0.0  # the caller's own arrays: the next answer is the same box
+    again, _ = real_map.bounds
+    assert again.tobytes() == (real_map.leaf_centers - half).min(axis=0).tobytes()
+
+
 def test_cells_are_cached_and_read_only(real_map: OctreeMap) -> None:
     first = real_map.cells(14)
     assert real_map.cells(14) is first

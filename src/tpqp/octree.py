@@ -389,7 +389,15 @@ class OctreeMap:
 
     @property
     def bounds(self) -> tuple[FloatArray, FloatArray]:
-        """(min corner, max corner) of the box enclosing every occupied leaf [m]."""
+        """(min corner, max corner) of the box enclosing every occupied leaf [m] (fresh
+        arrays)."""
+        low, high = self._bounds
+        return low.copy(), high.copy()
+
+    @functools.cached_property
+    def _bounds(self) -> tuple[FloatArray, FloatArray]:
+        """:attr:`bounds`, computed once (the leaves are read-only; a pass over them costs
+        about 10 ms on ``bop``'s map, and a run's checks ask about a dozen times)."""
         half = self._leaf_sizes[:, None] / 2.0
         return (
             (self._leaf_centers - half).min(axis=0),
