@@ -1,0 +1,33 @@
+"""Smoke test of benchmarks/loop_parts.py: a run's wall time split into its parts.
+
+No timed assertions: the parts are there, finite and positive, and the set-up is a part of the
+wall time.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+SCRIPT = ROOT / "benchmarks" / "loop_parts.py"
+
+
+def test_loop_parts_splits_a_run() -> None:
+    completed = subprocess.run(
+        [sys.executable, str(SCRIPT), "--mission", "bop", "--runs", "1"],
+        capture_output=True,
+        text=True,
+        timeout=600,  # a guard against a hang (kernels may load or compile), not a speed test
+        check=False,
+    )
+    assert completed.returncode == 0, completed.stderr[-3000:]
+    figures = json.loads(completed.stdout.strip().splitlines()[-1])
+    assert figures["solver"] == "recursive"
+    assert figures["steps"] > 100  # bop's run is some 1,750 steps
+    for key in ("wall_s", "setup_s", "step_us", "clearance_us", "rest_us"):
+        assert math.isfinite(figures[key]) and figures[key] > 0, key
+    assert figures["setup_s"] < figures["wall_s"]
