@@ -86,8 +86,10 @@ class Leg:
 
     def advance(self, dt: float, frame_position: np.ndarray) -> None:
         """Advance the reference by ``dt``; restart the leg from the frame if it lags behind."""
-        position, rotation, _ = self.reference()
+        # the position of reference() (its rotation and twist only when the leg restarts)
+        position = self.start_position + self.progress * self._delta_position
         if vector_norm(position - frame_position) > self.max_lag:
+            rotation = self.reference()[1]
             self.start_position = np.array(frame_position, dtype=float)
             self.start_rotation = rotation
             self.progress = 0.0

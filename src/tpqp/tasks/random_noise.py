@@ -262,7 +262,7 @@ class TrapDetector:
             return self._enabled
 
         assert self._enabled_position is not None and self._drawn_at is not None
-        moved_away = np.linalg.norm(position - self._enabled_position) >= self._escape_distance
+        moved_away = vector_norm(position - self._enabled_position) >= self._escape_distance
         obstacle_clear = (
             self._inactive_since is not None
             and time - self._inactive_since >= self._release_time - _SPAN_TOLERANCE
