@@ -6,9 +6,11 @@ kernel) of ``wall_s`` (the summary's, as ``tpqp run`` reports it), ``setup_s`` (
 less the loop: loading the mission, the checks against the scene, the controller, the
 summary), and, per control step in microseconds, ``step_us`` (``Controller.step``),
 ``clearance_us`` (``ClearanceMonitor.measure``) and ``rest_us`` (everything else the loop does
-each step: the state, the reference, the trap detector, the log, the integration).
+each step: the state, the reference, the trap detector, the log, the integration). The parts
+are thread CPU times (``time.thread_time_ns``): on a shared machine they wait less on the other
+processes than wall times do; ``wall_s`` and ``setup_s`` are wall times.
 
-The two timed methods are wrapped for the script's runs only. To compare two versions of the
+The three timed methods are wrapped for the script's runs only. To compare two versions of the
 code, run the script alternately with each on ``PYTHONPATH`` (in separate processes), a few
 times each: timings on a shared machine are noisy.
 """
@@ -32,8 +34,8 @@ from tpqp.simulation.loop import MissionLoop
 
 def loop_parts(mission: str, solver: str, runs: int) -> dict[str, float]:
     """The medians described in the module docstring."""
-    clock = time.perf_counter_ns
-    totals = {"step": 0, "clearance": 0, "loop": 0, "steps": 0}
+    clock = time.thread_time_ns
+    totals = {"step": 0, "clearance": 0, "loop": 0, "loop_wall": 0, "steps": 0}
     step, measure, run = Controller.step, ClearanceMonitor.measure, MissionLoop.run
 
     def timed_step(self: Controller, state: RobotState) -> Any:
@@ -50,9 +52,10 @@ def loop_parts(mission: str, solver: str, runs: int) -> dict[str, float]:
         return answer
 
     def timed_run(self: MissionLoop) -> None:
-        start = clock()
+        start, wall_start = clock(), time.perf_counter_ns()
         run(self)
         totals["loop"] += clock() - start
+        totals["loop_wall"] += time.perf_counter_ns() - wall_start
 
     samples: dict[str, list[float]] = {}
     Controller.step = timed_step  # type: ignore[method-assign]
@@ -61,13 +64,13 @@ def loop_parts(mission: str, solver: str, runs: int) -> dict[str, float]:
     try:
         simulate_module.simulate(mission, solver=solver)  # loads the kernels, untimed
         for _ in range(runs):
-            totals.update(step=0, clearance=0, loop=0, steps=0)
+            totals.update(step=0, clearance=0, loop=0, loop_wall=0, steps=0)
             wall = simulate_module.simulate(mission, solver=solver).summary["wall_s"]
             steps = max(totals["steps"], 1)
             rest = totals["loop"] - totals["step"] - totals["clearance"]
             for key, value in (
                 ("wall_s", wall),
-                ("setup_s", wall - totals["loop"] / 1e9),
+                ("setup_s", wall - totals["loop_wall"] / 1e9),
                 ("steps", float(totals["steps"])),
                 ("step_us", totals["step"] / steps / 1e3),
                 ("clearance_us", totals["clearance"] / steps / 1e3),

@@ -50,8 +50,12 @@ class StepLog:
 
     def add(self, **values: Any) -> None:
         """Append one step's value of each named array."""
+        rows = self.rows
         for key, value in values.items():
-            self.rows.setdefault(key, []).append(value)
+            column = rows.get(key)  # setdefault would build an empty list per value
+            if column is None:
+                column = rows[key] = []
+            column.append(value)
 
     def arrays(self) -> dict[str, np.ndarray]:
         """Every named array, one row per step (``trajectory.npz``, :mod:`tpqp.runs`)."""
