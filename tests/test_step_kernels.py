@@ -22,7 +22,6 @@ from tpqp.errors import TpqpError
 from tpqp.jit import JIT_DISABLED
 from tpqp.step_kernels import (
     joint_limit_keys,
-    limit_and_obstacle_keys,
     obstacle_keys,
     unique_keys,
     unique_keys_of_two,
@@ -151,76 +150,6 @@ def test_obstacle_and_joint_limit_keys_equal_row_keys() -> None:
                 active, start, start + count, KIND_JOINT_LIMIT, A, lower, upper, dq
             )
             np.testing.assert_array_equal(keys, expected)
-
-
-def test_limit_and_obstacle_keys_equal_the_two_kernels_and_unique() -> None:
-    rng = np.random.default_rng(3)
-    nv = 8
-    for trial in range(200):
-        limits, obstacles = int(rng.integers(0, 10)), int(rng.integers(0, 30))
-        if trial % 7 == 0:
-            limits = 0  # one task absent: an empty range
-        if trial % 11 == 0:
-            obstacles = 0
-        active = rng.random(limits + 3) < 0.5
-        A = np.zeros((limits + 3, nv))
-        A[np.arange(limits + 3), rng.integers(0, nv, size=limits + 3)] = 1.0
-        dq = rng.normal(size=nv)
-        lower = rng.uniform(-2.0, 0.0, size=limits + 3)
-        upper = lower + rng.uniform(0.0, 3.0, size=limits + 3)
-        start = int(rng.integers(0, 4))
-        on = rng.random(start + obstacles) < 0.4
-        sphere = rng.integers(0, 20, size=obstacles)
-        cell = rng.integers(0, 1000, size=obstacles)
-        first = joint_limit_keys(active, 1, 1 + limits, KIND_JOINT_LIMIT, A, lower, upper, dq)
-        second, touched, _ = obstacle_keys(
-            on, start, start + obstacles, KIND_OBSTACLE, 2, sphere, cell, 20
-        )
-        for function in (limit_and_obstacle_keys, _python(limit_and_obstacle_keys)):
-            keys, spheres, count, in_range = function(  # type: ignore[operator]
-                active,
-                1,
-                1 + limits,
-                KIND_JOINT_LIMIT,
-                A,
-                lower,
-                upper,
-                dq,
-                on,
-                start,
-                start + obstacles,
-                KIND_OBSTACLE,
-                2,
-                sphere,
-                cell,
-                20,
-            )
-            assert in_range and count == second.shape[0]
-            assert keys.dtype == np.int64
-            np.testing.assert_array_equal(keys, unique_keys_of_two(first, second))
-            np.testing.assert_array_equal(spheres, touched)
-
-
-@pytest.mark.parametrize("mode", [1, 2])
-def test_one_call_keys_equal_the_keys_task_by_task(mode: int) -> None:
-    """The controller's one compiled call gives what going task by task gives: the keys, the
-    watched task's active rows and its spheres."""
-    controller = bop_controller()
-    controller.set_mode(mode)
-    robot = controller.robot
-    task = controller.obstacle_tasks[mode]
-    watched = 0
-    for q in random_configurations(controller, 40, seed=40 + mode):
-        output = controller.step(robot.state(q))
-        fused = controller._active_keys(output.compiled, output.result, task)
-        by_part = controller._active_keys_by_part(output.compiled, output.result, task)
-        np.testing.assert_array_equal(fused[0], by_part[0])
-        for mine, theirs in zip(fused[1:], by_part[1:], strict=True):
-            assert (mine is None) == (theirs is None)
-            if mine is not None:
-                np.testing.assert_array_equal(mine, theirs)
-                watched += 1
-    assert watched >= 10, "too few states with active obstacle rows to test anything"
 
 
 def test_obstacle_keys_out_of_range_fall_back_to_the_named_error() -> None:

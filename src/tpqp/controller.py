@@ -56,7 +56,6 @@ from tpqp.spheres import SphereSet
 from tpqp.stack import CompiledStack, TaskStack
 from tpqp.step_kernels import (
     joint_limit_keys,
-    limit_and_obstacle_keys,
     obstacle_keys,
     unique_keys,
     unique_keys_of_two,
@@ -479,93 +478,7 @@ class Controller:
     ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
         """:meth:`active_row_keys`; the active rows of the obstacle task ``watched`` (a boolean
         mask over its rows; None when none is active or it compiled none); and the spheres of
-        ``watched`` that have an active row (None with the mask).
-
-        The default hierarchy's case, at most one joint-limit task and one obstacle task with
-        rows, is one compiled call (:func:`~tpqp.step_kernels.limit_and_obstacle_keys`); any
-        other stack, or a field out of range, goes task by task (:meth:`_active_keys_by_part`,
-        the same keys)."""
-        keyed = self._keyed
-        reports = result.levels
-        position = 0  # the solver's report of the next non-empty stack level
-        limit: tuple[np.ndarray, int, int, Level] | None = None
-        obstacle: tuple[np.ndarray, int, int, ObstacleAvoidance] | None = None
-        for level, ranges in zip(compiled.levels, compiled.rows, strict=True):
-            if not level.A.shape[0]:
-                continue
-            if position >= len(reports):
-                break
-            report = reports[position]
-            position += 1
-            for task_rows in ranges:
-                task = keyed.get(task_rows.task)
-                if task is None:
-                    continue  # no identity keys: the rows of other tasks are not logged
-                start, stop = task_rows.start, task_rows.stop
-                if stop <= start:
-                    continue
-                if isinstance(task, ObstacleAvoidance):
-                    if task.last_rows is None:
-                        continue
-                    if obstacle is not None:
-                        return self._active_keys_by_part(compiled, result, watched)
-                    obstacle = (np.asarray(report.active, dtype=bool), start, stop, task)
-                else:
-                    if limit is not None or level.A.shape[1] >= _KEYED_DOFS:
-                        return self._active_keys_by_part(compiled, result, watched)
-                    limit = (np.asarray(report.active, dtype=bool), start, stop, level)
-        if limit is None and obstacle is None:
-            return _NO_KEYS, None, None
-        dq = np.asarray(result.dq, dtype=float)
-        if limit is None:
-            limit_active, limit_start, limit_stop = _NO_ACTIVE, 0, 0
-            A, lower, upper = _no_rows(dq.shape[0]), _NO_BOUNDS, _NO_BOUNDS
-        else:
-            limit_active, limit_start, limit_stop, limit_level = limit
-            A, lower, upper = limit_level.A, limit_level.lower, limit_level.upper
-        if obstacle is None:
-            obstacle_active, obstacle_start, obstacle_stop = _NO_ACTIVE, 0, 0
-            group, sphere_index, obstacle_index, spheres = 0, _NO_PAIRS, _NO_PAIRS, 0
-        else:
-            obstacle_active, obstacle_start, obstacle_stop, task = obstacle
-            pairs = task.last_rows.pairs  # type: ignore[union-attr]
-            group = self._mode_of[task.name]
-            sphere_index = np.asarray(pairs.sphere_index)
-            obstacle_index = np.asarray(pairs.obstacle_index)
-            spheres = self._sphere_counts[group]
-        keys, touched, obstacle_count, in_range = limit_and_obstacle_keys(
-            limit_active,
-            limit_start,
-            limit_stop,
-            KIND_JOINT_LIMIT,
-            A,
-            lower,
-            upper,
-            dq,
-            obstacle_active,
-            obstacle_start,
-            obstacle_stop,
-            KIND_OBSTACLE,
-            group,
-            sphere_index,
-            obstacle_index,
-            spheres,
-        )
-        if not in_range:  # row_keys names the field out of range
-            return self._active_keys_by_part(compiled, result, watched)
-        watched_on: np.ndarray | None = None
-        watched_spheres: np.ndarray | None = None
-        if obstacle_count and obstacle is not None and obstacle[3] is watched:
-            watched_on = obstacle_active[obstacle_start:obstacle_stop]
-            watched_spheres = touched
-        if not keys.shape[0]:
-            return _NO_KEYS, watched_on, watched_spheres
-        return keys, watched_on, watched_spheres  # sorted, each row once
-
-    def _active_keys_by_part(
-        self, compiled: CompiledStack, result: SolveResult, watched: ObstacleAvoidance | None
-    ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
-        """:meth:`_active_keys` task by task, for any stack."""
+        ``watched`` that have an active row (None with the mask)."""
         keyed = self._keyed
         dq: np.ndarray | None = None
         parts: list[np.ndarray] = []
@@ -669,22 +582,6 @@ _NO_INDICES = np.zeros(0, dtype=np.int64)
 _NO_INDICES.setflags(write=False)
 _NO_KEYS = np.zeros(0, dtype=np.int64)
 _NO_KEYS.setflags(write=False)
-_NO_ACTIVE = np.zeros(0, dtype=bool)
-_NO_ACTIVE.setflags(write=False)
-_NO_BOUNDS = np.zeros(0)
-_NO_BOUNDS.setflags(write=False)
-# no pairs: writable, as the obstacle task's pair indices are (one compiled version serves both)
-_NO_PAIRS = np.zeros(0, dtype=np.int64)
-_NO_ROWS: dict[int, np.ndarray] = {}  # per nv, an empty read-only (0, nv) level matrix
-
-
-def _no_rows(nv: int) -> np.ndarray:
-    """A read-only ``(0, nv)`` matrix, one per ``nv``."""
-    rows = _NO_ROWS.get(nv)
-    if rows is None:
-        rows = _NO_ROWS[nv] = np.zeros((0, nv))
-        rows.setflags(write=False)
-    return rows
 
 
 def _velocity_mode(setting: str, solver: Solver) -> str:

@@ -21,7 +21,6 @@ from tpqp.jit import kernel
 
 __all__ = [
     "joint_limit_keys",
-    "limit_and_obstacle_keys",
     "obstacle_keys",
     "unique_keys",
     "unique_keys_of_two",
@@ -133,48 +132,6 @@ def joint_limit_keys(
         keys[position] = prefix | (np.int64(dof) << _A_SHIFT) | np.int64(side)
         position += 1
     return keys
-
-
-@kernel
-def limit_and_obstacle_keys(
-    limit_active: np.ndarray,
-    limit_start: int,
-    limit_stop: int,
-    limit_kind: int,
-    A: np.ndarray,
-    lower: np.ndarray,
-    upper: np.ndarray,
-    dq: np.ndarray,
-    obstacle_active: np.ndarray,
-    obstacle_start: int,
-    obstacle_stop: int,
-    obstacle_kind: int,
-    group: int,
-    sphere_index: np.ndarray,
-    obstacle_index: np.ndarray,
-    spheres: int,
-) -> tuple[np.ndarray, np.ndarray, int, bool]:
-    """The control step's usual case in one call: the keys of the active rows of one
-    joint-limit task (:func:`joint_limit_keys`, ``limit_*`` and the level's ``A``, bounds and
-    ``dq``) and of one obstacle task (:func:`obstacle_keys`, ``obstacle_*``), together
-    distinct and sorted (:func:`unique_keys_of_two`); the spheres with an active obstacle row;
-    the number of active obstacle rows; and whether every obstacle field fits its bits (if
-    not, the keys are not meaningful). An absent task is an empty range (``stop == start``)."""
-    limit_keys = joint_limit_keys(
-        limit_active, limit_start, limit_stop, limit_kind, A, lower, upper, dq
-    )
-    obstacle_part, touched, in_range = obstacle_keys(
-        obstacle_active,
-        obstacle_start,
-        obstacle_stop,
-        obstacle_kind,
-        group,
-        sphere_index,
-        obstacle_index,
-        spheres,
-    )
-    keys = _sorted_distinct(np.sort(np.concatenate((limit_keys, obstacle_part))))
-    return keys, touched, obstacle_part.shape[0], in_range
 
 
 @kernel
