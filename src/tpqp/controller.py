@@ -46,7 +46,7 @@ import pinocchio as pin
 
 from tpqp.activity import KIND_JOINT_LIMIT, KIND_OBSTACLE, row_keys
 from tpqp.errors import TaskError, TpqpError
-from tpqp.finite import all_finite, is_real
+from tpqp.finite import all_finite, is_real, vector_norm
 from tpqp.levels import Level
 from tpqp.obstacles import ObstacleSet, ProximityQuery
 from tpqp.octree import OctreeMap, mode_depths
@@ -605,6 +605,6 @@ def pose_error(
         rotation: target rotation (3, 3) in the world.
     """
     placement = state.frame_placement(frame)
-    position_error = float(np.linalg.norm(np.asarray(position) - placement.translation))
-    angle_error = float(np.linalg.norm(pin.log3(rotation @ placement.rotation.T)))
+    position_error = vector_norm(np.asarray(position) - placement.translation)
+    angle_error = vector_norm(pin.log3(rotation @ placement.rotation.T))
     return position_error, angle_error

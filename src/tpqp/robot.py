@@ -773,12 +773,13 @@ class RobotState:
         The same numbers as :meth:`collision_placements` without a ``pin.SE3`` per geometry:
         the form the clearance judge reads every step. Fresh arrays, the caller's to keep.
         """
-        placements = self._placed_geometry_data().oMg
-        rotations = np.array([placement.rotation for placement in placements], dtype=np.float64)
-        translations = np.array(
-            [placement.translation for placement in placements], dtype=np.float64
-        )
-        return rotations.reshape(-1, 3, 3), translations.reshape(-1, 3)
+        # one list of the placements (walking Pinocchio's vector itself costs about 1.7 us an
+        # element) and one binding call each: [R p; 0 1] holds R and p as they are
+        placements = self._placed_geometry_data().oMg.tolist()
+        if not placements:
+            return np.zeros((0, 3, 3)), np.zeros((0, 3))
+        homogeneous = np.array([placement.homogeneous for placement in placements], np.float64)
+        return homogeneous[:, :3, :3].copy(), homogeneous[:, :3, 3].copy()
 
     def _placed_geometry_data(self) -> pin.GeometryData:
         """The collision model's placements at this state (computed on the first call)."""
@@ -800,11 +801,20 @@ class RobotState:
             ConfigurationError: ``dq`` of the wrong size or non-finite, non-finite ``dt``, or a
                 new configuration beyond :data:`MAX_CONFIGURATION_MAGNITUDE`.
         """
-        velocity = _as_vector(dq, self._robot.nv, f"velocity dq of robot '{self._robot.name}'")
-        if not is_real(dt) or not math.isfinite(dt):
+        robot = self._robot
+        if (
+            type(dq) is np.ndarray
+            and dq.dtype == _FLOAT64
+            and dq.shape == (robot.nv,)
+            and all_finite(dq)
+        ):
+            velocity = dq  # the control step's command: read, never written (velocity * dt)
+        else:
+            velocity = _as_vector(dq, robot.nv, lambda: f"velocity dq of robot '{robot.name}'")
+        if not (type(dt) is float or is_real(dt)) or not math.isfinite(dt):
             raise ConfigurationError(f"time step dt must be a finite number, got {dt!r}")
-        q_next = pin.integrate(self._robot.model, self._q, velocity * dt)
-        return RobotState(self._robot, q_next)
+        q_next = pin.integrate(robot.model, self._q, velocity * dt)
+        return RobotState(robot, q_next)
 
     def __repr__(self) -> str:
         return f"RobotState(robot={self._robot.name!r}, q={np.array2string(self._q, precision=4)})"
