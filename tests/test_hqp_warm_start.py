@@ -16,6 +16,7 @@ import subprocess
 import sys
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -219,12 +220,20 @@ def test_an_equality_stage_with_held_rows_on_a_bound_tries_its_warm_guess_first(
 
     calls = [0]
     step = kernels.least_squares_step
+    certify_stage = kernels.certify_stage
 
     def counted(*args: object) -> object:
         calls[0] += 1
         return step(*args)
 
+    def counted_stage(*args: Any) -> Any:
+        outcome = certify_stage(*args)
+        # an equality stage (argument 16) spends a solve on its least-squares step, the first
+        calls[0] += bool(args[16] and outcome[6] >= 1)
+        return outcome
+
     monkeypatch.setattr(shortcut.kernels, "least_squares_step", counted)
+    monkeypatch.setattr(shortcut.kernels, "certify_stage", counted_stage)
     warm, cold = HQPSolver(), HQPSolver()
     cold_calls = warm_calls = 0
     for seed in range(12):

@@ -38,7 +38,9 @@ from tpqp.levels import FloatArray
 __all__ = [
     "CERTIFIED",
     "FAILED",
+    "LEAST_SQUARES",
     "NEXT_GUESS",
+    "certify_stage",
     "WARM",
     "feasible_point",
     "hold_rows",
@@ -53,7 +55,8 @@ __all__ = [
 CERTIFIED = 0  # the guess is a KKT point of the stage
 NEXT_GUESS = 1  # not certified: the next guess (and maybe a cautious one) returned
 FAILED = -1  # not solvable reliably, or it leads nowhere
-WARM = 2  # (feasible_point) the point of the previous solve's signs, certified again
+WARM = 2  # (feasible_point, certify_stage) the previous solve's active set, certified again
+LEAST_SQUARES = 3  # (certify_stage) an equality stage's least-squares step keeps the held rows
 CONDITION_LIMIT = 1e6  # active rows whose singular values spread more than this: solve the QP
 # what the null space of the rows fixed by a certified guess is, in stage coordinates
 BASIS_NONE = 0  # no rows fixed by this solve (None)
@@ -71,6 +74,11 @@ _Outcome = tuple[
     NDArray[np.int8],
     NDArray[np.int8],
     bool,
+]
+
+
+_StageOutcome = tuple[
+    int, FloatArray, NDArray[np.bool_], NDArray[np.int8], FloatArray, int, int, int, int
 ]
 
 
@@ -926,6 +934,311 @@ def widened_bounds(
     return widened_lower, widened_upper
 
 
+@kernel
+def _count(signs: NDArray[np.int8]) -> int:
+    """``np.count_nonzero(signs)``."""
+    count = 0
+    for value in signs:
+        if value != 0:
+            count += 1
+    return count
+
+
+@kernel
+def _same_signs(
+    first_S: NDArray[np.int8],
+    first_H: NDArray[np.int8],
+    second_S: NDArray[np.int8],
+    second_H: NDArray[np.int8],
+) -> bool:
+    """Both guesses put the same rows on the same bounds (``_same_guess`` of the shortcut)."""
+    if first_S.size != second_S.size or first_H.size != second_H.size:
+        return False
+    for i in range(first_S.size):
+        if first_S[i] != second_S[i]:
+            return False
+    for i in range(first_H.size):  # noqa: SIM110 (a loop: numba compiles no generators)
+        if first_H[i] != second_H[i]:
+            return False
+    return True
+
+
+@kernel
+def _guess(
+    eq_rows: FloatArray,
+    eq_target: FloatArray,
+    set_rows: FloatArray,
+    set_value: FloatArray,
+    set_lower: FloatArray,
+    set_upper: FloatArray,
+    held_rows: FloatArray,
+    held_value: FloatArray,
+    held_lower: FloatArray,
+    held_upper: FloatArray,
+    sign_S: NDArray[np.int8],
+    sign_H: NDArray[np.int8],
+    weight: float,
+    tol: float,
+    tol_dual: float,
+    rank_tolerance: float,
+    freeze_tolerance: float,
+    norm_bound: float,
+) -> _Outcome:
+    """:func:`try_guess`, :data:`FAILED` when an SVD does not converge (``_try_guess`` of the
+    shortcut catches ``LinAlgError`` so)."""
+    try:
+        return try_guess(
+            eq_rows, eq_target, set_rows, set_value, set_lower, set_upper,
+            held_rows, held_value, held_lower, held_upper, sign_S, sign_H,
+            weight, tol, tol_dual, rank_tolerance, freeze_tolerance, norm_bound,
+        )  # fmt: skip
+    except Exception:  # an SVD that did not converge  # noqa: BLE001
+        empty = np.zeros(0, dtype=np.int8)
+        return _failed(
+            np.zeros(0),
+            np.zeros(0, dtype=np.bool_),
+            np.zeros(0, dtype=np.bool_),
+            np.zeros((0, 0)),
+            empty,
+            empty,
+            empty,
+        )
+
+
+@kernel
+def certify_stage(
+    eq_rows: FloatArray,
+    eq_target: FloatArray,
+    set_rows: FloatArray,
+    set_value: FloatArray,
+    set_lower: FloatArray,
+    set_upper: FloatArray,
+    held_rows: FloatArray,
+    held_value: FloatArray,
+    held_lower: FloatArray,
+    held_upper: FloatArray,
+    start_S: NDArray[np.int8],
+    start_H: NDArray[np.int8],
+    has_start: bool,
+    warm_S: NDArray[np.int8],
+    warm_H: NDArray[np.int8],
+    has_warm: bool,
+    equality: bool,
+    allowance: int,
+    max_guesses: int,
+    warm_steps: int,
+    weight: float,
+    tol: float,
+    tol_dual: float,
+    rank_tolerance: float,
+    freeze_tolerance: float,
+    norm_bound: float,
+) -> _StageOutcome:
+    """The closed-form guesses of one stage in one call: the procedure of
+    :meth:`tpqp.solvers.hqp.shortcut.ClosedForm.certify` (``equality``: of the equality stage
+    of :meth:`~tpqp.solvers.hqp.shortcut.ClosedForm.level`, its warm guess when it has held
+    rows on a bound, then the least-squares step, then the guesses), each guess by
+    :func:`try_guess` as the shortcut's Python loop calls it.
+
+    ``start_S``, ``start_H`` (``has_start``): the first cold guess, else the unconstrained one;
+    ``warm_S``, ``warm_H`` (``has_warm``): the active set the previous solve certified for the
+    stage, tried first as a free extra solve of at most ``warm_steps`` guesses, taken when
+    strictly complementary; ``allowance``: linear solves left in the solve (cold guesses only
+    while it exceeds the solves spent), at most ``max_guesses`` cold guesses.
+
+    Returns ``(code, y, binding, signs, coordinates, kind, tries, iterations, parts)``:
+    ``code`` :data:`CERTIFIED` (a cold guess), :data:`WARM` (the warm guess),
+    :data:`LEAST_SQUARES` (the least-squares step keeps the held rows: ``coordinates`` the null
+    space of ``eq_rows``) or :data:`FAILED`; ``binding`` the frozen own rows then held rows,
+    ``signs`` the certified guess (own rows then held rows), ``coordinates`` the next null space
+    in stage coordinates when ``kind`` is :data:`BASIS_KNOWN`, ``tries`` the cold solves spent,
+    ``iterations`` the stage's, ``parts`` bit 1: the guess put held rows on a bound, bit 2:
+    it pulled own rows.
+    """
+    n_set, n_held = set_value.size, held_value.size
+    r = eq_rows.shape[1]
+    tries = 0
+    warm_tried = False
+    initial_S = np.zeros(n_set, dtype=np.int8)
+    for i in range(n_set):
+        if set_value[i] < set_lower[i]:
+            initial_S[i] = -1
+        if set_value[i] > set_upper[i]:
+            initial_S[i] = 1
+    initial_H = np.zeros(n_held, dtype=np.int8)
+    nothing = (np.zeros(r), np.zeros(n_set + n_held, dtype=np.bool_), np.zeros((r, 0)))
+    if equality:
+        if has_warm and _count(warm_H):
+            # held rows were on a bound at the previous solve: their warm guess first (the
+            # least-squares step below frees them all)
+            warm_tried = True
+            found = _warm_guess(
+                eq_rows, eq_target, set_rows, set_value, set_lower, set_upper,
+                held_rows, held_value, held_lower, held_upper, warm_S, warm_H, warm_steps, tries,
+                weight, tol, tol_dual, rank_tolerance, freeze_tolerance, norm_bound,
+            )  # fmt: skip
+            if found[0] == WARM:
+                return found
+        tries = 1
+        code, step, null, sign_H = least_squares_step(
+            eq_rows, eq_target, held_rows, held_value, held_lower, held_upper,
+            weight, rank_tolerance, tol,
+        )  # fmt: skip
+        if code == FAILED:
+            return FAILED, nothing[0], nothing[1], initial_H, nothing[2], BASIS_NONE, 1, 1, 0
+        if code == CERTIFIED:
+            return LEAST_SQUARES, step, nothing[1], initial_H, null, BASIS_KNOWN, 1, 1, 0
+        start_S, start_H, has_start = initial_S, sign_H, True
+    cold = allowance > tries
+    guess_S, guess_H = initial_S, initial_H
+    spare_S, spare_H = initial_S, initial_H
+    has_spare = False
+    if has_start:
+        guess_S, guess_H = start_S, start_H
+        has_spare = True
+    # (a warm guess equal to the first cold one is tried as that one)
+    if (
+        has_warm
+        and not warm_tried
+        and (not cold or not _same_signs(warm_S, warm_H, guess_S, guess_H))
+    ):
+        found = _warm_guess(
+            eq_rows, eq_target, set_rows, set_value, set_lower, set_upper,
+            held_rows, held_value, held_lower, held_upper, warm_S, warm_H, warm_steps, tries,
+            weight, tol, tol_dual, rank_tolerance, freeze_tolerance, norm_bound,
+        )  # fmt: skip
+        if found[0] == WARM:
+            return found
+    if not cold:
+        return FAILED, nothing[0], nothing[1], initial_H, nothing[2], BASIS_NONE, tries, tries, 0
+    cautious_S, cautious_H = guess_S, guess_H
+    has_cautious = False
+    limit = tries + max_guesses
+    while tries < limit:
+        tries += 1
+        code, y, held, own, coordinates, kind, next_S, next_H, careful_H, careful = _guess(
+            eq_rows, eq_target, set_rows, set_value, set_lower, set_upper,
+            held_rows, held_value, held_lower, held_upper, guess_S, guess_H,
+            weight, tol, tol_dual, rank_tolerance, freeze_tolerance, norm_bound,
+        )  # fmt: skip
+        if code == CERTIFIED:
+            return _certified(
+                CERTIFIED, y, held, own, coordinates, kind, guess_S, guess_H, tries, tries
+            )
+        if code == FAILED:
+            if has_cautious:
+                guess_S, guess_H = cautious_S, cautious_H
+                has_cautious = False
+            elif has_spare:
+                guess_S, guess_H = spare_S, spare_H
+                has_spare = False
+            else:
+                break
+            continue
+        if careful:
+            cautious_S, cautious_H = guess_S, careful_H
+        has_cautious = careful
+        guess_S, guess_H = next_S, next_H
+    return FAILED, nothing[0], nothing[1], initial_H, nothing[2], BASIS_NONE, tries, tries, 0
+
+
+@kernel
+def _certified(
+    code: int,
+    y: FloatArray,
+    held: NDArray[np.bool_],
+    own: NDArray[np.bool_],
+    coordinates: FloatArray,
+    kind: int,
+    guess_S: NDArray[np.int8],
+    guess_H: NDArray[np.int8],
+    tries: int,
+    iterations: int,
+) -> _StageOutcome:
+    """The outcome of :func:`certify_stage` for a certified guess (own rows, then held rows)."""
+    n_set = guess_S.size
+    binding = np.empty(n_set + guess_H.size, dtype=np.bool_)
+    binding[:n_set] = own
+    binding[n_set:] = held
+    signs = np.empty(n_set + guess_H.size, dtype=np.int8)
+    signs[:n_set] = guess_S
+    signs[n_set:] = guess_H
+    parts = 0
+    if _count(guess_H):
+        parts += 1
+    if _count(guess_S):
+        parts += 2
+    if kind != BASIS_KNOWN:
+        coordinates = np.zeros((y.size, 0))
+    return code, y, binding, signs, coordinates, kind, tries, iterations, parts
+
+
+@kernel
+def _warm_guess(
+    eq_rows: FloatArray,
+    eq_target: FloatArray,
+    set_rows: FloatArray,
+    set_value: FloatArray,
+    set_lower: FloatArray,
+    set_upper: FloatArray,
+    held_rows: FloatArray,
+    held_value: FloatArray,
+    held_lower: FloatArray,
+    held_upper: FloatArray,
+    warm_S: NDArray[np.int8],
+    warm_H: NDArray[np.int8],
+    warm_steps: int,
+    tries: int,
+    weight: float,
+    tol: float,
+    tol_dual: float,
+    rank_tolerance: float,
+    freeze_tolerance: float,
+    norm_bound: float,
+) -> _StageOutcome:
+    """The warm guess of a stage (``_warm_guess`` of the shortcut): the remembered active set,
+    or the next guess it gives when it is not certified any more (``warm_steps`` solves in
+    all), :data:`WARM` when certified and strictly complementary (every row it puts on a bound
+    frozen), else :data:`FAILED`; ``tries`` (the cold solves so far) is unchanged."""
+    r = eq_rows.shape[1]
+    guess_S, guess_H = warm_S, warm_H
+    for _ in range(warm_steps):
+        code, y, held, own, coordinates, kind, next_S, next_H, _careful_H, _careful = _guess(
+            eq_rows, eq_target, set_rows, set_value, set_lower, set_upper,
+            held_rows, held_value, held_lower, held_upper, guess_S, guess_H,
+            weight, tol, tol_dual, rank_tolerance, freeze_tolerance, norm_bound,
+        )  # fmt: skip
+        if code == FAILED:
+            break
+        if code == NEXT_GUESS:
+            guess_S, guess_H = next_S, next_H  # the active set moved: one step on from it
+            continue
+        strict = True
+        for i in range(guess_H.size):
+            if guess_H[i] != 0 and not held[i]:
+                strict = False
+        for i in range(guess_S.size):
+            if guess_S[i] != 0 and not own[i]:
+                strict = False
+        if strict:
+            return _certified(
+                WARM, y, held, own, coordinates, kind, guess_S, guess_H, tries, tries + 1
+            )
+        break
+    n = set_value.size + held_value.size
+    return (
+        FAILED,
+        np.zeros(r),
+        np.zeros(n, dtype=np.bool_),
+        np.zeros(n, dtype=np.int8),
+        np.zeros((r, 0)),
+        BASIS_NONE,
+        tries,
+        tries,
+        0,
+    )
+
+
 _loaded = [False]
 
 
@@ -959,6 +1272,12 @@ def load() -> None:
     signs = np.zeros(1, dtype=np.int8)
     feasible_point(A, np.ones(1), bounds, np.ones(1), 0, signs, 1e-9, 1e-10, 1e-10, 6)
     feasible_point(A, np.ones(1), bounds, np.ones(1), 0, signs[:0], 1e-9, 1e-10, 1e-10, 6)
+    for equality in (True, False):
+        certify_stage(
+            A, np.ones(1), rows, empty, empty, empty, A, np.ones(1), bounds, np.ones(1),
+            signs[:0], signs, not equality, signs[:0], signs, True, equality, 8, 4, 2,
+            0.0, 1e-10, 1e-10, 1e-9, 1e-7, 1.0,
+        )  # fmt: skip
     values = np.zeros(1)
     widen_bounds(values, values, values)
     widened_bounds(values, values, values, 1, 0.0, 0.0)

@@ -67,6 +67,9 @@ WARM_STEPS = 2  # solves of a warm guess: the remembered active set, then one st
 # missions spend at most 12 and random stacks up to 35: over 1,200 of those, CPU p99 / max
 # went from 2.4 / 3.2 ms to 1.8 / 2.4 ms with 8; the bop mission's solve times did not move)
 SOLVE_GUESSES = 8
+# the guesses of a stage in one compiled call (kernels.certify_stage); False: the Python loop
+# of certify() (the reference the tests compare the compiled guesses with)
+COMPILED_GUESSES = True
 PRIMAL_CHECK = 0.1  # rows may exceed their (widened) bounds by PRIMAL_CHECK * eps_abs
 DUAL_CHECK = 0.1  # multipliers may have the wrong sign by DUAL_CHECK * eps_abs (reduced gradient)
 _EMPTY = np.zeros(0)
@@ -362,6 +365,19 @@ class ClosedForm:
             self.inside = search
         start: Guess | None = None
         tried: Guess | None = None
+        if not n_set and n_eq and COMPILED_GUESSES:
+            # the warm guess, the least-squares step and the guesses in one compiled call
+            found = self._compiled(
+                problem,
+                basis,
+                None,
+                ((index, "kkt"), layout),
+                self.allowance - stage_tries,
+                equality=True,
+            )
+            if found is not None:
+                found.iterations += stage_tries
+            return found, problem.tries + stage_tries
         if not n_set and n_eq:
             warm = self._recall((index, "kkt"), layout)
             if warm is not None and np.count_nonzero(warm[1]):
@@ -452,6 +468,8 @@ class ClosedForm:
         solve is spent) only the warm guess is tried; ``tried``: the warm guess was tried
         already (not again). Returns None when nothing was certified.
         """
+        if COMPILED_GUESSES and tried is None:
+            return self._compiled(problem, basis, start, memory, 1 if cold else 0)
         spare: Guess | None = initial_guess(problem) if start is not None else None
         guess = start if start is not None else initial_guess(problem)
         warm = None if memory is None else self._recall(*memory)
@@ -480,6 +498,66 @@ class ClosedForm:
                 continue
             guess, cautious = outcome
         return None
+
+    def _compiled(
+        self,
+        problem: Certified,
+        basis: FloatArray,
+        start: Guess | None,
+        memory: tuple[WarmKey, Layout] | None,
+        allowance: int,
+        *,
+        equality: bool = False,
+    ) -> Stage | None:
+        """:meth:`certify` (``equality``: the equality stage of :meth:`level` from its warm
+        guess on) in one call of :func:`tpqp.solvers.hqp.kernels.certify_stage`: the same
+        guesses, counts and bits; cold guesses while ``allowance`` exceeds the solves spent."""
+        warm = None if memory is None else self._recall(*memory)
+        arrays = problem.kernel_arrays()
+        n_set = problem.set_value.size
+        start_S, start_H = (_NO_SIGNS, _NO_SIGNS) if start is None else start
+        warm_S, warm_H = (_NO_SIGNS, _NO_SIGNS) if warm is None else warm
+        with np.errstate(all="ignore"):  # overflow at extreme scales: caught as non-finite
+            code, y, binding, signs, coordinates, kind, tries, iterations, parts = (
+                kernels.certify_stage(
+                    *arrays,
+                    start_S,
+                    start_H,
+                    start is not None,
+                    warm_S,
+                    warm_H,
+                    warm is not None,
+                    equality,
+                    allowance,
+                    MAX_GUESSES,
+                    WARM_STEPS,
+                    self._weight,
+                    self._tol_primal,
+                    self._tol_dual,
+                    self.rank_tolerance,
+                    self.freeze_tolerance,
+                    problem.norm_bound() if problem.held_value.size else 0.0,
+                )
+            )
+        problem.tries += tries
+        if code == kernels.FAILED:
+            return None
+        self.stage_counts["closed_form"] += 1
+        if code == kernels.LEAST_SQUARES:
+            return Stage(y, None, None, 1, basis @ coordinates)
+        if parts & 1:
+            self.stage_counts["active_set"] += 1
+        if code == kernels.WARM:
+            self.stage_counts["warm"] += 1
+        if memory is not None:
+            self._certified[memory[0]] = (memory[1], (signs[:n_set], signs[n_set:]))
+        return Stage(
+            y,
+            binding[n_set:] if parts & 1 else None,
+            binding[:n_set] if parts & 2 else None,
+            iterations,
+            basis @ coordinates if kind == kernels.BASIS_KNOWN else None,
+        )
 
     def _warm_guess(
         self, problem: Certified, basis: FloatArray, memory: tuple[WarmKey, Layout], warm: Guess
