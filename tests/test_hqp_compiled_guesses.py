@@ -1,21 +1,24 @@
 """The HQP's active-set guesses in one compiled call per stage
-(:func:`tpqp.solvers.hqp.kernels.certify_stage`) against the Python loop of
+(:func:`tpqp.solvers.hqp.kernels.level_guesses`, which builds the stage, and
+:func:`~tpqp.solvers.hqp.kernels.certify_stage`) against the Python loop of
 :meth:`tpqp.solvers.hqp.shortcut.ClosedForm.certify`, bit for bit.
 
-The kernel runs a stage's warm guess (the active set the previous solve certified, and one
-step on from it), the least-squares step of an equality stage and the cold guesses with their
-certificates. With ``shortcut.COMPILED_GUESSES`` off the same guesses go through the Python
-loop, one :func:`~tpqp.solvers.hqp.kernels.try_guess` call each: both must give the same bits,
+The kernels run a stage's products in null-space coordinates, its warm guess (the active set
+the previous solve certified, and one step on from it), the least-squares step of an equality
+stage and the cold guesses with their certificates. With ``shortcut.COMPILED_GUESSES`` off
+the same guesses go through the Python loop, one
+:func:`~tpqp.solvers.hqp.kernels.try_guess` call each: both must give the same bits,
 statuses, iterations, notes and stage counts on stacks solved in sequence (warm guesses
-included), with and without damping, and the kernel must have certified warm and cold stages
-(else the comparison proves nothing). Under ``NUMBA_DISABLE_JIT=1`` the kernel runs as Python
-and gives the compiled bits.
+included), with and without damping, and the kernels must have certified warm and cold
+stages (else the comparison proves nothing). Under ``NUMBA_DISABLE_JIT=1`` the kernels run as
+Python and give the compiled bits.
 """
 
 from __future__ import annotations
 
 from typing import Any
 
+import numpy as np
 import pytest
 from jit_subprocess import run_script
 from test_hqp_plain_stages import _sequence
@@ -45,6 +48,15 @@ def _compare(compiled: tuple[list[Any], dict[str, int]], python: Any) -> None:
             assert one[1].tobytes() == other[1].tobytes(), index
 
 
+def _recording(kernel: Any, codes: list[int]) -> Any:
+    def recorded(*args: Any) -> Any:
+        outcome = kernel(*args)
+        codes.append(outcome[0])
+        return outcome
+
+    return recorded
+
+
 @pytest.mark.parametrize("damping", [0.0, 0.1])
 def test_the_compiled_guesses_give_the_python_loops_bits(
     damping: float, monkeypatch: pytest.MonkeyPatch
@@ -53,14 +65,8 @@ def test_the_compiled_guesses_give_the_python_loops_bits(
     for seed in range(6, 12):
         stacks.extend(drifting_stacks(seed, 12))
     codes: list[int] = []
-    kernel = kernels.certify_stage
-
-    def counting(*args: Any) -> Any:
-        outcome = kernel(*args)
-        codes.append(outcome[0])
-        return outcome
-
-    monkeypatch.setattr(kernels, "certify_stage", counting)
+    for name in ("certify_stage", "level_guesses"):
+        monkeypatch.setattr(kernels, name, _recording(getattr(kernels, name), codes))
     compiled = _solve_all(stacks, damping)
     monkeypatch.setattr(shortcut, "COMPILED_GUESSES", False)
     python = _solve_all(stacks, damping)
@@ -105,3 +111,14 @@ def test_the_guess_kernel_gives_the_same_bits_as_plain_python() -> None:
     plain = run_script(SEQUENCE, disable_jit=True).split("\n")
     assert compiled == plain
     assert len(compiled) > 30 and "('warm', 0)" not in compiled[-2]
+
+
+def test_the_sum_of_squares_has_numpys_bits() -> None:
+    """The norm bound of a stage's guesses is ``sqrt(sum(E * E) + sum(S * S))`` by numpy's
+    pairwise summation in the Python loop: the kernel's sum gives the same bits, past the
+    128 values of one block and the halves above."""
+    rng = np.random.default_rng(7)
+    for rows in [0, 1, 3, 15, 16, 17, 40, 100, 200]:
+        for columns in (1, 5, 8):
+            matrix = rng.standard_normal((rows, columns)) * 10.0 ** rng.uniform(-3, 3)
+            assert kernels.sum_of_squares(matrix) == np.sum(matrix * matrix), (rows, columns)

@@ -226,14 +226,22 @@ def test_an_equality_stage_with_held_rows_on_a_bound_tries_its_warm_guess_first(
         calls[0] += 1
         return step(*args)
 
+    level_guesses = kernels.level_guesses
+
+    # the compiled guesses: an equality stage's first solve is its least-squares step
     def counted_stage(*args: Any) -> Any:
         outcome = certify_stage(*args)
-        # an equality stage (argument 16) spends a solve on its least-squares step, the first
-        calls[0] += bool(args[16] and outcome[6] >= 1)
+        calls[0] += bool(args[16] and outcome[6] >= 1)  # (argument 16: an equality stage)
+        return outcome
+
+    def counted_level(*args: Any) -> Any:
+        outcome = level_guesses(*args)
+        calls[0] += bool(args[2].shape[0] == 0 and outcome[6] >= 1)  # (no set rows)
         return outcome
 
     monkeypatch.setattr(shortcut.kernels, "least_squares_step", counted)
     monkeypatch.setattr(shortcut.kernels, "certify_stage", counted_stage)
+    monkeypatch.setattr(shortcut.kernels, "level_guesses", counted_level)
     warm, cold = HQPSolver(), HQPSolver()
     cold_calls = warm_calls = 0
     for seed in range(12):

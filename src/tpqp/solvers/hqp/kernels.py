@@ -45,8 +45,10 @@ __all__ = [
     "feasible_point",
     "hold_rows",
     "least_squares_step",
+    "level_guesses",
     "load",
     "plain_cascade",
+    "sum_of_squares",
     "try_guess",
     "widen_bounds",
     "widened_bounds",
@@ -1239,6 +1241,143 @@ def _warm_guess(
     )
 
 
+@kernel
+def _block_sum(values: FloatArray, start: int, count: int) -> float:
+    """numpy's sum of at most 128 contiguous float64 values: in order below 8, else eight
+    partial sums (every eighth value) added pairwise, then the values left over."""
+    if count < 8:
+        total = 0.0
+        for i in range(count):
+            total += values[start + i]
+        return total
+    partial = np.empty(8)
+    for j in range(8):
+        partial[j] = values[start + j]
+    i = 8
+    while i < count - count % 8:
+        for j in range(8):
+            partial[j] += values[start + i + j]
+        i += 8
+    total = ((partial[0] + partial[1]) + (partial[2] + partial[3])) + (
+        (partial[4] + partial[5]) + (partial[6] + partial[7])
+    )
+    while i < count:
+        total += values[start + i]
+        i += 1
+    return total
+
+
+@kernel
+def _pairwise_sum(values: FloatArray) -> float:
+    """``np.sum`` of a contiguous float64 vector with numpy's bits: its pairwise summation,
+    blocks of at most 128 values (:func:`_block_sum`) added as halves (the first a multiple
+    of 8 long), written with a stack (numba caches no recursive kernel)."""
+    if values.size <= 128:
+        return _block_sum(values, 0, values.size)
+    node_start = np.empty(192, dtype=np.int64)
+    node_count = np.empty(192, dtype=np.int64)
+    combine = np.zeros(192, dtype=np.bool_)
+    sums = np.empty(96)
+    n_sums = 0
+    node_start[0], node_count[0] = 0, values.size
+    top = 1
+    while top:
+        top -= 1
+        first, count = node_start[top], node_count[top]
+        if combine[top]:  # both halves done: left + right
+            n_sums -= 1
+            sums[n_sums - 1] = sums[n_sums - 1] + sums[n_sums]
+        elif count <= 128:
+            sums[n_sums] = _block_sum(values, first, count)
+            n_sums += 1
+        else:
+            half = count // 2
+            half -= half % 8
+            combine[top] = True  # after both halves (the left one first)
+            top += 1
+            node_start[top], node_count[top], combine[top] = first + half, count - half, False
+            top += 1
+            node_start[top], node_count[top], combine[top] = first, half, False
+            top += 1
+    return sums[0]
+
+
+@kernel
+def sum_of_squares(matrix: FloatArray) -> float:
+    """``np.sum(matrix * matrix)`` of a C-contiguous matrix, with numpy's bits."""
+    return _pairwise_sum((matrix * matrix).ravel())
+
+
+@kernel
+def level_guesses(
+    A_eq: FloatArray,
+    b_eq: FloatArray,
+    A_set: FloatArray,
+    l_set: FloatArray,
+    u_set: FloatArray,
+    held_storage: FloatArray,
+    held_bounds: FloatArray,
+    count: int,
+    dq: FloatArray,
+    basis: FloatArray,
+    stage: float,
+    margin: float,
+    warm_S: NDArray[np.int8],
+    warm_H: NDArray[np.int8],
+    has_warm: bool,
+    allowance: int,
+    max_guesses: int,
+    warm_steps: int,
+    weight: float,
+    tol: float,
+    tol_dual: float,
+    rank_tolerance: float,
+    freeze_tolerance: float,
+) -> _StageOutcome:
+    """A level's stage built in null-space coordinates (the products of
+    :meth:`tpqp.solvers.hqp.shortcut.ClosedForm.problem`, numpy's own: C-contiguous operands)
+    and its guesses (:func:`certify_stage`; an equality stage when the level has no set rows),
+    in one call. ``held_storage``, ``held_bounds`` and ``count``: the held rows as
+    :class:`~tpqp.solvers.hqp.stage.HeldRows` stores them, widened for ``stage``."""
+    r = basis.shape[1]
+    n_eq, n_set = A_eq.shape[0], A_set.shape[0]
+    if count:
+        C_held = np.ascontiguousarray(held_storage[:count])
+        held_lower, held_upper = widened_bounds(
+            held_bounds[0], held_bounds[1], held_bounds[2], count, stage, margin
+        )
+        held_rows = C_held @ basis
+        held_value = _times(C_held, dq)
+    else:
+        held_rows = np.zeros((0, r))
+        held_value = np.zeros(0)
+        held_lower = held_value
+        held_upper = held_value
+    if n_eq:
+        eq_rows = A_eq @ basis
+        eq_target = b_eq - _times(A_eq, dq)
+    else:
+        eq_rows = np.zeros((0, r))
+        eq_target = np.zeros(0)
+    if n_set:
+        set_rows = A_set @ basis
+        set_value = _times(A_set, dq)
+    else:
+        set_rows = np.zeros((0, r))
+        set_value = np.zeros(0)
+    norm_bound = 0.0
+    if count:
+        norm_bound = np.sqrt(sum_of_squares(eq_rows) + sum_of_squares(set_rows))
+    no_signs = np.zeros(0, dtype=np.int8)
+    return certify_stage(
+        eq_rows, eq_target, set_rows, set_value, l_set, u_set,
+        held_rows, held_value, held_lower, held_upper,
+        no_signs, no_signs, False, warm_S, warm_H, has_warm, n_set == 0, allowance,
+        max_guesses, warm_steps, weight, tol, tol_dual, rank_tolerance, freeze_tolerance,
+        norm_bound,
+    )  # fmt: skip
+
+
 _loaded = [False]
 
 
@@ -1277,6 +1416,12 @@ def load() -> None:
             A, np.ones(1), rows, empty, empty, empty, A, np.ones(1), bounds, np.ones(1),
             signs[:0], signs, not equality, signs[:0], signs, True, equality, 8, 4, 2,
             0.0, 1e-10, 1e-10, 1e-9, 1e-7, 1.0,
+        )  # fmt: skip
+        level_guesses(
+            A, np.ones(1), rows if equality else A, empty if equality else bounds,
+            empty if equality else np.ones(1), np.ones((1, 1)), np.zeros((3, 1)), 1,
+            np.zeros(1), np.eye(1), 1.0, 0.0, signs[:0], signs, True, 8, 4, 2,
+            0.0, 1e-10, 1e-10, 1e-9, 1e-7,
         )  # fmt: skip
     values = np.zeros(1)
     widen_bounds(values, values, values)

@@ -340,9 +340,13 @@ class ClosedForm:
             # held row where it is (within its bounds)
             self.stage_counts["closed_form"] += 1
             return Stage(np.zeros(r), None, None, 1, None), 1
+        layout = (n_eq, n_set, r, held.layout())
+        if COMPILED_GUESSES and (n_eq or self.damping > 0.0) and basis.flags.c_contiguous:
+            # no search for a point inside every row: the stage's products and guesses in one
+            # compiled call
+            return self._compiled_level(index, rows, held, dq, basis, layout)
         problem = self.problem(index, rows, held, dq, basis)
         n_held = held.count
-        layout = (n_eq, n_set, r, held.layout())
         stage_tries = 0
         if not n_eq and self.damping == 0.0:
             # set-based level, some rows violated at dq: objective 0 (the optimum) at any point
@@ -540,6 +544,70 @@ class ClosedForm:
                 )
             )
         problem.tries += tries
+        return self._outcome(
+            (code, y, binding, signs, coordinates, kind, tries, iterations, parts),
+            basis,
+            memory,
+            n_set,
+        )
+
+    def _compiled_level(
+        self,
+        index: int,
+        rows: LevelRows,
+        held: HeldRows,
+        dq: FloatArray,
+        basis: FloatArray,
+        layout: Layout,
+    ) -> tuple[Stage | None, int]:
+        """The stage of level ``index`` (equality rows, or set rows with damping) built and
+        solved by its guesses in one call of :func:`tpqp.solvers.hqp.kernels.level_guesses`:
+        the products of :meth:`problem` and the guesses of :meth:`certify` (an equality stage:
+        its warm guess first, then its least-squares step) with the same bits."""
+        memory = ((index, "kkt"), layout)
+        warm = self._recall(*memory)
+        warm_S, warm_H = (_NO_SIGNS, _NO_SIGNS) if warm is None else warm
+        storage, bounds = held.storage
+        with np.errstate(all="ignore"):  # overflow at extreme scales: caught as non-finite
+            outcome = kernels.level_guesses(
+                _writable(rows.A_eq),
+                _writable(rows.b_eq),
+                _writable(rows.A_set),
+                _writable(rows.l_set),
+                _writable(rows.u_set),
+                storage,
+                bounds,
+                held.count,
+                dq,
+                basis,
+                float(index),
+                float(self.margin),
+                warm_S,
+                warm_H,
+                warm is not None,
+                self.allowance,
+                MAX_GUESSES,
+                WARM_STEPS,
+                self._weight,
+                self._tol_primal,
+                self._tol_dual,
+                self.rank_tolerance,
+                self.freeze_tolerance,
+            )
+        return self._outcome(outcome, basis, memory, rows.A_set.shape[0]), outcome[6]
+
+    def _outcome(
+        self,
+        outcome: tuple[
+            int, FloatArray, NDArray[np.bool_], NDArray[np.int8], FloatArray, int, int, int, int
+        ],
+        basis: FloatArray,
+        memory: tuple[WarmKey, Layout] | None,
+        n_set: int,
+    ) -> Stage | None:
+        """The stage of a compiled guess outcome (None: not certified), counted, its next
+        basis over ``dq``, its active set remembered."""
+        code, y, binding, signs, coordinates, kind, _, iterations, parts = outcome
         if code == kernels.FAILED:
             return None
         self.stage_counts["closed_form"] += 1
