@@ -48,6 +48,7 @@ __all__ = [
     "level_guesses",
     "load",
     "plain_cascade",
+    "release_rows",
     "sum_of_squares",
     "try_guess",
     "widen_bounds",
@@ -907,6 +908,34 @@ def hold_rows(
 
 
 @kernel
+def release_rows(
+    rows: FloatArray, bounds: FloatArray, count: int, mask: NDArray[np.bool_]
+) -> tuple[FloatArray, int]:
+    """Drop the first ``count`` held rows that ``mask`` picks, in place (the others moved up
+    in order, with their bounds and stages: the columns of ``bounds``); returns the dropped
+    rows (a C-contiguous copy, ``rows[:count][mask]``) and the number of rows kept
+    (:meth:`tpqp.solvers.hqp.stage.HeldRows.release`)."""
+    dropped = 0
+    for i in range(count):
+        if mask[i]:
+            dropped += 1
+    released = np.empty((dropped, rows.shape[1]))
+    j = 0
+    kept = 0
+    for i in range(count):
+        if mask[i]:
+            released[j] = rows[i]
+            j += 1
+            continue
+        if kept != i:
+            rows[kept] = rows[i]
+            for side in range(bounds.shape[0]):
+                bounds[side, kept] = bounds[side, i]
+        kept += 1
+    return released, kept
+
+
+@kernel
 def widen_bounds(lower: FloatArray, upper: FloatArray, value: FloatArray) -> None:
     """Widen the first ``value.size`` held bounds in place so that they contain ``value``:
     ``lower = min(lower, value)``, ``upper = max(upper, value)`` (numpy's minimum and maximum
@@ -1424,6 +1453,7 @@ def load() -> None:
             0.0, 1e-10, 1e-10, 1e-9, 1e-7,
         )  # fmt: skip
     values = np.zeros(1)
+    release_rows(np.ones((2, 1)), np.zeros((3, 2)), 2, np.array([True, False]))
     widen_bounds(values, values, values)
     widened_bounds(values, values, values, 1, 0.0, 0.0)
     _loaded[0] = True

@@ -46,12 +46,14 @@ arithmetic of one guess and the feasible-point loop are in :mod:`tpqp.solvers.hq
 
 from __future__ import annotations
 
+from contextlib import AbstractContextManager, nullcontext
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
 from tpqp.finite import all_finite
+from tpqp.jit import JIT_DISABLED
 from tpqp.levels import FloatArray
 from tpqp.solvers.hqp import kernels
 from tpqp.solvers.hqp.stage import HeldRows, LevelRows
@@ -521,7 +523,7 @@ class ClosedForm:
         n_set = problem.set_value.size
         start_S, start_H = (_NO_SIGNS, _NO_SIGNS) if start is None else start
         warm_S, warm_H = (_NO_SIGNS, _NO_SIGNS) if warm is None else warm
-        with np.errstate(all="ignore"):  # overflow at extreme scales: caught as non-finite
+        with _quiet():  # overflow at extreme scales: caught as non-finite
             code, y, binding, signs, coordinates, kind, tries, iterations, parts = (
                 kernels.certify_stage(
                     *arrays,
@@ -568,7 +570,7 @@ class ClosedForm:
         warm = self._recall(*memory)
         warm_S, warm_H = (_NO_SIGNS, _NO_SIGNS) if warm is None else warm
         storage, bounds = held.storage
-        with np.errstate(all="ignore"):  # overflow at extreme scales: caught as non-finite
+        with _quiet():  # overflow at extreme scales: caught as non-finite
             outcome = kernels.level_guesses(
                 _writable(rows.A_eq),
                 _writable(rows.b_eq),
@@ -783,6 +785,12 @@ class ClosedForm:
                 coordinates if basis == kernels.BASIS_KNOWN else None,
             )
         return (next_S, next_H), ((sign_S, cautious_H) if cautious else None)
+
+
+def _quiet() -> AbstractContextManager[object]:
+    """numpy's floating-point warnings off for a kernel that runs as Python
+    (``NUMBA_DISABLE_JIT=1``); compiled kernels raise none (nothing to switch)."""
+    return np.errstate(all="ignore") if JIT_DISABLED else nullcontext()
 
 
 def _writable(array: FloatArray) -> FloatArray:

@@ -128,16 +128,7 @@ class HeldRows:
 
     def release(self, mask: np.ndarray) -> FloatArray:
         """Drop the rows in ``mask`` (they become fixed equalities); return them."""
-        count = self.count
-        released = self._rows[:count][mask]
-        keep = np.flatnonzero(~mask)
-        kept = keep.size
-        if kept < count:
-            self._rows[:kept] = self._rows[keep]
-            self._lower[:kept] = self._lower[keep]
-            self._upper[:kept] = self._upper[keep]
-            self._stage[:kept] = self._stage[keep]
-            self.count = kept
+        released, self.count = kernels.release_rows(self._rows, self._bounds, self.count, mask)
         return released
 
     def layout(self) -> bytes:
