@@ -5,7 +5,12 @@ one that is a certified KKT point of the stage QP is taken. A guess puts some he
 of their bounds and pulls some of the level's set rows to a bound (their slack terms become
 least-squares rows); the equality-constrained least squares is solved by SVD in null-space
 coordinates (absolute rank tolerance for the objective; active rows must be well conditioned),
-in one compiled call per guess (:func:`tpqp.solvers.hqp.kernels.try_guess`).
+each by :func:`tpqp.solvers.hqp.kernels.try_guess`. A stage's whole sequence of guesses (its
+warm guess, an equality stage's least-squares step, the cold guesses and their certificates)
+is one compiled call (:func:`~tpqp.solvers.hqp.kernels.certify_stage`; a level's stage is built
+in the same call, :func:`~tpqp.solvers.hqp.kernels.level_guesses`); :data:`COMPILED_GUESSES`
+off runs the same sequence as a Python loop of :func:`~tpqp.solvers.hqp.kernels.try_guess`
+calls, the reference the tests compare it with (the same bits).
 It is accepted only if every held row is within its widened bounds, every pulled row is on the
 violated side of its bound and every other own row inside its set (to ``0.1 * eps_abs``), the
 reduced gradient vanishes and every active row's multiplier has the sign of its bound: a KKT
@@ -39,9 +44,10 @@ solve ``min ||y||^2`` over those rows and certifies its active set the same way
 level whose rows hold at
 :math:`\\dot q_{k-1}` takes ``y = 0``. A stage counts one iteration per guess.
 
-Why it stays whole (about 650 lines): the guesses, their certificate, the allowance per
+Why it stays whole (about 830 lines): the guesses, their certificate, the allowance per
 solve and the warm guesses are one procedure on one :class:`Certified` problem (the
-arithmetic of one guess and the feasible-point loop are in :mod:`tpqp.solvers.hqp.kernels`).
+arithmetic of one guess, the compiled sequence of guesses and the feasible-point loop are in
+:mod:`tpqp.solvers.hqp.kernels`; the Python loop stays as their reference).
 """
 
 from __future__ import annotations
