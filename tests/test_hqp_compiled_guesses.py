@@ -1,6 +1,6 @@
 """The HQP's active-set guesses in one compiled call per stage
-(:func:`tpqp.solvers.hqp.kernels.level_guesses`, which builds the stage, and
-:func:`~tpqp.solvers.hqp.kernels.certify_stage`) against the Python loop of
+(:func:`tpqp.solvers.hqp.guess_kernels.level_guesses`, which builds the stage, and
+:func:`~tpqp.solvers.hqp.guess_kernels.certify_stage`) against the Python loop of
 :meth:`tpqp.solvers.hqp.shortcut.ClosedForm.certify`, bit for bit.
 
 The kernels run a stage's products in null-space coordinates, its warm guess (the active set
@@ -26,7 +26,7 @@ from test_hqp_warm_start import drifting_stacks
 
 from tpqp.levels import Level
 from tpqp.solvers import HQPSolver
-from tpqp.solvers.hqp import kernels, shortcut
+from tpqp.solvers.hqp import guess_kernels, kernels, shortcut
 
 
 def _solve_all(stacks: list[list[Level]], damping: float) -> tuple[list[Any], dict[str, int]]:
@@ -66,7 +66,8 @@ def test_the_compiled_guesses_give_the_python_loops_bits(
         stacks.extend(drifting_stacks(seed, 12))
     codes: list[int] = []
     for name in ("certify_stage", "level_guesses"):
-        monkeypatch.setattr(kernels, name, _recording(getattr(kernels, name), codes))
+        kernel = _recording(getattr(guess_kernels, name), codes)
+        monkeypatch.setattr(guess_kernels, name, kernel)
     compiled = _solve_all(stacks, damping)
     monkeypatch.setattr(shortcut, "COMPILED_GUESSES", False)
     python = _solve_all(stacks, damping)
@@ -121,4 +122,4 @@ def test_the_sum_of_squares_has_numpys_bits() -> None:
     for rows in [0, 1, 3, 15, 16, 17, 40, 100, 200]:
         for columns in (1, 5, 8):
             matrix = rng.standard_normal((rows, columns)) * 10.0 ** rng.uniform(-3, 3)
-            assert kernels.sum_of_squares(matrix) == np.sum(matrix * matrix), (rows, columns)
+            assert guess_kernels.sum_of_squares(matrix) == np.sum(matrix * matrix), (rows, columns)

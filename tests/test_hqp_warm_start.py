@@ -216,17 +216,17 @@ def test_an_equality_stage_with_held_rows_on_a_bound_tries_its_warm_guess_first(
     """When the previous solve put held rows on a bound in an equality stage, its warm guess is
     tried before the least-squares step (which frees every held row): certified warm stages
     then spend no least-squares step, and the answers are those of cold solves."""
-    from tpqp.solvers.hqp import kernels, shortcut
+    from tpqp.solvers.hqp import guess_kernels, kernels, shortcut
 
     calls = [0]
     step = kernels.least_squares_step
-    certify_stage = kernels.certify_stage
+    certify_stage = guess_kernels.certify_stage
 
     def counted(*args: object) -> object:
         calls[0] += 1
         return step(*args)
 
-    level_guesses = kernels.level_guesses
+    level_guesses = guess_kernels.level_guesses
 
     # the compiled guesses: an equality stage's first solve is its least-squares step
     def counted_stage(*args: Any) -> Any:
@@ -240,8 +240,8 @@ def test_an_equality_stage_with_held_rows_on_a_bound_tries_its_warm_guess_first(
         return outcome
 
     monkeypatch.setattr(shortcut.kernels, "least_squares_step", counted)
-    monkeypatch.setattr(shortcut.kernels, "certify_stage", counted_stage)
-    monkeypatch.setattr(shortcut.kernels, "level_guesses", counted_level)
+    monkeypatch.setattr(shortcut.guess_kernels, "certify_stage", counted_stage)
+    monkeypatch.setattr(shortcut.guess_kernels, "level_guesses", counted_level)
     warm, cold = HQPSolver(), HQPSolver()
     cold_calls = warm_calls = 0
     for seed in range(12):

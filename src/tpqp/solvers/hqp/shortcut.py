@@ -7,10 +7,11 @@ least-squares rows); the equality-constrained least squares is solved by SVD in 
 coordinates (absolute rank tolerance for the objective; active rows must be well conditioned),
 each by :func:`tpqp.solvers.hqp.kernels.try_guess`. A stage's whole sequence of guesses (its
 warm guess, an equality stage's least-squares step, the cold guesses and their certificates)
-is one compiled call (:func:`~tpqp.solvers.hqp.kernels.certify_stage`; a level's stage is built
-in the same call, :func:`~tpqp.solvers.hqp.kernels.level_guesses`); :data:`COMPILED_GUESSES`
-off runs the same sequence as a Python loop of :func:`~tpqp.solvers.hqp.kernels.try_guess`
-calls, the reference the tests compare it with (the same bits).
+is one compiled call (:func:`~tpqp.solvers.hqp.guess_kernels.certify_stage`; a level's stage
+is built in the same call, :func:`~tpqp.solvers.hqp.guess_kernels.level_guesses`);
+:data:`COMPILED_GUESSES` off runs the same sequence as a Python loop of
+:func:`~tpqp.solvers.hqp.kernels.try_guess` calls, the reference the tests compare it with
+(the same bits).
 It is accepted only if every held row is within its widened bounds, every pulled row is on the
 violated side of its bound and every other own row inside its set (to ``0.1 * eps_abs``), the
 reduced gradient vanishes and every active row's multiplier has the sign of its bound: a KKT
@@ -61,7 +62,7 @@ from numpy.typing import NDArray
 from tpqp.finite import all_finite
 from tpqp.jit import JIT_DISABLED
 from tpqp.levels import FloatArray
-from tpqp.solvers.hqp import kernels
+from tpqp.solvers.hqp import guess_kernels, kernels
 from tpqp.solvers.hqp.stage import HeldRows, LevelRows
 from tpqp.solvers.linalg import full_svd
 
@@ -75,7 +76,7 @@ WARM_STEPS = 2  # solves of a warm guess: the remembered active set, then one st
 # missions spend at most 12 and random stacks up to 35: over 1,200 of those, CPU p99 / max
 # went from 2.4 / 3.2 ms to 1.8 / 2.4 ms with 8; the bop mission's solve times did not move)
 SOLVE_GUESSES = 8
-# the guesses of a stage in one compiled call (kernels.certify_stage); False: the Python loop
+# the guesses of a stage in one compiled call (guess_kernels.certify_stage); False: the Python loop
 # of certify() (the reference the tests compare the compiled guesses with)
 COMPILED_GUESSES = True
 PRIMAL_CHECK = 0.1  # rows may exceed their (widened) bounds by PRIMAL_CHECK * eps_abs
@@ -522,7 +523,7 @@ class ClosedForm:
         equality: bool = False,
     ) -> Stage | None:
         """:meth:`certify` (``equality``: the equality stage of :meth:`level` from its warm
-        guess on) in one call of :func:`tpqp.solvers.hqp.kernels.certify_stage`: the same
+        guess on) in one call of :func:`tpqp.solvers.hqp.guess_kernels.certify_stage`: the same
         guesses, counts and bits; cold guesses while ``allowance`` exceeds the solves spent."""
         warm = None if memory is None else self._recall(*memory)
         arrays = problem.kernel_arrays()
@@ -531,7 +532,7 @@ class ClosedForm:
         warm_S, warm_H = (_NO_SIGNS, _NO_SIGNS) if warm is None else warm
         with _quiet():  # overflow at extreme scales: caught as non-finite
             code, y, binding, signs, coordinates, kind, tries, iterations, parts = (
-                kernels.certify_stage(
+                guess_kernels.certify_stage(
                     *arrays,
                     start_S,
                     start_H,
@@ -569,7 +570,7 @@ class ClosedForm:
         layout: Layout,
     ) -> tuple[Stage | None, int]:
         """The stage of level ``index`` (equality rows, or set rows with damping) built and
-        solved by its guesses in one call of :func:`tpqp.solvers.hqp.kernels.level_guesses`:
+        solved by its guesses in one call of :func:`tpqp.solvers.hqp.guess_kernels.level_guesses`:
         the products of :meth:`problem` and the guesses of :meth:`certify` (an equality stage:
         its warm guess first, then its least-squares step) with the same bits."""
         memory = ((index, "kkt"), layout)
@@ -577,7 +578,7 @@ class ClosedForm:
         warm_S, warm_H = (_NO_SIGNS, _NO_SIGNS) if warm is None else warm
         storage, bounds = held.storage
         with _quiet():  # overflow at extreme scales: caught as non-finite
-            outcome = kernels.level_guesses(
+            outcome = guess_kernels.level_guesses(
                 _writable(rows.A_eq),
                 _writable(rows.b_eq),
                 _writable(rows.A_set),

@@ -62,7 +62,7 @@ from tpqp.solvers.base import (
     check_nonnegative,
     stack_levels,
 )
-from tpqp.solvers.hqp import kernels
+from tpqp.solvers.hqp import guess_kernels, kernels
 from tpqp.solvers.hqp.shortcut import (
     PRIMAL_CHECK,
     Certified,
@@ -217,6 +217,7 @@ class HQPSolver(Solver):
         self._tol_primal = PRIMAL_CHECK * self.eps_abs
         if self._shortcuts:
             kernels.load()  # once per process: not in the first solve's time
+            guess_kernels.load()
         if native:
             daqp_kernels.load()
         self._closed = ClosedForm(
