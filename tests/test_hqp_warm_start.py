@@ -16,6 +16,7 @@ import subprocess
 import sys
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -215,16 +216,32 @@ def test_an_equality_stage_with_held_rows_on_a_bound_tries_its_warm_guess_first(
     """When the previous solve put held rows on a bound in an equality stage, its warm guess is
     tried before the least-squares step (which frees every held row): certified warm stages
     then spend no least-squares step, and the answers are those of cold solves."""
-    from tpqp.solvers.hqp import kernels, shortcut
+    from tpqp.solvers.hqp import guess_kernels, kernels, shortcut
 
     calls = [0]
     step = kernels.least_squares_step
+    certify_stage = guess_kernels.certify_stage
 
     def counted(*args: object) -> object:
         calls[0] += 1
         return step(*args)
 
+    level_guesses = guess_kernels.level_guesses
+
+    # the compiled guesses: an equality stage's first solve is its least-squares step
+    def counted_stage(*args: Any) -> Any:
+        outcome = certify_stage(*args)
+        calls[0] += bool(args[16] and outcome[6] >= 1)  # (argument 16: an equality stage)
+        return outcome
+
+    def counted_level(*args: Any) -> Any:
+        outcome = level_guesses(*args)
+        calls[0] += bool(args[2].shape[0] == 0 and outcome[6] >= 1)  # (no set rows)
+        return outcome
+
     monkeypatch.setattr(shortcut.kernels, "least_squares_step", counted)
+    monkeypatch.setattr(shortcut.guess_kernels, "certify_stage", counted_stage)
+    monkeypatch.setattr(shortcut.guess_kernels, "level_guesses", counted_level)
     warm, cold = HQPSolver(), HQPSolver()
     cold_calls = warm_calls = 0
     for seed in range(12):

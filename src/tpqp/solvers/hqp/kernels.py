@@ -1,9 +1,9 @@
 """Compiled kernels of the HQP's closed form: the plain stages, a feasible point, a guess.
 
 A stage's closed form is a few small SVDs and a few tens of small products (8 columns, up to
-a few tens of rows): in numpy the time goes into the calls between them. Three kernels run
+a few tens of rows): in numpy the time goes into the calls between them. These kernels run
 whole procedures in one compiled call each and return arrays; the Python side keeps the
-bookkeeping (counters, the warm-start memory, the guess sequence, the QP fallbacks):
+bookkeeping (counters, the warm-start memory, the QP fallbacks):
 
 - :func:`plain_cascade`: the leading stages of a solve that need no active set (set levels
   met at ``dq``, equality levels whose least-squares step keeps the held rows, the least-norm
@@ -13,7 +13,8 @@ bookkeeping (counters, the warm-start memory, the guess sequence, the QP fallbac
 - :func:`feasible_point`: a point inside every row of a set-based stage, by least-norm
   active-set guesses (:meth:`tpqp.solvers.hqp.shortcut.ClosedForm._feasible_point`);
 - :func:`try_guess`: one active-set guess of a stage solved and KKT-checked
-  (:meth:`tpqp.solvers.hqp.shortcut.ClosedForm._try_guess`).
+  (:meth:`tpqp.solvers.hqp.shortcut.ClosedForm._try_guess`); a stage's whole sequence of
+  guesses is one call of :mod:`tpqp.solvers.hqp.guess_kernels`, which calls it.
 
 The SVDs are LAPACK's ``dgesdd`` through ``np.linalg.svd`` as in
 :func:`tpqp.solvers.linalg.full_svd`. :func:`plain_cascade`, :func:`least_squares_step` and
@@ -38,6 +39,7 @@ from tpqp.levels import FloatArray
 __all__ = [
     "CERTIFIED",
     "FAILED",
+    "LEAST_SQUARES",
     "NEXT_GUESS",
     "WARM",
     "feasible_point",
@@ -45,6 +47,7 @@ __all__ = [
     "least_squares_step",
     "load",
     "plain_cascade",
+    "release_rows",
     "try_guess",
     "widen_bounds",
     "widened_bounds",
@@ -53,7 +56,8 @@ __all__ = [
 CERTIFIED = 0  # the guess is a KKT point of the stage
 NEXT_GUESS = 1  # not certified: the next guess (and maybe a cautious one) returned
 FAILED = -1  # not solvable reliably, or it leads nowhere
-WARM = 2  # (feasible_point) the point of the previous solve's signs, certified again
+WARM = 2  # (feasible_point, certify_stage) the previous solve's active set, certified again
+LEAST_SQUARES = 3  # (certify_stage) an equality stage's least-squares step keeps the held rows
 CONDITION_LIMIT = 1e6  # active rows whose singular values spread more than this: solve the QP
 # what the null space of the rows fixed by a certified guess is, in stage coordinates
 BASIS_NONE = 0  # no rows fixed by this solve (None)
@@ -897,6 +901,34 @@ def hold_rows(
 
 
 @kernel
+def release_rows(
+    rows: FloatArray, bounds: FloatArray, count: int, mask: NDArray[np.bool_]
+) -> tuple[FloatArray, int]:
+    """Drop the first ``count`` held rows that ``mask`` picks, in place (the others moved up
+    in order, with their bounds and stages: the columns of ``bounds``); returns the dropped
+    rows (a C-contiguous copy, ``rows[:count][mask]``) and the number of rows kept
+    (:meth:`tpqp.solvers.hqp.stage.HeldRows.release`)."""
+    dropped = 0
+    for i in range(count):
+        if mask[i]:
+            dropped += 1
+    released = np.empty((dropped, rows.shape[1]))
+    j = 0
+    kept = 0
+    for i in range(count):
+        if mask[i]:
+            released[j] = rows[i]
+            j += 1
+            continue
+        if kept != i:
+            rows[kept] = rows[i]
+            for side in range(bounds.shape[0]):
+                bounds[side, kept] = bounds[side, i]
+        kept += 1
+    return released, kept
+
+
+@kernel
 def widen_bounds(lower: FloatArray, upper: FloatArray, value: FloatArray) -> None:
     """Widen the first ``value.size`` held bounds in place so that they contain ``value``:
     ``lower = min(lower, value)``, ``upper = max(upper, value)`` (numpy's minimum and maximum
@@ -960,6 +992,7 @@ def load() -> None:
     feasible_point(A, np.ones(1), bounds, np.ones(1), 0, signs, 1e-9, 1e-10, 1e-10, 6)
     feasible_point(A, np.ones(1), bounds, np.ones(1), 0, signs[:0], 1e-9, 1e-10, 1e-10, 6)
     values = np.zeros(1)
+    release_rows(np.ones((2, 1)), np.zeros((3, 2)), 2, np.array([True, False]))
     widen_bounds(values, values, values)
     widened_bounds(values, values, values, 1, 0.0, 0.0)
     _loaded[0] = True

@@ -5,7 +5,13 @@ one that is a certified KKT point of the stage QP is taken. A guess puts some he
 of their bounds and pulls some of the level's set rows to a bound (their slack terms become
 least-squares rows); the equality-constrained least squares is solved by SVD in null-space
 coordinates (absolute rank tolerance for the objective; active rows must be well conditioned),
-in one compiled call per guess (:func:`tpqp.solvers.hqp.kernels.try_guess`).
+each by :func:`tpqp.solvers.hqp.kernels.try_guess`. A stage's whole sequence of guesses (its
+warm guess, an equality stage's least-squares step, the cold guesses and their certificates)
+is one compiled call (:func:`~tpqp.solvers.hqp.guess_kernels.certify_stage`; a level's stage
+is built in the same call, :func:`~tpqp.solvers.hqp.guess_kernels.level_guesses`);
+:data:`COMPILED_GUESSES` off runs the same sequence as a Python loop of
+:func:`~tpqp.solvers.hqp.kernels.try_guess` calls, the reference the tests compare it with
+(the same bits).
 It is accepted only if every held row is within its widened bounds, every pulled row is on the
 violated side of its bound and every other own row inside its set (to ``0.1 * eps_abs``), the
 reduced gradient vanishes and every active row's multiplier has the sign of its bound: a KKT
@@ -39,21 +45,24 @@ solve ``min ||y||^2`` over those rows and certifies its active set the same way
 level whose rows hold at
 :math:`\\dot q_{k-1}` takes ``y = 0``. A stage counts one iteration per guess.
 
-Why it stays whole (about 650 lines): the guesses, their certificate, the allowance per
+Why it stays whole (about 830 lines): the guesses, their certificate, the allowance per
 solve and the warm guesses are one procedure on one :class:`Certified` problem (the
-arithmetic of one guess and the feasible-point loop are in :mod:`tpqp.solvers.hqp.kernels`).
+arithmetic of one guess, the compiled sequence of guesses and the feasible-point loop are in
+:mod:`tpqp.solvers.hqp.kernels`; the Python loop stays as their reference).
 """
 
 from __future__ import annotations
 
+from contextlib import AbstractContextManager, nullcontext
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
 from tpqp.finite import all_finite
+from tpqp.jit import JIT_DISABLED
 from tpqp.levels import FloatArray
-from tpqp.solvers.hqp import kernels
+from tpqp.solvers.hqp import guess_kernels, kernels
 from tpqp.solvers.hqp.stage import HeldRows, LevelRows
 from tpqp.solvers.linalg import full_svd
 
@@ -67,6 +76,9 @@ WARM_STEPS = 2  # solves of a warm guess: the remembered active set, then one st
 # missions spend at most 12 and random stacks up to 35: over 1,200 of those, CPU p99 / max
 # went from 2.4 / 3.2 ms to 1.8 / 2.4 ms with 8; the bop mission's solve times did not move)
 SOLVE_GUESSES = 8
+# the guesses of a stage in one compiled call (guess_kernels.certify_stage); False: the Python loop
+# of certify() (the reference the tests compare the compiled guesses with)
+COMPILED_GUESSES = True
 PRIMAL_CHECK = 0.1  # rows may exceed their (widened) bounds by PRIMAL_CHECK * eps_abs
 DUAL_CHECK = 0.1  # multipliers may have the wrong sign by DUAL_CHECK * eps_abs (reduced gradient)
 _EMPTY = np.zeros(0)
@@ -337,9 +349,13 @@ class ClosedForm:
             # held row where it is (within its bounds)
             self.stage_counts["closed_form"] += 1
             return Stage(np.zeros(r), None, None, 1, None), 1
+        layout = (n_eq, n_set, r, held.layout())
+        if COMPILED_GUESSES and (n_eq or self.damping > 0.0) and basis.flags.c_contiguous:
+            # no search for a point inside every row: the stage's products and guesses in one
+            # compiled call
+            return self._compiled_level(index, rows, held, dq, basis, layout)
         problem = self.problem(index, rows, held, dq, basis)
         n_held = held.count
-        layout = (n_eq, n_set, r, held.layout())
         stage_tries = 0
         if not n_eq and self.damping == 0.0:
             # set-based level, some rows violated at dq: objective 0 (the optimum) at any point
@@ -362,6 +378,19 @@ class ClosedForm:
             self.inside = search
         start: Guess | None = None
         tried: Guess | None = None
+        if not n_set and n_eq and COMPILED_GUESSES:
+            # the warm guess, the least-squares step and the guesses in one compiled call
+            found = self._compiled(
+                problem,
+                basis,
+                None,
+                ((index, "kkt"), layout),
+                self.allowance - stage_tries,
+                equality=True,
+            )
+            if found is not None:
+                found.iterations += stage_tries
+            return found, problem.tries + stage_tries
         if not n_set and n_eq:
             warm = self._recall((index, "kkt"), layout)
             if warm is not None and np.count_nonzero(warm[1]):
@@ -452,6 +481,8 @@ class ClosedForm:
         solve is spent) only the warm guess is tried; ``tried``: the warm guess was tried
         already (not again). Returns None when nothing was certified.
         """
+        if COMPILED_GUESSES and tried is None:
+            return self._compiled(problem, basis, start, memory, 1 if cold else 0)
         spare: Guess | None = initial_guess(problem) if start is not None else None
         guess = start if start is not None else initial_guess(problem)
         warm = None if memory is None else self._recall(*memory)
@@ -480,6 +511,130 @@ class ClosedForm:
                 continue
             guess, cautious = outcome
         return None
+
+    def _compiled(
+        self,
+        problem: Certified,
+        basis: FloatArray,
+        start: Guess | None,
+        memory: tuple[WarmKey, Layout] | None,
+        allowance: int,
+        *,
+        equality: bool = False,
+    ) -> Stage | None:
+        """:meth:`certify` (``equality``: the equality stage of :meth:`level` from its warm
+        guess on) in one call of :func:`tpqp.solvers.hqp.guess_kernels.certify_stage`: the same
+        guesses, counts and bits; cold guesses while ``allowance`` exceeds the solves spent."""
+        warm = None if memory is None else self._recall(*memory)
+        arrays = problem.kernel_arrays()
+        n_set = problem.set_value.size
+        start_S, start_H = (_NO_SIGNS, _NO_SIGNS) if start is None else start
+        warm_S, warm_H = (_NO_SIGNS, _NO_SIGNS) if warm is None else warm
+        with _quiet():  # overflow at extreme scales: caught as non-finite
+            code, y, binding, signs, coordinates, kind, tries, iterations, parts = (
+                guess_kernels.certify_stage(
+                    *arrays,
+                    start_S,
+                    start_H,
+                    start is not None,
+                    warm_S,
+                    warm_H,
+                    warm is not None,
+                    equality,
+                    allowance,
+                    MAX_GUESSES,
+                    WARM_STEPS,
+                    self._weight,
+                    self._tol_primal,
+                    self._tol_dual,
+                    self.rank_tolerance,
+                    self.freeze_tolerance,
+                    problem.norm_bound() if problem.held_value.size else 0.0,
+                )
+            )
+        problem.tries += tries
+        return self._outcome(
+            (code, y, binding, signs, coordinates, kind, tries, iterations, parts),
+            basis,
+            memory,
+            n_set,
+        )
+
+    def _compiled_level(
+        self,
+        index: int,
+        rows: LevelRows,
+        held: HeldRows,
+        dq: FloatArray,
+        basis: FloatArray,
+        layout: Layout,
+    ) -> tuple[Stage | None, int]:
+        """The stage of level ``index`` (equality rows, or set rows with damping) built and
+        solved by its guesses in one call of :func:`tpqp.solvers.hqp.guess_kernels.level_guesses`:
+        the products of :meth:`problem` and the guesses of :meth:`certify` (an equality stage:
+        its warm guess first, then its least-squares step) with the same bits."""
+        memory = ((index, "kkt"), layout)
+        warm = self._recall(*memory)
+        warm_S, warm_H = (_NO_SIGNS, _NO_SIGNS) if warm is None else warm
+        storage, bounds = held.storage
+        with _quiet():  # overflow at extreme scales: caught as non-finite
+            outcome = guess_kernels.level_guesses(
+                _writable(rows.A_eq),
+                _writable(rows.b_eq),
+                _writable(rows.A_set),
+                _writable(rows.l_set),
+                _writable(rows.u_set),
+                storage,
+                bounds,
+                held.count,
+                dq,
+                basis,
+                float(index),
+                float(self.margin),
+                warm_S,
+                warm_H,
+                warm is not None,
+                self.allowance,
+                MAX_GUESSES,
+                WARM_STEPS,
+                self._weight,
+                self._tol_primal,
+                self._tol_dual,
+                self.rank_tolerance,
+                self.freeze_tolerance,
+            )
+        return self._outcome(outcome, basis, memory, rows.A_set.shape[0]), outcome[6]
+
+    def _outcome(
+        self,
+        outcome: tuple[
+            int, FloatArray, NDArray[np.bool_], NDArray[np.int8], FloatArray, int, int, int, int
+        ],
+        basis: FloatArray,
+        memory: tuple[WarmKey, Layout] | None,
+        n_set: int,
+    ) -> Stage | None:
+        """The stage of a compiled guess outcome (None: not certified), counted, its next
+        basis over ``dq``, its active set remembered."""
+        code, y, binding, signs, coordinates, kind, _, iterations, parts = outcome
+        if code == kernels.FAILED:
+            return None
+        self.stage_counts["closed_form"] += 1
+        if code == kernels.LEAST_SQUARES:
+            return Stage(y, None, None, 1, basis @ coordinates)
+        if parts & 1:
+            self.stage_counts["active_set"] += 1
+        if code == kernels.WARM:
+            self.stage_counts["warm"] += 1
+        if memory is not None:
+            self._certified[memory[0]] = (memory[1], (signs[:n_set], signs[n_set:]))
+        return Stage(
+            y,
+            binding[n_set:] if parts & 1 else None,
+            binding[:n_set] if parts & 2 else None,
+            iterations,
+            basis @ coordinates if kind == kernels.BASIS_KNOWN else None,
+        )
 
     def _warm_guess(
         self, problem: Certified, basis: FloatArray, memory: tuple[WarmKey, Layout], warm: Guess
@@ -637,6 +792,12 @@ class ClosedForm:
                 coordinates if basis == kernels.BASIS_KNOWN else None,
             )
         return (next_S, next_H), ((sign_S, cautious_H) if cautious else None)
+
+
+def _quiet() -> AbstractContextManager[object]:
+    """numpy's floating-point warnings off for a kernel that runs as Python
+    (``NUMBA_DISABLE_JIT=1``); compiled kernels raise none (nothing to switch)."""
+    return np.errstate(all="ignore") if JIT_DISABLED else nullcontext()
 
 
 def _writable(array: FloatArray) -> FloatArray:
