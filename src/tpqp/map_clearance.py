@@ -28,10 +28,12 @@ from tpqp.octree import OctreeMap
 __all__ = [
     "Clearance",
     "ClearanceQuery",
+    "ExclusionBalls",
     "GeometryTable",
     "PlacedGeometries",
     "Placement",
     "clearance",
+    "exclusion_balls",
     "geometry_table",
     "placement_displacement",
 ]
@@ -274,11 +276,16 @@ class ClearanceQuery:
         self._no_exclusion = np.zeros(len(self._cells), dtype=np.bool_)
         # exclusion balls (their bytes) -> the mask of the tree rows they exclude
         self._exclusions: dict[bytes, npt.NDArray[np.bool_]] = {}
+        # the ExclusionBalls of the last query (its arrays are read-only) and their mask
+        self._last_exclusion: tuple[ExclusionBalls, npt.NDArray[np.bool_]] | None = None
         resolution = octree_map.resolution
         self._half_diagonal = resolution * math.sqrt(3.0) / 2.0
         self._cell = coal.Box(resolution, resolution, resolution)
         self._request = coal.DistanceRequest()
         self._request.enable_signed_distance = True
+        # the placements of the geometry and of the cell measured, and Coal's result (every
+        # value is set before it is read)
+        self._scratch = (coal.Transform3s(), coal.Transform3s(), coal.DistanceResult())
 
     def _excluded(self, balls: tuple[FloatArray, FloatArray]) -> npt.NDArray[np.bool_]:
         """Mask of the tree rows whose cell centre lies in an exclusion ball, built once per
@@ -286,6 +293,9 @@ class ClearanceQuery:
         ball_centers, ball_radii = balls
         if ball_radii.size == 0:
             return self._no_exclusion
+        last = self._last_exclusion
+        if last is not None and last[0] is balls:  # the read-only balls of the last query
+            return last[1]
         key = ball_centers.tobytes() + ball_radii.tobytes()
         mask = self._exclusions.get(key)
         if mask is None:
@@ -307,6 +317,8 @@ class ClearanceQuery:
             if len(self._exclusions) >= _EXCLUSION_CACHE_SIZE:
                 del self._exclusions[next(iter(self._exclusions))]  # the oldest
             self._exclusions[key] = mask
+        if isinstance(balls, ExclusionBalls):
+            self._last_exclusion = (balls, mask)
         return mask
 
     @property
@@ -318,7 +330,7 @@ class ClearanceQuery:
         self,
         placements: Sequence[Placement] | PlacedGeometries,
         max_distance: float = 0.5,
-        exclude: Sequence[tuple[npt.ArrayLike, float]] = (),
+        exclude: Sequence[tuple[npt.ArrayLike, float]] | ExclusionBalls = (),
     ) -> Clearance:
         """Clearance of the placed geometries (see :class:`ClearanceQuery`).
 
@@ -327,14 +339,15 @@ class ClearanceQuery:
                 or the same as :class:`PlacedGeometries` arrays.
             max_distance: distances above this are not computed [m] (returned as a bound).
             exclude: balls ``(centre (3,), radius)``; cells centred in any of them are ignored
-                (e.g. a valve handle the tool is meant to touch).
+                (e.g. a valve handle the tool is meant to touch); or the same balls already
+                validated, as :func:`exclusion_balls` returns them.
 
         Raises:
             ObstacleError: bad placement type, bad exclusion ball or max_distance < 0.
         """
         if not (math.isfinite(max_distance) and max_distance >= 0):
             raise ObstacleError(f"clearance max_distance must be >= 0, got {max_distance}")
-        balls = _exclusion_balls(exclude)
+        balls = exclude if isinstance(exclude, ExclusionBalls) else exclusion_balls(exclude)
         placed = _as_placed(placements)
         best = _NearestCell(max_distance)
         nearest_bound = math.inf
@@ -360,7 +373,7 @@ class ClearanceQuery:
             nearest_bound = float(lower.min())
             order: list[int] = np.argsort(lower, kind="stable").tolist()
             excluded = self._excluded(balls)
-            scratch = (coal.Transform3s(), coal.DistanceResult())
+            scratch = self._scratch
             for index in order:
                 if lower[index] > best.bound:
                     break
@@ -383,7 +396,7 @@ class ClearanceQuery:
         best: _NearestCell,
         balls: tuple[FloatArray, FloatArray],
         excluded: npt.NDArray[np.bool_],
-        scratch: tuple[coal.Transform3s, coal.DistanceResult],
+        scratch: tuple[coal.Transform3s, coal.Transform3s, coal.DistanceResult],
     ) -> None:
         """Lower ``best`` with the exact distance of geometry ``index`` if it is smaller."""
         kernels = _kernels()
@@ -405,8 +418,9 @@ class ClearanceQuery:
         )  # fmt: skip
         if rows.size == 0:
             return
-        geometry_transform = coal.Transform3s(rotation, translation)
-        cell_transform, result = scratch
+        geometry_transform, cell_transform, result = scratch
+        geometry_transform.setRotation(rotation)
+        geometry_transform.setTranslation(translation)
         for row, row_lower in zip(rows.tolist(), lower.tolist(), strict=True):
             if row_lower > best.bound:
                 break
@@ -504,6 +518,35 @@ def _in_balls(points: FloatArray, balls: tuple[FloatArray, FloatArray]) -> npt.N
     return inside
 
 
+class ExclusionBalls(NamedTuple):
+    """Exclusion balls of a clearance, validated (:func:`exclusion_balls`).
+
+    A run's monitor measures with the same balls every step: it validates them once and
+    passes this to :meth:`ClearanceQuery.query`.
+
+    Attributes:
+        centers: ``(b, 3)`` centres [m].
+        radii: ``(b,)`` radii [m].
+    """
+
+    centers: FloatArray
+    radii: FloatArray
+
+
+def exclusion_balls(exclude: Sequence[tuple[npt.ArrayLike, float]]) -> ExclusionBalls:
+    """The balls ``(centre (3,), radius)`` as arrays, validated (copies of the input).
+
+    Raises:
+        ObstacleError: a ball is not a (finite (3,) centre, finite radius >= 0) pair.
+    """
+    if isinstance(exclude, ExclusionBalls):
+        return exclude
+    centers, radii = _exclusion_balls(exclude)
+    centers.setflags(write=False)  # the mask of a ClearanceQuery is kept for these values
+    radii.setflags(write=False)
+    return ExclusionBalls(centers, radii)
+
+
 def _exclusion_balls(
     exclude: Sequence[tuple[npt.ArrayLike, float]],
 ) -> tuple[FloatArray, FloatArray]:
@@ -547,7 +590,7 @@ def clearance(
     octree_map: OctreeMap,
     placements: Sequence[Placement] | PlacedGeometries,
     max_distance: float = 0.5,
-    exclude: Sequence[tuple[npt.ArrayLike, float]] = (),
+    exclude: Sequence[tuple[npt.ArrayLike, float]] | ExclusionBalls = (),
 ) -> Clearance:
     """Exact signed clearance of placed Coal geometries against the full-resolution map.
 
@@ -564,7 +607,8 @@ def clearance(
         max_distance: beyond this the clearance is reported as ``max_distance``, a lower bound,
             with ``in_range`` False [m].
         exclude: balls ``(centre, radius)`` whose cells are ignored (intended contact, e.g.
-            :meth:`BopLayout.handle_region` of the valve being turned).
+            :meth:`BopLayout.handle_region` of the valve being turned), or the same as
+            :class:`ExclusionBalls` (:func:`exclusion_balls`).
 
     Raises:
         ObstacleError: bad placement or max_distance.

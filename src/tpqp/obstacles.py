@@ -17,9 +17,11 @@ from tpqp.errors import ObstacleError
 from tpqp.map_clearance import (
     Clearance,
     ClearanceQuery,
+    ExclusionBalls,
     PlacedGeometries,
     Placement,
     clearance,
+    exclusion_balls,
     placement_displacement,
 )
 from tpqp.obstacle_sets import OBSTACLE_KINDS, ObstacleKind, ObstacleSet
@@ -29,6 +31,7 @@ __all__ = [
     "OBSTACLE_KINDS",
     "Clearance",
     "ClearanceQuery",
+    "ExclusionBalls",
     "ObstacleError",
     "ObstacleKind",
     "ObstacleSet",
@@ -37,6 +40,7 @@ __all__ = [
     "Proximity",
     "ProximityQuery",
     "clearance",
+    "exclusion_balls",
     "placement_displacement",
     "sphere_box_pairs",
     "sphere_sphere_pairs",

@@ -13,7 +13,13 @@ from typing import Any
 
 import numpy as np
 
-from tpqp.obstacles import PlacedGeometries, clearance, placement_displacement
+from tpqp.obstacles import (
+    ExclusionBalls,
+    PlacedGeometries,
+    clearance,
+    exclusion_balls,
+    placement_displacement,
+)
 from tpqp.octree import OctreeMap
 from tpqp.robot import RobotState
 
@@ -70,6 +76,18 @@ class ClearanceMonitor:
         self._objects: (
             tuple[tuple[tuple[str, Any], ...], tuple[str, ...], tuple[Any, ...]] | None
         ) = None
+        # `exclude` validated as arrays, once per list (read when first measured)
+        self._balls: tuple[list[tuple[np.ndarray, float]], ExclusionBalls] | None = None
+
+    def balls(self) -> ExclusionBalls:
+        """``exclude`` validated as arrays, read once per list given to :attr:`exclude`.
+
+        Raises:
+            ObstacleError: a bad exclusion ball.
+        """
+        if self._balls is None or self._balls[0] is not self.exclude:
+            self._balls = (self.exclude, exclusion_balls(self.exclude))
+        return self._balls[1]
 
     def limit(self) -> float:
         """How far this step's clearance is measured exactly [m].
@@ -105,7 +123,7 @@ class ClearanceMonitor:
         # measured a little beyond the limit: an exact value (or a bound) with room above the
         # limit lets the next steps be bounded by their motion alone
         reach = min(self.cap, limit + CLEARANCE_QUERY_MARGIN)
-        measured = clearance(self.octree, placements, max_distance=reach, exclude=self.exclude)
+        measured = clearance(self.octree, placements, max_distance=reach, exclude=self.balls())
         if measured.in_range:
             self.smallest = min(self.smallest, measured.distance)
         self.queried = (placements, measured.lower_bound)
