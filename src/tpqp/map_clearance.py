@@ -150,6 +150,8 @@ def _primitive(geometry: coal.CollisionGeometry) -> tuple[int, tuple[float, floa
 
 _ORIGIN = np.zeros(3)
 _ORIGIN.setflags(write=False)
+_IDENTITY = np.eye(3)
+_IDENTITY.setflags(write=False)
 
 
 def _bounding_sphere(geometry: coal.CollisionGeometry) -> tuple[FloatArray, float]:
@@ -283,9 +285,10 @@ class ClearanceQuery:
         self._cell = coal.Box(resolution, resolution, resolution)
         self._request = coal.DistanceRequest()
         self._request.enable_signed_distance = True
-        # the placements of the geometry and of the cell measured, and Coal's result (every
-        # value is set before it is read)
-        self._scratch = (coal.Transform3s(), coal.Transform3s(), coal.DistanceResult())
+        # the placement of the geometry measured and Coal's result (set before they are read)
+        self._scratch = (coal.Transform3s(), coal.DistanceResult())
+        # each tree row's cell placement, built when the cell is first measured
+        self._cell_transforms: list[coal.Transform3s | None] = [None] * len(self._cells)
 
     def _excluded(self, balls: tuple[FloatArray, FloatArray]) -> npt.NDArray[np.bool_]:
         """Mask of the tree rows whose cell centre lies in an exclusion ball, built once per
@@ -396,7 +399,7 @@ class ClearanceQuery:
         best: _NearestCell,
         balls: tuple[FloatArray, FloatArray],
         excluded: npt.NDArray[np.bool_],
-        scratch: tuple[coal.Transform3s, coal.Transform3s, coal.DistanceResult],
+        scratch: tuple[coal.Transform3s, coal.DistanceResult],
     ) -> None:
         """Lower ``best`` with the exact distance of geometry ``index`` if it is smaller."""
         kernels = _kernels()
@@ -418,13 +421,16 @@ class ClearanceQuery:
         )  # fmt: skip
         if rows.size == 0:
             return
-        geometry_transform, cell_transform, result = scratch
+        geometry_transform, result = scratch
         geometry_transform.setRotation(rotation)
         geometry_transform.setTranslation(translation)
+        cell_transforms, cells = self._cell_transforms, self._cells
         for row, row_lower in zip(rows.tolist(), lower.tolist(), strict=True):
             if row_lower > best.bound:
                 break
-            cell_transform.setTranslation(self._cells[row])
+            cell_transform = cell_transforms[row]
+            if cell_transform is None:
+                cell_transform = cell_transforms[row] = coal.Transform3s(_IDENTITY, cells[row])
             result.clear()
             distance = coal.distance(
                 geometry, geometry_transform, self._cell, cell_transform, self._request, result
