@@ -43,6 +43,7 @@ __all__ = [
     "NEXT_GUESS",
     "WARM",
     "feasible_point",
+    "finish_stage",
     "hold_rows",
     "least_squares_step",
     "load",
@@ -958,6 +959,116 @@ def widened_bounds(
     return widened_lower, widened_upper
 
 
+@kernel
+def finish_stage(
+    A: FloatArray,
+    lower: FloatArray,
+    upper: FloatArray,
+    equality: NDArray[np.bool_],
+    norms: FloatArray,
+    start: int,
+    stop: int,
+    level: float,
+    dq: FloatArray,
+    basis: FloatArray,
+    y: FloatArray,
+    next_basis: FloatArray,
+    basis_known: bool,
+    held_mask: NDArray[np.bool_],
+    own_mask: NDArray[np.bool_],
+    held_rows: FloatArray,
+    held_bounds: FloatArray,
+    count: int,
+    rank_tolerance: float,
+) -> tuple[FloatArray, FloatArray, int]:
+    """What the cascade does after a stage of level ``level`` (rows ``start:stop`` of the
+    stacked ``A``, ``lower``, ``upper``, ``equality``, ``norms`` as
+    :func:`plain_cascade` takes them), in one call.
+
+    With null-space columns left (``basis``), the step ``y`` is taken (``dq + basis y``), the
+    held bounds are widened to contain the new point, the held rows that ``held_mask`` picks
+    are released, and the level's equality rows, those released rows and its own set rows that
+    ``own_mask`` picks are fixed: the next basis is ``next_basis`` when ``basis_known`` (the
+    closed form's), else the null space of those rows over ``basis`` (an empty mask picks
+    none). The level's remaining set rows are then held. The operations and products are those
+    of the Python statements of :meth:`tpqp.solvers.hqp.HQPSolver.solve`,
+    :meth:`~tpqp.solvers.hqp.stage.HeldRows.include`, ``release``, ``keep`` and
+    :func:`tpqp.solvers.linalg.null_space_update` (numpy's BLAS on operands of the same
+    layouts, LAPACK's ``dgesdd``): the same bits.
+
+    Returns ``(dq, basis, count)``, ``count`` the new number of held rows.
+    """
+    n = A.shape[1]
+    n_eq = 0
+    n_set = 0
+    eq_index = np.empty(stop - start, dtype=np.int64)
+    set_index = np.empty(stop - start, dtype=np.int64)
+    for i in range(start, stop):
+        if equality[i]:
+            eq_index[n_eq] = i
+            n_eq += 1
+        elif np.isfinite(lower[i]) or np.isfinite(upper[i]):
+            set_index[n_set] = i
+            n_set += 1
+    if basis.shape[1]:
+        dq = dq + _times(basis, y)
+        if count:  # the held bounds widened to contain dq
+            value = _times(np.ascontiguousarray(held_rows[:count]), dq)
+            for j in range(count):
+                held_bounds[0, j] = np.minimum(held_bounds[0, j], value[j])
+                held_bounds[1, j] = np.maximum(held_bounds[1, j], value[j])
+        released = np.zeros((0, n))
+        if held_mask.size and np.count_nonzero(held_mask):
+            released, count = release_rows(held_rows, held_bounds, count, held_mask)
+        n_own = 0
+        if own_mask.size:
+            for j in range(n_set):
+                if own_mask[j]:
+                    n_own += 1
+        n_fixed = n_eq + released.shape[0] + n_own
+        if basis_known:
+            basis = next_basis
+        elif n_fixed:
+            fixed = np.empty((n_fixed, n))
+            row = 0
+            for j in range(n_eq):
+                fixed[row] = A[eq_index[j]]
+                row += 1
+            for j in range(released.shape[0]):
+                fixed[row] = released[j]
+                row += 1
+            for j in range(n_set):
+                if n_own and own_mask[j]:
+                    fixed[row] = A[set_index[j]]
+                    row += 1
+            _, singular, Vt = np.linalg.svd(fixed @ basis, True)
+            rank = singular.size
+            while rank and singular[rank - 1] <= rank_tolerance:
+                rank -= 1
+            basis = basis @ np.ascontiguousarray(Vt[rank:].T)
+        if n_own:  # the rows fixed leave the set rows
+            kept = 0
+            for j in range(n_set):
+                if not own_mask[j]:
+                    set_index[kept] = set_index[j]
+                    kept += 1
+            n_set = kept
+    if n_set:  # the level's set rows held, normalised (zero rows dropped)
+        reached = _times(_rows(A, set_index, n_set), dq)
+        for j in range(n_set):
+            i = set_index[j]
+            norm = norms[i]
+            if not norm > 0.0:
+                continue
+            for c in range(n):
+                held_rows[count, c] = A[i, c] / norm
+            held_bounds[0, count] = np.minimum(lower[i], reached[j]) / norm
+            held_bounds[1, count] = np.maximum(upper[i], reached[j]) / norm
+            held_bounds[2, count] = level
+            count += 1
+    return dq, basis, count
+
+
 _loaded = [False]
 
 
@@ -995,4 +1106,9 @@ def load() -> None:
     release_rows(np.ones((2, 1)), np.zeros((3, 2)), 2, np.array([True, False]))
     widen_bounds(values, values, values)
     widened_bounds(values, values, values, 1, 0.0, 0.0)
+    mask = np.zeros(1, dtype=np.bool_)
+    finish_stage(
+        A, bounds, bounds, mask, np.ones(1), 0, 1, 0.0, np.zeros(1), np.eye(1), np.zeros(1),
+        np.eye(1), False, mask, mask, np.empty((1, 1)), np.empty((3, 1)), 0, 1e-9,
+    )  # fmt: skip
     _loaded[0] = True

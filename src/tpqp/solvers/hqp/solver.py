@@ -86,6 +86,12 @@ DEFAULT_BUDGET = 600  # iterations per solve, in DAQP iterations (a closed-form 
 PROXQP_COST = 3  # budget charged per ProxQP (inner) iteration
 ACCEPT = 1e-6  # a stage may leave a held row by ACCEPT * (1 + |dq|) before it is a breakdown
 POLISH_THRESHOLD = 1e-7  # multipliers / slacks above this are on a bound in a backend's answer
+# the update after each stage (step, held bounds, fixed rows, next basis, held rows) in one
+# compiled call (kernels.finish_stage); False: the Python statements of HQPSolver.solve (the
+# reference the tests compare it with, bit for bit)
+COMPILED_UPDATE = True
+_EMPTY = np.zeros(0)  # (writable: the kernels' one array type)
+_NO_MASK = np.zeros(0, dtype=np.bool_)
 
 
 class StageFailedError(Exception):
@@ -248,7 +254,17 @@ class HQPSolver(Solver):
         stack = stack_levels(level_list, n)
         budget = _Budget(self.iteration_budget)
         self._closed.start()
-        held, dq, basis, first, finished = self._plain_stages(level_list, n, stack, budget)
+        # the update after each stage in one compiled call (kernels.finish_stage) when the rows
+        # have the layout numpy's products see in the Python statements below
+        fused = (
+            COMPILED_UPDATE
+            and self._shortcuts
+            and all(level.A.flags.c_contiguous for level in level_list)
+        )
+        norms = np.sqrt(np.einsum("ij,ij->i", stack[0], stack[0])) if fused else _EMPTY
+        held, dq, basis, first, finished = self._plain_stages(
+            level_list, n, stack, norms, budget, fused
+        )
         notes: list[str] = []
         skipped: list[str] = []
         failure, status = "", ""
@@ -256,6 +272,11 @@ class HQPSolver(Solver):
             for index in range(first, len(level_list)):
                 level = level_list[index]
                 if level.m == 0:
+                    continue
+                if fused and not basis.shape[1]:
+                    dq, basis, held.count = self._finish_stage(
+                        stack, norms, index, held, dq, basis, None
+                    )
                     continue
                 rows = LevelRows(level)
                 A_set, l_set, u_set = rows.A_set, rows.l_set, rows.u_set
@@ -269,6 +290,11 @@ class HQPSolver(Solver):
                         # their optimum, this one is held where it is
                         skipped.append(str(error))
                         stage = Stage(np.zeros(basis.shape[1]), None, None, 0, None)
+                    if fused and basis.flags.c_contiguous:
+                        dq, basis, held.count = self._finish_stage(
+                            stack, norms, index, held, dq, basis, stage
+                        )
+                        continue
                     dq = dq + basis @ stage.y
                     held.include(dq)
                     # rows with a non-zero multiplier are active in every optimum of this stage
@@ -323,18 +349,26 @@ class HQPSolver(Solver):
         level_list: list[Level],
         n: int,
         stacked: tuple[FloatArray, FloatArray, FloatArray, BoolArray, list[int]],
+        norms: FloatArray,
         budget: _Budget,
+        contiguous: bool,
     ) -> tuple[HeldRows, FloatArray, FloatArray, int, bool]:
         """The first stages that need no active set, in one compiled call
         (:func:`tpqp.solvers.hqp.kernels.plain_cascade`, closed form only): ``(held, dq,
         basis, first, finished)``, ``first`` the level the cascade goes on from, ``finished``
         when the least-norm stage is done too. Each stage counts as a closed-form stage of one
-        iteration, as :meth:`ClosedForm.level` counts it."""
+        iteration, as :meth:`ClosedForm.level` counts it. ``norms``: the norm of every stacked
+        row (when ``contiguous``, else computed here); ``contiguous``: the shortcuts are on
+        and every level's rows are C-contiguous."""
         A, lower, upper, equality, bounds = stacked
         held = HeldRows(n, A.shape[0])
         # (rows in another layout would give the Python cascade's products other bits)
-        if not self._shortcuts or not all(level.A.flags.c_contiguous for level in level_list):
+        if not self._shortcuts or not (
+            contiguous or all(level.A.flags.c_contiguous for level in level_list)
+        ):
             return held, np.zeros(n), np.eye(n), 0, False
+        if not norms.size and A.shape[0]:
+            norms = np.sqrt(np.einsum("ij,ij->i", A, A))  # as HeldRows.keep has them
         rows, held_bounds = held.storage
         try:
             dq, basis, held.count, first, stages, finished = kernels.plain_cascade(
@@ -342,7 +376,7 @@ class HQPSolver(Solver):
                 lower,
                 upper,
                 equality,
-                np.sqrt(np.einsum("ij,ij->i", A, A)),  # as HeldRows.keep has them
+                norms,
                 np.array(bounds, dtype=np.int64),
                 rows,
                 held_bounds,
@@ -359,6 +393,52 @@ class HQPSolver(Solver):
         self._closed.allowance -= stages
         self.stage_counts["closed_form"] += stages
         return held, dq, basis, first, finished
+
+    def _finish_stage(
+        self,
+        stacked: tuple[FloatArray, FloatArray, FloatArray, BoolArray, list[int]],
+        norms: FloatArray,
+        index: int,
+        held: HeldRows,
+        dq: FloatArray,
+        basis: FloatArray,
+        stage: Stage | None,
+    ) -> tuple[FloatArray, FloatArray, int]:
+        """The update after the stage of level ``index`` (``stage`` None: no null-space column
+        left, the level's set rows are only held) in one call of
+        :func:`tpqp.solvers.hqp.kernels.finish_stage`: ``(dq, basis, count)``, the bits of the
+        Python statements of :meth:`solve` (:data:`COMPILED_UPDATE` off)."""
+        A, lower, upper, equality, bounds = stacked
+        rows, held_bounds = held.storage
+        if stage is None:
+            y, next_basis, known, held_mask, own_mask = _EMPTY, basis, False, _NO_MASK, _NO_MASK
+        else:
+            y = stage.y
+            known = stage.next_basis is not None
+            next_basis = stage.next_basis if stage.next_basis is not None else basis
+            held_mask = _NO_MASK if stage.held_binding is None else stage.held_binding
+            own_mask = _NO_MASK if stage.own_binding is None else stage.own_binding
+        return kernels.finish_stage(  # type: ignore[no-any-return]
+            A,
+            lower,
+            upper,
+            equality,
+            norms,
+            bounds[index],
+            bounds[index + 1],
+            float(index),
+            dq,
+            basis,
+            y,
+            next_basis,
+            known,
+            held_mask,
+            own_mask,
+            rows,
+            held_bounds,
+            held.count,
+            self.rank_tolerance,
+        )
 
     def _solve_level(
         self,
