@@ -14,7 +14,11 @@ bookkeeping (counters, the warm-start memory, the QP fallbacks):
   active-set guesses (:meth:`tpqp.solvers.hqp.shortcut.ClosedForm._feasible_point`);
 - :func:`try_guess`: one active-set guess of a stage solved and KKT-checked
   (:meth:`tpqp.solvers.hqp.shortcut.ClosedForm._try_guess`); a stage's whole sequence of
-  guesses is one call of :mod:`tpqp.solvers.hqp.guess_kernels`, which calls it.
+  guesses is one call of :mod:`tpqp.solvers.hqp.guess_kernels`, which calls it;
+- :func:`finish_stage`: the update after a stage of the Python cascade (the step, the held
+  bounds widened, the rows fixed, the next null-space basis, the level's rows held), the
+  Python statements of :meth:`tpqp.solvers.hqp.HQPSolver.solve` with their bits
+  (``tests/test_hqp_fused_update.py``).
 
 The SVDs are LAPACK's ``dgesdd`` through ``np.linalg.svd`` as in
 :func:`tpqp.solvers.linalg.full_svd`. :func:`plain_cascade`, :func:`least_squares_step` and
